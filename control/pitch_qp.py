@@ -122,7 +122,13 @@ def _unsolved(status: str, target: float, active: tuple[str, ...] = ()) -> QpRes
 
 
 class PitchQp:
-    """The OSQP problem, set up once; :meth:`solve` updates its data and warm-starts from the last solution."""
+    """The OSQP problem, set up once; :meth:`solve` updates its data and warm-starts from the last solution.
+
+    Per tick the data go straight to OSQP's compiled solver object (``osqp.OSQP()._solver``, the object the Python
+    wrapper's own ``update``/``solve`` call): the wrapper adds about 40 us a tick of pure-Python work (a
+    deprecation warning, the bound clipping done here already, a derivative cache, a namespace of the solver's
+    info) and nothing to the numbers. If an OSQP release no longer has that object, the wrapper is used.
+    """
 
     def __init__(self, config: PitchQpConfig | None = None) -> None:
         import osqp
@@ -135,8 +141,39 @@ class PitchQp:
         self._solver = osqp.OSQP()
         self._solver.setup(P, np.zeros(2), self._A, -np.ones(3), np.ones(3), verbose=False, warm_starting=True,
                            polishing=False, eps_abs=1e-6, eps_rel=1e-6, max_iter=10000, adaptive_rho_interval=25)
+        ext = getattr(self._solver, "_solver", None)
+        self._ext = ext if all(hasattr(ext, a) for a in ("update_data_vec", "update_data_mat", "solve", "info",
+                                                           "solution")) else None
+        self._infty = float(self._solver.constant("OSQP_INFTY"))
+        # preallocated problem data (OSQP copies them in at each update)
+        self._q = np.zeros(2)
+        self._l = np.zeros(3)
+        self._u = np.zeros(3)
+        self._Px = np.zeros(3)
+        self._Ax = np.array([1.0, 1.0, 1.0, 1.0])
         self.solves = 0
         self.failures = 0
+
+    def _run_osqp(self):
+        """Hand the preallocated data to OSQP and solve: (status_val, status, x or None, solve_time [s], prim_res,
+        dual_res, iterations, wall time [s])."""
+        ext = self._ext
+        if ext is None:  # the public wrapper (same data, same solver)
+            self._solver.update(Px=self._Px, q=self._q, Ax=self._Ax, l=self._l, u=self._u)
+            t0 = time.perf_counter()
+            res = self._solver.solve(raise_error=False)
+            wall = time.perf_counter() - t0
+            info = res.info
+            return (info.status_val, info.status, res.x, info.solve_time, info.prim_res, info.dual_res, info.iter,
+                    wall)
+        ext.update_data_vec(q=self._q, l=self._l, u=self._u)
+        ext.update_data_mat(P_x=self._Px, P_i=None, A_x=self._Ax, A_i=None)
+        t0 = time.perf_counter()
+        ext.solve()
+        wall = time.perf_counter() - t0
+        info = ext.info
+        return (info.status_val, info.status, ext.solution.x, info.solve_time, info.prim_res, info.dual_res,
+                info.iter, wall)
 
     def solve(self, model: PitchModel, *, pitch_rad: float, pitch_rate_rad_per_s: float, target_rad: float,
               tail_rad: float, tail_rate_rad_per_s: float, tail_limits_rad: tuple[float, float],
@@ -157,36 +194,37 @@ class PitchQp:
             self.failures += 1
             bad = tuple(n for n, b in (("tail_torque", tl > th), ("hip_torque", hl > hh)) if b)
             return _unsolved(f"inconsistent bounds on {', '.join(bad)}: lower above upper", target, bad)
+        g0, g_t, g_h, a0, k_tt, k_th = model.g0, model.g_t, model.g_h, model.a0, model.k_tt, model.k_th
         # a correction whose box is a point is fixed, not optimised: it moves into the constants (OSQP's ADMM
         # stalls when a pinned variable also appears, with a large coefficient, in another row)
         pin_t, pin_h = (th - tl) <= 1e-12, (hh - hl) <= 1e-12
         if pin_t or pin_h:
             ft, fh = (tl if pin_t else 0.0), (hl if pin_h else 0.0)
-            model = PitchModel(model.g0 + model.g_t * ft + model.g_h * fh, 0.0 if pin_t else model.g_t,
-                               0.0 if pin_h else model.g_h, model.a0 + model.k_tt * ft + model.k_th * fh,
-                               0.0 if pin_t else model.k_tt, 0.0 if pin_h else model.k_th)
+            g0, g_t, g_h, a0, k_tt, k_th = (g0 + g_t * ft + g_h * fh, 0.0 if pin_t else g_t, 0.0 if pin_h else g_h,
+                                            a0 + k_tt * ft + k_th * fh, 0.0 if pin_t else k_tt,
+                                            0.0 if pin_h else k_th)
             if pin_t:
                 tl = th = 0.0
             if pin_h:
                 hl = hh = 0.0
         else:
             ft = fh = 0.0
-        gt, gh, wp = model.g_t, model.g_h, c.w_pitch
+        gt, gh, wp = g_t, g_h, c.w_pitch
         p00 = 2.0 * (wp * gt * gt + (c.w_tail_stance if stance else c.w_tail))
         p01 = 2.0 * wp * gt * gh
         p11 = 2.0 * (wp * gh * gh + c.w_hip)
-        e0 = 2.0 * wp * (model.g0 - target)
-        q = np.array([e0 * gt, e0 * gh])
-        if not all(math.isfinite(v) for v in (p00, p01, p11, q[0], q[1], model.a0, model.k_tt, model.k_th, tl, th, hl,
-                                              hh, tail_rad, tail_rate_rad_per_s)):
+        e0 = 2.0 * wp * (g0 - target)
+        q0, q1 = e0 * gt, e0 * gh
+        isf = math.isfinite
+        if not (isf(p00) and isf(p01) and isf(p11) and isf(q0) and isf(q1) and isf(a0) and isf(k_tt) and isf(k_th)
+                and isf(tl) and isf(th) and isf(hl) and isf(hh) and isf(tail_rad) and isf(tail_rate_rad_per_s)):
             self.failures += 1
             return _unsolved("non-finite problem data", target)
         Th, Tc = c.stop_horizon_s, control_period_s
         h2 = 0.5 * Th * Th
         # the tail accelerations the drives can reach with these boxes
-        k = np.array([model.k_tt, model.k_th])
-        y_lo = model.a0 + sum(min(ki * a, ki * b) for ki, (a, b) in zip(k, ((tl, th), (hl, hh))))
-        y_hi = model.a0 + sum(max(ki * a, ki * b) for ki, (a, b) in zip(k, ((tl, th), (hl, hh))))
+        y_lo = a0 + (0 + min(k_tt * tl, k_tt * th) + min(k_th * hl, k_th * hh))
+        y_hi = a0 + (0 + max(k_tt * tl, k_tt * th) + max(k_th * hl, k_th * hh))
         lo, hi = tail_limits_rad[0] + c.stop_margin_rad, tail_limits_rad[1] - c.stop_margin_rad
         drift = tail_rad + tail_rate_rad_per_s * Th
         s_lo, s_hi = (lo - drift) / h2, (hi - drift) / h2  # stop interval for y
@@ -196,10 +234,10 @@ class PitchQp:
             # from it. That decision is exact (the corner of the boxes that maximises the braking), so it is made
             # here rather than by the solver, which stalls on such one-point feasible sets
             up = s_lo > y_hi
-            x = np.array([(th if model.k_tt >= 0 else tl) if up else (tl if model.k_tt >= 0 else th),
-                          (hh if model.k_th >= 0 else hl) if up else (hl if model.k_th >= 0 else hh)])
-            pred = model.g0 + model.g_t * x[0] + model.g_h * x[1]
-            return QpResult(True, "braking at the tail stop", x + np.array([ft, fh]), 0.0, 0.0, 0.0,
+            x0 = (th if k_tt >= 0 else tl) if up else (tl if k_tt >= 0 else th)
+            x1 = (hh if k_th >= 0 else hl) if up else (hl if k_th >= 0 else hh)
+            pred = g0 + g_t * x0 + g_h * x1
+            return QpResult(True, "braking at the tail stop", np.array([x0 + ft, x1 + fh]), 0.0, 0.0, 0.0,
                             ("tail_stop",), target, pred, False, 0)
         s_lo, s_hi = max(s_lo, y_lo), min(s_hi, y_hi)
         vmax = c.tail_velocity_limit_rad_per_s
@@ -212,39 +250,43 @@ class PitchQp:
             v_lo, v_hi = s_lo, s_hi
         # the acceleration row normalised to unit coefficients (well conditioned whatever k is); dropped when the
         # corrections cannot change the tail's acceleration at all
-        nk = math.hypot(model.k_tt, model.k_th)
+        nk = math.hypot(k_tt, k_th)
         if nk > 1e-9:
-            row = (model.k_tt / nk, model.k_th / nk, (v_lo - model.a0) / nk, (v_hi - model.a0) / nk)
+            r0, r1, r2, r3 = k_tt / nk, k_th / nk, (v_lo - a0) / nk, (v_hi - a0) / nk
         else:
-            row = (1.0, 0.0, -np.inf, np.inf)
-        l = np.clip(np.array([row[2], tl, hl]), -1e30, 1e30)
-        u = np.clip(np.array([row[3], th, hh]), -1e30, 1e30)
+            r0, r1, r2, r3 = 1.0, 0.0, -math.inf, math.inf
+        # bounds clipped to +-1e30 (OSQP's infinity), upper never below lower
+        l0, l1, l2 = min(max(r2, -1e30), 1e30), min(max(tl, -1e30), 1e30), min(max(hl, -1e30), 1e30)
+        u0, u1, u2 = min(max(r3, -1e30), 1e30), min(max(th, -1e30), 1e30), min(max(hh, -1e30), 1e30)
+        inf = self._infty
+        ql, qu, qq, Px, Ax = self._l, self._u, self._q, self._Px, self._Ax
+        qq[0], qq[1] = q0, q1
+        ql[0], ql[1], ql[2] = max(l0, -inf), max(l1, -inf), max(l2, -inf)
+        qu[0], qu[1], qu[2] = min(max(u0, l0), inf), min(max(u1, l1), inf), min(max(u2, l2), inf)
         # CSC order of A: column 0 rows (0, 1), column 1 rows (0, 2)
-        Ax = np.array([row[0], 1.0, row[1], 1.0])
+        Ax[0], Ax[2] = r0, r1
         # P's upper triangle in CSC order: (0,0), (0,1), (1,1)
-        self._solver.update(Px=np.array([p00, p01, p11]), q=q, Ax=Ax, l=l, u=np.maximum(u, l))
-        t0 = time.perf_counter()
-        res = self._solver.solve()
-        wall = time.perf_counter() - t0
-        info = res.info
-        solved = info.status_val == 1 and res.x is not None and np.all(np.isfinite(res.x))
+        Px[0], Px[1], Px[2] = p00, p01, p11
+        status_val, status, xs, solve_time, prim_res, dual_res, iters, wall = self._run_osqp()
+        if xs is not None:
+            x0, x1 = float(xs[0]), float(xs[1])
+        solved = status_val == 1 and xs is not None and math.isfinite(x0) and math.isfinite(x1)
         if not solved:
             self.failures += 1
-            return QpResult(False, str(info.status), np.full(2, np.nan), float(info.solve_time), float(info.prim_res),
-                            float(info.dual_res), (), target, iterations=int(info.iter))
-        x = np.array(res.x, dtype=float)
+            return QpResult(False, str(status), np.full(2, np.nan), float(solve_time), float(prim_res),
+                            float(dual_res), (), target, iterations=int(iters))
         if pin_t:
-            x[0] = 0.0
+            x0 = 0.0
         if pin_h:
-            x[1] = 0.0
-        ax = np.array([row[0] * x[0] + row[1] * x[1], x[0], x[1]])
-        tol = 1e-6 * np.maximum(1.0, np.abs(u))
-        at = [abs(ax[i] - l[i]) <= tol[i] or abs(ax[i] - u[i]) <= tol[i] for i in range(3)]
-        active = tuple(n for n, a in zip((binding, "tail_torque", "hip_torque"), at) if a)
-        pred = model.g0 + model.g_t * x[0] + model.g_h * x[1]
-        x = x + np.array([ft, fh])
-        return QpResult(True, str(info.status), x, float(info.solve_time) or wall, float(info.prim_res),
-                        float(info.dual_res), active, target, pred, reachable, int(info.iter))
+            x1 = 0.0
+        ax0 = r0 * x0 + r1 * x1
+        at0 = abs(ax0 - l0) <= 1e-6 * max(1.0, abs(u0)) or abs(ax0 - u0) <= 1e-6 * max(1.0, abs(u0))
+        at1 = abs(x0 - l1) <= 1e-6 * max(1.0, abs(u1)) or abs(x0 - u1) <= 1e-6 * max(1.0, abs(u1))
+        at2 = abs(x1 - l2) <= 1e-6 * max(1.0, abs(u2)) or abs(x1 - u2) <= 1e-6 * max(1.0, abs(u2))
+        active = tuple(n for n, a in ((binding, at0), ("tail_torque", at1), ("hip_torque", at2)) if a)
+        pred = g0 + g_t * x0 + g_h * x1
+        return QpResult(True, str(status), np.array([x0 + ft, x1 + fh]), float(solve_time) or wall, float(prim_res),
+                        float(dual_res), active, target, pred, reachable, int(iters))
 
 
 # ---------------------------------------------------------------- the pitch model from Pinocchio
