@@ -66,6 +66,19 @@ class ControllerConfig:
     stance_leg_frame: Literal["world", "body"] = "world"  # closed loop: frame of the stance leg reference
     stance_stiff_fraction: float = 0.3
     tail_return_limit_rad: float = math.radians(25.0)  # at most this much tail return per stance
+    # closed loop: the tail's stance return ends (at rest) after this fraction of the expected stance, so the
+    # tail carries no angular momentum into the flight (a return still moving at lift-off hands its momentum
+    # to the body, and the flight tail then has to take it back)
+    tail_return_fraction: float = 1.0
+    # joint rates: low-pass of the encoder difference over the tick (0: none). The drives' back-EMF makes the
+    # delivered torque sensitive to the rate the voltage is computed for (0.84 N m per rad/s of error), so a
+    # lagging rate acts as hidden damping
+    rate_smoothing: float = 0.0
+    # the flight profile ends with the leg swinging at this fraction of the template's touchdown leg rate
+    touchdown_leg_rate_scale: float = 0.25
+    # the voltage for a torque is computed for the joint rate expected over the coming tick (the encoder
+    # difference is the rate half a tick ago; extrapolated one tick: r_k + (r_k - r_(k-1))) instead of the last one
+    extrapolate_back_emf: bool = True
     tail_gains: ServoGains = field(default_factory=lambda: ServoGains(40.0, 1.2))
     phase: PhaseDetectorConfig = field(default_factory=PhaseDetectorConfig)
     qp: PitchQpConfig = field(default_factory=PitchQpConfig)
@@ -170,7 +183,8 @@ class Controller:
         self._spring_est = 0.0
         self.ekf = self._ekf_factory()
         self.phase = PhaseDetector(self.config.phase, e.stance_time_s, e.flight_time_s, FLIGHT, t0_s - 0.5 * e.flight_time_s)
-        self._rates = RateEstimator(3)
+        self._rates = RateEstimator(3, self.config.rate_smoothing)
+        self._rates_prev: np.ndarray | None = None
         self._angles = np.array([e.leg_stance.position(0.0), e.leg_stance.position(0.0), e.settings.tail_start_rad])
         self._stance_t0: float | None = None
         self._flight_t0: float | None = None
@@ -225,8 +239,10 @@ class Controller:
             if self.config.mode == "closed-loop":  # a far-off tail returns over several strides, gently
                 lim = self.config.tail_return_limit_rad
                 target = qt + min(max(target - qt, -lim), lim)
-            self._tail_stance = TailStanceProfile(qt, qdt, target, e.stance_time_s,
-                                                  e.settings.tail_stance_slow_fraction)
+            duration = e.stance_time_s
+            if self.config.mode == "closed-loop":
+                duration *= self.config.tail_return_fraction
+            self._tail_stance = TailStanceProfile(qt, qdt, target, duration, e.settings.tail_stance_slow_fraction)
         else:
             self.liftoffs += 1
             self._flight_t0 = t_event
@@ -240,7 +256,8 @@ class Controller:
             if self.config.mode == "closed-loop":
                 remaining = self._predicted_flight_time(remaining)
             try:
-                self._leg_flight = LegFlightProfile(qh, qdh, nxt.leg_stance.position(0.0), nxt.leg_stance.velocity(0.0),
+                self._leg_flight = LegFlightProfile(qh, qdh, nxt.leg_stance.position(0.0),
+                                                    self.config.touchdown_leg_rate_scale * nxt.leg_stance.velocity(0.0),
                                                     remaining, e.settings.flight_profile)
             except (ParameterError, ControlError):
                 self._leg_flight = e.leg_flight()
@@ -338,6 +355,10 @@ class Controller:
             self._angles = np.array([enc.hip_left_rad, enc.hip_right_rad, enc.tail_rad])
             self._rates.update(enc.t_s, self._angles)
         rates = self._rates.rate
+        emf = rates
+        if c.extrapolate_back_emf:
+            emf = 2.0 * rates - self._rates_prev if self._rates_prev is not None else rates
+            self._rates_prev = rates.copy()
         est = self.ekf.update(sample)
         self._estimate = est
         fnorm = float(np.linalg.norm(sample.imu.accel_m_per_s2)) if sample.imu is not None else None
@@ -364,31 +385,33 @@ class Controller:
                  t - self._stance_t0 < c.stance_stiff_fraction * self.entry.stance_time_s))
         g = c.hip_gains if stiff else c.hip_stance_gains
         gt = c.tail_gains
-        tau = np.zeros(3)
-        bounds = []
-        for k in range(2):
-            tau[k] = g.kp_nm_per_rad * (hq - self._angles[k]) + g.kd_nms_per_rad * (hqd - rates[k]) \
-                + self._hip_inertia * hqdd
-            bounds.append(torque_limits(c.hip_motor, rates[k]))
-        tau[2] = gt.kp_nm_per_rad * (tq - self._angles[2]) + gt.kd_nms_per_rad * (tqd - rates[2]) \
-            + self._tail_inertia * tqdd
-        bounds.append(torque_limits(c.tail_motor, rates[2]))
-        tau = np.array([min(max(tau[k], bounds[k][0]), bounds[k][1]) for k in range(3)])
+        # plain floats from here on (the same IEEE arithmetic as on the arrays, without the per-element overhead)
+        a_l, a_r, a_t = self._angles.tolist()
+        r_l, r_r, r_t = rates.tolist()
+        ff_h = self._hip_inertia * hqdd
+        b_l, b_r = torque_limits(c.hip_motor, r_l), torque_limits(c.hip_motor, r_r)
+        b_t = torque_limits(c.tail_motor, r_t)
+        t_l = g.kp_nm_per_rad * (hq - a_l) + g.kd_nms_per_rad * (hqd - r_l) + ff_h
+        t_r = g.kp_nm_per_rad * (hq - a_r) + g.kd_nms_per_rad * (hqd - r_r) + ff_h
+        t_t = gt.kp_nm_per_rad * (tq - a_t) + gt.kd_nms_per_rad * (tqd - r_t) + self._tail_inertia * tqdd
+        t_l, t_r, t_t = min(max(t_l, b_l[0]), b_l[1]), min(max(t_r, b_r[0]), b_r[1]), min(max(t_t, b_t[0]), b_t[1])
         qp_res = None
         self._tail_ref_rate = float(tqd)
         if closed:
-            qp_res = self._solve_qp(est, tau, bounds, stance, hip_correction=not (stance and stiff))
+            qp_res = self._solve_qp(est, (t_l, t_r, t_t), (b_l, b_r, b_t), stance,
+                                    hip_correction=not (stance and stiff))
             if qp_res.solved:
-                tau = tau + np.array([qp_res.x[1], qp_res.x[1], qp_res.x[0]])
+                x_t, x_h = qp_res.x.tolist()
+                t_l, t_r, t_t = t_l + x_h, t_r + x_h, t_t + x_t
             else:
                 self.qp_failures += 1  # fallback: the servos' nominal torques, no correction
-        volts = np.array([voltage_for_torque(c.hip_motor, tau[0], rates[0]),
-                          voltage_for_torque(c.hip_motor, tau[1], rates[1]),
-                          voltage_for_torque(c.tail_motor, tau[2], rates[2])])
-        tau_h, tau_t = list(tau[:2]), float(tau[2])
-        self.last = TickRecord(t, self.phase.phase, hq, tq, float(np.mean(tau_h)), tau_t, volts,
+        e_l, e_r, e_t = emf.tolist()  # the rates the back-EMF is computed for (see extrapolate_back_emf)
+        v_l = voltage_for_torque(c.hip_motor, t_l, e_l)
+        v_r = voltage_for_torque(c.hip_motor, t_r, e_r)
+        v_t = voltage_for_torque(c.tail_motor, t_t, e_t)
+        self.last = TickRecord(t, self.phase.phase, hq, tq, (t_l + t_r) / 2.0, t_t, np.array((v_l, v_r, v_t)),
                                float(est.pitch_rad), float(est.pitch_rate_rad_per_s), qp_res)
-        return MotorCommand.from_array(volts)
+        return MotorCommand(v_l, v_r, v_t)
 
     # ------------------------------------------------------------------ the QP's model of the robot
     def stance_spring_angle(self, pitch: float, hip: float, imu_height: float) -> float:
