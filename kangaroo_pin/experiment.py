@@ -242,6 +242,7 @@ def run_experiment(config: ExperimentConfig | None = None, out_dir: str | Path |
     tick = 0
     try:
         sample = backend.reset(config.seed)
+        plant = backend.plant
         ctl.reset(sample.t_s)
         seen_events = 0
         for tick in range(n_ticks):
@@ -257,23 +258,26 @@ def run_experiment(config: ExperimentConfig | None = None, out_dir: str | Path |
             except SimulationError as exc:
                 failure, failure_t = f"simulation diverged: {exc}", backend.plant.t
                 break
-            tr = backend.truth
-            t = tr.t_s
-            pitch = float(tr.q[2])
+            # the truth this runner needs, read from the plant (a full TruthSample per tick, with its drive
+            # currents and contact forces, costs more than a third of the plant's own step)
+            t = plant.t
+            q_now = plant.q
+            contact = plant.contact_active
+            x_now, z_now, pitch = q_now[:3].tolist()
             pitches.append(pitch)
             rec = ctl.last
             est_err.append(rec.pitch_est_rad - pitch)
-            legs = bool(np.any(tr.contact_active[list(LEG_CANDIDATES)]))
-            apex = max(apex, float(tr.q[1]))
+            legs = bool(contact[LEG_CANDIDATES[0]] or contact[LEG_CANDIDATES[1]])
+            apex = max(apex, z_now)
             if legs and not in_contact:  # truth touchdown
                 if last_td is not None and last_lo is not None:
                     strides += 1
-                    dx = float(tr.q[0]) - stride_x0
+                    dx = x_now - stride_x0
                     rows.append(StrideRow(strides, last_td, last_lo - last_td, t - last_lo, math.degrees(pitch), apex,
                                           dx / (t - last_td)))
                     if bar:
                         bar.update(1)
-                last_td, stride_x0, apex = t, float(tr.q[0]), 0.0
+                last_td, stride_x0, apex = t, x_now, 0.0
                 if writer:
                     writer.event(t, "touchdown", "truth")
             if not legs and in_contact:
@@ -287,10 +291,10 @@ def run_experiment(config: ExperimentConfig | None = None, out_dir: str | Path |
                 if writer:
                     writer.event(t, f"detected_{kind}", f"controller; estimated at {te:.4f} s")
             if writer and tick % config.log_every_ticks == 0:
-                writer.append("truth", {"t_s": t, "q": tr.q, "v": tr.v, "pitch_rad": pitch, "com_m": tr.com_m,
-                                        "contact_active": tr.contact_active.astype(bool),
-                                        "contact_points_m": tr.contact_points_m, "in_stance": legs,
-                                        "energy_j": tr.energy_j})
+                writer.append("truth", {"t_s": t, "q": q_now.copy(), "v": plant.v.copy(), "pitch_rad": pitch,
+                                        "com_m": plant.com(), "contact_active": contact,
+                                        "contact_points_m": plant.points.copy(), "in_stance": legs,
+                                        "energy_j": plant.energy_j()})
                 e = ctl._estimate
                 writer.append("estimate", {"t_s": t, "pitch_rad": e.pitch_rad, "pitch_rate_rad_per_s": e.pitch_rate_rad_per_s,
                                            "height_m": e.height_m, "vertical_velocity_m_per_s": e.vertical_velocity_m_per_s,
@@ -304,16 +308,16 @@ def run_experiment(config: ExperimentConfig | None = None, out_dir: str | Path |
                                          "primal_residual": rec.qp.primal_residual, "active": ",".join(rec.qp.active),
                                          "status": rec.qp.status})
             if viewer is not None:
-                viewer.show(tr.q, tr.contact_points_m[tr.contact_active.astype(bool)])
+                viewer.show(q_now.copy(), plant.points[contact].copy())
             # judge the run
             if abs(pitch) > PITCH_LIMIT_RAD:
                 failure = f"body pitch beyond {math.degrees(PITCH_LIMIT_RAD):.0f} deg ({math.degrees(pitch):.1f} deg)"
-            elif np.any(tr.contact_active[2:]):
+            elif contact[2:].any():
                 from kangaroo_pin.sim.plant import CANDIDATE_NAMES
 
-                hit = [CANDIDATE_NAMES[i] for i in range(2, len(CANDIDATE_NAMES)) if tr.contact_active[i]]
+                hit = [CANDIDATE_NAMES[i] for i in range(2, len(CANDIDATE_NAMES)) if contact[i]]
                 failure = f"{', '.join(hit)} hit the ground"
-            elif float(tr.v[0]) < -0.2:
+            elif float(plant.v[0]) < -0.2:
                 failure = "the robot moves backwards"
             elif last_td is not None and t - last_td > 3.0 * entry.period_s + 0.5:
                 failure = "stalled: no touchdown for 3 stride periods"

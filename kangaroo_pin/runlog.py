@@ -24,6 +24,7 @@ start.
 from __future__ import annotations
 
 import datetime as _dt
+import functools
 import json
 import math
 import re
@@ -112,8 +113,8 @@ class _FieldSpec:
     kind: str  # "float", "int", "bool", "str"
     shape: tuple[int, ...]
 
-    @property
-    def dtype(self) -> Any:
+    @functools.cached_property
+    def dtype(self) -> Any:  # read for every field of every record: built once
         import h5py
 
         return {"float": np.float64, "int": np.int64, "bool": np.bool_,
@@ -168,6 +169,9 @@ class _Channel:
         out = {}
         for k, spec in self.specs.items():
             v = record[k]
+            if type(v) is float and spec.kind == "float" and not spec.shape:
+                out[k] = v  # a Python float is already a float64 scalar (np.stack takes it as is)
+                continue
             if spec.kind == "str":
                 if not isinstance(v, str):
                     raise RunLogSchemaError(f"channel {self.name!r}, field {k!r}: expected a string, got "
@@ -296,10 +300,11 @@ class RunLogWriter:
         if not isinstance(record, dict) or "t_s" not in record:
             raise RunLogSchemaError(f"channel {channel!r}: a record is a dict holding the time t_s [s]; got "
                                     f"{record!r:.200}")
-        for k in record:
-            if not isinstance(k, str) or not _NAME_RE.match(k):
-                raise RunLogSchemaError(f"channel {channel!r}: field name {k!r} is not valid (letters, digits, _)")
         ch = self._channels.get(channel)
+        if ch is None or record.keys() != ch.specs.keys():  # a known channel's own fields are valid names
+            for k in record:
+                if not isinstance(k, str) or not _NAME_RE.match(k):
+                    raise RunLogSchemaError(f"channel {channel!r}: field name {k!r} is not valid (letters, digits, _)")
         if ch is None:
             ch = _Channel(self._channels_group.create_group(channel), channel, record, self._chunk_rows)
             self._channels[channel] = ch
