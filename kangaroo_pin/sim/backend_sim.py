@@ -23,6 +23,7 @@ sample up to the last good tick and further steps raise until the next reset.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -143,10 +144,11 @@ class SimBackend:
         if self._failed is not None:
             raise SimulationError(f"the episode has failed ({self._failed}); call reset(seed) to start a new one")
         volts = command.as_array()
-        if not np.all(np.isfinite(volts)):
+        isf = math.isfinite
+        if not (isf(volts[0]) and isf(volts[1]) and isf(volts[2])):
             raise ParameterError(f"motor command must be finite voltages [V]; got {command!r}")
-        self.plant.set_voltages(volts)
         plant = self.plant
+        plant.set_voltages(volts)
         try:
             for _ in range(self._substeps):
                 plant.step()

@@ -380,7 +380,7 @@ class Plant:
     def set_voltages(self, volts: np.ndarray) -> None:
         """Drive terminal voltages (hip_left, hip_right, tail) [V], held until changed."""
         u = np.asarray(volts, dtype=float)
-        if u.shape != (3,) or not np.all(np.isfinite(u)):
+        if u.shape != (3,) or not (math.isfinite(u[0]) and math.isfinite(u[1]) and math.isfinite(u[2])):
             raise ParameterError(f"voltages must be 3 finite numbers [V]; got {volts!r}")
         self.volts[:] = u
 

@@ -258,6 +258,10 @@ class SensorSuite:
         self._stuck: dict[int, object] = {}
         self._gyro_fault_bias = np.zeros(3)
         self._accel_fault_bias = np.zeros(3)
+        # no fault scheduled: the fault terms are zeros and the stuck/dropout checks pass everything through, so
+        # the per-reading fault look-ups are skipped (adding the zero terms is kept as "+ 0.0": it turns a -0.0
+        # reading into +0.0, as the full path does)
+        self._no_faults = not config.faults
 
     # ------------------------------------------------------------------ truth about the sensors
     @property
@@ -308,18 +312,24 @@ class SensorSuite:
                 + rng.normal(0.0, cfg.gyro_sigma_rad_per_s, 3))
         accel = (np.asarray(truth.specific_force_true_m_per_s2, dtype=float) + self._accel_bias
                  + rng.normal(0.0, cfg.accel_sigma_m_per_s2, 3))
-        self._gyro_fault_bias = self._fault_bias("gyro", t, 3)
-        self._accel_fault_bias = self._fault_bias("accel", t, 3)
-        gyro = gyro + self._gyro_fault_bias + self._fault_spikes("gyro", t, 3)
-        accel = accel + self._accel_fault_bias + self._fault_spikes("accel", t, 3)
-        gyro = np.clip(np.round(gyro / cfg.gyro_lsb_rad_per_s) * cfg.gyro_lsb_rad_per_s,
-                       -cfg.gyro_range_rad_per_s, cfg.gyro_range_rad_per_s)
-        accel = np.clip(np.round(accel / cfg.accel_lsb_m_per_s2) * cfg.accel_lsb_m_per_s2,
-                        -cfg.accel_range_m_per_s2, cfg.accel_range_m_per_s2)
-        gyro = self._fault_stuck("gyro", t, gyro)
-        accel = self._fault_stuck("accel", t, accel)
+        if self._no_faults:
+            gyro += 0.0
+            accel += 0.0
+        else:
+            self._gyro_fault_bias = self._fault_bias("gyro", t, 3)
+            self._accel_fault_bias = self._fault_bias("accel", t, 3)
+            gyro = gyro + self._gyro_fault_bias + self._fault_spikes("gyro", t, 3)
+            accel = accel + self._accel_fault_bias + self._fault_spikes("accel", t, 3)
+        # quantise to the LSB, saturate at the range (np.minimum/np.maximum: np.clip's values, less overhead)
+        gyro = np.minimum(np.maximum(np.round(gyro / cfg.gyro_lsb_rad_per_s) * cfg.gyro_lsb_rad_per_s,
+                                     -cfg.gyro_range_rad_per_s), cfg.gyro_range_rad_per_s)
+        accel = np.minimum(np.maximum(np.round(accel / cfg.accel_lsb_m_per_s2) * cfg.accel_lsb_m_per_s2,
+                                      -cfg.accel_range_m_per_s2), cfg.accel_range_m_per_s2)
+        if not self._no_faults:
+            gyro = self._fault_stuck("gyro", t, gyro)
+            accel = self._fault_stuck("accel", t, accel)
         self._last_out["gyro"], self._last_out["accel"] = gyro, accel
-        if self._dropped("imu", t):
+        if not self._no_faults and self._dropped("imu", t):
             return None
         return ImuSample(t_s=t, gyro_rad_per_s=gyro, accel_m_per_s2=accel)
 
@@ -359,11 +369,15 @@ class SensorSuite:
         self._ir_next[name] = nxt
         d = self._range_at(name, t - cfg.latency_s)
         v = ir_voltage_from_distance(d, cfg) + self._rng.normal(0.0, cfg.noise_v)
-        v += float(self._fault_bias(name, t, 1)[0] + self._fault_spikes(name, t, 1)[0])
-        code = adc_code_from_voltage(v, adc)
-        code = int(self._fault_stuck(name, t, code))
+        if self._no_faults:
+            v += 0.0
+            code = int(adc_code_from_voltage(v, adc))
+        else:
+            v += float(self._fault_bias(name, t, 1)[0] + self._fault_spikes(name, t, 1)[0])
+            code = adc_code_from_voltage(v, adc)
+            code = int(self._fault_stuck(name, t, code))
         self._last_out[name] = code
-        if self._dropped(name, t):
+        if not self._no_faults and self._dropped(name, t):
             return None
         return IrSample(t_s=t, adc_code=code, sensor=name)
 
@@ -374,13 +388,18 @@ class SensorSuite:
         if not due:
             return None
         q = np.array([float(truth.joint_angles_rad.get(j, 0.0)) for j in ACTUATED_JOINTS])
-        q = q + self._fault_bias("encoders", t, 3) + self._fault_spikes("encoders", t, 3)
+        if self._no_faults:
+            q += 0.0
+        else:
+            q = q + self._fault_bias("encoders", t, 3) + self._fault_spikes("encoders", t, 3)
         q = np.round(q / cfg.resolution_rad) * cfg.resolution_rad
-        q = self._fault_stuck("encoders", t, q)
+        if not self._no_faults:
+            q = self._fault_stuck("encoders", t, q)
         self._last_out["encoders"] = q
-        if self._dropped("encoders", t):
+        if not self._no_faults and self._dropped("encoders", t):
             return None
-        return EncoderSample(t_s=t, hip_left_rad=float(q[0]), hip_right_rad=float(q[1]), tail_rad=float(q[2]))
+        q_l, q_r, q_t = q.tolist()
+        return EncoderSample(t_s=t, hip_left_rad=q_l, hip_right_rad=q_r, tail_rad=q_t)
 
     # ------------------------------------------------------------------ faults
     def _faults(self, target: str, kind: str, t: float):
