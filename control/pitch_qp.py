@@ -75,7 +75,7 @@ class PitchQpConfig:
             check_range(name, getattr(self, name), 0.0, 1e12, low_open=True)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class PitchModel:
     """pitch_acc = g0 + g_t dtau_t + g_h dtau_h; tail_acc = a0 + k_tt dtau_t + k_th dtau_h [rad/s^2, per N m]."""
 
@@ -87,7 +87,7 @@ class PitchModel:
     k_th: float
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class QpResult:
     """What the QP returned. Never act on ``x`` unless ``solved``.
 
@@ -290,13 +290,16 @@ class PitchQp:
 
 
 # ---------------------------------------------------------------- the pitch model from Pinocchio
-_LOWER: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+_LOWER_MASK: dict[int, np.ndarray] = {}
+_EPS_EYE: dict[tuple[int, float], np.ndarray] = {}
 
 
-def _lower_indices(n: int) -> tuple[np.ndarray, np.ndarray]:
-    if n not in _LOWER:
-        _LOWER[n] = np.tril_indices(n, -1)
-    return _LOWER[n]
+def _lower_mask(n: int) -> np.ndarray:
+    """(n, n) bool, True strictly below the diagonal (cached)."""
+    m = _LOWER_MASK.get(n)
+    if m is None:
+        m = _LOWER_MASK[n] = np.tril(np.ones((n, n), dtype=bool), -1)
+    return m
 
 
 def constrained_operator(Minv: np.ndarray, J: np.ndarray | None, eps: float = 1e-8) -> np.ndarray:
@@ -304,18 +307,31 @@ def constrained_operator(Minv: np.ndarray, J: np.ndarray | None, eps: float = 1e
     if J is None or len(J) == 0:
         return Minv
     MJ = Minv @ J.T
-    G = J @ MJ + eps * np.eye(J.shape[0])
+    key = (J.shape[0], eps)
+    reg = _EPS_EYE.get(key)
+    if reg is None:
+        reg = _EPS_EYE[key] = eps * np.eye(J.shape[0])
+    G = J @ MJ
+    G += reg
     return Minv - MJ @ np.linalg.solve(G, MJ.T)
 
 
 def pitch_model(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, tau_nominal: np.ndarray, *, ip: int,
-                it: int, ih: tuple[int, int], contact_jacobian: np.ndarray | None = None) -> PitchModel:
-    """The affine pitch / tail acceleration model for torque corrections (see the module docstring)."""
+                it: int, ih: tuple[int, int], contact_jacobian: np.ndarray | None = None,
+                contact_drift: np.ndarray | None = None) -> PitchModel:
+    """The affine pitch / tail acceleration model for torque corrections (see the module docstring).
+
+    ``contact_drift`` is J-dot v of the contact rows (the contact points' acceleration at qdd = 0: the rolling
+    arc's centripetal terms, ~r w^2 ~ 10 m/s^2 in a stance); the constraint is J qdd + J-dot v = 0.
+    """
     Minv = np.array(pin.computeMinverse(model, data, q))
-    il = _lower_indices(model.nv)
-    Minv[il] = Minv.T[il]  # Pinocchio fills the upper triangle
+    np.copyto(Minv, Minv.T, where=_lower_mask(model.nv))  # Pinocchio fills the upper triangle
     b = pin.nonLinearEffects(model, data, q, v)
     K = constrained_operator(Minv, contact_jacobian)
     a = K @ (tau_nominal - b)
+    if contact_jacobian is not None and contact_drift is not None:
+        J = contact_jacobian
+        MJ = Minv @ J.T
+        a -= MJ @ np.linalg.solve(J @ MJ + 1e-8 * np.eye(J.shape[0]), contact_drift)
     return PitchModel(float(a[ip]), float(K[ip, it]), float(K[ip, ih[0]] + K[ip, ih[1]]), float(a[it]),
                       float(K[it, it]), float(K[it, ih[0]] + K[it, ih[1]]))

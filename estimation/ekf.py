@@ -184,6 +184,8 @@ class PitchEkf:
         self._z_dummy = np.zeros(1)
         self._hx_dummy = np.zeros(1)
         self._F = np.eye(N_STATES)
+        self._FT = self._F.T  # a view: follows F's per-step entries
+        self._FP = np.empty((N_STATES, N_STATES))  # scratch for F P
         x0 = np.array([cfg.initial_pitch_rad, cfg.initial_gyro_bias_rad_per_s, cfg.initial_height_m,
                        cfg.initial_vertical_velocity_m_per_s, cfg.initial_accel_bias_z_m_per_s2])
         p0 = np.diag(np.square([cfg.initial_pitch_std_rad, imu.gyro_initial_bias_std_rad_per_s,
@@ -339,7 +341,9 @@ class PitchEkf:
     # ------------------------------------------------------------------ validation
     def _check_imu(self, imu, t: float) -> str | None:
         g3, a3 = imu.gyro_rad_per_s, imu.accel_m_per_s2
-        if np.shape(g3) != (3,) or np.shape(a3) != (3,):
+        nd = np.ndarray
+        if (g3.shape if type(g3) is nd else np.shape(g3)) != (3,) or \
+                (a3.shape if type(a3) is nd else np.shape(a3)) != (3,):
             return IMU_BAD_SHAPE
         try:
             ti = float(imu.t_s)
@@ -441,7 +445,9 @@ class PitchEkf:
         F[2, 4] = -c * half_dt2
         F[3, 0] = a_th * dt
         F[3, 4] = -c * dt
-        Pn = F @ P @ F.T + self._process_noise(dt)
+        FP = np.matmul(F, P, out=self._FP)  # (F P) F^T + Q, as one expression would, without the temporaries
+        Pn = FP @ self._FT
+        Pn += self._process_noise(dt)
         if gyro_extra:
             Pn[0, 0] += gyro_extra * dt * dt
         if accel_extra:
