@@ -30,6 +30,7 @@ import numpy as np
 import pinocchio as pin
 
 from kangaroo_pin.control.database import GaitDatabase, GaitEntry, load_default_database
+from kangaroo_pin.control.forward_speed import StanceForwardSpeed
 from kangaroo_pin.control.gait import GaitStabilizer, GaitStabilizerConfig
 from kangaroo_pin.control.phase import FLIGHT, STANCE, PhaseDetector, PhaseDetectorConfig
 from kangaroo_pin.control.pitch_qp import PitchQp, PitchQpConfig, QpResult, pitch_model
@@ -143,17 +144,24 @@ class Controller:
 
         self._ekf_factory = lambda: PitchEkf(c.ekf or PitchEkfConfig(), self.robot)
         self.qp = PitchQp(c.qp)
-        m = self.robot.model
+        # the controller's model: the URDF robot plus the drives' rotor inertia reflected through the gearheads
+        # (N^2 J_rotor = 3.6e-3 kg m^2: more than a leg's own inertia about the hip), as the datasheet gives it
+        m = pin.Model(self.robot.model)
+        arm = np.zeros(m.nv)
+        for j, motor in ((HIP_JOINTS[0], c.hip_motor), (HIP_JOINTS[1], c.hip_motor), (TAIL_JOINT, c.tail_motor)):
+            arm[self.robot.v_index(j)] = motor.reflected_inertia_kg_m2
+        m.armature = arm
         self._model = m
         self._data = m.createData()
         self._ip = self.robot.pitch_q_index
         self._ih = tuple(self.robot.v_index(j) for j in HIP_JOINTS)
         self._it = self.robot.v_index(TAIL_JOINT)
         self._is = tuple(self.robot.v_index(j) for j in SPRING_JOINTS)
+        self._fid_imu = self.robot.frame_id("imu")
         self._fid_centres = [self.robot.frame_id(f"arc_centre_{s}") for s in ("left", "right")]
         self._tail_limits = (self.robot.params.tail_lower_limit_rad, self.robot.params.tail_upper_limit_rad)
         q0 = self.robot.nominal_configuration(z=0.2)
-        M = pin.crba(m, self._data, q0)
+        M = pin.crba(m, self._data, q0)  # with the armature
         self._hip_inertia = float(M[self._ih[0], self._ih[0]])
         r = self.robot
         self._q_indices = {"hl": r.q_index("hip_left"), "hr": r.q_index("hip_right"), "t": r.q_index(TAIL_JOINT),
@@ -178,8 +186,10 @@ class Controller:
         self._next_entry = e
         self._flight_tail = e.tail_flight
         self.landing_angles: list[float] = []
-        self._stance_track: list[tuple[float, float, float, float]] = []
+        self._speed = StanceForwardSpeed(self.robot.params.rim_radius_m, self._spring_in_hip, self._centre_from_spring,
+                                         (self._imu_x, self._imu_z), self.config.control_period_s)
         self.last_forward_speed_estimate: float | None = None
+        self._speed_integral = 0.0  # the forward-speed loop's integral [rad]
         self._spring_est = 0.0
         self.ekf = self._ekf_factory()
         self.phase = PhaseDetector(self.config.phase, e.stance_time_s, e.flight_time_s, FLIGHT, t0_s - 0.5 * e.flight_time_s)
@@ -228,7 +238,7 @@ class Controller:
             self.touchdowns += 1
             self._stance_t0 = t_event
             self.entry = e = self._next_entry  # the condition chosen at lift-off for this touchdown
-            self._stance_track = []
+            self._speed.start(t_event)
             self.phase.expected_stance_s, self.phase.expected_flight_s = e.stance_time_s, e.flight_time_s
             qt, qdt = self._angles[2], self._rates.rate[2]
             if self.config.mode == "closed-loop":
@@ -246,6 +256,7 @@ class Controller:
         else:
             self.liftoffs += 1
             self._flight_t0 = t_event
+            self.last_forward_speed_estimate = self._com_forward_speed()
             qh = float(np.mean(self._angles[:2]))
             qdh = float(np.mean(self._rates.rate[:2]))
             if self.config.mode == "closed-loop" and self._estimate is not None:
@@ -269,14 +280,14 @@ class Controller:
         st, est = self.stabilizer, self._estimate
         if st is None or est is None:
             return self._next_entry
-        vx = self.stance_forward_speed(stance_end_s) if st.config.forward_speed == "kinematic" else None
-        self.last_forward_speed_estimate = vx
+        vx = self.last_forward_speed_estimate if st.config.forward_speed == "kinematic" else None
         pred = st.predicted_touchdown(est.height_m, est.vertical_velocity_m_per_s, self._imu_touchdown_height_m,
                                       self.robot.params.gravity_m_per_s2, vx)
         if pred is None:
             return self._next_entry
         speed, alpha = pred
         beta = st.landing_angle(alpha, speed if vx is not None else None)
+        beta += self._speed_feedback()
         if not st.config.lookup_at_estimated_speed:
             speed = st.speed_m_per_s
         try:
@@ -286,48 +297,37 @@ class Controller:
         self.landing_angles.append(self._next_entry.beta_rad)
         return self._next_entry
 
-    def _track_stance_kinematics(self, t: float, est) -> None:
-        """Record the rolling leg's kinematics each stance tick, for :meth:`stance_forward_speed`."""
-        if not math.isfinite(est.height_m):
-            return
-        hip = 0.5 * (float(self._angles[0]) + float(self._angles[1]))
-        p = float(est.pitch_rad)
-        sp = self._spring_est
-        # hip -> rim centre in world (x): R(p + hip) P_s + R(p + hip + s) (C - P_s), rotation about +y on (x, z)
-        a = p + hip
-        sx, sz = self._spring_in_hip
-        dx, dz = self._centre_from_spring
-        cx = (sx * math.cos(a) + sz * math.sin(a)) + (dx * math.cos(a + sp) + dz * math.sin(a + sp))
-        self._stance_track.append((t, a + sp, cx, sp))
-        if len(self._stance_track) > 80:
-            self._stance_track.pop(0)
+    def _speed_feedback(self) -> float:
+        """The forward-speed loop's landing-angle change for the coming touchdown [rad] (0 without an estimate)."""
+        st = self.stabilizer
+        g = st.config
+        vx = self.last_forward_speed_estimate
+        if vx is None or not math.isfinite(vx) or (g.speed_feedback_rad_per_m_per_s == 0.0
+                                                   and g.speed_integral_rad_per_m_per_s == 0.0):
+            return 0.0
+        target = g.target_forward_speed_m_per_s
+        if target is None:
+            target = st.speed_m_per_s * math.cos(st.alpha_c_rad)
+        e = target - vx
+        lim = g.speed_integral_limit_rad
+        self._speed_integral = min(max(self._speed_integral + g.speed_integral_rad_per_m_per_s * e, -lim), lim)
+        return g.speed_feedback_rad_per_m_per_s * e + self._speed_integral
 
-    def stance_forward_speed(self, before_s: float | None = None) -> float | None:
-        """Forward speed of the hip over the last stance ticks [m/s], from the rolling leg's kinematics, or None.
-
-        The rim centre rolls forward at r times the arc's absolute angular rate about +y; the hip moves relative
-        to it by the change of (centre - hip). Fitted over the last ~20 ms of stance before ``before_s`` [s]
-        (the controller passes the detected lift-off time less 4 ms: off the ground the rolling kinematics no
-        longer hold)."""
-        tr = self._stance_track if before_s is None else [x for x in self._stance_track if x[0] <= before_s]
-        # the forward speed changes through the stance (down, then up again): take the samples just before the
-        # spring returns to rest, which is where the template lifts off
-        loaded = [i for i, x in enumerate(tr) if x[3] < -math.radians(0.5)]
-        if loaded:
-            tr = tr[max(0, loaded[-1] - 7): loaded[-1] + 1]
-        else:
-            tr = tr[-8:]
-        if len(tr) < 4:
+    def _com_forward_speed(self) -> float | None:
+        """Horizontal COM velocity now [m/s], or None: the IMU's (:mod:`kangaroo_pin.control.forward_speed`)
+        plus the COM's velocity relative to the IMU from the joint and pitch rates (the legs and the tail swing
+        against the body: up to ~0.1 m/s at lift-off)."""
+        v_imu = self._speed.estimate()
+        if v_imu is None or self._estimate is None:
             return None
-        t = np.array([x[0] for x in tr])
-        ang = np.array([x[1] for x in tr])
-        cx = np.array([x[2] for x in tr])
-        if np.ptp(t) <= 0:
-            return None
-        w = np.polyfit(t, ang, 1)[0]
-        dc = np.polyfit(t, cx, 1)[0]
-        r = self.robot.params.rim_radius_m
-        return float(r * w - dc)
+        q, v = self.estimated_configuration(self._estimate)
+        v[0] = v[1] = 0.0  # the root's translation moves the IMU and the COM alike
+        m, d = self._model, self._data
+        pin.centerOfMass(m, d, q, v)
+        v_com = float(d.vcom[0][0])
+        pin.updateFramePlacements(m, d)
+        v_rel_imu = float(pin.getFrameVelocity(m, d, self._fid_imu, pin.LOCAL_WORLD_ALIGNED).linear[0])
+        return v_imu + v_com - v_rel_imu
 
     def _predicted_flight_time(self, nominal_s: float) -> float:
         """Time until the IMU descends to its touchdown height, from the estimated height and vertical velocity
@@ -373,8 +373,10 @@ class Controller:
             self._spring_est = self.stance_spring_angle(float(est.pitch_rad),
                                                         0.5 * (float(self._angles[0]) + float(self._angles[1])),
                                                         float(est.height_m))
-        if stance and self.stabilizer is not None and self.stabilizer.config.forward_speed == "kinematic":
-            self._track_stance_kinematics(t, est)
+        if stance and sample.imu is not None:
+            f = sample.imu.accel_m_per_s2
+            self._speed.add(t, float(est.pitch_rad), 0.5 * (float(self._angles[0]) + float(self._angles[1])),
+                            self._spring_est, True, float(f[0]), float(f[2]), float(est.accel_bias_z_m_per_s2))
         if closed and (not stance or c.stance_leg_frame == "world"):
             # the leg's reference is held in the world frame: in flight it aims at the landing angle whatever the
             # body does; in stance the servo error (world leg angle vs the R-SLIP's) no longer depends on the body
@@ -465,7 +467,7 @@ class Controller:
         c = self.config
         q, v = self.estimated_configuration(est)
         m, d = self._model, self._data
-        J = None
+        J = drift = None
         if stance:
             pin.computeJointJacobians(m, d, q)
             pin.updateFramePlacements(m, d)
@@ -476,9 +478,30 @@ class Controller:
                 rows.append(Jf[0] - r * Jf[4])  # x velocity of the rim's lowest point: v_c + w x (0, 0, -r)
                 rows.append(Jf[2])
             J = np.array(rows)
+            # a velocity consistent with rolling: the forward velocity and the (unmeasured) spring rate solve the
+            # contact rows given the measured pitch, hip and tail rates and the EKF's vertical velocity
+            v[0] = 0.0
+            for i in self._is:
+                v[i] = 0.0
+            Ju = np.stack([J[:, 0], J[:, self._is[0]] + J[:, self._is[1]]], axis=1)
+            (vx, ds), *_ = np.linalg.lstsq(Ju, -(J @ v), rcond=None)
+            v[0] = vx
+            for i in self._is:
+                v[i] = ds
+            pin.forwardKinematics(m, d, q, v, np.zeros(m.nv))
+            drift = []
+            for fid in self._fid_centres:
+                acc = pin.getFrameClassicalAcceleration(m, d, fid, pin.LOCAL_WORLD_ALIGNED)
+                drift.append(acc.linear[0] - r * acc.angular[1])
+                drift.append(acc.linear[2])
+            drift = np.array(drift)
         tau_full = np.zeros(m.nv)
         tau_full[self._ih[0]], tau_full[self._ih[1]], tau_full[self._it] = tau_nominal
-        model = pitch_model(m, d, q, v, tau_full, ip=self._ip, it=self._it, ih=self._ih, contact_jacobian=J)
+        if stance:  # the leg springs' torques (the URDF has no spring element; Pinocchio's b does not carry them)
+            for i in self._is:
+                tau_full[i] = -self.robot.params.spring_stiffness_nm_per_rad * self._spring_est
+        model = pitch_model(m, d, q, v, tau_full, ip=self._ip, it=self._it, ih=self._ih, contact_jacobian=J,
+                            contact_drift=drift)
         # in flight the legs track their profile; in the stiff part of the stance the servo puts energy in
         lim = c.qp.hip_correction_limit_nm if (stance and hip_correction) else 0.0
         hip_lo = max(bounds[0][0] - tau_nominal[0], bounds[1][0] - tau_nominal[1], -lim)

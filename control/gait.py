@@ -46,6 +46,13 @@ class GaitStabilizerConfig:
     # forward_speed = "kinematic"). Measured on the same 4 seeds over 15 s: 7-23 strides against 11-38 for the
     # default; the identified map (76 strides, 9 deg residual) is not yet good enough, so "template" stays
     law: str = "template"
+    # forward-speed loop on top of the angle law (Raibert's foot placement, in landing-angle form): with e the
+    # target minus the estimated lift-off COM speed [m/s], beta += k_p e + I, I += k_i e per stride (|I| limited).
+    # A steeper leg (larger beta) lets the robot roll further forward over it: faster.
+    speed_feedback_rad_per_m_per_s: float = 0.1
+    speed_integral_rad_per_m_per_s: float = 0.05
+    speed_integral_limit_rad: float = math.radians(8.0)
+    target_forward_speed_m_per_s: float | None = None  # None: the commanded condition's V cos(alpha)
     k_alpha: float = 0.65  # [rad/rad]  (eigenvalues of the identified map placed at 0.3)
     k_speed_rad_per_m_per_s: float = 1.34
 
