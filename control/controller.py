@@ -66,7 +66,14 @@ class ControllerConfig:
     hip_stance_gains: ServoGains = field(default_factory=lambda: ServoGains(5.0, 5.0 / 60.0))
     stance_leg_frame: Literal["world", "body"] = "world"  # closed loop: frame of the stance leg reference
     stance_stiff_fraction: float = 0.3
+    # closed loop, stance: the pitch QP corrects with the hips only ("hip": the tail follows its return profile)
+    # or with the hips and the tail ("both": the tail's correction is an internal torque, it does not push the
+    # robot along the ground as the hips' does; its weight in stance is qp.w_tail_stance)
+    stance_pitch_actuator: Literal["hip", "both"] = "hip"
     tail_return_limit_rad: float = math.radians(25.0)  # at most this much tail return per stance
+    # closed loop: the tail angle the stance return aims at for the lift-off (None: the database's flight-start
+    # angle); in flight the database's tail motion is played relative to where the tail lifted off
+    tail_liftoff_rad: float | None = None
     # closed loop: the tail's stance return ends (at rest) after this fraction of the expected stance, so the
     # tail carries no angular momentum into the flight (a return still moving at lift-off hands its momentum
     # to the body, and the flight tail then has to take it back)
@@ -185,6 +192,7 @@ class Controller:
         self.entry = e = self.nominal_entry
         self._next_entry = e
         self._flight_tail = e.tail_flight
+        self._flight_tail_offset = 0.0
         self.landing_angles: list[float] = []
         self._speed = StanceForwardSpeed(self.robot.params.rim_radius_m, self._spring_in_hip, self._centre_from_spring,
                                          (self._imu_x, self._imu_z), self.config.control_period_s)
@@ -225,7 +233,7 @@ class Controller:
                 tau = t - self._flight_t0
                 hip = self._leg_flight.state(tau)
                 q = self._flight_tail
-                tail = (q.position(tau), q.velocity(tau) if tau < q.duration_s else 0.0,
+                tail = (q.position(tau) + self._flight_tail_offset, q.velocity(tau) if tau < q.duration_s else 0.0,
                         q.acceleration(tau) if tau < q.duration_s else 0.0)
         if self.config.mode == "open-loop":
             tail = (e.settings.tail_start_rad, 0.0, 0.0)
@@ -246,6 +254,8 @@ class Controller:
             if self.config.mode == "open-loop":
                 qt, qdt = e.settings.tail_start_rad, 0.0
             target = e.settings.tail_start_rad
+            if self.config.mode == "closed-loop" and self.config.tail_liftoff_rad is not None:
+                target = self.config.tail_liftoff_rad
             if self.config.mode == "closed-loop":  # a far-off tail returns over several strides, gently
                 lim = self.config.tail_return_limit_rad
                 target = qt + min(max(target - qt, -lim), lim)
@@ -262,6 +272,9 @@ class Controller:
             if self.config.mode == "closed-loop" and self._estimate is not None:
                 qh += self._pitch_error()  # plan in the world frame (see _hip_reference)
             self._flight_tail = e.tail_flight  # the tail law of the stride that just lifted off
+            self._flight_tail_offset = 0.0
+            if self.config.mode == "closed-loop":  # its shape, from where the tail is (the QP corrects on top)
+                self._flight_tail_offset = float(self._angles[2]) - e.tail_flight.position(0.0)
             nxt = self._choose_next_entry(t_now)
             remaining = e.flight_time_s - (t_now - t_event)
             if self.config.mode == "closed-loop":
@@ -510,7 +523,9 @@ class Controller:
             hip_lo = hip_hi = 0.0
         # one actuator per phase: in stance the hips correct the pitch (the tail follows its return profile), in
         # flight the tail does (the legs follow their flight profile)
-        tail_b = (0.0, 0.0) if stance else (bounds[2][0] - tau_nominal[2], bounds[2][1] - tau_nominal[2])
+        tail_b = (bounds[2][0] - tau_nominal[2], bounds[2][1] - tau_nominal[2])
+        if stance and c.stance_pitch_actuator == "hip":
+            tail_b = (0.0, 0.0)
         return self.qp.solve(model, pitch_rad=float(est.pitch_rad), pitch_rate_rad_per_s=float(est.pitch_rate_rad_per_s),
                              target_rad=c.pitch_target_rad, tail_rad=float(self._angles[2]),
                              tail_rate_rad_per_s=float(self._rates.rate[2]), tail_limits_rad=self._tail_limits,
