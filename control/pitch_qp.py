@@ -304,8 +304,13 @@ def _lower_mask(n: int) -> np.ndarray:
 
 def constrained_operator(Minv: np.ndarray, J: np.ndarray | None, eps: float = 1e-8) -> np.ndarray:
     """K with qdd = K (tau - b): M^-1 in flight, the contact-constrained operator in stance."""
+    return _constrained(Minv, J, eps)[0]
+
+
+def _constrained(Minv: np.ndarray, J: np.ndarray | None, eps: float = 1e-8):
+    """(K, M^-1 J^T, J M^-1 J^T + eps I) (the last two None in flight), so that callers reuse the products."""
     if J is None or len(J) == 0:
-        return Minv
+        return Minv, None, None
     MJ = Minv @ J.T
     key = (J.shape[0], eps)
     reg = _EPS_EYE.get(key)
@@ -313,7 +318,7 @@ def constrained_operator(Minv: np.ndarray, J: np.ndarray | None, eps: float = 1e
         reg = _EPS_EYE[key] = eps * np.eye(J.shape[0])
     G = J @ MJ
     G += reg
-    return Minv - MJ @ np.linalg.solve(G, MJ.T)
+    return Minv - MJ @ np.linalg.solve(G, MJ.T), MJ, G
 
 
 def pitch_model(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, tau_nominal: np.ndarray, *, ip: int,
@@ -327,11 +332,9 @@ def pitch_model(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, 
     Minv = np.array(pin.computeMinverse(model, data, q))
     np.copyto(Minv, Minv.T, where=_lower_mask(model.nv))  # Pinocchio fills the upper triangle
     b = pin.nonLinearEffects(model, data, q, v)
-    K = constrained_operator(Minv, contact_jacobian)
+    K, MJ, G = _constrained(Minv, contact_jacobian)
     a = K @ (tau_nominal - b)
-    if contact_jacobian is not None and contact_drift is not None:
-        J = contact_jacobian
-        MJ = Minv @ J.T
-        a -= MJ @ np.linalg.solve(J @ MJ + 1e-8 * np.eye(J.shape[0]), contact_drift)
+    if MJ is not None and contact_drift is not None:
+        a -= MJ @ np.linalg.solve(G, contact_drift)  # the constraint's own M^-1 J^T and J M^-1 J^T + eps I
     return PitchModel(float(a[ip]), float(K[ip, it]), float(K[ip, ih[0]] + K[ip, ih[1]]), float(a[it]),
                       float(K[it, it]), float(K[it, ih[0]] + K[it, ih[1]]))

@@ -161,16 +161,24 @@ class _Channel:
         self.last_t = -math.inf
 
     def check(self, record: dict[str, Any]) -> dict[str, Any]:
-        keys, expected = set(record), set(self.specs)
-        if keys != expected:
+        if record.keys() != self.specs.keys():
+            keys, expected = set(record), set(self.specs)
             missing, extra = sorted(expected - keys), sorted(keys - expected)
             raise RunLogSchemaError(f"channel {self.name!r}: a record must have the fields of the channel's first "
                                     f"record {sorted(expected)}; missing {missing}, unexpected {extra}")
         out = {}
         for k, spec in self.specs.items():
             v = record[k]
-            if type(v) is float and spec.kind == "float" and not spec.shape:
-                out[k] = v  # a Python float is already a float64 scalar (np.stack takes it as is)
+            tv = type(v)
+            # values that already have the field's dtype and shape are kept as they are (np.stack takes scalars and
+            # arrays alike at the flush): what np.asarray(v).astype(dtype, copy=False) below would give
+            if not spec.shape:
+                if ((tv is float or tv is np.float64) and spec.kind == "float") or \
+                        ((tv is bool or tv is np.bool_) and spec.kind == "bool"):
+                    out[k] = v
+                    continue
+            elif tv is np.ndarray and v.shape == spec.shape and v.dtype == spec.dtype:
+                out[k] = v
                 continue
             if spec.kind == "str":
                 if not isinstance(v, str):
