@@ -39,6 +39,7 @@ from filterpy.kalman import ExtendedKalmanFilter
 from kangaroo_pin.errors import EstimationError
 from kangaroo_pin.estimation.config import N_STATES, STATE_NAMES, PitchEkfConfig
 from kangaroo_pin.estimation.geometry import SensorGeometry, sensor_geometry_from_model
+from kangaroo_pin.estimation.kernels import propagate_covariance
 from kangaroo_pin.sim.samples import IrSample, SensorSample
 from kangaroo_pin.sim.sensor_ir import (
     ADC_MAX_CODE,
@@ -184,8 +185,6 @@ class PitchEkf:
         self._z_dummy = np.zeros(1)
         self._hx_dummy = np.zeros(1)
         self._F = np.eye(N_STATES)
-        self._FT = self._F.T  # a view: follows F's per-step entries
-        self._FP = np.empty((N_STATES, N_STATES))  # scratch for F P
         x0 = np.array([cfg.initial_pitch_rad, cfg.initial_gyro_bias_rad_per_s, cfg.initial_height_m,
                        cfg.initial_vertical_velocity_m_per_s, cfg.initial_accel_bias_z_m_per_s2])
         p0 = np.diag(np.square([cfg.initial_pitch_std_rad, imu.gyro_initial_bias_std_rad_per_s,
@@ -445,9 +444,8 @@ class PitchEkf:
         F[2, 4] = -c * half_dt2
         F[3, 0] = a_th * dt
         F[3, 4] = -c * dt
-        FP = np.matmul(F, P, out=self._FP)  # (F P) F^T + Q, as one expression would, without the temporaries
-        Pn = FP @ self._FT
-        Pn += self._process_noise(dt)
+        Pn = np.empty((N_STATES, N_STATES))
+        propagate_covariance(F, P, self._process_noise(dt), Pn)  # (F P) F^T + Q
         if gyro_extra:
             Pn[0, 0] += gyro_extra * dt * dt
         if accel_extra:
