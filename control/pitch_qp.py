@@ -336,5 +336,5 @@ def pitch_model(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, 
     a = K @ (tau_nominal - b)
     if MJ is not None and contact_drift is not None:
         a -= MJ @ np.linalg.solve(G, contact_drift)  # the constraint's own M^-1 J^T and J M^-1 J^T + eps I
-    return PitchModel(float(a[ip]), float(K[ip, it]), float(K[ip, ih[0]] + K[ip, ih[1]]), float(a[it]),
-                      float(K[it, it]), float(K[it, ih[0]] + K[it, ih[1]]))
+    kp, kt = K[ip].tolist(), K[it].tolist()  # the pitch and tail rows, as floats
+    return PitchModel(float(a[ip]), kp[it], kp[ih[0]] + kp[ih[1]], float(a[it]), kt[it], kt[ih[0]] + kt[ih[1]])

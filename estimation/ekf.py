@@ -185,6 +185,8 @@ class PitchEkf:
         self._z_dummy = np.zeros(1)
         self._hx_dummy = np.zeros(1)
         self._F = np.eye(N_STATES)
+        propagate_covariance(self._F, self._F, self._F, np.empty((N_STATES, N_STATES)))  # load the compiled
+        # kernel now (the first call in a process takes milliseconds), not on the first tick
         x0 = np.array([cfg.initial_pitch_rad, cfg.initial_gyro_bias_rad_per_s, cfg.initial_height_m,
                        cfg.initial_vertical_velocity_m_per_s, cfg.initial_accel_bias_z_m_per_s2])
         p0 = np.diag(np.square([cfg.initial_pitch_std_rad, imu.gyro_initial_bias_std_rad_per_s,
@@ -625,10 +627,9 @@ class PitchEkf:
         for r in rej:
             if r.source in ("imu", "accel"):
                 self._count(self.rejection_counts, r.reason)
-        x = self._x
-        est = PitchEstimate(t_s=t, pitch_rad=float(x[0]), pitch_rate_rad_per_s=float(omega - x[1]),
-                            gyro_bias_rad_per_s=float(x[1]), height_m=float(x[2]),
-                            vertical_velocity_m_per_s=float(x[3]), accel_bias_z_m_per_s2=float(x[4]),
+        x0, x1, x2, x3, x4 = self._x.tolist()
+        est = PitchEstimate(t_s=t, pitch_rad=x0, pitch_rate_rad_per_s=float(omega - x1),
+                            gyro_bias_rad_per_s=x1, height_m=x2, vertical_velocity_m_per_s=x3, accel_bias_z_m_per_s2=x4,
                             covariance=self._P.copy(), phase=self._phase, used=tuple(used), rejections=tuple(rej),
                             flags=frozenset(flags))
         self._last_estimate = est
