@@ -204,15 +204,21 @@ class _Channel:
     def write_pending(self) -> None:
         if not self.pending:
             return
+        import h5py
+
         n_new = len(self.pending)
         start, stop = self.n_written, self.n_written + n_new
         for k, spec in self.specs.items():
             ds = self.datasets[k]
-            ds.resize((stop, *spec.shape))
-            if spec.kind == "str":
-                ds[start:stop] = [r[k] for r in self.pending]
-            else:
-                ds[start:stop] = np.stack([r[k] for r in self.pending])
+            rows = [r[k] for r in self.pending]
+            data = np.array(rows, dtype=spec.dtype) if spec.kind == "str" else \
+                np.ascontiguousarray(np.stack(rows), dtype=spec.dtype)
+            # HDF5's own extend / hyperslab write (what ds.resize and ds[start:stop] = data do, without h5py's
+            # per-call selection machinery: about a third of a flush)
+            ds.id.set_extent((stop, *spec.shape))
+            file_space = ds.id.get_space()
+            file_space.select_hyperslab((start,) + (0,) * len(spec.shape), data.shape)
+            ds.id.write(h5py.h5s.create_simple(data.shape), file_space, data)
         # the commit marker is updated last: a reader trusts only rows below n_records
         self.group.attrs["n_records"] = stop
         self.n_written = stop
