@@ -64,12 +64,26 @@ class ControllerConfig:
     # leg moves nearly passively, as the R-SLIP's free rod would, and the pitch QP's hip torque turns the body (a
     # stiff position servo would absorb any torque correction)
     hip_stance_gains: ServoGains = field(default_factory=lambda: ServoGains(5.0, 5.0 / 60.0))
-    stance_leg_frame: Literal["world", "body"] = "world"  # closed loop: frame of the stance leg reference
+    # closed loop, stance: the leg reference is shifted by this fraction of the pitch error (1: held in the world
+    # frame, the servo does not act on the pitch; 0: the database's body-frame reference, the servo also pulls the
+    # body's pitch back, 60 N m/rad in the stiff part of the stance)
+    stance_world_weight: float = 1.0
     stance_stiff_fraction: float = 0.3
     # closed loop, stance: the pitch QP corrects with the hips only ("hip": the tail follows its return profile)
     # or with the hips and the tail ("both": the tail's correction is an internal torque, it does not push the
     # robot along the ground as the hips' does; its weight in stance is qp.w_tail_stance)
     stance_pitch_actuator: Literal["hip", "both"] = "hip"
+    # closed loop: the stance references (leg quintic, stiff part) run at this rate relative to the database's
+    # time (> 1: ahead), the start value of the energy loop
+    stance_time_scale: float = 1.0
+    # closed loop: stride-to-stride integral on the lift-off pitch error, shifting the stance's pitch target (a
+    # steady nose-down or nose-up disturbance of the stance is taken out over a few strides) [rad per rad, rad]
+    stance_pitch_integral_gain: float = 0.1
+    stance_pitch_integral_limit_rad: float = math.radians(5.0)
+    # closed loop: the forward-speed loop's thrust part: the stance time scale changes by this much per stride per
+    # m/s of speed error (too slow -> references ahead -> the stiff part of the stance pushes more), within limits
+    thrust_gain_per_m_per_s: float = 0.0
+    stance_time_scale_limits: tuple[float, float] = (0.75, 1.25)
     tail_return_limit_rad: float = math.radians(25.0)  # at most this much tail return per stance
     # closed loop: the tail angle the stance return aims at for the lift-off (None: the database's flight-start
     # angle); in flight the database's tail motion is played relative to where the tail lifted off
@@ -198,6 +212,8 @@ class Controller:
                                          (self._imu_x, self._imu_z), self.config.control_period_s)
         self.last_forward_speed_estimate: float | None = None
         self._speed_integral = 0.0  # the forward-speed loop's integral [rad]
+        self._pitch_integral = 0.0  # the stance pitch target's shift [rad]
+        self._stance_time_scale = self.config.stance_time_scale  # stance references run at this rate [1]
         self._spring_est = 0.0
         self.ekf = self._ekf_factory()
         self.phase = PhaseDetector(self.config.phase, e.stance_time_s, e.flight_time_s, FLIGHT, t0_s - 0.5 * e.flight_time_s)
@@ -220,7 +236,7 @@ class Controller:
     def _references(self, t: float) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
         e = self.entry
         if self.phase.phase == STANCE and self._stance_t0 is not None:
-            tau = t - self._stance_t0
+            tau = (t - self._stance_t0) * self._stance_time_scale
             q = e.leg_stance
             hip = (q.position(tau), q.velocity(tau) if tau < q.duration_s else 0.0,
                    q.acceleration(tau) if tau < q.duration_s else 0.0)
@@ -267,6 +283,10 @@ class Controller:
             self.liftoffs += 1
             self._flight_t0 = t_event
             self.last_forward_speed_estimate = self._com_forward_speed()
+            if self.config.mode == "closed-loop" and self._estimate is not None and self._estimate.ok:
+                lim = self.config.stance_pitch_integral_limit_rad
+                self._pitch_integral = min(max(self._pitch_integral + self.config.stance_pitch_integral_gain
+                                               * self._pitch_error(), -lim), lim)
             qh = float(np.mean(self._angles[:2]))
             qdh = float(np.mean(self._rates.rate[:2]))
             if self.config.mode == "closed-loop" and self._estimate is not None:
@@ -322,6 +342,8 @@ class Controller:
         if target is None:
             target = st.speed_m_per_s * math.cos(st.alpha_c_rad)
         e = target - vx
+        lo, hi = self.config.stance_time_scale_limits
+        self._stance_time_scale = min(max(self._stance_time_scale + self.config.thrust_gain_per_m_per_s * e, lo), hi)
         lim = g.speed_integral_limit_rad
         self._speed_integral = min(max(self._speed_integral + g.speed_integral_rad_per_m_per_s * e, -lim), lim)
         return g.speed_feedback_rad_per_m_per_s * e + self._speed_integral
@@ -390,14 +412,14 @@ class Controller:
             f = sample.imu.accel_m_per_s2
             self._speed.add(t, float(est.pitch_rad), 0.5 * (float(self._angles[0]) + float(self._angles[1])),
                             self._spring_est, True, float(f[0]), float(f[2]), float(est.accel_bias_z_m_per_s2))
-        if closed and (not stance or c.stance_leg_frame == "world"):
+        if closed:
             # the leg's reference is held in the world frame: in flight it aims at the landing angle whatever the
             # body does; in stance the servo error (world leg angle vs the R-SLIP's) no longer depends on the body
             # pitch, so the servo drives the COM along the template while the QP's hip torque turns the body
-            hq -= self._pitch_error()
+            hq -= (c.stance_world_weight if stance else 1.0) * self._pitch_error()
         # nominal torques: the servos (PD + inertia feedforward), within the drives' limits
         stiff = (not closed or not stance or (self._stance_t0 is not None and
-                 t - self._stance_t0 < c.stance_stiff_fraction * self.entry.stance_time_s))
+                 (t - self._stance_t0) * self._stance_time_scale < c.stance_stiff_fraction * self.entry.stance_time_s))
         g = c.hip_gains if stiff else c.hip_stance_gains
         gt = c.tail_gains
         # plain floats from here on (the same IEEE arithmetic as on the arrays, without the per-element overhead)
@@ -527,7 +549,7 @@ class Controller:
         if stance and c.stance_pitch_actuator == "hip":
             tail_b = (0.0, 0.0)
         return self.qp.solve(model, pitch_rad=float(est.pitch_rad), pitch_rate_rad_per_s=float(est.pitch_rate_rad_per_s),
-                             target_rad=c.pitch_target_rad, tail_rad=float(self._angles[2]),
+                             target_rad=c.pitch_target_rad - (self._pitch_integral if stance else 0.0), tail_rad=float(self._angles[2]),
                              tail_rate_rad_per_s=float(self._rates.rate[2]), tail_limits_rad=self._tail_limits,
                              tail_torque_bounds_nm=tail_b, hip_torque_bounds_nm=(hip_lo, hip_hi),
                              control_period_s=c.control_period_s, stance=stance)
