@@ -103,6 +103,9 @@ class ControllerConfig:
     extrapolate_back_emf: bool = True
     tail_gains: ServoGains = field(default_factory=lambda: ServoGains(40.0, 1.2))
     phase: PhaseDetectorConfig = field(default_factory=PhaseDetectorConfig)
+    # what the phase detector thresholds: "vertical" (closed loop: the specific force's world-vertical part, from
+    # the EKF's pitch) or "norm" (its magnitude; the open-loop modes, and any tick without a usable estimate)
+    phase_signal: Literal["vertical", "norm"] = "vertical"
     qp: PitchQpConfig = field(default_factory=PitchQpConfig)
     pitch_target_rad: float = 0.0
     hip_motor: MotorParams = HIP_MOTOR
@@ -320,7 +323,7 @@ class Controller:
             return self._next_entry
         speed, alpha = pred
         beta = st.landing_angle(alpha, speed if vx is not None else None)
-        beta += self._speed_feedback()
+        beta += self._speed_feedback()  # beyond the angle law's limit: the speed loop needs that authority
         if not st.config.lookup_at_estimated_speed:
             speed = st.speed_m_per_s
         try:
@@ -396,8 +399,17 @@ class Controller:
             self._rates_prev = rates.copy()
         est = self.ekf.update(sample)
         self._estimate = est
-        fnorm = float(np.linalg.norm(sample.imu.accel_m_per_s2)) if sample.imu is not None else None
-        ev = self.phase.update(t, fnorm)
+        force = None
+        if sample.imu is not None:
+            f = sample.imu.accel_m_per_s2
+            if c.phase_signal == "vertical" and est.ok:
+                # the world-vertical specific force: the ground's push is mostly vertical, while a fast leg swing
+                # in flight shakes the body mostly horizontally (up to ~0.7 g: enough to fake a touchdown on the norm)
+                p = float(est.pitch_rad)
+                force = -math.sin(p) * float(f[0]) + math.cos(p) * float(f[2])
+            else:
+                force = float(np.linalg.norm(f))
+        ev = self.phase.update(t, force)
         if ev is not None:
             self._on_event(ev.kind, ev.t_s, t)
         (hq, hqd, hqdd), (tq, tqd, tqdd) = self._references(t)
