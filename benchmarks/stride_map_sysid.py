@@ -33,8 +33,8 @@ class _Dithered:
     def __getattr__(self, name):
         return getattr(self._st, name)
 
-    def landing_angle(self, alpha_rad, speed_m_per_s=None):
-        return self._st.landing_angle(alpha_rad, speed_m_per_s) + self._rng.uniform(-self._d, self._d)
+    def landing_angle(self, alpha_rad):
+        return self._st.landing_angle(alpha_rad) + self._rng.uniform(-self._d, self._d)
 
 
 def collect(seeds: int, seconds: float, dither_rad: float = 0.0) -> list[tuple[float, float, float, float, float]]:

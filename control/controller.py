@@ -2,16 +2,28 @@
 
 Per tick (:meth:`Controller.step`):
 
-1. encoders -> actuated joint angles, rates by filtered differences;
+1. encoders -> actuated joint angles, rates by differences over the tick;
 2. the pitch EKF (all modes run it, so every run logs the estimate; only ``closed-loop`` acts on it);
-3. phase detection from the accelerometer (:mod:`kangaroo_pin.control.phase`);
-4. references from the gait database entry of the commanded condition: leg stance quintic / flight profile
+3. phase detection from the accelerometer's world-vertical specific force (:mod:`kangaroo_pin.control.phase`);
+4. references from the gait database entry of the coming touchdown: leg stance quintic / flight profile
    (re-planned at each lift-off from the measured hip angle and rate), tail flight quintic / stance return;
 5. ``closed-loop`` only: the leg references are held in the world frame (the hip reference is shifted by the
    estimated pitch error, so the leg meets the ground at the planned landing angle whatever the body does),
-   and the pitch QP (:mod:`kangaroo_pin.control.pitch_qp`) chooses the tail acceleration and, in stance, a
-   small hip-torque correction from the centroidal dynamics of the controller's Pinocchio model;
-6. joint servos (PD + feedforward) -> voltages through the drive model (:mod:`kangaroo_pin.control.servo`).
+   and the pitch QP (:mod:`kangaroo_pin.control.pitch_qp`) chooses a tail torque correction in flight and a
+   hip torque correction in stance (after the stiff first part) from the full dynamics of the controller's
+   Pinocchio model;
+6. joint servos (PD + feedforward) -> voltages through the drive model (:mod:`kangaroo_pin.control.servo`), the
+   back-EMF taken at the joint rate expected over the coming tick.
+
+At each lift-off (closed loop): the lift-off forward speed is estimated (:mod:`kangaroo_pin.control.forward_speed`),
+the gait stabiliser chooses the coming landing angle from the predicted touchdown angle and that speed
+(:mod:`kangaroo_pin.control.gait`), and a stride-level integral on the lift-off pitch error shifts the stance's
+pitch target.
+
+The controller's model of the robot is the URDF (its belief: mass and stiffness errors against the plant are
+possible and tested) plus the drives' rotor inertia as armature; in stance the QP's model adds the leg springs'
+torques (not in the URDF), a velocity consistent with rolling (forward speed and spring rate solved from the
+contact rows) and the contact drift J-dot v.
 
 Modes: ``open-loop`` plays the leg and holds the tail at its nominal angle; ``tail-feedforward`` plays the leg
 and the database's tail trajectories (the paper's robot); ``closed-loop`` adds estimation and regulation.
@@ -31,7 +43,7 @@ import pinocchio as pin
 
 from kangaroo_pin.control.database import GaitDatabase, GaitEntry, load_default_database
 from kangaroo_pin.control.forward_speed import StanceForwardSpeed
-from kangaroo_pin.control.gait import GaitStabilizer, GaitStabilizerConfig
+from kangaroo_pin.control.gait import ForwardSpeedLoop, GaitStabilizer, GaitStabilizerConfig
 from kangaroo_pin.control.phase import FLIGHT, STANCE, PhaseDetector, PhaseDetectorConfig
 from kangaroo_pin.control.pitch_qp import PitchQp, PitchQpConfig, QpResult, pitch_model
 from kangaroo_pin.control.servo import RateEstimator, ServoGains, torque_limits, voltage_for_torque
@@ -56,55 +68,38 @@ class ControllerConfig:
     lookup: Literal["exact", "nearest", "interpolate"] = "interpolate"
     control_period_s: float = 0.002
     hip_gains: ServoGains = field(default_factory=lambda: ServoGains(60.0, 1.0))  # flight: track the profile
-    # closed loop, stance: the leg moves as the R-SLIP's free rod would (weak tracking) and the pitch QP's hip
-    # torque regulates the body; a stiff position servo would absorb any torque correction. Open-loop modes
-    # use hip_gains in stance too (the paper's playback).
-    # closed loop, stance: after the first part (stance_stiff_fraction of the expected stance, the touchdown and
-    # compression, where the motor keeps the leg on the template's timing and puts energy in: hip_gains), the
-    # leg moves nearly passively, as the R-SLIP's free rod would, and the pitch QP's hip torque turns the body (a
-    # stiff position servo would absorb any torque correction)
+    # closed loop, stance: after the first part (stance_stiff_fraction of the expected stance: the touchdown and
+    # compression, where the motor keeps the leg on the template's timing with hip_gains and puts the energy in
+    # that the impacts take out), the leg moves nearly passively, as the R-SLIP's free rod would, and the pitch
+    # QP's hip torque turns the body (a stiff position servo would absorb any torque correction). The open-loop
+    # modes use hip_gains through the whole stance (the paper's playback).
     hip_stance_gains: ServoGains = field(default_factory=lambda: ServoGains(5.0, 5.0 / 60.0))
-    # closed loop, stance: the leg reference is shifted by this fraction of the pitch error (1: held in the world
-    # frame, the servo does not act on the pitch; 0: the database's body-frame reference, the servo also pulls the
-    # body's pitch back, 60 N m/rad in the stiff part of the stance)
-    stance_world_weight: float = 1.0
     stance_stiff_fraction: float = 0.3
-    # closed loop, stance: the pitch QP corrects with the hips only ("hip": the tail follows its return profile)
-    # or with the hips and the tail ("both": the tail's correction is an internal torque, it does not push the
-    # robot along the ground as the hips' does; its weight in stance is qp.w_tail_stance)
-    stance_pitch_actuator: Literal["hip", "both"] = "hip"
-    # closed loop: the stance references (leg quintic, stiff part) run at this rate relative to the database's
-    # time (> 1: ahead), the start value of the energy loop
-    stance_time_scale: float = 1.0
-    # closed loop: stride-to-stride integral on the lift-off pitch error, shifting the stance's pitch target (a
-    # steady nose-down or nose-up disturbance of the stance is taken out over a few strides) [rad per rad, rad]
-    stance_pitch_integral_gain: float = 0.1
+    # closed loop, stance: the leg reference is shifted by this fraction of the pitch error (1: held in the world
+    # frame, so the servo does not act on the pitch; 0: the database's body-frame reference, the servo then also
+    # pulls the body's pitch back). In flight the reference is always held in the world frame.
+    stance_world_weight: float = 1.0
+    # closed loop: stride-to-stride integral on the lift-off pitch error, shifting the stance's pitch target: a
+    # steady nose-down (or nose-up) push of the stance is taken out over a few strides instead of leaving the
+    # robot in a pitched gait where the tail sits on a stop in flight and the hips saturate in stance
+    stance_pitch_integral_gain: float = 0.1  # [rad of target shift per rad of lift-off error, per stride]
     stance_pitch_integral_limit_rad: float = math.radians(5.0)
-    # closed loop: the forward-speed loop's thrust part: the stance time scale changes by this much per stride per
-    # m/s of speed error (too slow -> references ahead -> the stiff part of the stance pushes more), within limits
-    thrust_gain_per_m_per_s: float = 0.0
-    stance_time_scale_limits: tuple[float, float] = (0.75, 1.25)
-    tail_return_limit_rad: float = math.radians(25.0)  # at most this much tail return per stance
-    # closed loop: the tail angle the stance return aims at for the lift-off (None: the database's flight-start
-    # angle); in flight the database's tail motion is played relative to where the tail lifted off
-    tail_liftoff_rad: float | None = None
-    # closed loop: the tail's stance return ends (at rest) after this fraction of the expected stance, so the
-    # tail carries no angular momentum into the flight (a return still moving at lift-off hands its momentum
-    # to the body, and the flight tail then has to take it back)
-    tail_return_fraction: float = 1.0
+    tail_return_limit_rad: float = math.radians(25.0)  # closed loop: at most this much tail return per stance
     # joint rates: low-pass of the encoder difference over the tick (0: none). The drives' back-EMF makes the
     # delivered torque sensitive to the rate the voltage is computed for (0.84 N m per rad/s of error), so a
     # lagging rate acts as hidden damping
     rate_smoothing: float = 0.0
-    # the flight profile ends with the leg swinging at this fraction of the template's touchdown leg rate
-    touchdown_leg_rate_scale: float = 0.25
     # the voltage for a torque is computed for the joint rate expected over the coming tick (the encoder
     # difference is the rate half a tick ago; extrapolated one tick: r_k + (r_k - r_(k-1))) instead of the last one
     extrapolate_back_emf: bool = True
+    # the flight profile ends with the leg swinging at this fraction of the template's touchdown leg rate (the
+    # full rate needs a saturated hip swing in the last ~15 ms of flight that kicks the body's pitch; none at all
+    # lands the arc sliding)
+    touchdown_leg_rate_scale: float = 0.25
     tail_gains: ServoGains = field(default_factory=lambda: ServoGains(40.0, 1.2))
     phase: PhaseDetectorConfig = field(default_factory=PhaseDetectorConfig)
-    # what the phase detector thresholds: "vertical" (closed loop: the specific force's world-vertical part, from
-    # the EKF's pitch) or "norm" (its magnitude; the open-loop modes, and any tick without a usable estimate)
+    # what the phase detector thresholds: "vertical" (the specific force's world-vertical part, from the EKF's
+    # pitch, which every mode runs; its magnitude on a tick without a usable estimate) or "norm" (its magnitude)
     phase_signal: Literal["vertical", "norm"] = "vertical"
     qp: PitchQpConfig = field(default_factory=PitchQpConfig)
     pitch_target_rad: float = 0.0
@@ -161,9 +156,11 @@ class Controller:
             raise ControlError(f"the commanded condition cannot be played: {exc}") from exc
         self.nominal_entry = self.entry
         self.stabilizer: GaitStabilizer | None = None
+        self._speed_loop: ForwardSpeedLoop | None = None
         if c.mode == "closed-loop" and c.stabilize_gait:
             self.stabilizer = GaitStabilizer.from_rslip(c.speed_m_per_s, c.alpha_rad, c.beta_rad,
                                                         self.database.rslip_params, c.gait)
+            self._speed_loop = ForwardSpeedLoop(self.stabilizer)
         from kangaroo_pin.estimation import PitchEkf, PitchEkfConfig
 
         self._ekf_factory = lambda: PitchEkf(c.ekf or PitchEkfConfig(), self.robot)
@@ -214,9 +211,9 @@ class Controller:
         self._speed = StanceForwardSpeed(self.robot.params.rim_radius_m, self._spring_in_hip, self._centre_from_spring,
                                          (self._imu_x, self._imu_z), self.config.control_period_s)
         self.last_forward_speed_estimate: float | None = None
-        self._speed_integral = 0.0  # the forward-speed loop's integral [rad]
+        if self._speed_loop is not None:
+            self._speed_loop.reset()
         self._pitch_integral = 0.0  # the stance pitch target's shift [rad]
-        self._stance_time_scale = self.config.stance_time_scale  # stance references run at this rate [1]
         self._spring_est = 0.0
         self.ekf = self._ekf_factory()
         self.phase = PhaseDetector(self.config.phase, e.stance_time_s, e.flight_time_s, FLIGHT, t0_s - 0.5 * e.flight_time_s)
@@ -239,7 +236,7 @@ class Controller:
     def _references(self, t: float) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
         e = self.entry
         if self.phase.phase == STANCE and self._stance_t0 is not None:
-            tau = (t - self._stance_t0) * self._stance_time_scale
+            tau = t - self._stance_t0
             q = e.leg_stance
             hip = (q.position(tau), q.velocity(tau) if tau < q.duration_s else 0.0,
                    q.acceleration(tau) if tau < q.duration_s else 0.0)
@@ -273,15 +270,11 @@ class Controller:
             if self.config.mode == "open-loop":
                 qt, qdt = e.settings.tail_start_rad, 0.0
             target = e.settings.tail_start_rad
-            if self.config.mode == "closed-loop" and self.config.tail_liftoff_rad is not None:
-                target = self.config.tail_liftoff_rad
             if self.config.mode == "closed-loop":  # a far-off tail returns over several strides, gently
                 lim = self.config.tail_return_limit_rad
                 target = qt + min(max(target - qt, -lim), lim)
-            duration = e.stance_time_s
-            if self.config.mode == "closed-loop":
-                duration *= self.config.tail_return_fraction
-            self._tail_stance = TailStanceProfile(qt, qdt, target, duration, e.settings.tail_stance_slow_fraction)
+            self._tail_stance = TailStanceProfile(qt, qdt, target, e.stance_time_s,
+                                                  e.settings.tail_stance_slow_fraction)
         else:
             self.liftoffs += 1
             self._flight_t0 = t_event
@@ -322,8 +315,8 @@ class Controller:
         if pred is None:
             return self._next_entry
         speed, alpha = pred
-        beta = st.landing_angle(alpha, speed if vx is not None else None)
-        beta += self._speed_feedback()  # beyond the angle law's limit: the speed loop needs that authority
+        # the speed loop's change comes on top of the angle law's limited one: it needs that authority
+        beta = st.landing_angle(alpha) + self._speed_loop.update(self.last_forward_speed_estimate)
         if not st.config.lookup_at_estimated_speed:
             speed = st.speed_m_per_s
         try:
@@ -332,24 +325,6 @@ class Controller:
             self.events.append((est.t_s, "gait: predicted condition not playable, commanded one kept"))
         self.landing_angles.append(self._next_entry.beta_rad)
         return self._next_entry
-
-    def _speed_feedback(self) -> float:
-        """The forward-speed loop's landing-angle change for the coming touchdown [rad] (0 without an estimate)."""
-        st = self.stabilizer
-        g = st.config
-        vx = self.last_forward_speed_estimate
-        if vx is None or not math.isfinite(vx) or (g.speed_feedback_rad_per_m_per_s == 0.0
-                                                   and g.speed_integral_rad_per_m_per_s == 0.0):
-            return 0.0
-        target = g.target_forward_speed_m_per_s
-        if target is None:
-            target = st.speed_m_per_s * math.cos(st.alpha_c_rad)
-        e = target - vx
-        lo, hi = self.config.stance_time_scale_limits
-        self._stance_time_scale = min(max(self._stance_time_scale + self.config.thrust_gain_per_m_per_s * e, lo), hi)
-        lim = g.speed_integral_limit_rad
-        self._speed_integral = min(max(self._speed_integral + g.speed_integral_rad_per_m_per_s * e, -lim), lim)
-        return g.speed_feedback_rad_per_m_per_s * e + self._speed_integral
 
     def _com_forward_speed(self) -> float | None:
         """Horizontal COM velocity now [m/s], or None: the IMU's (:mod:`kangaroo_pin.control.forward_speed`)
@@ -431,7 +406,7 @@ class Controller:
             hq -= (c.stance_world_weight if stance else 1.0) * self._pitch_error()
         # nominal torques: the servos (PD + inertia feedforward), within the drives' limits
         stiff = (not closed or not stance or (self._stance_t0 is not None and
-                 (t - self._stance_t0) * self._stance_time_scale < c.stance_stiff_fraction * self.entry.stance_time_s))
+                 t - self._stance_t0 < c.stance_stiff_fraction * self.entry.stance_time_s))
         g = c.hip_gains if stiff else c.hip_stance_gains
         gt = c.tail_gains
         # plain floats from here on (the same IEEE arithmetic as on the arrays, without the per-element overhead)
@@ -509,24 +484,26 @@ class Controller:
         v[self._ih[0]], v[self._ih[1]], v[self._it] = self._rates.rate
         return q, v
 
-    def _solve_qp(self, est, tau_nominal: np.ndarray, bounds: list[tuple[float, float]], stance: bool,
-                  hip_correction: bool = True) -> QpResult:
-        c = self.config
-        q, v = self.estimated_configuration(est)
+    def stance_contact_model(self, q: np.ndarray, v: np.ndarray, solve_velocity: bool = False
+                             ) -> tuple[np.ndarray, np.ndarray]:
+        """The rolling contact of both arcs on flat ground for the stance model: (J, J-dot v) of its rows.
+
+        Rows per arc: the rim centre's horizontal velocity minus r times the arc's angular rate (rolling, no
+        slip), and its vertical velocity (the centre stays r above the ground), in world axes. With
+        ``solve_velocity``, ``v``'s forward velocity and spring rates (not measured) are first replaced, in place,
+        by the values that satisfy the rows given its other entries (least squares; both springs alike).
+        """
         m, d = self._model, self._data
-        J = drift = None
-        if stance:
-            pin.computeJointJacobians(m, d, q)
-            pin.updateFramePlacements(m, d)
-            rows = []
-            r = self.robot.params.rim_radius_m
-            for fid in self._fid_centres:
-                Jf = pin.getFrameJacobian(m, d, fid, pin.LOCAL_WORLD_ALIGNED)
-                rows.append(Jf[0] - r * Jf[4])  # x velocity of the rim's lowest point: v_c + w x (0, 0, -r)
-                rows.append(Jf[2])
-            J = np.array(rows)
-            # a velocity consistent with rolling: the forward velocity and the (unmeasured) spring rate solve the
-            # contact rows given the measured pitch, hip and tail rates and the EKF's vertical velocity
+        pin.computeJointJacobians(m, d, q)
+        pin.updateFramePlacements(m, d)
+        r = self.robot.params.rim_radius_m
+        rows = []
+        for fid in self._fid_centres:
+            Jf = pin.getFrameJacobian(m, d, fid, pin.LOCAL_WORLD_ALIGNED)
+            rows.append(Jf[0] - r * Jf[4])  # x velocity of the rim's lowest point: v_c + w x (0, 0, -r)
+            rows.append(Jf[2])
+        J = np.array(rows)
+        if solve_velocity:
             v[0] = 0.0
             for i in self._is:
                 v[i] = 0.0
@@ -535,13 +512,22 @@ class Controller:
             v[0] = vx
             for i in self._is:
                 v[i] = ds
-            pin.forwardKinematics(m, d, q, v, np.zeros(m.nv))
-            drift = []
-            for fid in self._fid_centres:
-                acc = pin.getFrameClassicalAcceleration(m, d, fid, pin.LOCAL_WORLD_ALIGNED)
-                drift.append(acc.linear[0] - r * acc.angular[1])
-                drift.append(acc.linear[2])
-            drift = np.array(drift)
+        pin.forwardKinematics(m, d, q, v, np.zeros(m.nv))
+        drift = []
+        for fid in self._fid_centres:
+            acc = pin.getFrameClassicalAcceleration(m, d, fid, pin.LOCAL_WORLD_ALIGNED)
+            drift.append(acc.linear[0] - r * acc.angular[1])
+            drift.append(acc.linear[2])
+        return J, np.array(drift)
+
+    def _solve_qp(self, est, tau_nominal: np.ndarray, bounds: list[tuple[float, float]], stance: bool,
+                  hip_correction: bool = True) -> QpResult:
+        c = self.config
+        q, v = self.estimated_configuration(est)
+        m, d = self._model, self._data
+        J = drift = None
+        if stance:
+            J, drift = self.stance_contact_model(q, v, solve_velocity=True)
         tau_full = np.zeros(m.nv)
         tau_full[self._ih[0]], tau_full[self._ih[1]], tau_full[self._it] = tau_nominal
         if stance:  # the leg springs' torques (the URDF has no spring element; Pinocchio's b does not carry them)
@@ -557,9 +543,7 @@ class Controller:
             hip_lo = hip_hi = 0.0
         # one actuator per phase: in stance the hips correct the pitch (the tail follows its return profile), in
         # flight the tail does (the legs follow their flight profile)
-        tail_b = (bounds[2][0] - tau_nominal[2], bounds[2][1] - tau_nominal[2])
-        if stance and c.stance_pitch_actuator == "hip":
-            tail_b = (0.0, 0.0)
+        tail_b = (0.0, 0.0) if stance else (bounds[2][0] - tau_nominal[2], bounds[2][1] - tau_nominal[2])
         return self.qp.solve(model, pitch_rad=float(est.pitch_rad), pitch_rate_rad_per_s=float(est.pitch_rate_rad_per_s),
                              target_rad=c.pitch_target_rad - (self._pitch_integral if stance else 0.0), tail_rad=float(self._angles[2]),
                              tail_rate_rad_per_s=float(self._rates.rate[2]), tail_limits_rad=self._tail_limits,

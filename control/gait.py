@@ -14,11 +14,21 @@ so the landing angle that makes the next touchdown angle the commanded one (dead
     beta = beta_c + (alpha_c - f0 - lambda (alpha - alpha_c)) / rho.
 
 At each lift-off the coming touchdown state is predicted from the robot's own sensors: the EKF's height and
-vertical velocity give the ballistic vertical velocity at the touchdown height; the forward speed, constant in
-flight, is estimated over the end of the stance from the rolling leg's kinematics (the controller's
-``stance_forward_speed``: the rim centre rolls at r times the arc's absolute angular rate, plus the change of
-the hip-to-centre vector, from the estimated pitch, the hip encoder and the solved spring angle). lambda, rho
-and f0 come from :mod:`kangaroo_pin.rslip` at start-up. The database entry for (V, alpha, beta) is then played.
+vertical velocity give the ballistic vertical velocity at the touchdown height, and (by default) the commanded
+speed converts it to the touchdown angle. lambda, rho and f0 come from :mod:`kangaroo_pin.rslip` at start-up. The
+deadbeat correction is limited to +-max_beta_change_rad.
+
+The angle law alone does not hold the forward speed: the robot is not the template (impacts take energy out,
+the stance servo puts some in, and both change with the robot's mass and stiffness), so the speed settles where
+they balance (0.66 m/s against the template's 1.05 in the first closed-loop runs; 1.19 m/s with 10 % more body
+mass). A forward-speed loop on the same input closes that (Raibert's foot placement in landing-angle form): with
+e = target - the lift-off COM speed estimated by :mod:`kangaroo_pin.control.forward_speed`,
+
+    beta += k_p e + I,   I += k_i e per stride,   |I| <= speed_integral_limit_rad;
+
+a steeper leg (larger beta) lets the robot roll further forward over it (measured: +-3 deg of beta moves the
+settled speed by about +-0.2 m/s). The target is the commanded touchdown's horizontal speed V cos(alpha).
+The database entry for the predicted (V, alpha) and the chosen beta is then played.
 """
 
 from __future__ import annotations
@@ -36,33 +46,22 @@ class GaitStabilizerConfig:
     max_beta_change_rad: float = math.radians(10.0)  # |beta - beta_c|
     alpha_range_rad: tuple[float, float] = (math.radians(20.0), math.radians(70.0))
     gain_scale: float = 1.0  # 1 = deadbeat; < 1 = a softer correction
-    # where the touchdown speed's horizontal part comes from: "commanded" (the commanded speed is taken as the
-    # touchdown speed) or "kinematic" (estimated over the end of the stance from the rolling leg)
+    # where the touchdown speed's horizontal part comes from for the angle prediction: "commanded" (the commanded
+    # speed is taken as the touchdown speed) or "kinematic" (the lift-off forward-speed estimate)
     forward_speed: str = "commanded"
     lookup_at_estimated_speed: bool = True  # play the entry of the estimated touchdown speed (else the commanded)
-    # "template": deadbeat on the R-SLIP's linearised map (alpha only); "identified": a state feedback on the
-    # touchdown angle and speed, beta = beta_c + k_alpha (alpha - alpha_c) + k_speed (V - V_c), with gains placed
-    # on the robot's own stride map identified in closed loop with a dithered landing angle (needs
-    # forward_speed = "kinematic"). Measured on the same 4 seeds over 15 s: 7-23 strides against 11-38 for the
-    # default; the identified map (76 strides, 9 deg residual) is not yet good enough, so "template" stays
-    law: str = "template"
-    # forward-speed loop on top of the angle law (Raibert's foot placement, in landing-angle form): with e the
-    # target minus the estimated lift-off COM speed [m/s], beta += k_p e + I, I += k_i e per stride (|I| limited).
-    # A steeper leg (larger beta) lets the robot roll further forward over it: faster.
+    # the forward-speed loop (module docstring): gains [rad per m/s], integral limit [rad], target [m/s]
     speed_feedback_rad_per_m_per_s: float = 0.1
     speed_integral_rad_per_m_per_s: float = 0.05
     speed_integral_limit_rad: float = math.radians(8.0)
     target_forward_speed_m_per_s: float | None = None  # None: the commanded condition's V cos(alpha)
-    k_alpha: float = 0.65  # [rad/rad]  (eigenvalues of the identified map placed at 0.3)
-    k_speed_rad_per_m_per_s: float = 1.34
 
     def __post_init__(self) -> None:
         check_range("max_beta_change_rad", self.max_beta_change_rad, 0.0, 0.5)
         check_range("gain_scale", self.gain_scale, 0.0, 2.0)
-        if self.law not in ("template", "identified"):
-            from kangaroo_pin.errors import ParameterError
-
-            raise ParameterError(f"law = {self.law!r}; valid: 'template', 'identified'")
+        check_range("speed_feedback_rad_per_m_per_s", self.speed_feedback_rad_per_m_per_s, 0.0, 10.0)
+        check_range("speed_integral_rad_per_m_per_s", self.speed_integral_rad_per_m_per_s, 0.0, 10.0)
+        check_range("speed_integral_limit_rad", self.speed_integral_limit_rad, 0.0, 0.5)
         if self.forward_speed not in ("commanded", "kinematic"):
             from kangaroo_pin.errors import ParameterError
 
@@ -115,16 +114,40 @@ class GaitStabilizer:
         a = math.asin(min(vz / self.speed_m_per_s, 1.0))
         return self.speed_m_per_s, min(max(a, lo), hi)
 
-    def landing_angle(self, alpha_rad: float, speed_m_per_s: float | None = None) -> float:
-        """The landing angle for the coming touchdown [rad]: deadbeat on the template's map, or the identified
-        state feedback (when ``law == "identified"`` and the touchdown speed is known)."""
+    def landing_angle(self, alpha_rad: float) -> float:
+        """The angle law's landing angle for a coming touchdown at velocity angle ``alpha_rad`` [rad]: deadbeat on
+        the template's linearised map, scaled by ``gain_scale``, within +-max_beta_change_rad of beta_c."""
         m = self.config.max_beta_change_rad
-        if self.config.law == "identified" and speed_m_per_s is not None:
-            d = (self.config.k_alpha * (alpha_rad - self.alpha_c_rad)
-                 + self.config.k_speed_rad_per_m_per_s * (speed_m_per_s - self.speed_m_per_s))
-            return self.beta_c_rad + min(max(d, -m), m)
         if abs(self.rho) < 1e-9:
             return self.beta_c_rad
         d = (self.alpha_c_rad - self.f0_rad - self.lam * (alpha_rad - self.alpha_c_rad)) / self.rho
         d *= self.config.gain_scale
         return self.beta_c_rad + min(max(d, -m), m)
+
+    @property
+    def target_forward_speed_m_per_s(self) -> float:
+        t = self.config.target_forward_speed_m_per_s
+        return self.speed_m_per_s * math.cos(self.alpha_c_rad) if t is None else t
+
+
+class ForwardSpeedLoop:
+    """The forward-speed loop's state: one update per lift-off (module docstring). Mutable; the controller
+    resets it with the run."""
+
+    def __init__(self, stabilizer: GaitStabilizer) -> None:
+        self.stabilizer = stabilizer
+        self.integral_rad = 0.0
+
+    def reset(self) -> None:
+        self.integral_rad = 0.0
+
+    def update(self, forward_speed_m_per_s: float | None) -> float:
+        """Landing-angle change for the coming touchdown [rad] from the lift-off speed estimate [m/s]; 0 (and no
+        integration) without an estimate."""
+        if forward_speed_m_per_s is None or not math.isfinite(forward_speed_m_per_s):
+            return 0.0
+        g = self.stabilizer.config
+        e = self.stabilizer.target_forward_speed_m_per_s - forward_speed_m_per_s
+        lim = g.speed_integral_limit_rad
+        self.integral_rad = min(max(self.integral_rad + g.speed_integral_rad_per_m_per_s * e, -lim), lim)
+        return g.speed_feedback_rad_per_m_per_s * e + self.integral_rad

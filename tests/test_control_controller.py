@@ -141,21 +141,10 @@ def test_experiment_refuses_an_unplayable_condition_before_writing_anything(tmp_
     assert not (tmp_path / "bad").exists()
 
 
-def test_identified_gait_law_and_config_validation():
-    import math
+def test_gait_config_validation():
+    from kangaroo_pin.control.gait import GaitStabilizerConfig
 
-    from kangaroo_pin.control.gait import GaitStabilizer, GaitStabilizerConfig
-    from kangaroo_pin.params import RSlipParams
-
-    D = math.radians
-    cfg = GaitStabilizerConfig(law="identified", forward_speed="kinematic", k_alpha=0.5, k_speed_rad_per_m_per_s=1.0)
-    st = GaitStabilizer.from_rslip(1.5, D(44), D(58), RSlipParams(), cfg)
-    assert st.landing_angle(D(44), 1.5) == pytest.approx(D(58))
-    assert st.landing_angle(D(46), 1.6) == pytest.approx(D(58) + 0.5 * D(2) + 0.1)
-    assert st.landing_angle(D(70), 3.0) == pytest.approx(D(58) + cfg.max_beta_change_rad)  # clipped
-    # without a speed estimate the template law is used
-    assert st.landing_angle(D(44)) == GaitStabilizer.from_rslip(1.5, D(44), D(58), RSlipParams()).landing_angle(D(44))
-    with pytest.raises(ParameterError, match="law"):
-        GaitStabilizerConfig(law="magic")
     with pytest.raises(ParameterError, match="forward_speed"):
         GaitStabilizerConfig(forward_speed="radar")
+    with pytest.raises(ParameterError, match="speed_feedback"):
+        GaitStabilizerConfig(speed_feedback_rad_per_m_per_s=-1.0)
