@@ -94,8 +94,10 @@ def main(argv: list[str] | None = None) -> dict:
                            "rms_residual_m_per_s": float(np.sqrt(np.mean((X2 @ cv - yv) ** 2)))},
         "dither_deg": args.dither_deg, "seeds": args.seeds, "seconds": args.seconds,
         "template_at_commanded_condition": {"lambda": st.lam, "rho": st.rho},
-        "note": "the robot's stride map is not the template's: the touchdown speed drives the next touchdown "
-                "angle, and the landing angle's effect (rho) is a fraction of the template's",
+        "note": (f"with the touchdown speed as a regressor the robot's lambda is {c2[1]:.2f} (template "
+                 f"{st.lam:.2f}) and its rho {c2[2]:.2f} ({c2[2] / st.rho:.0%} of the template's {st.rho:.2f}); "
+                 f"a touchdown 0.1 m/s faster raises the next touchdown angle by {math.degrees(0.1 * c2[3]):.1f} "
+                 "deg"),
     }
     return write_results("stride_map", result)
 
