@@ -4,9 +4,11 @@ Cases: open-loop playback, tail feed-forward playback (the paper's robot), close
 with +-10 % body mass and leg stiffness between controller and plant, 1 cm ground height variation, random
 pushes, and the plant's sensor faults. Each run stops at its first failure (the cause is recorded).
 
-    python benchmarks/headline.py [--seeds 20] [--strides 300] [--workers 2]
+    python benchmarks/headline.py [--seeds 20] [--strides 300] [--workers 2] [--cases "NAME|NAME"]
 
 Writes benchmarks/results/headline.json (one row per case, with every seed's figures) and prints the table.
+``--cases`` re-measures only the named cases and replaces their rows and runs in the existing file (for a
+change that can only affect those cases, e.g. the terrain's code); the others are kept as they were measured.
 """
 
 from __future__ import annotations
@@ -56,8 +58,16 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--strides", type=int, default=300)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--cases", default=None, help="'|'-separated case names to re-measure (default: all)")
     args = ap.parse_args(argv)
-    jobs = [(c, s, args.strides) for c in CASES for s in range(args.seeds)]
+    cases = list(CASES) if args.cases is None else args.cases.split("|")
+    unknown = [c for c in cases if c not in CASES]
+    if unknown:
+        ap.error(f"unknown case(s) {unknown}; valid: {list(CASES)}")
+    previous = json.loads(OUT.read_text()) if args.cases is not None and OUT.exists() else None
+    if args.cases is not None and previous is None:
+        ap.error(f"--cases updates {OUT}, which does not exist yet: run all cases first")
+    jobs = [(c, s, args.strides) for c in cases for s in range(args.seeds)]
     t0 = time.perf_counter()
     rows = []
     from tqdm import tqdm
@@ -65,6 +75,12 @@ def main(argv: list[str] | None = None) -> dict:
     with ProcessPoolExecutor(args.workers) as pool:
         for row in tqdm(pool.map(one, jobs), total=len(jobs), file=sys.stderr, desc="runs"):
             rows.append(row)
+    wall = time.perf_counter() - t0
+    updates = []
+    if previous is not None:  # keep the other cases' runs as they were measured
+        rows = [r for r in previous["runs"] if r["case"] not in cases] + rows
+        updates = previous.get("updates", []) + [{"cases": cases, "wall_time_s": wall}]
+        wall = previous["wall_time_s"]  # the full run's
     table = []
     for case in CASES:
         rs = [r for r in rows if r["case"] == case]
@@ -83,9 +99,9 @@ def main(argv: list[str] | None = None) -> dict:
             "rslip_forward_speed_m_per_s": rs[0]["rslip_forward_speed_m_per_s"],
             "failure_causes": dict(causes.most_common()),
         })
-    result = {"machine": {"cpus": os.cpu_count()}, "wall_time_s": time.perf_counter() - t0,
+    result = {"machine": {"cpus": os.cpu_count()}, "wall_time_s": wall,
               "condition": {"speed_m_per_s": 1.5, "alpha_deg": 44.0, "beta_deg": 58.0}, "table": table,
-              "runs": rows}
+              "runs": rows, **({"updates": updates} if updates else {})}
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text(json.dumps(result, indent=2))
     for t in table:

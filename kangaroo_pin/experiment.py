@@ -146,21 +146,18 @@ def _plant_robot(config: ExperimentConfig):
 
 
 def _terrain(config: ExperimentConfig):
-    from kangaroo_pin.sim.terrain import FlatGround, HeightProfile
+    """Flat ground, or three sines (wavelengths 0.37, 0.61, 1.13 m, random phases from the seed) whose peak-to-peak
+    stays within twice ``terrain_amplitude_m``, ramped in from 0.2 m behind the start (the robot lands on level
+    ground)."""
+    from kangaroo_pin.sim.terrain import FlatGround, SumOfSinesGround
 
     if config.terrain_amplitude_m <= 0:
         return FlatGround()
     rng = np.random.default_rng(config.seed + 1000)
     k = 2 * np.pi / np.array([0.37, 0.61, 1.13])  # wavelengths [m]
     ph = rng.uniform(0, 2 * np.pi, 3)
-    a = config.terrain_amplitude_m / 3.0
-
-    def h(x):
-        x = np.asarray(x, dtype=float)
-        # zero at the start so the robot lands where it was placed
-        return a * np.sum(np.sin(np.multiply.outer(x, k) + ph) - np.sin(ph), axis=-1) * np.clip(x + 0.2, 0.0, 1.0)
-
-    return HeightProfile(h, vectorised=True)
+    return SumOfSinesGround(config.terrain_amplitude_m / 3.0, tuple(float(x) for x in k),
+                            tuple(float(x) for x in ph), ramp_start_m=-0.2, ramp_length_m=1.0)
 
 
 def _sensor_config(config: ExperimentConfig):

@@ -249,3 +249,29 @@ def test_tail_stops_hold_with_the_free_flyer_root():
         plant.step()
         assert plant.q[it] <= ff.params.tail_upper_limit_rad + 2e-3
     assert plant.q[it] == pytest.approx(ff.params.tail_upper_limit_rad, abs=2e-3)
+
+
+def test_sum_of_sines_ground_heights_and_analytic_slopes():
+    """The experiments' uneven ground: scalar and batch paths agree with the plain formula, the analytic slope with
+    a central difference (also across the ramp), and the ground is level behind the ramp's start."""
+    from kangaroo_pin.errors import ParameterError
+    from kangaroo_pin.sim.terrain import SumOfSinesGround
+
+    k = tuple(2 * np.pi / np.array([0.37, 0.61, 1.13]))
+    ph = (0.3, 2.0, 4.4)
+    g = SumOfSinesGround(0.005 / 3, k, ph)
+    x = np.linspace(-1.0, 5.0, 2001)
+    plain = 0.005 / 3 * np.sum(np.sin(np.multiply.outer(x, k) + ph) - np.sin(ph), axis=-1) * np.clip(x + 0.2, 0, 1)
+    h, s = np.empty_like(x), np.empty_like(x)
+    g.height_and_slope(x, h, s)
+    assert np.allclose(h, plain, rtol=0, atol=1e-15)
+    assert np.allclose([g.height_m(v) for v in x], plain, rtol=0, atol=1e-15)
+    e = 1e-7
+    fd = np.array([(g.height_m(v + e) - g.height_m(v - e)) / (2 * e) for v in x])
+    inside = np.abs(np.abs(x + 0.2 - 0.5) - 0.5) > 1e-6  # away from the ramp's two kinks
+    assert np.allclose(s[inside], fd[inside], atol=1e-6)
+    assert np.allclose([g.slope(v) for v in x], s, rtol=0, atol=1e-12)
+    assert g.height_m(-0.5) == 0.0 and g.slope(-0.5) == 0.0
+    assert np.ptp(h) <= 2 * 0.005
+    with pytest.raises(ParameterError):
+        SumOfSinesGround(0.001, (1.0, 2.0), (0.0,))

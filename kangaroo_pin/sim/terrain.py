@@ -148,4 +148,72 @@ def sinusoidal_ground(amplitude_m: float, wavelength_m: float, phase_rad: float 
                          lambda x: amplitude_m * k * np.cos(k * x + phase_rad), vectorised=True)
 
 
-__all__ = ["Terrain", "FlatGround", "HeightProfile", "slope_ground", "sinusoidal_ground"]
+@dataclass(frozen=True)
+class SumOfSinesGround(Terrain):
+    """Uneven ground h(x) = a sum_i (sin(k_i x + phi_i) - sin(phi_i)) r(x), with a ramp r(x) = clip(x - x0, 0, L) / L
+    that makes the ground flat and at height 0 behind ``x0`` [m], so a robot placed there lands on level ground.
+
+    Heights and analytic slopes, scalar (``math``) for the plant's single queries (the IR rays, ~140 a tick) and
+    vectorised (numpy) for its per-step batch; the same formula as a plain callable in a
+    :class:`HeightProfile`, without numpy's per-call overhead on scalars.
+
+    Attributes:
+        amplitude_m: a, the amplitude of each sine [m].
+        wavenumbers_per_m: k_i = 2 pi / wavelength_i [1/m].
+        phases_rad: phi_i [rad].
+        ramp_start_m: x0 [m]; ramp_length_m: L [m].
+    """
+
+    amplitude_m: float
+    wavenumbers_per_m: tuple[float, ...]
+    phases_rad: tuple[float, ...]
+    ramp_start_m: float = -0.2
+    ramp_length_m: float = 1.0
+
+    def __post_init__(self) -> None:
+        if len(self.wavenumbers_per_m) != len(self.phases_rad) or not self.wavenumbers_per_m:
+            raise ParameterError("SumOfSinesGround needs as many phases as wavenumbers (at least one): got "
+                                 f"{len(self.wavenumbers_per_m)} and {len(self.phases_rad)}")
+        if self.ramp_length_m <= 0:
+            raise ParameterError(f"ramp_length_m = {self.ramp_length_m} must be > 0")
+
+    def _ramp(self, x: float) -> tuple[float, float]:
+        u = (x - self.ramp_start_m) / self.ramp_length_m
+        if u <= 0.0:
+            return 0.0, 0.0
+        if u >= 1.0:
+            return 1.0, 0.0
+        return u, 1.0 / self.ramp_length_m
+
+    def height_m(self, x_m: float) -> float:
+        r, _ = self._ramp(x_m)
+        if r == 0.0:
+            return 0.0
+        w = 0.0
+        for k, p in zip(self.wavenumbers_per_m, self.phases_rad):
+            w += math.sin(k * x_m + p) - math.sin(p)
+        return self.amplitude_m * w * r
+
+    def slope(self, x_m: float) -> float:
+        r, dr = self._ramp(x_m)
+        a = self.amplitude_m
+        ks, ps = self.wavenumbers_per_m, self.phases_rad
+        s = a * sum(k * math.cos(k * x_m + p) for k, p in zip(ks, ps)) * r
+        if dr:
+            s += a * sum(math.sin(k * x_m + p) - math.sin(p) for k, p in zip(ks, ps)) * dr
+        return s
+
+    def height_and_slope(self, x_m: np.ndarray, h_out: np.ndarray, s_out: np.ndarray) -> None:
+        x = np.asarray(x_m, dtype=float)
+        k = np.asarray(self.wavenumbers_per_m)
+        p = np.asarray(self.phases_rad)
+        arg = np.multiply.outer(x, k) + p
+        u = (x - self.ramp_start_m) / self.ramp_length_m
+        r = np.clip(u, 0.0, 1.0)
+        dr = np.where((u > 0.0) & (u < 1.0), 1.0 / self.ramp_length_m, 0.0)
+        wave = self.amplitude_m * np.sum(np.sin(arg) - np.sin(p), axis=-1)
+        h_out[:] = wave * r
+        s_out[:] = self.amplitude_m * np.sum(k * np.cos(arg), axis=-1) * r + wave * dr
+
+
+__all__ = ["Terrain", "FlatGround", "HeightProfile", "SumOfSinesGround", "slope_ground", "sinusoidal_ground"]
