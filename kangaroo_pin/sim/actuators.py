@@ -112,10 +112,21 @@ TAIL_MOTOR = MotorParams(name="maxon RE 30 (310007, 24 V) + GP 32 C 33:1 + bevel
 """The tail drive (the bevel pair of Section IV taken as 1:1)."""
 
 
+def rotor_armature(robot, hip_motor: MotorParams, tail_motor: MotorParams) -> np.ndarray:
+    """(nv,) joint-space armature of ``robot`` (a KangarooModel): N^2 J_rotor on both hips and the tail, 0 elsewhere
+    [kg m^2]. The plant and the controller's model both put it in ``pin.Model.armature``."""
+    from kangaroo_pin.model import HIP_JOINTS, TAIL_JOINT
+
+    arm = np.zeros(robot.model.nv)
+    for joint, motor in ((HIP_JOINTS[0], hip_motor), (HIP_JOINTS[1], hip_motor), (TAIL_JOINT, tail_motor)):
+        arm[robot.v_index(joint)] = motor.reflected_inertia_kg_m2
+    return arm
+
+
 def leg_rim_speed_at_half_no_load_m_per_s(motor: MotorParams, rim_radius_m: float) -> float:
     """Rolling speed r * w of the rim at half the no-load speed, where the drive gives half its stall torque [m/s]."""
     return rim_radius_m * 0.5 * motor.no_load_speed_rad_per_s
 
 
-__all__ = ["MotorParams", "HIP_MOTOR", "TAIL_MOTOR", "leg_rim_speed_at_half_no_load_m_per_s"]
+__all__ = ["MotorParams", "HIP_MOTOR", "TAIL_MOTOR", "rotor_armature", "leg_rim_speed_at_half_no_load_m_per_s"]
 

@@ -32,7 +32,7 @@ from kangaroo_pin.errors import ParameterError, SimulationError, check_range
 from kangaroo_pin.model import SPRING_JOINTS, TAIL_JOINT, KangarooModel
 from kangaroo_pin.params import LegGeometry
 from kangaroo_pin.sim import contact as _c
-from kangaroo_pin.sim.actuators import HIP_MOTOR, TAIL_MOTOR, MotorParams
+from kangaroo_pin.sim.actuators import HIP_MOTOR, TAIL_MOTOR, MotorParams, rotor_armature
 from kangaroo_pin.sim.terrain import FlatGround, Terrain
 
 CANDIDATE_NAMES: tuple[str, ...] = ("arc_left", "arc_right", "body_front_bottom", "body_rear_bottom",
@@ -193,10 +193,7 @@ class Plant:
         self._spring_v = np.array([robot.v_index(j) for j in SPRING_JOINTS], dtype=np.int64)
         self._idx = np.array([list(self._act_v) + list(self._spring_v), list(self._act_q) + list(self._spring_q)],
                              dtype=np.int64)
-        arm = np.zeros(m.nv)
-        if cfg.reflect_rotor_inertia:
-            for k, mp in zip(self._act_v, (cfg.hip_motor, cfg.hip_motor, cfg.tail_motor)):
-                arm[k] = mp.reflected_inertia_kg_m2
+        arm = rotor_armature(robot, cfg.hip_motor, cfg.tail_motor) if cfg.reflect_rotor_inertia else np.zeros(m.nv)
         if cfg.lock_pitch:
             if robot.root != "sagittal":
                 raise ParameterError("lock_pitch needs the sagittal root")
