@@ -50,7 +50,7 @@ from kangaroo_pin.control.servo import RateEstimator, ServoGains, torque_limits,
 from kangaroo_pin.control.trajectories import LegFlightProfile, TailStanceProfile
 from kangaroo_pin.errors import ControlError, DatabaseError, ParameterError, check_range
 from kangaroo_pin.model import HIP_JOINTS, SPRING_JOINTS, TAIL_JOINT, KangarooModel, load_robot
-from kangaroo_pin.sim.actuators import HIP_MOTOR, TAIL_MOTOR, MotorParams
+from kangaroo_pin.sim.actuators import HIP_MOTOR, TAIL_MOTOR, MotorParams, rotor_armature
 from kangaroo_pin.sim.samples import MotorCommand, SensorSample
 
 Mode = Literal["open-loop", "tail-feedforward", "closed-loop"]
@@ -115,6 +115,15 @@ class ControllerConfig:
             raise ParameterError(f"mode = {self.mode!r}; valid modes: {', '.join(MODES)}")
         check_range("control_period_s", self.control_period_s, 0.0, 0.1, "s", low_open=True)
         check_range("pitch_target_rad", self.pitch_target_rad, -0.5, 0.5, "rad")
+        check_range("stance_stiff_fraction", self.stance_stiff_fraction, 0.0, 1.0)
+        check_range("stance_world_weight", self.stance_world_weight, 0.0, 1.0)
+        check_range("stance_pitch_integral_gain", self.stance_pitch_integral_gain, 0.0, 10.0)
+        check_range("stance_pitch_integral_limit_rad", self.stance_pitch_integral_limit_rad, 0.0, 0.5, "rad")
+        check_range("tail_return_limit_rad", self.tail_return_limit_rad, 0.0, math.pi, "rad")
+        check_range("rate_smoothing", self.rate_smoothing, 0.0, 1.0, high_open=True)
+        check_range("touchdown_leg_rate_scale", self.touchdown_leg_rate_scale, 0.0, 2.0)
+        if self.phase_signal not in ("vertical", "norm"):
+            raise ParameterError(f"phase_signal = {self.phase_signal!r}; valid: 'vertical', 'norm'")
 
 
 @dataclass(frozen=True)
@@ -168,10 +177,7 @@ class Controller:
         # the controller's model: the URDF robot plus the drives' rotor inertia reflected through the gearheads
         # (N^2 J_rotor = 3.6e-3 kg m^2: more than a leg's own inertia about the hip), as the datasheet gives it
         m = pin.Model(self.robot.model)
-        arm = np.zeros(m.nv)
-        for j, motor in ((HIP_JOINTS[0], c.hip_motor), (HIP_JOINTS[1], c.hip_motor), (TAIL_JOINT, c.tail_motor)):
-            arm[self.robot.v_index(j)] = motor.reflected_inertia_kg_m2
-        m.armature = arm
+        m.armature = rotor_armature(self.robot, c.hip_motor, c.tail_motor)
         self._model = m
         self._data = m.createData()
         self._ip = self.robot.pitch_q_index
@@ -391,14 +397,13 @@ class Controller:
         closed = c.mode == "closed-loop"
         stance = self.phase.phase == STANCE
         self._spring_est = 0.0
-        if stance and math.isfinite(est.height_m):  # once per tick: the QP's model and the gait use it
-            self._spring_est = self.stance_spring_angle(float(est.pitch_rad),
-                                                        0.5 * (float(self._angles[0]) + float(self._angles[1])),
-                                                        float(est.height_m))
+        hip_mean = 0.5 * (float(self._angles[0]) + float(self._angles[1]))
+        if stance and math.isfinite(est.height_m):  # once per tick: the QP's model and the speed estimate use it
+            self._spring_est = self.stance_spring_angle(float(est.pitch_rad), hip_mean, float(est.height_m))
         if stance and sample.imu is not None:
             f = sample.imu.accel_m_per_s2
-            self._speed.add(t, float(est.pitch_rad), 0.5 * (float(self._angles[0]) + float(self._angles[1])),
-                            self._spring_est, True, float(f[0]), float(f[2]), float(est.accel_bias_z_m_per_s2))
+            self._speed.add(t, float(est.pitch_rad), hip_mean, self._spring_est, True, float(f[0]), float(f[2]),
+                            float(est.accel_bias_z_m_per_s2))
         if closed:
             # the leg's reference is held in the world frame: in flight it aims at the landing angle whatever the
             # body does; in stance the servo error (world leg angle vs the R-SLIP's) no longer depends on the body

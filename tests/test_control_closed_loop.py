@@ -9,7 +9,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from kangaroo_pin.control.controller import Controller, ControllerConfig
+from kangaroo_pin.control.controller import Controller
 from kangaroo_pin.control.forward_speed import StanceForwardSpeed
 from kangaroo_pin.control.gait import ForwardSpeedLoop, GaitStabilizer, GaitStabilizerConfig
 from kangaroo_pin.control.pitch_qp import pitch_model

@@ -148,3 +148,12 @@ def test_gait_config_validation():
         GaitStabilizerConfig(forward_speed="radar")
     with pytest.raises(ParameterError, match="speed_feedback"):
         GaitStabilizerConfig(speed_feedback_rad_per_m_per_s=-1.0)
+
+
+def test_controller_config_refuses_out_of_range_settings():
+    with pytest.raises(ParameterError, match="stance_world_weight"):
+        ControllerConfig(stance_world_weight=1.5)
+    with pytest.raises(ParameterError, match="phase_signal"):
+        ControllerConfig(phase_signal="loudness")
+    with pytest.raises(ParameterError, match="touchdown_leg_rate_scale"):
+        ControllerConfig(touchdown_leg_rate_scale=-0.1)
