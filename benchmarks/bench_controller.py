@@ -8,9 +8,8 @@ second measurement, the HDF5 run log.
 
 from __future__ import annotations
 
-import sys
-
 import os
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -21,9 +20,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _results import write_results  # noqa: E402
 
 
-
 def tick_timings(seconds: float = 3.0, seeds: int = 3) -> dict:
     from kangaroo_pin.control.controller import Controller, ControllerConfig
+
     from kangaroo_pin.sim.backend_sim import SimBackend, SimConfig
 
     per_tick, qp_us, ekf_us = [], [], []

@@ -6,11 +6,10 @@ conditions) builds in under 2 minutes on this 2-core machine.
 
 from __future__ import annotations
 
-import sys
-
 import math
 import os
 import platform
+import sys
 import time
 from pathlib import Path
 
@@ -18,10 +17,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _results import RESULTS, write_results  # noqa: E402
-
-from kangaroo_pin.control.database import Grid, build_database, default_database_path, save_database
-from kangaroo_pin.control.database import load_default_database
-
+from kangaroo_pin.control.database import (
+    Grid,
+    build_database,
+    default_database_path,
+    load_default_database,
+    save_database,
+)
 
 
 def time_lookups(db, mode: str, n: int = 2000) -> float:

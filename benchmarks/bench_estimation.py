@@ -20,21 +20,23 @@ import time
 from pathlib import Path
 
 import numpy as np
-
 from kangaroo_pin.estimation import (
     ComplementaryFilter,
-    HoppingConfig,
     MadgwickFilter,
     PitchEkf,
     PitchEkfConfig,
-    hopping_trajectory,
-    nees_monte_carlo,
     pitch_errors,
     run_estimator,
-    sensor_geometry_from_model,
+)
+
+from kangaroo_pin.estimation_study import nees_monte_carlo
+from kangaroo_pin.robot.sensor_geometry import sensor_geometry_from_model
+from kangaroo_pin.sim.sensors import FaultConfig, SensorSuiteConfig
+from kangaroo_pin.sim.synthetic_hop import (
+    HoppingConfig,
+    hopping_trajectory,
     simulate_sensors,
 )
-from kangaroo_pin.sim.sensors import FaultConfig, SensorSuiteConfig
 
 OUT = Path(__file__).resolve().parent / "results" / "estimation.json"
 DEG = math.pi / 180

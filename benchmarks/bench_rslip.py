@@ -22,11 +22,16 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from kangaroo_pin.params import RSlipParams
-from kangaroo_pin.rslip import (eigenvalue_step_study, find_fixed_points, fixed_point_map, stride,
-                                touchdown_state)
+from kangaroo_pin.rslip import (
+    eigenvalue_step_study,
+    find_fixed_points,
+    fixed_point_map,
+    stride,
+    touchdown_state,
+)
 from kangaroo_pin.rslip.analysis import DEFAULT_ALPHA_GRID_RAD
-from kangaroo_pin.rslip.stride import default_step_s
 from kangaroo_pin.rslip.dynamics import accelerations, com_position, com_velocity
+from kangaroo_pin.rslip.stride import default_step_s
 
 OUT = Path(__file__).resolve().parent / "results" / "rslip.json"
 SPEEDS = [1.5, 1.8, 2.0, 2.5]

@@ -32,11 +32,11 @@ import numpy as np
 import pinocchio as pin
 
 from kangaroo_pin.model import load_robot
+from kangaroo_pin.robot.samples import MotorCommand
 from kangaroo_pin.sim import contact as _c
 from kangaroo_pin.sim.backend_sim import SimBackend, SimConfig
 from kangaroo_pin.sim.initial import touchdown_state
 from kangaroo_pin.sim.plant import Plant, PlantConfig
-from kangaroo_pin.sim.samples import MotorCommand
 from kangaroo_pin.sim.study import step_study
 
 OUT = Path(__file__).resolve().parent / "results" / "sim.json"

@@ -11,17 +11,15 @@ uses) is printed beside it. Writes benchmarks/results/stride_map.json.
 
 from __future__ import annotations
 
-import sys
-
 import argparse
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _results import write_results  # noqa: E402
-
 
 
 class _Dithered:
@@ -39,6 +37,7 @@ class _Dithered:
 
 def collect(seeds: int, seconds: float, dither_rad: float = 0.0) -> list[tuple[float, float, float, float, float]]:
     from kangaroo_pin.control.controller import Controller, ControllerConfig
+
     from kangaroo_pin.sim.backend_sim import SimBackend, SimConfig
 
     rng = np.random.default_rng(5)
@@ -82,6 +81,7 @@ def main(argv: list[str] | None = None) -> dict:
     cv, *_ = np.linalg.lstsq(X2, yv, rcond=None)
     rms = lambda X, c: math.degrees(float(np.sqrt(np.mean((X @ c - y) ** 2))))  # noqa: E731
     from kangaroo_pin.control.gait import GaitStabilizer
+
     from kangaroo_pin.params import RobotParams
 
     st = GaitStabilizer.from_rslip(1.5, math.radians(44), math.radians(58), RobotParams().rslip())

@@ -40,18 +40,33 @@ from typing import Literal
 
 import numpy as np
 import pinocchio as pin
-
 from kangaroo_pin.control.database import GaitDatabase, GaitEntry, load_default_database
 from kangaroo_pin.control.forward_speed import StanceForwardSpeed
-from kangaroo_pin.control.gait import ForwardSpeedLoop, GaitStabilizer, GaitStabilizerConfig
-from kangaroo_pin.control.phase import FLIGHT, STANCE, PhaseDetector, PhaseDetectorConfig
+from kangaroo_pin.control.gait import (
+    ForwardSpeedLoop,
+    GaitStabilizer,
+    GaitStabilizerConfig,
+)
+from kangaroo_pin.control.phase import (
+    FLIGHT,
+    STANCE,
+    PhaseDetector,
+    PhaseDetectorConfig,
+)
 from kangaroo_pin.control.pitch_qp import PitchQp, PitchQpConfig, QpResult, pitch_model
-from kangaroo_pin.control.servo import RateEstimator, ServoGains, torque_limits, voltage_for_torque
+from kangaroo_pin.control.servo import (
+    RateEstimator,
+    ServoGains,
+    torque_limits,
+    voltage_for_torque,
+)
 from kangaroo_pin.control.trajectories import LegFlightProfile, TailStanceProfile
+
 from kangaroo_pin.errors import ControlError, DatabaseError, ParameterError, check_range
-from kangaroo_pin.model import HIP_JOINTS, SPRING_JOINTS, TAIL_JOINT, KangarooModel, load_robot
-from kangaroo_pin.sim.actuators import HIP_MOTOR, TAIL_MOTOR, MotorParams, rotor_armature
-from kangaroo_pin.sim.samples import MotorCommand, SensorSample
+from kangaroo_pin.model import KangarooModel, load_robot
+from kangaroo_pin.robot.conventions import HIP_JOINTS, SPRING_JOINTS, TAIL_JOINT
+from kangaroo_pin.robot.drives import HIP_MOTOR, TAIL_MOTOR, MotorParams, rotor_armature
+from kangaroo_pin.robot.samples import MotorCommand, SensorSample
 
 Mode = Literal["open-loop", "tail-feedforward", "closed-loop"]
 MODES: tuple[str, ...] = ("open-loop", "tail-feedforward", "closed-loop")

@@ -32,9 +32,15 @@ from pathlib import Path
 from typing import Literal
 
 import numpy as np
-
 from kangaroo_pin.control.tail_law import tail_flight_trajectory
-from kangaroo_pin.control.trajectories import FlightProfileSettings, LegFlightProfile, Quintic, TailStanceProfile, fit_quintic
+from kangaroo_pin.control.trajectories import (
+    FlightProfileSettings,
+    LegFlightProfile,
+    Quintic,
+    TailStanceProfile,
+    fit_quintic,
+)
+
 from kangaroo_pin.errors import DatabaseError, KangarooError, ParameterError
 from kangaroo_pin.params import RobotParams, RSlipParams
 

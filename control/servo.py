@@ -1,6 +1,6 @@
 """Joint servo: PD feedback plus feedforward torque, turned into a motor voltage through the drive's model.
 
-The controller knows each drive from its datasheet (:class:`~kangaroo_pin.sim.actuators.MotorParams`, the same
+The controller knows each drive from its datasheet (:class:`~kangaroo_pin.robot.drives.MotorParams`, the same
 type the plant uses, but the controller's own copy: a mismatch is possible and tested). Voltage for a torque:
 
     i = tau / (eta N k_t),   V = R i + k_e N qdot   (k_e = k_t in SI),   clipped to the supply.
@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from kangaroo_pin.errors import check_range
-from kangaroo_pin.sim.actuators import MotorParams
+from kangaroo_pin.robot.drives import MotorParams
 
 
 @dataclass(frozen=True)

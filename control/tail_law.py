@@ -25,11 +25,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-
 from kangaroo_pin.control.trajectories import LegFlightProfile, Quintic, fit_quintic
+
 from kangaroo_pin.errors import ParameterError
-from kangaroo_pin.model import HIP_JOINTS, SPRING_JOINTS, TAIL_JOINT, KangarooModel
+from kangaroo_pin.model import KangarooModel
 from kangaroo_pin.params import LegGeometry, RobotParams
+from kangaroo_pin.robot.conventions import HIP_JOINTS, SPRING_JOINTS, TAIL_JOINT
 
 ANGULAR_Y_ROW: int = 4  # row of A_G holding the angular momentum about y (pitch axis)
 
@@ -169,8 +170,13 @@ class PlanarBodies:
 
     @classmethod
     def from_params(cls, params: RobotParams) -> PlanarBodies:
-        from kangaroo_pin.urdf_gen import (body_mass_properties, combine, leg_link_mass_properties,
-                                           tail_mass_properties, MassProperties)
+        from kangaroo_pin.urdf_gen import (
+            MassProperties,
+            body_mass_properties,
+            combine,
+            leg_link_mass_properties,
+            tail_mass_properties,
+        )
 
         rod, arc = leg_link_mass_properties(params)
         sx, sz = LegGeometry(params).spring_in_hip

@@ -18,23 +18,12 @@ from kangaroo_pin.estimation.evaluation import (
     EstimateLog,
     NeesResult,
     nees,
-    nees_monte_carlo,
     pitch_errors,
     run_estimator,
-)
-from kangaroo_pin.estimation.geometry import SensorGeometry, sensor_geometry_from_model
-from kangaroo_pin.estimation.trajectory import (
-    HoppingConfig,
-    SimulatedRun,
-    TruthTrajectory,
-    hopping_trajectory,
-    simulate_sensors,
 )
 
 __all__ = [
     "PitchEkf", "PitchEkfConfig", "PitchEstimate", "Rejection", "STATE_NAMES", "N_STATES",
     "ComplementaryFilter", "ComplementaryConfig", "MadgwickFilter", "MadgwickConfig",
-    "SensorGeometry", "sensor_geometry_from_model",
-    "TruthTrajectory", "HoppingConfig", "hopping_trajectory", "SimulatedRun", "simulate_sensors",
-    "EstimateLog", "run_estimator", "pitch_errors", "nees", "nees_monte_carlo", "NeesResult",
+    "EstimateLog", "run_estimator", "pitch_errors", "nees", "NeesResult",
 ]

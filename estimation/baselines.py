@@ -19,11 +19,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from kangaroo_pin.estimation.ekf import PitchEstimate
 
 from kangaroo_pin.errors import check_range
-from kangaroo_pin.estimation.ekf import PitchEstimate
-from kangaroo_pin.sim.samples import SensorSample
-from kangaroo_pin.sim.sensors import STANDARD_GRAVITY
+from kangaroo_pin.robot.conventions import STANDARD_GRAVITY_M_PER_S2 as STANDARD_GRAVITY
+from kangaroo_pin.robot.samples import SensorSample
 
 
 class _GyroCalibration:

@@ -12,7 +12,8 @@ from dataclasses import dataclass, field
 from scipy.stats import chi2, norm
 
 from kangaroo_pin.errors import ParameterError, check_range
-from kangaroo_pin.sim.sensors import STANDARD_GRAVITY, SensorSuiteConfig
+from kangaroo_pin.robot.conventions import STANDARD_GRAVITY_M_PER_S2 as STANDARD_GRAVITY
+from kangaroo_pin.robot.sensor_specs import SensorSpecs
 
 _DEG = math.pi / 180.0
 
@@ -27,7 +28,8 @@ class PitchEkfConfig:
     """Pitch EKF configuration. Units in the names; every default is documented in docs/estimation.md.
 
     Sensor knowledge:
-        sensors: the sensor suite the filter reads (datasheet figures: noise, ranges, IR curve, ADC, latency).
+        sensors: the sensors' specifications the filter reads (datasheet figures: noise, ranges, IR curve, ADC,
+            latency).
 
     Initial estimate (mean and 1-sigma):
         initial_pitch_rad / initial_pitch_std_rad, initial_height_m / initial_height_std_m (IMU origin above the
@@ -71,7 +73,7 @@ class PitchEkfConfig:
         max_dt_s: a gap between samples longer than this is flagged ``time_gap`` (the prediction still runs).
     """
 
-    sensors: SensorSuiteConfig = field(default_factory=SensorSuiteConfig)
+    sensors: SensorSpecs = field(default_factory=SensorSpecs)
     gravity_m_per_s2: float = STANDARD_GRAVITY
 
     initial_pitch_rad: float = 0.0
@@ -116,8 +118,10 @@ class PitchEkfConfig:
     max_dt_s: float = 0.02
 
     def __post_init__(self) -> None:
-        if not isinstance(self.sensors, SensorSuiteConfig):
-            raise ParameterError(f"PitchEkfConfig.sensors must be a SensorSuiteConfig; got {type(self.sensors)}")
+        if not isinstance(self.sensors, SensorSpecs):
+            raise ParameterError(f"PitchEkfConfig.sensors must be a SensorSpecs; got {type(self.sensors)}")
+        # the filter knows the sensors' specifications only (a simulated suite's fault schedule is not its business)
+        object.__setattr__(self, "sensors", self.sensors.specs())
         check_range("gravity_m_per_s2", self.gravity_m_per_s2, 0.0, 100.0, "m/s^2", low_open=True)
         check_range("initial_pitch_rad", self.initial_pitch_rad, -math.pi / 2, math.pi / 2, "rad",
                     low_open=True, high_open=True)
@@ -167,7 +171,7 @@ class PitchEkfConfig:
         return self.sensors.imu.sample_period_s
 
     @classmethod
-    def matched_to(cls, sensors: SensorSuiteConfig, **overrides) -> PitchEkfConfig:
+    def matched_to(cls, sensors: SensorSpecs, **overrides) -> PitchEkfConfig:
         """A config whose sensor knowledge is ``sensors`` (e.g. the simulation's), other fields default or as
         given."""
         return cls(sensors=sensors, **overrides)

@@ -35,17 +35,20 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
+from kangaroo_pin.estimation.config import N_STATES, STATE_NAMES, PitchEkfConfig
+from kangaroo_pin.estimation.kernels import propagate_covariance
 
 from kangaroo_pin.errors import EstimationError
-from kangaroo_pin.estimation.config import N_STATES, STATE_NAMES, PitchEkfConfig
-from kangaroo_pin.estimation.geometry import SensorGeometry, sensor_geometry_from_model
-from kangaroo_pin.estimation.kernels import propagate_covariance
-from kangaroo_pin.sim.samples import IrSample, SensorSample
-from kangaroo_pin.sim.sensor_ir import (
+from kangaroo_pin.robot.ir_sensor import (
     ADC_MAX_CODE,
     ir_distance_from_code,
     ir_range_sigma_m,
     ir_valid_code_range,
+)
+from kangaroo_pin.robot.samples import IrSample, SensorSample
+from kangaroo_pin.robot.sensor_geometry import (
+    SensorGeometry,
+    sensor_geometry_from_model,
 )
 
 # Rejection reasons (stable strings; counted in PitchEkf.rejection_counts).

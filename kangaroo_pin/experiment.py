@@ -4,7 +4,7 @@
 >>> result = run_experiment(ExperimentConfig(controller="closed-loop", strides=20, seed=3), out_dir="runs/demo")
 >>> result.summary()["strides_completed"]
 
-The controller only sees sensor samples and sends motor voltages (:class:`~kangaroo_pin.sim.backend.Backend`);
+The controller only sees sensor samples and sends motor voltages (:class:`~kangaroo_pin.robot.backend.Backend`);
 the runner alone reads the simulation's truth, to judge the run (strides, failures, pitch) and to log it.
 
 Disturbance cases (all off by default): a plant whose body mass and leg stiffness differ from what the

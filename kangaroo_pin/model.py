@@ -25,14 +25,11 @@ import pinocchio as pin
 from kangaroo_pin import momentum
 from kangaroo_pin.errors import FrameNotFound, ModelError, ParameterError
 from kangaroo_pin.params import RobotParams
+from kangaroo_pin.robot.conventions import HIP_JOINTS, TAIL_JOINT
 from kangaroo_pin.validation import validate_urdf
 
 RootKind = Literal["sagittal", "free-flyer"]
 ROOT_KINDS: tuple[str, ...] = ("sagittal", "free-flyer")
-HIP_JOINTS: tuple[str, str] = ("hip_left", "hip_right")
-SPRING_JOINTS: tuple[str, str] = ("spring_left", "spring_right")
-TAIL_JOINT: str = "tail"
-SENSOR_FRAMES: tuple[str, ...] = ("imu", "ir_front", "ir_rear")
 
 
 def default_urdf_path() -> Path:

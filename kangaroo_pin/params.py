@@ -34,9 +34,7 @@ import math
 from dataclasses import dataclass, field
 
 from kangaroo_pin.errors import ParameterError, check_range
-
-GRAVITY_M_PER_S2: float = 9.81
-"""Standard gravity used throughout [m/s^2]."""
+from kangaroo_pin.robot.conventions import GRAVITY_M_PER_S2
 
 LEG_STIFFNESS_ONE_LEG_NM_PER_RAD: float = 16.2
 """K_t of Table I: torsional stiffness measured on one fibreglass leg [N·m/rad]."""

@@ -6,13 +6,18 @@ import math
 
 import numpy as np
 import pytest
-
 from kangaroo_pin.control.controller import Controller, ControllerConfig
-from kangaroo_pin.control.phase import FLIGHT, STANCE, PhaseDetector, PhaseDetectorConfig
+from kangaroo_pin.control.phase import (
+    FLIGHT,
+    STANCE,
+    PhaseDetector,
+    PhaseDetectorConfig,
+)
 from kangaroo_pin.control.pitch_qp import QpResult
 from kangaroo_pin.control.servo import RateEstimator, torque_limits, voltage_for_torque
+
 from kangaroo_pin.errors import ControlError, ParameterError
-from kangaroo_pin.sim.actuators import HIP_MOTOR
+from kangaroo_pin.robot.drives import HIP_MOTOR
 
 
 def test_voltage_for_torque_inverts_the_drive_model():
@@ -118,6 +123,7 @@ def test_gait_stabilizer_law():
     import math
 
     from kangaroo_pin.control.gait import GaitStabilizer
+
     from kangaroo_pin.params import RSlipParams
     from kangaroo_pin.rslip import next_alpha
 

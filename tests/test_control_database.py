@@ -7,10 +7,20 @@ import zipfile
 
 import numpy as np
 import pytest
+from kangaroo_pin.control.database import (
+    ARRAY_FIELDS,
+    FORMAT_VERSION,
+    BuildSettings,
+    Grid,
+    Status,
+    build_condition,
+    build_database,
+    default_database_path,
+    load_database,
+    load_default_database,
+    save_database,
+)
 
-from kangaroo_pin.control.database import (ARRAY_FIELDS, FORMAT_VERSION, BuildSettings, Grid, Status, build_condition,
-                                           build_database, default_database_path, load_database,
-                                           load_default_database, save_database)
 from kangaroo_pin.errors import DatabaseError
 from kangaroo_pin.model import load_robot
 from kangaroo_pin.params import RobotParams

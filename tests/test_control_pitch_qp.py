@@ -9,9 +9,14 @@ import pinocchio as pin
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from kangaroo_pin.control.pitch_qp import (
+    PitchModel,
+    PitchQp,
+    PitchQpConfig,
+    pitch_model,
+)
 
 from kangaroo_pin import load_robot
-from kangaroo_pin.control.pitch_qp import PitchModel, PitchQp, PitchQpConfig, pitch_model
 
 TAIL_LIMITS = (0.0, 0.5 * math.pi)
 

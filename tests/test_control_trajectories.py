@@ -6,9 +6,14 @@ import math
 
 import numpy as np
 import pytest
+from kangaroo_pin.control.trajectories import (
+    FlightProfileSettings,
+    LegFlightProfile,
+    Quintic,
+    TailStanceProfile,
+    fit_quintic,
+)
 
-from kangaroo_pin.control.trajectories import (FlightProfileSettings, LegFlightProfile, Quintic, TailStanceProfile,
-                                               fit_quintic)
 from kangaroo_pin.errors import ParameterError
 
 

@@ -6,9 +6,14 @@ import math
 
 import numpy as np
 import pytest
+from kangaroo_pin.estimation import (
+    ComplementaryConfig,
+    ComplementaryFilter,
+    MadgwickConfig,
+    MadgwickFilter,
+)
 
-from kangaroo_pin.estimation import ComplementaryConfig, ComplementaryFilter, MadgwickConfig, MadgwickFilter
-from kangaroo_pin.sim.samples import ImuSample, SensorSample
+from kangaroo_pin.robot.samples import ImuSample, SensorSample
 
 G = 9.80665
 TICK = 0.002

@@ -8,20 +8,21 @@ import math
 
 import numpy as np
 import pytest
+from kangaroo_pin.estimation import PitchEkf, PitchEkfConfig
+from kangaroo_pin.estimation import ekf as ekf_mod
 
 from kangaroo_pin.errors import EstimationError, ParameterError
-from kangaroo_pin.estimation import PitchEkf, PitchEkfConfig, sensor_geometry_from_model
-from kangaroo_pin.estimation import ekf as ekf_mod
 from kangaroo_pin.model import load_robot
-from kangaroo_pin.sim.samples import ImuSample, IrSample, SensorSample
-from kangaroo_pin.sim.sensors import (
+from kangaroo_pin.robot.ir_sensor import (
     AdcConfig,
     IrConfig,
-    SensorSuiteConfig,
     adc_code_from_voltage,
     ir_valid_code_range,
     ir_voltage_from_distance,
 )
+from kangaroo_pin.robot.samples import ImuSample, IrSample, SensorSample
+from kangaroo_pin.robot.sensor_geometry import sensor_geometry_from_model
+from kangaroo_pin.sim.sensors import SensorSuiteConfig
 
 G = 9.80665
 TICK = 0.002

@@ -12,22 +12,25 @@ import math
 
 import numpy as np
 import pytest
-
 from kangaroo_pin.estimation import (
     ComplementaryFilter,
-    HoppingConfig,
     MadgwickFilter,
     PitchEkf,
     PitchEkfConfig,
-    TruthTrajectory,
-    hopping_trajectory,
-    nees_monte_carlo,
     pitch_errors,
     run_estimator,
-    sensor_geometry_from_model,
+)
+
+from kangaroo_pin.estimation_study import nees_monte_carlo
+from kangaroo_pin.robot.conventions import STANDARD_GRAVITY_M_PER_S2 as STANDARD_GRAVITY
+from kangaroo_pin.robot.sensor_geometry import sensor_geometry_from_model
+from kangaroo_pin.sim.sensors import FaultConfig, SensorSuiteConfig
+from kangaroo_pin.sim.synthetic_hop import (
+    HoppingConfig,
+    TruthTrajectory,
+    hopping_trajectory,
     simulate_sensors,
 )
-from kangaroo_pin.sim.sensors import STANDARD_GRAVITY, FaultConfig, SensorSuiteConfig
 
 DEG = math.pi / 180
 

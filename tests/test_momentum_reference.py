@@ -6,8 +6,13 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from kangaroo_pin.momentum import (centroidal_map, centroidal_map_time_variation, centroidal_momentum,
-                                   centroidal_momentum_bias, centroidal_momentum_from_bodies)
+from kangaroo_pin.momentum import (
+    centroidal_map,
+    centroidal_map_time_variation,
+    centroidal_momentum,
+    centroidal_momentum_bias,
+    centroidal_momentum_from_bodies,
+)
 
 erd = pytest.importorskip("example_robot_data", reason="example-robot-data-loaders (the test extra) is needed")
 

@@ -8,8 +8,16 @@ import numpy as np
 import pytest
 
 from kangaroo_pin.errors import ParameterError
-from kangaroo_pin.rslip import (basin_of_attraction, eigenvalue_step_study, find_fixed_points, fixed_point_map,
-                                next_alpha, plot_fixed_point_map, return_map_eigenvalue, stride)
+from kangaroo_pin.rslip import (
+    basin_of_attraction,
+    eigenvalue_step_study,
+    find_fixed_points,
+    fixed_point_map,
+    next_alpha,
+    plot_fixed_point_map,
+    return_map_eigenvalue,
+    stride,
+)
 
 D = np.radians
 

@@ -16,8 +16,14 @@ import numpy as np
 import pytest
 
 from kangaroo_pin import __version__
-from kangaroo_pin.runlog import (RunLogError, RunLogExistsError, RunLogSchemaError, RunLogWriter, read_run_log,
-                                 resolve_log_path)
+from kangaroo_pin.runlog import (
+    RunLogError,
+    RunLogExistsError,
+    RunLogSchemaError,
+    RunLogWriter,
+    read_run_log,
+    resolve_log_path,
+)
 
 CONFIG = {"duration_s": 1.5, "seed": 7, "controller": {"rate_hz": 500, "gains": [1.0, 2.5]}, "name": "demo"}
 

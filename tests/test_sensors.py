@@ -9,16 +9,10 @@ import numpy as np
 import pytest
 
 from kangaroo_pin.errors import ParameterError
-from kangaroo_pin.sim.samples import SensorTruth
-from kangaroo_pin.sim.sensor_ir import ADC_MAX_CODE
-from kangaroo_pin.sim.sensors import (
+from kangaroo_pin.robot.ir_sensor import (
+    ADC_MAX_CODE,
     AdcConfig,
-    EncoderConfig,
-    FaultConfig,
-    ImuConfig,
     IrConfig,
-    SensorSuite,
-    SensorSuiteConfig,
     adc_code_from_voltage,
     ir_distance_from_code,
     ir_distance_from_voltage,
@@ -27,6 +21,9 @@ from kangaroo_pin.sim.sensors import (
     ir_voltage_from_distance,
     voltage_from_adc_code,
 )
+from kangaroo_pin.robot.sensor_specs import EncoderConfig, ImuConfig
+from kangaroo_pin.sim.sensor_truth import SensorTruth
+from kangaroo_pin.sim.sensors import FaultConfig, SensorSuite, SensorSuiteConfig
 
 TICK = 0.002
 

@@ -4,7 +4,6 @@ within a flight phase)."""
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -12,8 +11,8 @@ from hypothesis import strategies as st
 
 from kangaroo_pin.errors import ParameterError
 from kangaroo_pin.model import load_robot
+from kangaroo_pin.robot.drives import HIP_MOTOR, TAIL_MOTOR, MotorParams
 from kangaroo_pin.sim import contact as _c
-from kangaroo_pin.sim.actuators import HIP_MOTOR, TAIL_MOTOR, MotorParams
 from kangaroo_pin.sim.plant import Plant, PlantConfig
 
 M = HIP_MOTOR

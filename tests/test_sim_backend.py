@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from kangaroo_pin.model import load_robot
-from kangaroo_pin.sim.backend import Backend
+from kangaroo_pin.robot.backend import Backend
+from kangaroo_pin.robot.samples import MotorCommand, SensorSample
 from kangaroo_pin.sim.backend_sim import SimBackend, SimConfig
 from kangaroo_pin.sim.initial import DropCondition, TouchdownCondition
 from kangaroo_pin.sim.plant import PlantConfig
-from kangaroo_pin.sim.samples import MotorCommand, SensorSample
 
 
 class RecordingSensors:

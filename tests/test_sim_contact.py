@@ -10,9 +10,18 @@ import numpy as np
 import pytest
 
 from kangaroo_pin.model import load_robot
-from kangaroo_pin.sim.initial import drop_state, hip_angle_for_landing_angle, touchdown_state
+from kangaroo_pin.sim.initial import (
+    drop_state,
+    hip_angle_for_landing_angle,
+    touchdown_state,
+)
 from kangaroo_pin.sim.plant import CANDIDATE_NAMES, Plant, PlantConfig
-from kangaroo_pin.sim.terrain import FlatGround, HeightProfile, sinusoidal_ground, slope_ground
+from kangaroo_pin.sim.terrain import (
+    FlatGround,
+    HeightProfile,
+    sinusoidal_ground,
+    slope_ground,
+)
 
 V, ALPHA, BETA = 1.5, math.radians(44.0), math.radians(58.0)
 

@@ -11,9 +11,9 @@ import pytest
 
 from kangaroo_pin.errors import ParameterError, SimulationError
 from kangaroo_pin.model import load_robot
+from kangaroo_pin.robot.samples import MotorCommand, SensorSample
 from kangaroo_pin.sim.backend_sim import SimBackend, SimConfig
 from kangaroo_pin.sim.plant import Plant, PlantConfig, PlantDiverged
-from kangaroo_pin.sim.samples import MotorCommand, SensorSample
 from kangaroo_pin.sim.terrain import HeightProfile
 
 

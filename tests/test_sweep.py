@@ -12,8 +12,17 @@ from pathlib import Path
 
 import pytest
 
-from kangaroo_pin.sweep import (RESULTS_FILE, SweepError, check_task, get_task, grid, load_results, params_key,
-                                run_sweep, summarize)
+from kangaroo_pin.sweep import (
+    RESULTS_FILE,
+    SweepError,
+    check_task,
+    get_task,
+    grid,
+    load_results,
+    params_key,
+    run_sweep,
+    summarize,
+)
 
 
 def _lines(store: Path) -> list[dict]:

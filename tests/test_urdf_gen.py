@@ -7,7 +7,12 @@ import pytest
 
 from kangaroo_pin.model import default_urdf_path
 from kangaroo_pin.params import RobotParams
-from kangaroo_pin.urdf_gen import (box_inertia, strip_arc_mass_properties, urdf_text, write_urdf)
+from kangaroo_pin.urdf_gen import (
+    box_inertia,
+    strip_arc_mass_properties,
+    urdf_text,
+    write_urdf,
+)
 
 
 def test_shipped_urdf_is_current():

@@ -7,9 +7,8 @@ import os
 from pathlib import Path
 
 from kangaroo_pin.cli import main
-from kangaroo_pin.viz.synthetic import write_synthetic_log
-
 from kangaroo_pin.viz._server import child_server_pids as meshcat_servers_of
+from kangaroo_pin.viz.synthetic import write_synthetic_log
 
 
 def test_replay_cli(tmp_path: Path, capsys) -> None:

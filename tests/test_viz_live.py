@@ -15,7 +15,6 @@ import pytest
 
 from kangaroo_pin.model import load_robot
 from kangaroo_pin.viz import LiveViewer, ViewerError
-
 from kangaroo_pin.viz._server import child_server_pids as meshcat_servers_of
 
 

@@ -14,7 +14,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("database", help="the offline gait database (build, show, plot)")
     verbs = p.add_subparsers(dest="verb", metavar="<verb>", required=True)
     b = verbs.add_parser("build", help="build the database over a grid of touchdown conditions")
-    from kangaroo_pin.control.database import DEFAULT_ALPHAS_DEG, DEFAULT_BETAS_DEG, DEFAULT_SPEEDS
+    from kangaroo_pin.control.database import (
+        DEFAULT_ALPHAS_DEG,
+        DEFAULT_BETAS_DEG,
+        DEFAULT_SPEEDS,
+    )
 
     b.add_argument("--speeds", nargs=3, type=float, metavar=("START", "STOP", "STEP"), default=DEFAULT_SPEEDS,
                    help="touchdown speed range [m/s] (default %(default)s)")
@@ -50,7 +54,12 @@ def _load(args):
 
 
 def _build(args: argparse.Namespace) -> int:
-    from kangaroo_pin.control.database import Grid, build_database, default_database_path, save_database
+    from kangaroo_pin.control.database import (
+        Grid,
+        build_database,
+        default_database_path,
+        save_database,
+    )
     grid = Grid.from_ranges(tuple(args.speeds), tuple(args.alphas), tuple(args.betas))
     out = args.out or str(default_database_path())
     from tqdm import tqdm

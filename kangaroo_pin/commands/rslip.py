@@ -5,7 +5,14 @@ from __future__ import annotations
 import argparse
 import time
 
-from kangaroo_pin.commands._common import add_json_flag, deg, print_json, print_table, progress, rad
+from kangaroo_pin.commands._common import (
+    add_json_flag,
+    deg,
+    print_json,
+    print_table,
+    progress,
+    rad,
+)
 from kangaroo_pin.params import RSlipParams
 
 

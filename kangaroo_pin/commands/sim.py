@@ -6,7 +6,13 @@ import argparse
 import math
 import time
 
-from kangaroo_pin.commands._common import add_json_flag, deg, print_json, print_table, rad
+from kangaroo_pin.commands._common import (
+    add_json_flag,
+    deg,
+    print_json,
+    print_table,
+    rad,
+)
 
 
 def _plant(args: argparse.Namespace):

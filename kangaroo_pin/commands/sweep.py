@@ -77,7 +77,13 @@ def _list_tasks() -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from kangaroo_pin.sweep import SweepError, get_task, load_task_providers, run_sweep, summarize
+    from kangaroo_pin.sweep import (
+        SweepError,
+        get_task,
+        load_task_providers,
+        run_sweep,
+        summarize,
+    )
 
     load_task_providers()
     if args.list:

@@ -9,11 +9,26 @@ Radians and SI inside; conventions and derivation in docs/rslip.md.
 
 from __future__ import annotations
 
-from kangaroo_pin.rslip.analysis import (BasinResult, FixedPoint, MapPoint, basin_of_attraction,
-                                         eigenvalue_step_study, find_fixed_points, fixed_point_map, next_alpha,
-                                         return_map_eigenvalue)
-from kangaroo_pin.rslip.stride import (FailureCause, StrideResult, beta_range_rad, default_step_s, stride,
-                                       touchdown_state, validate_touchdown)
+from kangaroo_pin.rslip.analysis import (
+    BasinResult,
+    FixedPoint,
+    MapPoint,
+    basin_of_attraction,
+    eigenvalue_step_study,
+    find_fixed_points,
+    fixed_point_map,
+    next_alpha,
+    return_map_eigenvalue,
+)
+from kangaroo_pin.rslip.stride import (
+    FailureCause,
+    StrideResult,
+    beta_range_rad,
+    default_step_s,
+    stride,
+    touchdown_state,
+    validate_touchdown,
+)
 
 __all__ = ["stride", "StrideResult", "FailureCause", "touchdown_state", "validate_touchdown", "beta_range_rad",
            "default_step_s", "next_alpha", "find_fixed_points", "FixedPoint", "MapPoint", "return_map_eigenvalue",

@@ -21,8 +21,13 @@ from scipy.optimize import brentq
 from kangaroo_pin.errors import check_range
 from kangaroo_pin.params import RSlipParams
 from kangaroo_pin.rslip import integrator as _int
-from kangaroo_pin.rslip.stride import (DEFAULT_MAX_STANCE_TIME_S, DEFAULT_PARAMS, default_step_s,
-                                       param_vector, validate_touchdown)
+from kangaroo_pin.rslip.stride import (
+    DEFAULT_MAX_STANCE_TIME_S,
+    DEFAULT_PARAMS,
+    default_step_s,
+    param_vector,
+    validate_touchdown,
+)
 
 __all__ = ["FixedPoint", "MapPoint", "BasinResult", "next_alpha", "find_fixed_points", "return_map_eigenvalue",
            "eigenvalue_step_study", "basin_of_attraction", "fixed_point_map", "DEFAULT_ALPHA_GRID_RAD"]

@@ -26,7 +26,12 @@ import math
 import numpy as np
 from numba import njit
 
-from kangaroo_pin.rslip.dynamics import accelerations, com_position, com_velocity, energy
+from kangaroo_pin.rslip.dynamics import (
+    accelerations,
+    com_position,
+    com_velocity,
+    energy,
+)
 
 OK = 0
 HIT_GROUND = 1

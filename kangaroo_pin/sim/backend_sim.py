@@ -7,7 +7,7 @@
 
 Each :meth:`SimBackend.step` holds the command's voltages (zero-order hold) over one control period (2 ms, the
 sbRIO's 500 Hz loop), runs the plant for ``control_period / dt`` physics steps, then computes the sensors' true
-quantities (:class:`~kangaroo_pin.sim.samples.SensorTruth`) from Pinocchio and hands them to the
+quantities (:class:`~kangaroo_pin.sim.sensor_truth.SensorTruth`) from Pinocchio and hands them to the
 :class:`~kangaroo_pin.sim.sensors.SensorSuite`:
 
 * gyro: angular velocity of the ``imu`` frame, in that frame;
@@ -31,9 +31,11 @@ import numpy as np
 
 from kangaroo_pin.errors import ParameterError, SimulationError, check_range
 from kangaroo_pin.model import KangarooModel, load_robot
+from kangaroo_pin.robot.conventions import ACTUATED_JOINTS
+from kangaroo_pin.robot.samples import MotorCommand, SensorSample
 from kangaroo_pin.sim.initial import InitialCondition, TouchdownCondition
 from kangaroo_pin.sim.plant import Plant, PlantConfig, PlantDiverged, TruthSample
-from kangaroo_pin.sim.samples import ACTUATED_JOINTS, MotorCommand, SensorSample, SensorTruth
+from kangaroo_pin.sim.sensor_truth import SensorTruth
 from kangaroo_pin.sim.terrain import FlatGround, Terrain
 
 IR_FRAMES: tuple[str, str] = ("ir_front", "ir_rear")
@@ -41,7 +43,8 @@ IR_FRAMES: tuple[str, str] = ("ir_front", "ir_rear")
 
 def default_sensor_config():
     """The sensor suite's defaults with encoder counts matching the drives: 500 lines x4 x 33:1 gearhead."""
-    from kangaroo_pin.sim.sensors import EncoderConfig, SensorSuiteConfig
+    from kangaroo_pin.robot.sensor_specs import EncoderConfig
+    from kangaroo_pin.sim.sensors import SensorSuiteConfig
 
     return SensorSuiteConfig(encoders=EncoderConfig(counts_per_rev=500 * 4 * 33))
 
@@ -76,7 +79,7 @@ class SimConfig:
 
 
 class SimBackend:
-    """The plant + sensors as a :class:`~kangaroo_pin.sim.backend.Backend`.
+    """The plant + sensors as a :class:`~kangaroo_pin.robot.backend.Backend`.
 
     Args:
         config: episode settings.

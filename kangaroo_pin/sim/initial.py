@@ -22,7 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from kangaroo_pin.errors import ParameterError, check_range
-from kangaroo_pin.model import HIP_JOINTS, KangarooModel
+from kangaroo_pin.model import KangarooModel
+from kangaroo_pin.robot.conventions import HIP_JOINTS
 
 
 def hip_angle_for_landing_angle(beta_rad: float, pitch_rad: float = 0.0) -> float:

@@ -11,7 +11,7 @@ One physics step of length dt [s] (default 0.5 ms, see docs/sim.md for the step 
    ``pin.computeMinverse``, impulses on the Delassus matrix W = J M^-1 J^T (projected Gauss-Seidel with an exact
    per-contact Coulomb solve), v+ = v_f + M^-1 J^T lambda, q+ = q + dt v+.
 
-Generalised torques: the three drives (:mod:`kangaroo_pin.sim.actuators`, voltage held over the control period)
+Generalised torques: the three drives (:mod:`kangaroo_pin.robot.drives`, voltage held over the control period)
 and the spring joints tau = -K q - b qdot (K, b from RobotParams; the URDF's <dynamics damping> is not read,
 Pinocchio's ABA ignores ``model.damping``). The drives' rotor inertia N^2 J_rotor is put in ``model.armature``.
 
@@ -29,10 +29,11 @@ import numpy as np
 import pinocchio as pin
 
 from kangaroo_pin.errors import ParameterError, SimulationError, check_range
-from kangaroo_pin.model import SPRING_JOINTS, TAIL_JOINT, KangarooModel
+from kangaroo_pin.model import KangarooModel
 from kangaroo_pin.params import LegGeometry
+from kangaroo_pin.robot.conventions import SPRING_JOINTS, TAIL_JOINT
+from kangaroo_pin.robot.drives import HIP_MOTOR, TAIL_MOTOR, MotorParams, rotor_armature
 from kangaroo_pin.sim import contact as _c
-from kangaroo_pin.sim.actuators import HIP_MOTOR, TAIL_MOTOR, MotorParams, rotor_armature
 from kangaroo_pin.sim.terrain import FlatGround, Terrain
 
 CANDIDATE_NAMES: tuple[str, ...] = ("arc_left", "arc_right", "body_front_bottom", "body_rear_bottom",

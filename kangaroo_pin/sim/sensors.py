@@ -2,8 +2,8 @@
 and the joint encoders, each with its own rate, noise, bias, latency and scheduled faults.
 
 The plant builds one :class:`SensorSuite` per episode and calls :meth:`SensorSuite.sample` once per 2 ms control
-tick with the true physical quantities (:class:`~kangaroo_pin.sim.samples.SensorTruth`); it returns the
-:class:`~kangaroo_pin.sim.samples.SensorSample` the controller gets (``None`` where a sensor has no new reading).
+tick with the true physical quantities (:class:`~kangaroo_pin.sim.sensor_truth.SensorTruth`); it returns the
+:class:`~kangaroo_pin.robot.samples.SensorSample` the controller gets (``None`` where a sensor has no new reading).
 
 Figures (all defaults; sources in the docstrings and in docs/estimation.md):
 
@@ -14,7 +14,7 @@ Figures (all defaults; sources in the docstrings and in docs/estimation.md):
   330 Hz, 3 deg/s, 0.007 deg/s) are quoted from the ADIS16405 datasheet in an Analog Devices EngineerZone thread
   (ez.analog.com thread 13821); the ADIS16364 figures (0.044, +/-5 g, 0.27 mg/sqrt(Hz), 8 mg initial accel bias) are
   from its datasheet as recalled, not re-checked against the document here. The robot reads it at 500 Hz.
-* IR: see :mod:`kangaroo_pin.sim.sensor_ir`.
+* IR: see :mod:`kangaroo_pin.robot.ir_sensor`.
 * Encoders: ``counts_per_rev`` at the joint (default 40 000: a 500-line quadrature encoder, x4, behind a 20:1
   gearbox; keep it equal to the plant's motor and gearbox figures).
 
@@ -28,120 +28,23 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 
 from kangaroo_pin.errors import ParameterError, check_range
-from kangaroo_pin.sim.samples import (
-    ACTUATED_JOINTS,
-    EncoderSample,
-    ImuSample,
-    IrSample,
-    SensorSample,
-    SensorTruth,
-)
-from kangaroo_pin.sim.sensor_ir import (
-    AdcConfig,
-    IrConfig,
+from kangaroo_pin.robot.conventions import ACTUATED_JOINTS, IR_SENSORS
+from kangaroo_pin.robot.ir_sensor import (
     adc_code_from_voltage,
-    ir_distance_from_code,
-    ir_distance_from_voltage,
-    ir_range_sigma_m,
-    ir_slope_v_per_m,
-    ir_valid_code_range,
     ir_voltage_from_distance,
-    voltage_from_adc_code,
 )
+from kangaroo_pin.robot.samples import EncoderSample, ImuSample, IrSample, SensorSample
+from kangaroo_pin.robot.sensor_specs import SensorSpecs
+from kangaroo_pin.sim.sensor_truth import SensorTruth
 
-__all__ = [
-    "AdcConfig", "IrConfig", "ImuConfig", "EncoderConfig", "FaultConfig", "SensorSuiteConfig", "SensorSuite",
-    "IR_SENSORS", "STANDARD_GRAVITY", "adc_code_from_voltage", "voltage_from_adc_code", "ir_voltage_from_distance",
-    "ir_distance_from_voltage", "ir_distance_from_code", "ir_valid_code_range", "ir_range_sigma_m",
-    "ir_slope_v_per_m",
-]
+__all__ = ["FaultConfig", "SensorSuiteConfig", "SensorSuite"]
 
-STANDARD_GRAVITY: float = 9.80665  # [m/s^2]
-IR_SENSORS: tuple[str, str] = ("ir_front", "ir_rear")
-_DEG = math.pi / 180.0
-_MG = 1e-3 * STANDARD_GRAVITY
-
-
-@dataclass(frozen=True)
-class ImuConfig:
-    """ADIS16364-like 6-axis IMU. Per-reading noise std = noise density * sqrt(bandwidth).
-
-    Attributes:
-        sample_period_s: period at which the robot reads it [s] (500 Hz; the part samples internally at 819.2 Hz).
-        bandwidth_hz: sensor noise bandwidth [Hz] (330 Hz).
-        gyro_range_rad_per_s: saturation [rad/s] (+/-300 deg/s).
-        gyro_noise_density_rad_per_s_rthz: rate noise density [rad/s/sqrt(Hz)] (0.044 deg/s/sqrt(Hz)).
-        gyro_lsb_rad_per_s: output resolution [rad/s] (0.05 deg/s).
-        gyro_initial_bias_std_rad_per_s: turn-on bias spread, 1 sigma [rad/s] (3 deg/s).
-        gyro_bias_random_walk_rad_per_s_rts: bias random walk [rad/s/sqrt(s)]; derived from the in-run bias
-            stability 0.007 deg/s reached over ~100 s: 0.0007 deg/s/sqrt(s).
-        accel_range_m_per_s2: saturation [m/s^2] (+/-5 g).
-        accel_noise_density_m_per_s2_rthz: [m/s^2/sqrt(Hz)] (0.27 mg/sqrt(Hz)).
-        accel_lsb_m_per_s2: output resolution [m/s^2] (1 mg).
-        accel_initial_bias_std_m_per_s2: turn-on bias spread, 1 sigma [m/s^2] (8 mg).
-        accel_bias_random_walk_m_per_s2_rts: [m/s^2/sqrt(s)]; from the 0.1 mg in-run stability over ~100 s.
-    """
-
-    sample_period_s: float = 0.002
-    bandwidth_hz: float = 330.0
-    gyro_range_rad_per_s: float = 300.0 * _DEG
-    gyro_noise_density_rad_per_s_rthz: float = 0.044 * _DEG
-    gyro_lsb_rad_per_s: float = 0.05 * _DEG
-    gyro_initial_bias_std_rad_per_s: float = 3.0 * _DEG
-    gyro_bias_random_walk_rad_per_s_rts: float = 0.0007 * _DEG
-    accel_range_m_per_s2: float = 5.0 * STANDARD_GRAVITY
-    accel_noise_density_m_per_s2_rthz: float = 0.27 * _MG
-    accel_lsb_m_per_s2: float = 1.0 * _MG
-    accel_initial_bias_std_m_per_s2: float = 8.0 * _MG
-    accel_bias_random_walk_m_per_s2_rts: float = 0.01 * _MG
-
-    def __post_init__(self) -> None:
-        check_range("ImuConfig.sample_period_s", self.sample_period_s, 1e-5, 1.0, "s")
-        check_range("ImuConfig.bandwidth_hz", self.bandwidth_hz, 0.0, 1e5, "Hz", low_open=True)
-        for name in ("gyro_range_rad_per_s", "accel_range_m_per_s2"):
-            check_range(f"ImuConfig.{name}", getattr(self, name), 0.0, 1e4, low_open=True)
-        for name in ("gyro_noise_density_rad_per_s_rthz", "gyro_lsb_rad_per_s", "gyro_initial_bias_std_rad_per_s",
-                     "gyro_bias_random_walk_rad_per_s_rts", "accel_noise_density_m_per_s2_rthz",
-                     "accel_lsb_m_per_s2", "accel_initial_bias_std_m_per_s2",
-                     "accel_bias_random_walk_m_per_s2_rts"):
-            check_range(f"ImuConfig.{name}", getattr(self, name), 0.0, 100.0)
-
-    @property
-    def gyro_sigma_rad_per_s(self) -> float:
-        """Noise std of one gyro reading [rad/s] (density * sqrt(bandwidth))."""
-        return self.gyro_noise_density_rad_per_s_rthz * math.sqrt(self.bandwidth_hz)
-
-    @property
-    def accel_sigma_m_per_s2(self) -> float:
-        """Noise std of one accelerometer reading [m/s^2]."""
-        return self.accel_noise_density_m_per_s2_rthz * math.sqrt(self.bandwidth_hz)
-
-
-@dataclass(frozen=True)
-class EncoderConfig:
-    """Incremental joint encoders (hips and tail), read every tick.
-
-    Attributes:
-        counts_per_rev: counts per joint revolution (quadrature counts times gear ratio).
-        sample_period_s: read period [s].
-    """
-
-    counts_per_rev: int = 40_000
-    sample_period_s: float = 0.002
-
-    def __post_init__(self) -> None:
-        check_range("EncoderConfig.counts_per_rev", self.counts_per_rev, 1, 1e9)
-        check_range("EncoderConfig.sample_period_s", self.sample_period_s, 1e-5, 1.0, "s")
-
-    @property
-    def resolution_rad(self) -> float:
-        return 2.0 * math.pi / self.counts_per_rev
 
 
 FaultTarget = Literal["imu", "gyro", "accel", "ir_front", "ir_rear", "encoders"]
@@ -199,29 +102,27 @@ class FaultConfig:
 
 
 @dataclass(frozen=True)
-class SensorSuiteConfig:
-    """Every sensor of the robot plus the fault schedule.
+class SensorSuiteConfig(SensorSpecs):
+    """The robot's sensors as simulated: their specifications plus the fault schedule.
 
     Attributes:
-        imu, ir, adc, encoders: the sensor configs (both IR sensors share ``ir``).
+        imu, ir, adc, encoders: the sensors' specifications (:class:`~kangaroo_pin.robot.sensor_specs.SensorSpecs`).
         faults: scheduled faults (any number, any order).
-        gravity_m_per_s2: standard gravity [m/s^2] (for documentation and the estimator's defaults).
     """
 
-    imu: ImuConfig = field(default_factory=ImuConfig)
-    ir: IrConfig = field(default_factory=IrConfig)
-    adc: AdcConfig = field(default_factory=AdcConfig)
-    encoders: EncoderConfig = field(default_factory=EncoderConfig)
     faults: tuple[FaultConfig, ...] = ()
-    gravity_m_per_s2: float = STANDARD_GRAVITY
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         object.__setattr__(self, "faults", tuple(self.faults))
         for f in self.faults:
             if not isinstance(f, FaultConfig):
                 raise ParameterError(f"SensorSuiteConfig.faults must hold FaultConfig entries; got {type(f)}")
-        check_range("SensorSuiteConfig.gravity_m_per_s2", self.gravity_m_per_s2, 0.0, 100.0, "m/s^2",
-                    low_open=True)
+
+    @classmethod
+    def from_specs(cls, specs: SensorSpecs, faults: tuple[FaultConfig, ...] = ()) -> SensorSuiteConfig:
+        """The sensors of ``specs``, simulated with the fault schedule ``faults``."""
+        return cls(imu=specs.imu, ir=specs.ir, adc=specs.adc, encoders=specs.encoders, faults=faults)
 
 
 class SensorSuite:
@@ -239,8 +140,10 @@ class SensorSuite:
     """
 
     def __init__(self, config: SensorSuiteConfig, rng: np.random.Generator) -> None:
+        if isinstance(config, SensorSpecs) and not isinstance(config, SensorSuiteConfig):
+            config = SensorSuiteConfig.from_specs(config)  # the specifications alone: simulated without faults
         if not isinstance(config, SensorSuiteConfig):
-            raise ParameterError(f"SensorSuite needs a SensorSuiteConfig; got {type(config).__name__}")
+            raise ParameterError(f"SensorSuite needs a SensorSuiteConfig or SensorSpecs; got {type(config).__name__}")
         if not isinstance(rng, np.random.Generator):
             raise ParameterError(f"SensorSuite needs a numpy.random.Generator; got {type(rng).__name__}")
         self.config = config

@@ -25,7 +25,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-
 from kangaroo_pin.errors import ParameterError, check_range
 
 ADC_BITS: int = 12

@@ -22,10 +22,15 @@ GP 32 C planetary gearhead, 33:1 (3 stages); see docs/sim.md for the table and i
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from kangaroo_pin.errors import check_range
+from kangaroo_pin.robot.conventions import HIP_JOINTS, TAIL_JOINT
+
+if TYPE_CHECKING:
+    from kangaroo_pin.model import KangarooModel
 
 
 @dataclass(frozen=True)
@@ -112,11 +117,9 @@ TAIL_MOTOR = MotorParams(name="maxon RE 30 (310007, 24 V) + GP 32 C 33:1 + bevel
 """The tail drive (the bevel pair of Section IV taken as 1:1)."""
 
 
-def rotor_armature(robot, hip_motor: MotorParams, tail_motor: MotorParams) -> np.ndarray:
-    """(nv,) joint-space armature of ``robot`` (a KangarooModel): N^2 J_rotor on both hips and the tail, 0 elsewhere
-    [kg m^2]. The plant and the controller's model both put it in ``pin.Model.armature``."""
-    from kangaroo_pin.model import HIP_JOINTS, TAIL_JOINT
-
+def rotor_armature(robot: KangarooModel, hip_motor: MotorParams, tail_motor: MotorParams) -> np.ndarray:
+    """(nv,) joint-space armature of ``robot``: N^2 J_rotor on both hips and the tail, 0 elsewhere [kg m^2].
+    The plant and the controller's model both put it in ``pin.Model.armature``."""
     arm = np.zeros(robot.model.nv)
     for joint, motor in ((HIP_JOINTS[0], hip_motor), (HIP_JOINTS[1], hip_motor), (TAIL_JOINT, tail_motor)):
         arm[robot.v_index(joint)] = motor.reflected_inertia_kg_m2

@@ -12,8 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from kangaroo_pin.errors import EstimationError
-
-IR_SENSOR_NAMES: tuple[str, str] = ("ir_front", "ir_rear")
+from kangaroo_pin.robot.conventions import IR_SENSORS
 
 
 @dataclass(frozen=True)
@@ -76,10 +75,10 @@ def sensor_geometry_from_model(model=None) -> SensorGeometry:
             raise EstimationError("the URDF's imu frame is rotated relative to the body; the pitch filter assumes "
                                   "IMU axes = body axes (gyro y = pitch rate)")
     lx, lz, bx, bz = [], [], [], []
-    for name in IR_SENSOR_NAMES:
+    for name in IR_SENSORS:
         pl = model.frame_placement(q, name)
         r = rot_imu.T @ (np.asarray(pl.translation) - np.asarray(imu.translation))
         u = rot_imu.T @ np.asarray(pl.rotation)[:, 0]
         lx.append(r[0]); lz.append(r[2]); bx.append(u[0]); bz.append(u[2])
-    return SensorGeometry(names=IR_SENSOR_NAMES, lever_arm_x_m=np.array(lx), lever_arm_z_m=np.array(lz),
+    return SensorGeometry(names=IR_SENSORS, lever_arm_x_m=np.array(lx), lever_arm_z_m=np.array(lz),
                           beam_x=np.array(bx), beam_z=np.array(bz))

@@ -15,9 +15,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from kangaroo_pin.errors import ParameterError, check_range
-from kangaroo_pin.estimation.geometry import SensorGeometry, sensor_geometry_from_model
-from kangaroo_pin.sim.samples import SensorSample, SensorTruth
-from kangaroo_pin.sim.sensors import STANDARD_GRAVITY, SensorSuite, SensorSuiteConfig
+from kangaroo_pin.robot.conventions import STANDARD_GRAVITY_M_PER_S2 as STANDARD_GRAVITY
+from kangaroo_pin.robot.samples import SensorSample
+from kangaroo_pin.robot.sensor_geometry import (
+    SensorGeometry,
+    sensor_geometry_from_model,
+)
+from kangaroo_pin.robot.sensor_specs import SensorSpecs
+from kangaroo_pin.sim.sensor_truth import SensorTruth
+from kangaroo_pin.sim.sensors import SensorSuite, SensorSuiteConfig
 
 _DEG = math.pi / 180.0
 
@@ -252,9 +258,10 @@ class SimulatedRun:
                          self.accel_bias_z_m_per_s2], axis=1)
 
 
-def simulate_sensors(trajectory: TruthTrajectory, sensors: SensorSuiteConfig | None = None,
+def simulate_sensors(trajectory: TruthTrajectory, sensors: SensorSpecs | None = None,
                      rng: np.random.Generator | None = None, geometry: SensorGeometry | None = None) -> SimulatedRun:
-    """Pass ``trajectory`` through a fresh :class:`SensorSuite` (one ``sample`` call per tick)."""
+    """Pass ``trajectory`` through a fresh :class:`SensorSuite` (one ``sample`` call per tick); plain
+    :class:`SensorSpecs` are simulated without faults."""
     sensors = sensors or SensorSuiteConfig()
     rng = rng if rng is not None else np.random.default_rng(0)
     geometry = geometry or sensor_geometry_from_model()

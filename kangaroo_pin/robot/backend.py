@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Protocol, runtime_checkable
 
-from kangaroo_pin.sim.samples import MotorCommand, SensorSample
+from kangaroo_pin.robot.samples import MotorCommand, SensorSample
 
 
 @runtime_checkable

@@ -7,11 +7,9 @@ no new reading (each sensor runs at its own rate).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
-
-ACTUATED_JOINTS: tuple[str, str, str] = ("hip_left", "hip_right", "tail")
 
 
 @dataclass(frozen=True)
@@ -80,23 +78,3 @@ class SensorSample:
     ir_front: IrSample | None
     ir_rear: IrSample | None
     encoders: EncoderSample | None
-
-
-@dataclass(frozen=True)
-class SensorTruth:
-    """True physical quantities the sensor models turn into readings (computed by the plant from Pinocchio).
-
-    Attributes:
-        t_s: time [s].
-        gyro_true_rad_per_s: angular velocity of the IMU frame, in the IMU frame (3,) [rad/s].
-        specific_force_true_m_per_s2: classical acceleration minus gravity at the IMU, in the IMU frame (3,).
-        ir_range_true_m: per IR sensor frame name, distance along its beam (+x of its frame) to the ground [m];
-            ``inf`` when the beam does not hit the ground.
-        joint_angles_rad: per actuated joint name, its true angle [rad].
-    """
-
-    t_s: float
-    gyro_true_rad_per_s: np.ndarray
-    specific_force_true_m_per_s2: np.ndarray
-    ir_range_true_m: dict[str, float] = field(default_factory=dict)
-    joint_angles_rad: dict[str, float] = field(default_factory=dict)
