@@ -14,6 +14,11 @@ class ParameterError(KangarooError, ValueError):
     """A parameter is outside its physical or valid range."""
 
 
+class ConfigError(ParameterError):
+    """A configuration (file, dict or dotted override) does not match its dataclass: an unknown key, a value of the
+    wrong type, or a value its dataclass refuses; the message names the dotted field and what is valid."""
+
+
 class ModelError(KangarooError):
     """The robot description (URDF) is malformed or lacks something the framework needs.
 
