@@ -13,13 +13,16 @@
   A worker that dies (segfault, OOM kill) fails only its items, which are *not* stored, so a restart retries them.
 * ``workers=0`` runs the items in this process, one after another (debugging, profiling).
 
-Tasks for ``kangaroo sweep <task>`` are registered by name with ``register_task`` (``TASKS``).
+Tasks for ``kangaroo sweep <task>`` are registered by name with ``register_task`` (``TASKS``); the built-in ones
+are registered at the end of this module. A task built on a config dataclass (``run``: one experiment) takes any
+field of that config by its dotted name (``controller.qp.w_tail``, ``plant.body_mass_scale``).
 """
 
 from __future__ import annotations
 
 import datetime as _dt
 import hashlib
+import importlib
 import inspect
 import itertools
 import json
@@ -36,10 +39,11 @@ from typing import Any
 
 import numpy as np
 
+from kangaroo_pin.config_io import field_paths
 from kangaroo_pin.errors import KangarooError
 
 __all__ = ["SweepError", "TaskSpec", "TASKS", "register_task", "get_task", "run_sweep", "grid", "params_key",
-           "load_results", "summarize", "RESULTS_FILE", "TASK_PROVIDERS", "load_task_providers"]
+           "load_results", "summarize", "RESULTS_FILE", "experiment_run_task"]
 
 RESULTS_FILE: str = "results.jsonl"
 
@@ -315,6 +319,8 @@ class TaskSpec:
         defaults: the default grid (parameter -> list of values) when the CLI gives none for a parameter.
         seeded: the task takes a ``seed`` argument (``--seeds N`` sweeps seed = 0..N-1).
         columns: result fields shown in the CLI's summary table.
+        config: ``"module:Class"`` of a config dataclass whose dotted field names the task takes as parameters
+            (through ``**fields``), or "".
     """
 
     name: str
@@ -323,10 +329,27 @@ class TaskSpec:
     defaults: dict[str, list[Any]] = field(default_factory=dict)
     seeded: bool = False
     columns: tuple[str, ...] = ()
+    config: str = ""
 
     @property
     def parameters(self) -> list[str]:
-        return [p for p in inspect.signature(self.func).parameters]
+        """The task's named parameters (a config task's dotted fields are checked by :meth:`check_parameter`)."""
+        return [n for n, p in inspect.signature(self.func).parameters.items() if p.kind is not p.VAR_KEYWORD]
+
+    def check_parameter(self, name: str) -> None:
+        """SweepError unless the task takes ``name`` (a named parameter, or a dotted field of its config)."""
+        if name in self.parameters:
+            return
+        if self.config:
+            module, _, cls = self.config.partition(":")
+            valid = field_paths(getattr(importlib.import_module(module), cls))
+            if name in valid:
+                return
+            close = [v for v in valid if v.endswith("." + name.rsplit(".", 1)[-1]) or v.startswith(name + ".")]
+            raise SweepError(f"task {self.name!r} has no parameter {name!r}; it takes any field of {cls} by its "
+                             f"dotted name" + (f", e.g. {', '.join(close[:8])}" if close else
+                                               f" ({', '.join(valid[:12])}, ...)"))
+        raise SweepError(f"task {self.name!r} has no parameter {name!r}; its parameters: {', '.join(self.parameters)}")
 
 
 TASKS: dict[str, TaskSpec] = {}
@@ -334,37 +357,17 @@ TASKS: dict[str, TaskSpec] = {}
 
 def register_task(name: str, func: Callable[..., Any], *, description: str = "",
                   defaults: dict[str, list[Any]] | None = None, seeded: bool | None = None,
-                  columns: tuple[str, ...] = (), replace: bool = False) -> TaskSpec:
-    """Register ``func`` as the sweep task ``name`` (``replace=True`` to redefine one)."""
+                  columns: tuple[str, ...] = (), config: str = "", replace: bool = False) -> TaskSpec:
+    """Register ``func`` as the sweep task ``name`` (``replace=True`` to redefine one); ``config`` as in
+    :class:`TaskSpec`."""
     if name in TASKS and not replace:
         raise SweepError(f"a sweep task named {name!r} is registered already (pass replace=True)")
     if seeded is None:
         seeded = "seed" in inspect.signature(func).parameters
     spec = TaskSpec(name=name, func=func, description=description, defaults=dict(defaults or {}),
-                    seeded=seeded, columns=tuple(columns))
+                    seeded=seeded, columns=tuple(columns), config=config)
     TASKS[name] = spec
     return spec
-
-
-TASK_PROVIDERS: list[str] = ["kangaroo_pin.experiment"]
-"""Modules that register more tasks when imported (e.g. the experiment runner's ``"run"`` task); the CLI
-imports them (``load_task_providers``) before looking a task up. A provider not installed yet is skipped."""
-
-
-def load_task_providers() -> list[str]:
-    """Import every module in TASK_PROVIDERS that exists; returns the ones imported."""
-    import importlib
-
-    done = []
-    for mod in TASK_PROVIDERS:
-        try:
-            importlib.import_module(mod)
-        except ModuleNotFoundError as exc:
-            if exc.name is not None and mod.startswith(exc.name):
-                continue
-            raise
-        done.append(mod)
-    return done
 
 
 def get_task(name: str) -> TaskSpec:
@@ -442,6 +445,20 @@ def database_condition_task(speed_m_per_s: float, alpha_deg: float, beta_deg: fl
     return out
 
 
+def experiment_run_task(**fields: Any) -> dict[str, Any]:
+    """One scripted experiment (``kangaroo run``) with the given ExperimentConfig fields by dotted name
+    (``seed``, ``strides``, ``controller.mode``, ``controller.qp.w_tail``, ``plant.body_mass_scale``, ...; the
+    others at their defaults); returns its main figures (no log)."""
+    # imported here: the experiment runner loads the controller, the plant and their compiled kernels, which
+    # `kangaroo sweep` of any other task does not need
+    from kangaroo_pin.config_io import apply_overrides
+    from kangaroo_pin.experiment import ExperimentConfig, run_experiment
+
+    s = run_experiment(apply_overrides(ExperimentConfig(), fields), None, progress=False).summary()
+    return {k: s[k] for k in ("controller", "seed", "strides_completed", "completed", "failure_cause", "pitch_rms_deg",
+                              "pitch_max_deg", "forward_speed_m_per_s", "forward_speed_error_percent")}
+
+
 def _module_exists(name: str) -> bool:
     import importlib.util
 
@@ -467,3 +484,9 @@ if _module_exists("kangaroo_pin.control.database"):
                   description="gait-database conditions (leg/tail quintics, status) over speed, alpha, beta (deg)",
                   defaults={"speed_m_per_s": [1.5], "alpha_deg": [40.0, 44.0, 48.0], "beta_deg": [54.0, 58.0]},
                   columns=("status_name", "stance_time_s", "flight_time_s", "tail_max_rad"))
+register_task("run", experiment_run_task,
+              description="one scripted experiment (kangaroo run) per seed / set of ExperimentConfig fields (dotted)",
+              defaults={"controller.mode": ["closed-loop"], "strides": [20]}, seeded=True,
+              config="kangaroo_pin.experiment.config:ExperimentConfig",
+              columns=("controller", "seed", "strides_completed", "failure_cause", "pitch_rms_deg",
+                       "forward_speed_m_per_s"))

@@ -2,7 +2,9 @@
 parameter sweeps through one executor (local processes, or a Dask cluster), resumable, with a summary table.
 
 VALUES is a comma list (``alpha_deg=20,30,40``) or ``start:stop:num`` (``speed_m_per_s=1:2:5``, both ends
-included). Parameters not given take the task's default values. ``kangaroo sweep --list`` lists the tasks.
+included). Parameters not given take the task's default values. The ``run`` task takes any experiment field by its
+dotted name (``--param controller.qp.w_tail=1,2 --param plant.body_mass_scale=0.9:1.1:3``).
+``kangaroo sweep --list`` lists the tasks.
 """
 
 from __future__ import annotations
@@ -51,11 +53,9 @@ def _build_grid(spec: Any, params: list[str], seeds: int | None) -> list[dict[st
     from kangaroo_pin.sweep import SweepError, grid
 
     axes: dict[str, list[Any]] = {k: list(v) for k, v in spec.defaults.items()}
-    valid = spec.parameters
     for p in params:
         name, values = parse_param(p)
-        if name not in valid:
-            raise SweepError(f"task {spec.name!r} has no parameter {name!r}; its parameters: {', '.join(valid)}")
+        spec.check_parameter(name)
         axes[name] = values
     if seeds is not None:
         if not spec.seeded:
@@ -71,21 +71,15 @@ def _build_grid(spec: Any, params: list[str], seeds: int | None) -> list[dict[st
 def _list_tasks() -> int:
     from kangaroo_pin.sweep import TASKS
 
-    print_table([{"task": s.name, "parameters": ", ".join(s.parameters), "description": s.description}
+    print_table([{"task": s.name, "parameters": ", ".join(s.parameters) or
+                  f"any {s.config.rpartition(':')[2]} field (dotted)", "description": s.description}
                  for s in TASKS.values()])
     return 0
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from kangaroo_pin.sweep import (
-        SweepError,
-        get_task,
-        load_task_providers,
-        run_sweep,
-        summarize,
-    )
+    from kangaroo_pin.sweep import SweepError, get_task, run_sweep, summarize
 
-    load_task_providers()
     if args.list:
         return _list_tasks()
     if args.task is None:
@@ -133,7 +127,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                        epilog="examples:\n"
                               "  kangaroo sweep --list\n"
                               "  kangaroo sweep rslip.stride --param speed_m_per_s=1:2:3 --param alpha_deg=20,30\n"
-                              "  kangaroo sweep model.com --seeds 20 --scheduler tcp://10.0.0.5:8786\n")
+                              "  kangaroo sweep model.com --seeds 20 --scheduler tcp://10.0.0.5:8786\n"
+                              "  kangaroo sweep run --seeds 5 --param strides=30 --param controller.qp.w_tail=1,2\n")
     p.add_argument("task", nargs="?", default=None, help="registered task name (see --list)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUES",
                    help="values of one parameter: V1,V2,... or START:STOP:NUM (repeatable)")

@@ -3,7 +3,8 @@
 >>> backend = SimBackend()                  # paper's touchdown condition, flat ground, default sensors
 >>> sample = backend.reset(seed=1)
 >>> sample = backend.step(MotorCommand(hip_left_v=2.0, hip_right_v=2.0, tail_v=0.0))
->>> backend.truth.q                          # truth for logs and tests only
+>>> state = backend.truth_state()             # truth for judging runs, logs and tests only
+>>> backend.apply_impulse(np.array([0.5, 0.0, 0.0]))   # a push [N s] before the next step
 
 Each :meth:`SimBackend.step` holds the command's voltages (zero-order hold) over one control period (2 ms, the
 sbRIO's 500 Hz loop), runs the plant for ``control_period / dt`` physics steps, then computes the sensors' true
@@ -17,6 +18,12 @@ quantities (:class:`~kangaroo_pin.sim.sensor_truth.SensorTruth`) from Pinocchio 
 * IR ranges: distance along each IR frame's +x axis (the beam) to the terrain, ``inf`` beyond ``ir_max_range_m``;
 * joint angles of hip_left, hip_right, tail.
 
+Truth (:mod:`kangaroo_pin.sim.truth`): :meth:`SimBackend.truth_state` every tick (time, base pose and velocity,
+contact flags per named candidate), :meth:`SimBackend.truth_detail` on request (COM, contact points, energy),
+``truth`` for the full :class:`~kangaroo_pin.sim.plant.TruthSample` (drive currents, contact forces, ...). A runner
+judges a run through these and pushes through :meth:`SimBackend.apply_impulse`; ``plant`` is exposed for tests and
+tools, not for runners.
+
 If the plant diverges, :class:`~kangaroo_pin.sim.plant.PlantDiverged` propagates; ``truth_log`` keeps every
 sample up to the last good tick and further steps raise until the next reset.
 """
@@ -28,15 +35,17 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+import pinocchio as pin
 
 from kangaroo_pin.errors import ParameterError, SimulationError, check_range
 from kangaroo_pin.model import KangarooModel, load_robot
 from kangaroo_pin.robot.conventions import ACTUATED_JOINTS
 from kangaroo_pin.robot.samples import MotorCommand, SensorSample
 from kangaroo_pin.sim.initial import InitialCondition, TouchdownCondition
-from kangaroo_pin.sim.plant import Plant, PlantConfig, PlantDiverged, TruthSample
+from kangaroo_pin.sim.plant import CANDIDATE_NAMES, Plant, PlantConfig, PlantDiverged, TruthSample
 from kangaroo_pin.sim.sensor_truth import SensorTruth
 from kangaroo_pin.sim.terrain import FlatGround, Terrain
+from kangaroo_pin.sim.truth import TruthDetail, TruthState
 
 IR_FRAMES: tuple[str, str] = ("ir_front", "ir_rear")
 
@@ -79,7 +88,8 @@ class SimConfig:
 
 
 class SimBackend:
-    """The plant + sensors as a :class:`~kangaroo_pin.robot.backend.Backend`.
+    """The plant + sensors as a :class:`~kangaroo_pin.robot.backend.Backend`, and the truth about them as a
+    :class:`~kangaroo_pin.sim.truth.TruthBackend`.
 
     Args:
         config: episode settings.
@@ -96,7 +106,7 @@ class SimBackend:
         self.config = config or SimConfig()
         self.robot = robot or load_robot()
         self.terrain = terrain or FlatGround()
-        self.plant = Plant(self.robot, self.config.plant, self.terrain)
+        self._plant = Plant(self.robot, self.config.plant, self.terrain)
         if sensor_suite_factory is None:
             from kangaroo_pin.sim.sensors import SensorSuite
 
@@ -113,12 +123,18 @@ class SimBackend:
         self._truth: TruthSample | None = None
         self.rng: np.random.Generator | None = None
         self._closed = False
-        m = self.plant.model
+        m = self._plant.model
+        self._sagittal = self.robot.root == "sagittal"
         self._fid_imu = self.robot.frame_id("imu")
         self._fid_ir = [self.robot.frame_id(n) for n in IR_FRAMES]
         self._q_act = [self.robot.q_index(j) for j in ACTUATED_JOINTS]
         g = np.array(m.gravity.linear)
         self._gravity = g
+
+    @property
+    def plant(self) -> Plant:
+        """The simulation's plant, for tests and tools; a runner reads the truth through :meth:`truth_state`."""
+        return self._plant
 
     # ------------------------------------------------------------------ Backend
     @property
@@ -130,12 +146,12 @@ class SimBackend:
         self._require_open()
         self.rng = np.random.default_rng(seed)
         q, v = self.config.initial.state(self.robot)
-        self.plant.set_state(q, v, 0.0)
-        self.plant.set_voltages(np.zeros(3))
+        self._plant.set_state(q, v, 0.0)
+        self._plant.set_voltages(np.zeros(3))
         self._suite = self._suite_factory(self._sensor_config, self.rng)
         self._failed = None
         self.truth_log = []
-        _, v_imu, _ = self.plant.frame_velocity("imu")
+        _, v_imu, _ = self._plant.frame_velocity("imu")
         self._v_imu_prev = v_imu
         return self._sense()
 
@@ -150,7 +166,7 @@ class SimBackend:
         isf = math.isfinite
         if not (isf(volts[0]) and isf(volts[1]) and isf(volts[2])):
             raise ParameterError(f"motor command must be finite voltages [V]; got {command!r}")
-        plant = self.plant
+        plant = self._plant
         plant.set_voltages(volts)
         try:
             for _ in range(self._substeps):
@@ -170,9 +186,7 @@ class SimBackend:
     # ------------------------------------------------------------------ sensors and truth
     def compute_sensor_truth(self) -> SensorTruth:
         """The sensors' true quantities now (advances the accelerometer's finite difference: once per tick)."""
-        import pinocchio as pin
-
-        plant = self.plant
+        plant = self._plant
         m, d = plant.model, plant.data
         pin.forwardKinematics(m, d, plant.q, plant.v)
         oMf = pin.updateFramePlacement(m, d, self._fid_imu)
@@ -196,8 +210,47 @@ class SimBackend:
     def truth(self) -> TruthSample | None:
         """The plant's truth at the last tick (computed on first access when no log or callback wants it)."""
         if self._truth is None and self._suite is not None:
-            self._truth = self.plant.truth_sample()
+            self._truth = self._plant.truth_sample()
         return self._truth
+
+    @property
+    def contact_names(self) -> tuple[str, ...]:
+        """Names of the plant's contact candidates, in the order of ``TruthState.contact_active``."""
+        return CANDIDATE_NAMES
+
+    def truth_state(self) -> TruthState:
+        """The plant's true state now: time, base pose and forward velocity, q, v (copies) and contact flags.
+
+        Cheap enough for every tick (a few microseconds); see :meth:`truth_detail` for COM, points and energy.
+        """
+        plant = self._plant
+        q = plant.q
+        if self._sagittal:
+            x, z, pitch = q[:3].tolist()
+        else:  # free-flyer root: position, and the pitch of the base's orientation (roll-pitch-yaw)
+            x, z = float(q[0]), float(q[2])
+            pitch = float(pin.rpy.matrixToRpy(pin.Quaternion(q[3:7]).toRotationMatrix())[1])
+        return TruthState(t_s=plant.t, x_m=x, z_m=z, pitch_rad=pitch, vx_m_per_s=float(plant.v[0]), q=q.copy(),
+                          v=plant.v.copy(), contact_active=plant.contact_active)
+
+    def truth_detail(self) -> TruthDetail:
+        """The plant's COM [m], contact candidates' points [m] (copies) and mechanical energy [J] now."""
+        plant = self._plant
+        return TruthDetail(com_m=plant.com(), contact_points_m=plant.points.copy(), energy_j=plant.energy_j())
+
+    def apply_impulse(self, impulse_world_ns: np.ndarray) -> None:
+        """An impulsive push [N s, world axes] on the body at the IMU: the velocity jumps by M^-1 J^T p."""
+        self._require_open()
+        p = np.asarray(impulse_world_ns, dtype=float)
+        if p.shape != (3,) or not np.all(np.isfinite(p)):
+            raise ParameterError(f"impulse_world_ns must be a finite 3-vector [N s]; got {impulse_world_ns!r}")
+        plant = self._plant
+        m, d = plant.model, plant.data
+        pin.computeJointJacobians(m, d, plant.q)
+        J = pin.getFrameJacobian(m, d, self._fid_imu, pin.LOCAL_WORLD_ALIGNED)[:3]
+        Minv = pin.computeMinverse(m, d, plant.q)
+        Minv = np.triu(Minv) + np.triu(Minv, 1).T
+        plant.add_velocity(Minv @ J.T @ p)
 
     def _sense(self) -> SensorSample:
         self.sensor_truth = self.compute_sensor_truth()
@@ -211,5 +264,5 @@ class SimBackend:
         return self._suite.sample(self.sensor_truth)
 
 
-__all__ = ["SimBackend", "SimConfig", "default_sensor_config", "IR_FRAMES"]
+__all__ = ["SimBackend", "SimConfig", "default_sensor_config", "IR_FRAMES", "TruthState", "TruthDetail"]
 

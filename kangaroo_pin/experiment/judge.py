@@ -1,0 +1,102 @@
+"""Judging a run from the truth: strides (truth touchdown to truth touchdown) and the failure rules.
+
+A stride is counted at a touchdown of either leg's arc that follows a touchdown and a lift-off. A run fails when
+the body pitches beyond 45 deg, a contact candidate other than the legs' arcs (body corners, tail tip) touches
+the ground, the robot moves backwards faster than 0.2 m/s, or no touchdown comes for three stride periods plus
+0.5 s.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from kangaroo_pin.sim.truth import TruthState
+
+__all__ = ["StrideRow", "Judge", "PITCH_LIMIT_RAD", "LEG_CONTACTS", "BACKWARDS_LIMIT_M_PER_S"]
+
+PITCH_LIMIT_RAD: float = math.radians(45.0)
+"""A body pitch beyond this fails the run [rad]."""
+LEG_CONTACTS: tuple[str, str] = ("arc_left", "arc_right")
+"""The contact candidates a hopping robot stands on; any other candidate touching the ground fails the run."""
+BACKWARDS_LIMIT_M_PER_S: float = -0.2
+"""A forward velocity below this fails the run [m/s]."""
+
+
+@dataclass
+class StrideRow:
+    """One completed stride, measured from the truth (SI units, pitch in degrees for tables)."""
+
+    index: int
+    touchdown_s: float
+    stance_time_s: float
+    flight_time_s: float
+    pitch_at_touchdown_deg: float
+    apex_height_m: float
+    forward_speed_m_per_s: float
+
+
+class Judge:
+    """Counts strides and applies the failure rules, one truth state per tick.
+
+    Args:
+        contact_names: the backend's contact candidates (``TruthBackend.contact_names``).
+        stride_period_s: the commanded gait's stride period [s] (for the stall rule).
+
+    Attributes:
+        strides: strides completed so far; ``rows`` their figures.
+        pitches_rad, estimate_errors_rad: per tick, the true pitch and the estimate's error (estimate - truth).
+        in_stance: a leg touched the ground in the last physics step of the last tick.
+    """
+
+    def __init__(self, contact_names: tuple[str, ...], stride_period_s: float) -> None:
+        self._legs = tuple(contact_names.index(n) for n in LEG_CONTACTS)
+        self._others = np.array([i for i, n in enumerate(contact_names) if n not in LEG_CONTACTS], dtype=np.intp)
+        self._names = contact_names
+        self._stall_s = 3.0 * stride_period_s + 0.5
+        self.strides = 0
+        self.rows: list[StrideRow] = []
+        self.pitches_rad: list[float] = []
+        self.estimate_errors_rad: list[float] = []
+        self.in_stance = False
+        self._last_td: float | None = None
+        self._last_lo: float | None = None
+        self._apex = 0.0
+        self._stride_x0 = 0.0
+
+    def observe(self, state: TruthState, pitch_estimate_rad: float) -> tuple[bool, bool]:
+        """Take one tick's truth (and the controller's pitch estimate); returns (touchdown, liftoff) this tick."""
+        pitch, t = state.pitch_rad, state.t_s
+        self.pitches_rad.append(pitch)
+        self.estimate_errors_rad.append(pitch_estimate_rad - pitch)
+        contact = state.contact_active
+        legs = bool(contact[self._legs[0]] or contact[self._legs[1]])
+        self._apex = max(self._apex, state.z_m)
+        touchdown, liftoff = legs and not self.in_stance, not legs and self.in_stance
+        if touchdown:
+            if self._last_td is not None and self._last_lo is not None:
+                self.strides += 1
+                self.rows.append(StrideRow(self.strides, self._last_td, self._last_lo - self._last_td,
+                                           t - self._last_lo, math.degrees(pitch), self._apex,
+                                           (state.x_m - self._stride_x0) / (t - self._last_td)))
+            self._last_td, self._stride_x0, self._apex = t, state.x_m, 0.0
+        if liftoff:
+            self._last_lo = t
+        self.in_stance = legs
+        return touchdown, liftoff
+
+    def failure(self, state: TruthState) -> str | None:
+        """The failure cause at this tick's truth, or None."""
+        pitch = state.pitch_rad
+        if abs(pitch) > PITCH_LIMIT_RAD:
+            return f"body pitch beyond {math.degrees(PITCH_LIMIT_RAD):.0f} deg ({math.degrees(pitch):.1f} deg)"
+        if state.contact_active[self._others].any():
+            hit = [self._names[i] for i in self._others if state.contact_active[i]]
+            return f"{', '.join(hit)} hit the ground"
+        if state.vx_m_per_s < BACKWARDS_LIMIT_M_PER_S:
+            return "the robot moves backwards"
+        if self._last_td is not None and state.t_s - self._last_td > self._stall_s:
+            return "stalled: no touchdown for 3 stride periods"
+        return None

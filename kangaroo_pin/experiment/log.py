@@ -1,0 +1,72 @@
+"""Logging a run: the experiment's config, the truth / estimate / command / qp channels and the events.
+
+Channels (docs/runlog.md): ``truth`` (t_s, q, v, pitch_rad, com_m, contact_active, contact_points_m, in_stance,
+energy_j), ``estimate`` (the controller's pitch estimate), ``command`` (the controller's tick record), ``qp`` (the
+pitch QP's result, on ticks it ran) and ``events`` (truth touchdowns and lift-offs, the controller's detected
+phases, pushes, the failure). The config is stored as JSON objects (:func:`kangaroo_pin.config_io.to_dict`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+from kangaroo_pin.config_io import to_dict
+from kangaroo_pin.experiment.config import ExperimentConfig
+from kangaroo_pin.runlog import RunLogWriter
+from kangaroo_pin.sim.truth import TruthDetail, TruthState
+
+__all__ = ["RunLogger"]
+
+
+class RunLogger:
+    """Writes one experiment's log (``path``, a ``.h5`` file); refuses an existing file unless ``overwrite``."""
+
+    def __init__(self, path: Path, config: ExperimentConfig, *, overwrite: bool = False) -> None:
+        self._writer = RunLogWriter(path, to_dict(config), overwrite=overwrite)
+        self._events_seen = 0
+
+    def event(self, t_s: float, kind: str, detail: str = "") -> None:
+        self._writer.event(t_s, kind, detail)
+
+    def controller_events(self, t_s: float, events: list[tuple[float, str]]) -> None:
+        """Log the controller's phase events not logged yet, at the tick's time ``t_s``."""
+        while self._events_seen < len(events):
+            te, kind = events[self._events_seen]
+            self._events_seen += 1
+            self._writer.event(t_s, f"detected_{kind}", f"controller; estimated at {te:.4f} s")
+
+    def tick(self, state: TruthState, detail: TruthDetail, in_stance: bool, estimate: Any, record: Any) -> None:
+        """One tick's rows: the truth, the controller's estimate (a PitchEstimate) and tick record (TickRecord)."""
+        w = self._writer
+        w.append("truth", {"t_s": state.t_s, "q": state.q, "v": state.v, "pitch_rad": state.pitch_rad,
+                           "com_m": detail.com_m, "contact_active": state.contact_active,
+                           "contact_points_m": detail.contact_points_m, "in_stance": in_stance,
+                           "energy_j": detail.energy_j})
+        t = state.t_s
+        e = estimate
+        w.append("estimate", {"t_s": t, "pitch_rad": e.pitch_rad, "pitch_rate_rad_per_s": e.pitch_rate_rad_per_s,
+                              "height_m": e.height_m, "vertical_velocity_m_per_s": e.vertical_velocity_m_per_s,
+                              "pitch_std_rad": e.pitch_std_rad})
+        rec = record
+        w.append("command", {"t_s": t, "volts": rec.volts, "hip_ref_rad": rec.hip_ref_rad,
+                             "tail_ref_rad": rec.tail_ref_rad, "hip_torque_nm": rec.hip_torque_nm,
+                             "tail_torque_nm": rec.tail_torque_nm, "stance": rec.phase == "stance"})
+        if rec.qp is not None:
+            qp = rec.qp
+            w.append("qp", {"t_s": t, "solved": qp.solved, "tail_acc_rad_per_s2": qp.x[0],
+                            "hip_correction_nm": qp.x[1], "solve_time_s": qp.solve_time_s,
+                            "primal_residual": qp.primal_residual, "active": ",".join(qp.active),
+                            "status": qp.status})
+
+    def finish(self, summary: dict[str, Any], rows: list[Any], failure: str | None, failure_t: float | None) -> None:
+        """The failure event (if any), the summary with its per-stride rows, and status ``complete``."""
+        if failure:
+            self._writer.event(failure_t or 0.0, "failure", failure)
+        self._writer.set_summary(summary | {"per_stride": [asdict(r) for r in rows]})
+        self._writer.close("complete")
+
+    def abort(self, exc: BaseException) -> None:
+        """Close the log as ``interrupted`` (KeyboardInterrupt) or ``failed`` (the software raised)."""
+        self._writer.close("interrupted" if isinstance(exc, KeyboardInterrupt) else "failed", repr(exc))

@@ -1,0 +1,82 @@
+"""What a run measured, from the simulation's truth, and its summary (the figures every report and sweep reads)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from kangaroo_pin.experiment.config import ExperimentConfig
+from kangaroo_pin.experiment.judge import Judge, StrideRow
+
+__all__ = ["ExperimentResult", "result_from_judge"]
+
+
+@dataclass
+class ExperimentResult:
+    """What a run measured (from the simulation's truth). Angles in degrees, other figures SI."""
+
+    config: ExperimentConfig
+    strides_completed: int
+    failure_cause: str | None
+    failure_time_s: float | None
+    sim_time_s: float
+    wall_time_s: float
+    pitch_rms_deg: float
+    pitch_max_deg: float
+    estimate_rms_error_deg: float
+    forward_speed_m_per_s: float
+    rslip_forward_speed_m_per_s: float
+    qp_failures: int
+    qp_solves: int
+    rows: list[StrideRow] = field(default_factory=list)
+    out_dir: str | None = None
+
+    @property
+    def ok(self) -> bool:
+        """The run completed the requested strides without a failure."""
+        return self.failure_cause is None and self.strides_completed >= self.config.strides
+
+    def summary(self) -> dict[str, Any]:
+        """The run's figures as a flat dict (plus ``condition`` and ``disturbances`` groups), as logged."""
+        c, ctl, plant, dist = self.config, self.config.controller, self.config.plant, self.config.disturbances
+        speed_err = (100.0 * (self.forward_speed_m_per_s - self.rslip_forward_speed_m_per_s)
+                     / self.rslip_forward_speed_m_per_s) if math.isfinite(self.forward_speed_m_per_s) else math.nan
+        return {
+            "controller": ctl.mode, "seed": c.seed, "strides_requested": c.strides,
+            "strides_completed": self.strides_completed, "completed": self.ok,
+            "failure_cause": self.failure_cause, "failure_time_s": self.failure_time_s,
+            "pitch_rms_deg": self.pitch_rms_deg, "pitch_max_deg": self.pitch_max_deg,
+            "estimate_rms_error_deg": self.estimate_rms_error_deg,
+            "forward_speed_m_per_s": self.forward_speed_m_per_s,
+            "rslip_forward_speed_m_per_s": self.rslip_forward_speed_m_per_s,
+            "forward_speed_error_percent": speed_err,
+            "qp_failures": self.qp_failures, "qp_solves": self.qp_solves,
+            "sim_time_s": self.sim_time_s, "wall_time_s": self.wall_time_s,
+            "real_time_factor": self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else math.nan,
+            "condition": {"speed_m_per_s": ctl.speed_m_per_s, "alpha_deg": math.degrees(ctl.alpha_rad),
+                          "beta_deg": math.degrees(ctl.beta_rad)},
+            "disturbances": {"body_mass_scale": plant.body_mass_scale, "leg_stiffness_scale": plant.leg_stiffness_scale,
+                             "terrain_amplitude_m": plant.terrain_amplitude_m, "pushes": dist.pushes,
+                             "sensor_faults": dist.sensor_faults},
+            "out_dir": self.out_dir,
+        }
+
+
+def result_from_judge(config: ExperimentConfig, judge: Judge, *, failure: str | None, failure_t: float | None,
+                      sim_time_s: float, wall_time_s: float, rslip_speed_m_per_s: float, qp_failures: int,
+                      qp_solves: int, out_dir: str | None) -> ExperimentResult:
+    """The result of a judged run: pitch and estimate-error RMS over every tick, mean stride speed."""
+    p = np.array(judge.pitches_rad) if judge.pitches_rad else np.zeros(1)
+    est_err = judge.estimate_errors_rad
+    speeds = [r.forward_speed_m_per_s for r in judge.rows]
+    return ExperimentResult(
+        config=config, strides_completed=judge.strides, failure_cause=failure, failure_time_s=failure_t,
+        sim_time_s=sim_time_s, wall_time_s=wall_time_s,
+        pitch_rms_deg=math.degrees(float(np.sqrt(np.mean(p * p)))), pitch_max_deg=math.degrees(float(np.max(np.abs(p)))),
+        estimate_rms_error_deg=math.degrees(float(np.sqrt(np.mean(np.square(est_err))))) if est_err else math.nan,
+        forward_speed_m_per_s=float(np.mean(speeds)) if speeds else math.nan,
+        rslip_forward_speed_m_per_s=rslip_speed_m_per_s, qp_failures=qp_failures, qp_solves=qp_solves,
+        rows=judge.rows, out_dir=out_dir)

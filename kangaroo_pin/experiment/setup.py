@@ -1,0 +1,132 @@
+"""Building an experiment from its config: the controller, the plant's robot, the ground, the sensors, the backend,
+and the push schedule.
+
+The controller is built first, so a commanded condition outside the gait database raises ``ControlError`` before
+anything else is built or written.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from kangaroo_pin.control.controller import Controller
+from kangaroo_pin.experiment.config import Disturbances, ExperimentConfig, PlantSetup
+from kangaroo_pin.model import KangarooModel, load_robot
+from kangaroo_pin.params import RobotParams
+from kangaroo_pin.sim.backend_sim import SimBackend, SimConfig, default_sensor_config
+from kangaroo_pin.sim.initial import TouchdownCondition
+from kangaroo_pin.sim.sensors import FaultConfig, SensorSuiteConfig
+from kangaroo_pin.sim.terrain import FlatGround, SumOfSinesGround, Terrain
+from kangaroo_pin.sim.truth import TruthBackend
+from kangaroo_pin.urdf_gen import write_urdf
+
+__all__ = ["Experiment", "PushSchedule", "build_experiment", "plant_robot", "terrain", "sensor_config",
+           "BackendFactory", "TERRAIN_WAVELENGTHS_M"]
+
+TERRAIN_WAVELENGTHS_M: tuple[float, float, float] = (0.37, 0.61, 1.13)
+"""Wavelengths of the uneven ground's three sines [m]."""
+
+BackendFactory = Callable[..., TruthBackend]
+"""``factory(sim_config, robot=..., terrain=...) -> backend``: SimBackend's signature (tests pass a subclass)."""
+
+
+def plant_robot(plant: PlantSetup) -> KangarooModel:
+    """The plant's robot: the shipped one, or one whose body mass / leg stiffness differ from the controller's."""
+    if plant.body_mass_scale == 1.0 and plant.leg_stiffness_scale == 1.0:
+        return load_robot()
+    base = RobotParams()
+    p = RobotParams(body_mass_kg=base.body_mass_kg * plant.body_mass_scale,
+                    spring_stiffness_nm_per_rad=base.spring_stiffness_nm_per_rad * plant.leg_stiffness_scale)
+    path = Path(tempfile.mkdtemp(prefix="kangaroo_plant_")) / "plant.urdf"
+    return load_robot(urdf_path=write_urdf(path, p), params=p)
+
+
+def terrain(plant: PlantSetup, seed: int) -> Terrain:
+    """Flat ground, or three sines (:data:`TERRAIN_WAVELENGTHS_M`, random phases from ``seed``) whose peak-to-peak
+    stays within twice ``terrain_amplitude_m``, ramped in from 0.2 m behind the start (the robot lands on level
+    ground)."""
+    if plant.terrain_amplitude_m <= 0:
+        return FlatGround()
+    rng = np.random.default_rng(seed + 1000)
+    k = 2 * np.pi / np.array(TERRAIN_WAVELENGTHS_M)  # wavenumbers [rad/m]
+    ph = rng.uniform(0, 2 * np.pi, 3)
+    return SumOfSinesGround(plant.terrain_amplitude_m / 3.0, tuple(float(x) for x in k),
+                            tuple(float(x) for x in ph), ramp_start_m=-0.2, ramp_length_m=1.0)
+
+
+def sensor_config(disturbances: Disturbances) -> SensorSuiteConfig:
+    """The sensor suite's defaults, with the plant's scheduled sensor faults if asked."""
+    base = default_sensor_config()
+    if not disturbances.sensor_faults:
+        return base
+    faults = (FaultConfig("ir_front", "dropout", 1.0, 1.2), FaultConfig("ir_rear", "dropout", 1.0, 1.2),
+              FaultConfig("ir_front", "spike", 0.0, math.inf, magnitude=0.5, probability=0.02),
+              FaultConfig("ir_rear", "spike", 0.0, math.inf, magnitude=0.5, probability=0.02),
+              FaultConfig("gyro", "bias_step", 2.0, math.inf, magnitude=math.radians(2.0), axis=1))
+    return replace(base, faults=faults)
+
+
+class PushSchedule:
+    """Random pushes: about one per 2 s of ``max_time_s`` at uniform times after 0.5 s, each ``impulse_ns`` in a
+    uniformly random direction of the sagittal plane, all drawn from ``default_rng(seed + 7)``."""
+
+    def __init__(self, impulse_ns: float, max_time_s: float, seed: int) -> None:
+        self.impulse_ns = impulse_ns
+        self._rng = np.random.default_rng(seed + 7)
+        self.times_s = sorted(self._rng.uniform(0.5, max_time_s, size=max(1, int(max_time_s / 2.0))))
+
+    def due(self, t_s: float) -> tuple[np.ndarray, float] | None:
+        """The next push (impulse [N s] in world axes, direction [rad] from +x towards +z) if it is due at ``t_s``."""
+        if not self.times_s or t_s < self.times_s[0]:
+            return None
+        self.times_s.pop(0)
+        ang = self._rng.uniform(0, 2 * np.pi)
+        return self.impulse_ns * np.array([math.cos(ang), 0.0, math.sin(ang)]), ang
+
+
+@dataclass
+class Experiment:
+    """The pieces of one run, built and ready (nothing has run yet).
+
+    Attributes:
+        config: what was asked.
+        controller: the controller, built from ``config.controller``.
+        backend: the simulated robot (a :class:`~kangaroo_pin.sim.truth.TruthBackend`).
+        max_time_s: the simulated time limit [s].
+        n_ticks: control ticks within that limit.
+        pushes: the push schedule, or None without pushes.
+    """
+
+    config: ExperimentConfig
+    controller: Controller
+    backend: TruthBackend
+    max_time_s: float
+    n_ticks: int
+    pushes: PushSchedule | None
+
+
+def build_experiment(config: ExperimentConfig, backend_factory: BackendFactory | None = None) -> Experiment:
+    """Build the controller (first: an unplayable condition raises ControlError), the plant and the backend.
+
+    The plant starts at the controller's commanded touchdown condition (speed, alpha, beta), 50 ms before
+    touchdown.
+    """
+    c = config.controller
+    ctl = Controller(c)
+    sim_cfg = SimConfig(sensors=sensor_config(config.disturbances), keep_truth_log=False,
+                        initial=TouchdownCondition(speed_m_per_s=c.speed_m_per_s, alpha_rad=c.alpha_rad,
+                                                   beta_rad=c.beta_rad))
+    factory = backend_factory or SimBackend
+    backend = factory(sim_cfg, robot=plant_robot(config.plant), terrain=terrain(config.plant, config.seed))
+    max_time = config.max_time_s or (config.strides * ctl.nominal_entry.period_s * 2.5 + 1.0)
+    n_ticks = int(math.ceil(max_time / backend.control_period_s))
+    d = config.disturbances
+    pushes = PushSchedule(d.push_impulse_ns, max_time, config.seed) if d.pushes else None
+    return Experiment(config=config, controller=ctl, backend=backend, max_time_s=max_time, n_ticks=n_ticks,
+                      pushes=pushes)
