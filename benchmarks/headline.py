@@ -26,26 +26,33 @@ import numpy as np
 
 OUT = Path(__file__).resolve().parent / "results" / "headline.json"
 
-CASES: dict[str, dict] = {
-    "open-loop": {"controller": "open-loop"},
-    "tail-feedforward": {"controller": "tail-feedforward"},
-    "closed-loop": {"controller": "closed-loop"},
-    "closed-loop, body mass +10 %": {"controller": "closed-loop", "body_mass_scale": 1.1},
-    "closed-loop, body mass -10 %": {"controller": "closed-loop", "body_mass_scale": 0.9},
-    "closed-loop, leg stiffness +10 %": {"controller": "closed-loop", "leg_stiffness_scale": 1.1},
-    "closed-loop, leg stiffness -10 %": {"controller": "closed-loop", "leg_stiffness_scale": 0.9},
-    "closed-loop, 1 cm uneven ground": {"controller": "closed-loop", "terrain_amplitude_m": 0.005},
-    "closed-loop, random pushes": {"controller": "closed-loop", "pushes": True},
-    "closed-loop, sensor faults": {"controller": "closed-loop", "sensor_faults": True},
+CASES: dict[str, dict] = {  # case -> ExperimentConfig fields by dotted name (kangaroo_pin.config_io)
+    "open-loop": {"controller.mode": "open-loop"},
+    "tail-feedforward": {"controller.mode": "tail-feedforward"},
+    "closed-loop": {"controller.mode": "closed-loop"},
+    "closed-loop, body mass +10 %": {"controller.mode": "closed-loop", "plant.body_mass_scale": 1.1},
+    "closed-loop, body mass -10 %": {"controller.mode": "closed-loop", "plant.body_mass_scale": 0.9},
+    "closed-loop, leg stiffness +10 %": {"controller.mode": "closed-loop", "plant.leg_stiffness_scale": 1.1},
+    "closed-loop, leg stiffness -10 %": {"controller.mode": "closed-loop", "plant.leg_stiffness_scale": 0.9},
+    "closed-loop, 1 cm uneven ground": {"controller.mode": "closed-loop", "plant.terrain_amplitude_m": 0.005},
+    "closed-loop, random pushes": {"controller.mode": "closed-loop", "disturbances.pushes": True},
+    "closed-loop, sensor faults": {"controller.mode": "closed-loop", "disturbances.sensor_faults": True},
 }
+
+
+def case_config(case: str, seed: int, strides: int):
+    """The ExperimentConfig of a headline case."""
+    from kangaroo_pin.config_io import apply_overrides
+    from kangaroo_pin.experiment import ExperimentConfig
+
+    return apply_overrides(ExperimentConfig(seed=seed, strides=strides), CASES[case])
 
 
 def one(args: tuple[str, int, int]) -> dict:
     case, seed, strides = args
-    from kangaroo_pin.experiment import ExperimentConfig, run_experiment
+    from kangaroo_pin.experiment import run_experiment
 
-    cfg = ExperimentConfig(seed=seed, strides=strides, **CASES[case])
-    r = run_experiment(cfg, None, progress=False)
+    r = run_experiment(case_config(case, seed, strides), None, progress=False)
     s = r.summary()
     return {"case": case, "seed": seed, **{k: s[k] for k in (
         "strides_completed", "completed", "failure_cause", "failure_time_s", "pitch_rms_deg", "pitch_max_deg",

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 
+from kangaroo_pin.config_io import apply_overrides
 from kangaroo_pin.experiment import ExperimentConfig, run_experiment
 
 
@@ -20,7 +21,8 @@ def main() -> int:
     ap.add_argument("--controller", default="closed-loop", choices=["open-loop", "tail-feedforward", "closed-loop"])
     ap.add_argument("--out", default=None, help="run directory for the log and plots")
     args = ap.parse_args()
-    cfg = ExperimentConfig(controller=args.controller, strides=100000, seed=args.seed, max_time_s=args.duration)
+    cfg = apply_overrides(ExperimentConfig(strides=100000, seed=args.seed, max_time_s=args.duration),
+                          {"controller.mode": args.controller})
     result = run_experiment(cfg, args.out, progress=False, overwrite=True)
     summary = result.summary()
     if args.out:

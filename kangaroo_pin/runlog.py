@@ -19,6 +19,11 @@ the log valid up to the last flush. The file is written with ``libver=("v108", "
 ``"latest"`` format (superblock v3) marks the file "open for write" and a killed writer leaves that mark, so the
 file can then not be opened without ``h5clear``; SWMR would avoid that but forbids adding channels after the
 start.
+
+Format versions: 2 (this writer): ``config_json`` holds the run's config as nested JSON objects (the experiment
+runner's ``ExperimentConfig`` with its ``controller``, ``plant`` and ``disturbances`` groups, written by
+:func:`kangaroo_pin.config_io.to_dict`). 1: the same layout, but the experiment runner stored its config flat with
+the controller's config as a Python ``repr`` string. This reader reads both (``RunLog.format_version`` says which).
 """
 
 from __future__ import annotations
@@ -43,7 +48,7 @@ __all__ = ["RunLogError", "RunLogExistsError", "RunLogSchemaError", "RunLogWrite
 LOG_FILE_NAME: str = "log.h5"
 """File name of the log inside a run directory (``runs/NAME/log.h5``)."""
 FORMAT_NAME: str = "kangaroo-pin run log"
-FORMAT_VERSION: int = 1
+FORMAT_VERSION: int = 2
 STANDARD_CHANNELS: tuple[str, ...] = ("truth", "sensors", "estimate", "command", "qp", "events")
 """The channels the experiment runner writes; any other name matching ``[A-Za-z][A-Za-z0-9_]*`` is allowed."""
 EVENTS_CHANNEL: str = "events"
@@ -398,6 +403,7 @@ class RunLog:
         error: the exception text when status is ``failed``.
         created_utc: ISO time the log was opened.
         channels: per channel, per field, the committed rows (string fields: arrays of ``str``).
+        format_version: the log format the file was written in (see the module docstring).
     """
 
     path: Path
@@ -408,6 +414,7 @@ class RunLog:
     error: str
     created_utc: str
     channels: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
+    format_version: int = FORMAT_VERSION
 
     def has(self, channel: str, field_name: str | None = None) -> bool:
         ch = self.channels.get(channel)
@@ -434,8 +441,10 @@ class RunLog:
         return len(self.channels)
 
 
-def read_run_log(path: str | Path) -> RunLog:
+def read_run_log(path: str | Path, *, channels: bool = True) -> RunLog:
     """Read a whole run log: ``path`` is a ``.h5`` log or a run directory holding ``log.h5``.
+
+    ``channels=False`` reads only the root attributes (config, summary, status, ...): ``RunLog.channels`` is empty.
 
     Reads only the rows each channel committed (``n_records``), so a log whose writer was killed reads back up
     to its last flush. A log still being written (a run in progress) is read without HDF5 file locking, up to
@@ -471,21 +480,29 @@ def read_run_log(path: str | Path) -> RunLog:
         if version > FORMAT_VERSION:
             raise RunLogError(f"{p}: log format version {version} is newer than this reader ({FORMAT_VERSION}); "
                               f"upgrade kangaroo-pin")
-        channels: dict[str, dict[str, np.ndarray]] = {}
-        for name, group in f.get("channels", {}).items():
-            n = int(group.attrs.get("n_records", 0))
-            order = json.loads(group.attrs.get("fields", "[]")) or list(group)
-            fields = {}
-            for k in order:
-                ds = group[k]
-                m = min(n, ds.shape[0])
-                if ds.attrs.get("kind") == "str" or h5py.check_string_dtype(ds.dtype) is not None:
-                    fields[k] = np.array(ds.asstr()[:m], dtype=object).astype(str) if m else np.array([], dtype=str)
-                else:
-                    fields[k] = ds[:m]
-            channels[str(name)] = fields
+        data = _read_channels(f) if channels else {}
         summary = json.loads(a.get("summary_json", "null"))
         return RunLog(path=p, config=json.loads(a.get("config_json", "{}")),
                       software_version=str(a.get("software_version", "")), summary=summary,
                       status=str(a.get("status", "")), error=str(a.get("error", "")),
-                      created_utc=str(a.get("created_utc", "")), channels=channels)
+                      created_utc=str(a.get("created_utc", "")), channels=data, format_version=version)
+
+
+def _read_channels(f: Any) -> dict[str, dict[str, np.ndarray]]:
+    """Every channel's committed rows (``n_records``) of an open log file."""
+    import h5py
+
+    channels: dict[str, dict[str, np.ndarray]] = {}
+    for name, group in f.get("channels", {}).items():
+        n = int(group.attrs.get("n_records", 0))
+        order = json.loads(group.attrs.get("fields", "[]")) or list(group)
+        fields = {}
+        for k in order:
+            ds = group[k]
+            m = min(n, ds.shape[0])
+            if ds.attrs.get("kind") == "str" or h5py.check_string_dtype(ds.dtype) is not None:
+                fields[k] = np.array(ds.asstr()[:m], dtype=object).astype(str) if m else np.array([], dtype=str)
+            else:
+                fields[k] = ds[:m]
+        channels[str(name)] = fields
+    return channels
