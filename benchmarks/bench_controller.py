@@ -67,7 +67,7 @@ def experiment_rtf() -> dict:
     out = {}
     for logged in (False, True):
         with tempfile.TemporaryDirectory() as d:
-            cfg = ExperimentConfig(controller="closed-loop", strides=30, seed=0, max_time_s=3.0)
+            cfg = ExperimentConfig(strides=30, seed=0, max_time_s=3.0)
             r = run_experiment(cfg, Path(d) / "run" if logged else None, progress=False)
             out["logged" if logged else "unlogged"] = {"sim_time_s": r.sim_time_s, "wall_time_s": r.wall_time_s,
                                                         "real_time_factor": r.sim_time_s / r.wall_time_s}

@@ -149,7 +149,7 @@ def test_closed_loop_meets_the_nominal_headline_figures_over_30_strides():
     speed within 10 % of the R-SLIP's for the commanded condition."""
     from kangaroo_pin.experiment import ExperimentConfig, run_experiment
 
-    res = run_experiment(ExperimentConfig(controller="closed-loop", strides=30, seed=3), progress=False)
+    res = run_experiment(ExperimentConfig(strides=30, seed=3), progress=False)
     s = res.summary()
     assert res.ok, s
     assert s["pitch_rms_deg"] < 2.0, s

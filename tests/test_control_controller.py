@@ -94,7 +94,7 @@ def test_a_short_closed_loop_run_is_judged_and_logged(tmp_path):
     from kangaroo_pin.experiment import ExperimentConfig, run_experiment
     from kangaroo_pin.runlog import read_run_log
 
-    res = run_experiment(ExperimentConfig(controller="closed-loop", strides=2, seed=1), tmp_path / "run",
+    res = run_experiment(ExperimentConfig(strides=2, seed=1), tmp_path / "run",
                          progress=False)
     assert res.strides_completed >= 1, res.summary()
     assert res.ok or res.failure_cause  # either it completed or it says why not
@@ -112,10 +112,11 @@ def test_a_short_closed_loop_run_completes(seed):
     """A few strides of closed loop complete on every seed, with the pitch held (the open-loop playback falls)."""
     from kangaroo_pin.experiment import ExperimentConfig, run_experiment
 
-    res = run_experiment(ExperimentConfig(controller="closed-loop", strides=6, seed=seed), progress=False)
+    res = run_experiment(ExperimentConfig(strides=6, seed=seed), progress=False)
     assert res.ok, res.summary()
     assert res.pitch_max_deg < 20.0
-    ol = run_experiment(ExperimentConfig(controller="tail-feedforward", strides=6, seed=seed), progress=False)
+    ol = run_experiment(ExperimentConfig(strides=6, seed=seed, controller=ControllerConfig(mode="tail-feedforward")),
+                        progress=False)
     assert not ol.ok and ol.strides_completed < res.strides_completed
 
 
@@ -143,7 +144,8 @@ def test_experiment_refuses_an_unplayable_condition_before_writing_anything(tmp_
     from kangaroo_pin.experiment import ExperimentConfig, run_experiment
 
     with pytest.raises(ControlError):
-        run_experiment(ExperimentConfig(speed_m_per_s=0.5), tmp_path / "bad", progress=False)
+        run_experiment(ExperimentConfig(controller=ControllerConfig(speed_m_per_s=0.5)), tmp_path / "bad",
+                       progress=False)
     assert not (tmp_path / "bad").exists()
 
 
