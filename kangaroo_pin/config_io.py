@@ -152,17 +152,15 @@ def _convert_union(value: Any, arms: tuple[Any, ...], path: str) -> Any:
         return None
     if isinstance(value, str) and value.lower() == "none" and type(None) in arms and str not in arms:
         return None
-    errors = []
-    for arm in arms:
-        if arm is type(None):
-            continue
+    real = [a for a in arms if a is not type(None)]
+    if len(real) == 1:  # X | None: X's own message (it names what is wrong inside a table or an array)
+        return _convert(value, real[0], path)
+    for arm in real:
         try:
             return _convert(value, arm, path)
-        except ConfigError as exc:
-            errors.append(str(exc))
-    expected = " or ".join(_type_name(a) for a in arms)
-    raise ConfigError(f"{path}: expected {expected}, got {_describe(value)}" +
-                      (f" ({'; '.join(errors)})" if len(errors) == 1 and "expected" not in errors[0] else ""))
+        except ConfigError:
+            pass
+    raise ConfigError(f"{path}: expected {' or '.join(_type_name(a) for a in arms)}, got {_describe(value)}")
 
 
 def _convert_sequence(value: Any, tp: Any, path: str) -> Any:
@@ -175,7 +173,7 @@ def _convert_sequence(value: Any, tp: Any, path: str) -> Any:
     else:
         if len(value) != len(args):
             raise ConfigError(f"{path}: expected {len(args)} values ({_type_name(tp)}), got {len(value)}")
-        items = [_convert(v, a, f"{path}[{i}]") for i, (v, a) in enumerate(zip(value, args))]
+        items = [_convert(v, a, f"{path}[{i}]") for i, (v, a) in enumerate(zip(value, args, strict=True))]
     return items if origin is list else tuple(items)
 
 

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from kangaroo_pin.errors import ParameterError
 from kangaroo_pin.model import load_robot
 from kangaroo_pin.robot.backend import Backend
 from kangaroo_pin.robot.samples import MotorCommand, SensorSample
@@ -127,3 +128,45 @@ def test_real_sensor_suite_produces_readings(robot):
     assert any(s.ir_front is not None for s in samples)
     enc = [s.encoders for s in samples if s.encoders is not None]
     assert enc and abs(enc[-1].tail_rad - backend.plant.q[robot.q_index("tail")]) < 1e-3
+
+
+def test_truth_state_is_the_plants_state(robot):
+    backend = SimBackend(robot=robot, sensor_suite_factory=RecordingSensors)
+    backend.reset(seed=0)
+    for _ in range(40):  # into the stance: a leg's arc is on the ground
+        backend.step(MotorCommand())
+    s = backend.truth_state()
+    plant = backend.plant
+    assert s.t_s == plant.t and np.array_equal(s.q, plant.q) and np.array_equal(s.v, plant.v)
+    assert (s.x_m, s.z_m, s.pitch_rad, s.vx_m_per_s) == (plant.q[0], plant.q[1], plant.q[2], plant.v[0])
+    assert np.array_equal(s.contact_active, plant.contact_active) and s.contact_active[:2].any()
+    assert backend.contact_names == ("arc_left", "arc_right", "body_front_bottom", "body_rear_bottom",
+                                     "body_front_top", "body_rear_top", "tail_tip")
+    s.q[0] += 1.0  # a copy: the plant is not changed through it
+    assert plant.q[0] != s.q[0]
+    d = backend.truth_detail()
+    full = backend.truth
+    assert np.array_equal(d.com_m, full.com_m) and np.array_equal(d.contact_points_m, full.contact_points_m)
+    assert d.energy_j == full.energy_j
+
+
+def test_apply_impulse_changes_the_momentum_by_the_impulse(robot):
+    """A push at the IMU changes the whole robot's linear momentum (x, z) by exactly the impulse (free base)."""
+    import pinocchio as pin
+
+    cfg = SimConfig(initial=DropCondition(height_m=0.5))
+    backend = SimBackend(cfg, robot=robot, sensor_suite_factory=RecordingSensors)
+    backend.reset(seed=0)
+    plant = backend.plant
+    m, d = plant.model, plant.data
+
+    def momentum():
+        pin.centerOfMass(m, d, plant.q, plant.v)
+        return robot.total_mass_kg * np.array(d.vcom[0])
+
+    before = momentum()
+    p = np.array([0.4, 0.0, -0.3])
+    backend.apply_impulse(p)
+    assert momentum() - before == pytest.approx(p, abs=1e-9)
+    with pytest.raises(ParameterError, match="finite 3-vector"):
+        backend.apply_impulse(np.array([np.nan, 0.0, 0.0]))

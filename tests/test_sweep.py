@@ -181,3 +181,28 @@ def test_database_condition_task_if_available(tmp_path: Path) -> None:
     res = recs[0]["result"]
     assert recs[0]["status"] == "ok" and res["status_name"] == "ok"
     assert len(res["leg_coeffs"]) == 6 and res["stance_time_s"] > 0.05
+
+
+def test_run_task_is_registered_by_the_sweep_module_itself() -> None:
+    """The experiment's sweep task is there without importing the experiment runner (no import side effect)."""
+    code = ("import sys\nfrom kangaroo_pin.sweep import TASKS\n"
+            "print('run' in TASKS, 'kangaroo_pin.experiment' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True).stdout.split()
+    assert out == ["True", "False"]
+
+
+def test_run_task_takes_any_experiment_field_by_its_dotted_name(tmp_path: Path, capsys) -> None:
+    spec = get_task("run")
+    spec.check_parameter("controller.qp.w_tail")
+    spec.check_parameter("plant.body_mass_scale")
+    with pytest.raises(SweepError, match=r"no parameter 'qp\.w_tail'.*dotted name, e\.g\. controller\.qp\.w_tail"):
+        spec.check_parameter("qp.w_tail")
+    from kangaroo_pin.cli import main
+
+    assert main(["sweep", "run", "--param", "strides=1", "--param", "controller.qp.w_tail=0.1,0.2", "--store",
+                 str(tmp_path), "--workers", "0", "--no-progress", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)["results"]
+    assert [r["params"]["controller.qp.w_tail"] for r in res] == [0.1, 0.2]
+    assert all(r["status"] == "ok" and r["result"]["strides_completed"] == 1 for r in res), res
+    assert main(["sweep", "run", "--param", "controller.qp.w_tal=1", "--store", str(tmp_path)]) == 2
+    assert "no parameter 'controller.qp.w_tal'" in capsys.readouterr().err

@@ -111,7 +111,8 @@ def _run(args: argparse.Namespace) -> int:
         print_json(s)
         return 1 if (args.strict and result.failure_cause is not None) else 0
     print(f"{mode} run, seed {cfg.seed}: {result.strides_completed} of {cfg.strides} strides"
-          + ("" if result.failure_cause is None else f"; failed at t = {result.failure_time_s:.3f} s: {result.failure_cause}"))
+          + ("" if result.failure_cause is None
+             else f"; failed at t = {result.failure_time_s:.3f} s: {result.failure_cause}"))
     if result.rows:
         print_table([{"stride": r.index, "touchdown_s": r.touchdown_s, "stance_s": r.stance_time_s,
                       "flight_s": r.flight_time_s, "pitch_td_deg": r.pitch_at_touchdown_deg,

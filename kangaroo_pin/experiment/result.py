@@ -75,7 +75,8 @@ def result_from_judge(config: ExperimentConfig, judge: Judge, *, failure: str | 
     return ExperimentResult(
         config=config, strides_completed=judge.strides, failure_cause=failure, failure_time_s=failure_t,
         sim_time_s=sim_time_s, wall_time_s=wall_time_s,
-        pitch_rms_deg=math.degrees(float(np.sqrt(np.mean(p * p)))), pitch_max_deg=math.degrees(float(np.max(np.abs(p)))),
+        pitch_rms_deg=math.degrees(float(np.sqrt(np.mean(p * p)))),
+        pitch_max_deg=math.degrees(float(np.max(np.abs(p)))),
         estimate_rms_error_deg=math.degrees(float(np.sqrt(np.mean(np.square(est_err))))) if est_err else math.nan,
         forward_speed_m_per_s=float(np.mean(speeds)) if speeds else math.nan,
         rslip_forward_speed_m_per_s=rslip_speed_m_per_s, qp_failures=qp_failures, qp_solves=qp_solves,
