@@ -30,7 +30,6 @@ Rules:
 from __future__ import annotations
 
 import dataclasses
-import functools
 import json
 import math
 import re
@@ -55,11 +54,16 @@ _BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
 
 
 # ---------------------------------------------------------------------------------------------------- dicts
-@functools.cache
+_HINTS: dict[type, dict[str, Any]] = {}
+
+
 def _hints(cls: type) -> dict[str, Any]:
     """The resolved type hints of a dataclass's init fields (cached: one ``get_type_hints`` per class)."""
-    hints = typing.get_type_hints(cls)
-    return {f.name: hints[f.name] for f in dataclasses.fields(cls) if f.init}
+    hints = _HINTS.get(cls)
+    if hints is None:
+        resolved = typing.get_type_hints(cls)
+        hints = _HINTS[cls] = {f.name: resolved[f.name] for f in dataclasses.fields(cls) if f.init}
+    return hints
 
 
 def _is_dataclass_type(tp: Any) -> bool:
@@ -243,7 +247,8 @@ def apply_overrides(config: T, overrides: Mapping[str, Any] | Iterable[str]) -> 
 
 def _set_dotted(data: dict[str, Any], cls: type, name: str, value: Any) -> None:
     parts = name.split(".")
-    node, node_cls, done = data, cls, []
+    node, node_cls = data, cls
+    done: list[str] = []
     for key in parts[:-1]:
         hints = _hints(node_cls)
         sub = _nested_type(hints.get(key))

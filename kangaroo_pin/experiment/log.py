@@ -13,7 +13,10 @@ from pathlib import Path
 from typing import Any
 
 from kangaroo_pin.config_io import to_dict
+from kangaroo_pin.control.controller import TickRecord
+from kangaroo_pin.estimation import PitchEstimate
 from kangaroo_pin.experiment.config import ExperimentConfig
+from kangaroo_pin.experiment.judge import StrideRow
 from kangaroo_pin.runlog import RunLogWriter
 from kangaroo_pin.sim.truth import TruthDetail, TruthState
 
@@ -37,8 +40,9 @@ class RunLogger:
             self._events_seen += 1
             self._writer.event(t_s, f"detected_{kind}", f"controller; estimated at {te:.4f} s")
 
-    def tick(self, state: TruthState, detail: TruthDetail, in_stance: bool, estimate: Any, record: Any) -> None:
-        """One tick's rows: the truth, the controller's estimate (a PitchEstimate) and tick record (TickRecord)."""
+    def tick(self, state: TruthState, detail: TruthDetail, in_stance: bool, estimate: PitchEstimate,
+             record: TickRecord) -> None:
+        """One tick's rows: the truth, the controller's pitch estimate and its tick record."""
         w = self._writer
         w.append("truth", {"t_s": state.t_s, "q": state.q, "v": state.v, "pitch_rad": state.pitch_rad,
                            "com_m": detail.com_m, "contact_active": state.contact_active,
@@ -60,7 +64,8 @@ class RunLogger:
                             "primal_residual": qp.primal_residual, "active": ",".join(qp.active),
                             "status": qp.status})
 
-    def finish(self, summary: dict[str, Any], rows: list[Any], failure: str | None, failure_t: float | None) -> None:
+    def finish(self, summary: dict[str, Any], rows: list[StrideRow], failure: str | None,
+               failure_t: float | None) -> None:
         """The failure event (if any), the summary with its per-stride rows, and status ``complete``."""
         if failure:
             self._writer.event(failure_t or 0.0, "failure", failure)

@@ -22,12 +22,14 @@ from tqdm import tqdm
 
 from kangaroo_pin.control.controller import Controller
 from kangaroo_pin.errors import SimulationError
+from kangaroo_pin.estimation import PitchEstimate
 from kangaroo_pin.experiment.config import ExperimentConfig
 from kangaroo_pin.experiment.judge import Judge
 from kangaroo_pin.experiment.log import RunLogger
 from kangaroo_pin.experiment.result import ExperimentResult, result_from_judge
 from kangaroo_pin.experiment.setup import BackendFactory, Experiment, build_experiment
 from kangaroo_pin.runlog import LOG_FILE_NAME
+from kangaroo_pin.sim.truth import TruthState
 
 __all__ = ["run_experiment", "run", "controller_estimate", "controller_qp_solves"]
 
@@ -35,7 +37,7 @@ __all__ = ["run_experiment", "run", "controller_estimate", "controller_qp_solves
 # ---------------------------------------------------------------- the controller's state the runner reads
 # The one place the runner reads controller state beyond ``last``/``events``: until the controller's public
 # ``estimate`` and ``qp_solves`` properties land (issue 12, the controller's part), their older names.
-def controller_estimate(ctl: Controller) -> Any:
+def controller_estimate(ctl: Controller) -> PitchEstimate:
     """The controller's last pitch estimate (a PitchEstimate)."""
     return getattr(ctl, "estimate", None) or ctl._estimate
 
@@ -138,6 +140,8 @@ def _loop(exp: Experiment, judge: Judge, logger: RunLogger | None, viewer: Any, 
 
 
 def _push_if_due(exp: Experiment, t_s: float, logger: RunLogger | None) -> None:
+    """Give the backend the push that is due at ``t_s`` (the state before this tick's step), if any."""
+    assert exp.pushes is not None
     push = exp.pushes.due(t_s)
     if push is None:
         return
@@ -147,8 +151,9 @@ def _push_if_due(exp: Experiment, t_s: float, logger: RunLogger | None) -> None:
         logger.event(t_s, "push", f"{exp.config.disturbances.push_impulse_ns} N s at {math.degrees(ang):.0f} deg")
 
 
-def _log_tick(logger: RunLogger, exp: Experiment, judge: Judge, state: Any, touchdown: bool, liftoff: bool,
+def _log_tick(logger: RunLogger, exp: Experiment, judge: Judge, state: TruthState, touchdown: bool, liftoff: bool,
               channels: bool) -> None:
+    """One tick's events (truth touchdown / lift-off, the controller's detections) and, if ``channels``, rows."""
     t = state.t_s
     if touchdown:
         logger.event(t, "touchdown", "truth")
