@@ -22,7 +22,7 @@ from kangaroo_pin.robot.conventions import (
     SPRING_JOINTS,
     STANDARD_GRAVITY_M_PER_S2,
     TAIL_JOINT,
-    TouchdownCondition,
+    GaitCondition,
 )
 from kangaroo_pin.robot.drives import HIP_MOTOR, TAIL_MOTOR, MotorParams, rotor_armature
 from kangaroo_pin.robot.ir_sensor import AdcConfig, IrConfig
@@ -40,5 +40,5 @@ __all__ = [
     "MotorParams", "HIP_MOTOR", "TAIL_MOTOR", "rotor_armature",
     "ImuConfig", "EncoderConfig", "IrConfig", "AdcConfig", "SensorSpecs",
     "ACTUATED_JOINTS", "HIP_JOINTS", "SPRING_JOINTS", "TAIL_JOINT", "IR_SENSORS",
-    "GRAVITY_M_PER_S2", "STANDARD_GRAVITY_M_PER_S2", "TouchdownCondition", "PAPER_TOUCHDOWN",
+    "GRAVITY_M_PER_S2", "STANDARD_GRAVITY_M_PER_S2", "GaitCondition", "PAPER_TOUCHDOWN",
 ]

@@ -53,8 +53,9 @@ def rslip_theta0_rad(beta_rad: float, zeta_rad: float) -> float:
 
 
 @dataclass(frozen=True)
-class TouchdownCondition:
-    """A touchdown condition of the R-SLIP template and the gait database.
+class GaitCondition:
+    """A touchdown condition (speed, velocity angle, landing angle): what indexes the gait database and starts an
+    R-SLIP stride. (Not :class:`kangaroo_pin.sim.initial.TouchdownCondition`, a simulation start state built from one.)
 
     Attributes:
         speed_m_per_s: COM speed at touchdown [m/s].
@@ -69,13 +70,13 @@ class TouchdownCondition:
     def __post_init__(self) -> None:
         for name in ("speed_m_per_s", "alpha_rad", "beta_rad"):
             if not math.isfinite(getattr(self, name)):
-                raise ParameterError(f"TouchdownCondition.{name} = {getattr(self, name)!r}: must be finite")
+                raise ParameterError(f"GaitCondition.{name} = {getattr(self, name)!r}: must be finite")
 
     @classmethod
-    def from_degrees(cls, speed_m_per_s: float, alpha_deg: float, beta_deg: float) -> TouchdownCondition:
+    def from_degrees(cls, speed_m_per_s: float, alpha_deg: float, beta_deg: float) -> GaitCondition:
         """The condition from degrees, as the CLI and config files give them."""
         return cls(float(speed_m_per_s), math.radians(alpha_deg), math.radians(beta_deg))
 
 
 #: The paper's running condition: 1.5 m/s at alpha = 44 deg, landing at beta = 58 deg (Section III).
-PAPER_TOUCHDOWN = TouchdownCondition(1.5, math.radians(44.0), math.radians(58.0))
+PAPER_TOUCHDOWN = GaitCondition(1.5, math.radians(44.0), math.radians(58.0))

@@ -25,6 +25,7 @@ import numpy as np
 
 from kangaroo_pin.errors import ParameterError, StrideFailure, check_range
 from kangaroo_pin.params import RSlipParams
+from kangaroo_pin.robot.conventions import rslip_theta0_rad
 from kangaroo_pin.rslip import integrator as _int
 
 __all__ = ["FailureCause", "StrideResult", "stride", "touchdown_state", "default_step_s", "param_vector",
@@ -180,7 +181,7 @@ def validate_touchdown(speed_m_per_s: float, alpha_rad: float, beta_rad: float, 
 
 def param_vector(params: RSlipParams, beta_rad: float) -> np.ndarray:
     """The compiled kernels' parameter vector (m, r, l_bar, K, g, phi0, theta0)."""
-    theta0 = 0.5 * math.pi - beta_rad + 0.5 * params.zeta_rad
+    theta0 = rslip_theta0_rad(beta_rad, params.zeta_rad)
     return np.array([params.mass_kg, params.rim_radius_m, params.l_bar_m, params.stiffness_nm_per_rad,
                      params.gravity_m_per_s2, params.phi0_rad, theta0])
 
@@ -197,7 +198,7 @@ def touchdown_state(speed_m_per_s: float, alpha_rad: float, beta_rad: float,
     """(theta, phi, theta_dot, phi_dot) at touchdown [rad, rad/s]; the spring is at rest."""
     params = params if params is not None else DEFAULT_PARAMS
     validate_touchdown(speed_m_per_s, alpha_rad, beta_rad, params)
-    theta0 = 0.5 * math.pi - beta_rad + 0.5 * params.zeta_rad
+    theta0 = rslip_theta0_rad(beta_rad, params.zeta_rad)
     thd, phd = _int.touchdown_rates(speed_m_per_s, alpha_rad, theta0, params.phi0_rad, params.rim_radius_m,
                                     params.l_bar_m)
     return np.array([theta0, params.phi0_rad, thd, phd])

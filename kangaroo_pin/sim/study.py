@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 from kangaroo_pin.model import KangarooModel
+from kangaroo_pin.robot.conventions import PAPER_TOUCHDOWN
 from kangaroo_pin.sim.initial import touchdown_state
 from kangaroo_pin.sim.plant import Plant, PlantConfig
 from kangaroo_pin.sim.stance import run_stance
@@ -13,8 +14,9 @@ from kangaroo_pin.sim.stance import run_stance
 DEFAULT_STEPS_S: tuple[float, ...] = (2e-3, 1e-3, 5e-4, 2.5e-4, 1.25e-4)
 
 
-def step_study(robot: KangarooModel, steps_s: tuple[float, ...] = DEFAULT_STEPS_S, *, speed_m_per_s: float = 1.5,
-               alpha_rad: float = math.radians(44.0), beta_rad: float = math.radians(58.0),
+def step_study(robot: KangarooModel, steps_s: tuple[float, ...] = DEFAULT_STEPS_S, *,
+               speed_m_per_s: float = PAPER_TOUCHDOWN.speed_m_per_s, alpha_rad: float = PAPER_TOUCHDOWN.alpha_rad,
+               beta_rad: float = PAPER_TOUCHDOWN.beta_rad,
                config: PlantConfig | None = None) -> list[dict]:
     """Rows (one per dt, finest last) of stance figures and their relative errors against the extrapolation.
 
