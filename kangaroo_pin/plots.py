@@ -15,16 +15,24 @@ Figures (each skipped, with a note, when the log lacks what it needs):
   portions drawn heavier, touchdowns and lift-offs marked. Uses ``truth/com_m`` or computes the COM from q.
 
 Phase bands: stance intervals (first touchdown -> next lift-off from the ``events`` channel, else from
-``truth/in_stance``) are shaded on the time plots; ``failure`` events are red dash-dotted lines. Degrees appear only here, at the edge, as the design notes ask.
+``truth/in_stance``) are shaded on the time plots; ``failure`` events are red dash-dotted lines. Degrees appear
+only here, at the edge, as the design notes ask.
 """
 
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from kangaroo_pin.model import KangarooModel, load_robot
+from kangaroo_pin.runlog import RunLog, read_run_log
 
 __all__ = ["plot_run", "stance_intervals", "FIGURES"]
 
@@ -67,13 +75,29 @@ def _shade(ax: Any, intervals: list[tuple[float, float]], failures: list[float] 
 def _robot_for(run: Any, nq: int, robot: Any) -> Any:
     if robot is not None:
         return robot if robot.nq == nq else None
-    from kangaroo_pin.model import load_robot
-
     for root in ("sagittal", "free-flyer"):
         r = load_robot(root)
         if r.nq == nq:
             return r
     return None
+
+
+@dataclass(frozen=True)
+class _Run:
+    """What the figures of one run draw from: its channels as read, the phase bands, and where to write."""
+
+    out: Path
+    title: str
+    stance: list[tuple[float, float]]
+    failures: list[float]
+    truth: dict[str, Any]
+    est: dict[str, Any]
+    cmd: dict[str, Any]
+    t_truth: np.ndarray
+    q: np.ndarray | None
+    rb: KangarooModel | None
+    note: Callable[[str], None]
+    dpi: int
 
 
 def plot_run(log: Any, out_dir: str | Path, *, robot: Any = None, notes: list[str] | None = None,
@@ -87,8 +111,6 @@ def plot_run(log: Any, out_dir: str | Path, *, robot: Any = None, notes: list[st
         notes: a list that receives one line per figure skipped or degraded (default: printed on stderr).
         dpi: resolution.
     """
-    from kangaroo_pin.runlog import RunLog, read_run_log
-
     run = log if isinstance(log, RunLog) else read_run_log(log)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -99,7 +121,6 @@ def plot_run(log: Any, out_dir: str | Path, *, robot: Any = None, notes: list[st
         if notes is None:
             print(f"kangaroo plot: {msg}", file=sys.stderr)
 
-    deg = np.degrees
     stance = stance_intervals(run)
     failures = [t for t, kind, _ in run.events() if kind == "failure"]
     if not stance:
@@ -113,115 +134,125 @@ def plot_run(log: Any, out_dir: str | Path, *, robot: Any = None, notes: list[st
     if q is not None and rb is None:
         note(f"truth/q has {q.shape[1] if q.ndim == 2 else q.shape} columns, which fits no robot model: "
              f"joint angles and COM from q skipped")
-    written: list[Path] = []
     title = f"{run.path.parent.name}/{run.path.name}" if run.path.name == "log.h5" else run.path.name
 
-    # ------------------------------------------------------------------ pitch: true vs estimated
+    r = _Run(out, title, stance, failures, truth, est, cmd, t_truth, q, rb, note, dpi)
+    drawn = (_plot_pitch(r), _plot_joints(r), _plot_com_path(r))
+    return [path for path in drawn if path is not None]
+
+
+def _plot_pitch(r: _Run) -> Path | None:
+    """pitch.png: true vs estimated pitch and the estimation error [deg]."""
+    deg = np.degrees
     pitch_true = None
-    if "pitch_rad" in truth:
-        pitch_true = np.asarray(truth["pitch_rad"], dtype=float)
-    elif q is not None and rb is not None and rb.root == "sagittal":
-        pitch_true = q[:, rb.pitch_q_index]
-    has_est = "pitch_rad" in est and len(est["pitch_rad"]) > 0
+    if "pitch_rad" in r.truth:
+        pitch_true = np.asarray(r.truth["pitch_rad"], dtype=float)
+    elif r.q is not None and r.rb is not None and r.rb.root == "sagittal":
+        pitch_true = r.q[:, r.rb.pitch_q_index]
+    has_est = "pitch_rad" in r.est and len(r.est["pitch_rad"]) > 0
     if pitch_true is None and not has_est:
-        note("pitch.png skipped: neither truth/pitch_rad (or a sagittal truth/q) nor estimate/pitch_rad")
+        r.note("pitch.png skipped: neither truth/pitch_rad (or a sagittal truth/q) nor estimate/pitch_rad")
     else:
         fig = _figure((8, 5.5))
         axes = fig.subplots(2 if (pitch_true is not None and has_est) else 1, 1, sharex=True, squeeze=False)
         ax = axes[0, 0]
-        _shade(ax, stance, failures)
+        _shade(ax, r.stance, r.failures)
         if pitch_true is not None:
-            ax.plot(t_truth, deg(pitch_true), color="k", lw=1.4, label="true")
+            ax.plot(r.t_truth, deg(pitch_true), color="k", lw=1.4, label="true")
         if has_est:
-            ax.plot(est["t_s"], deg(est["pitch_rad"]), color="tab:red", lw=1.0, ls="--", label="estimated")
+            ax.plot(r.est["t_s"], deg(r.est["pitch_rad"]), color="tab:red", lw=1.0, ls="--", label="estimated")
         else:
-            note("pitch.png: no estimate/pitch_rad; true pitch only")
+            r.note("pitch.png: no estimate/pitch_rad; true pitch only")
         ax.set_ylabel("pitch [deg] (+ nose down)")
-        ax.set_title(f"Body pitch: {title}")
+        ax.set_title(f"Body pitch: {r.title}")
         ax.legend(loc="best", fontsize=8)
         ax.grid(alpha=0.3)
         if pitch_true is not None and has_est:
             ax2 = axes[1, 0]
-            _shade(ax2, stance, failures)
-            err = np.asarray(est["pitch_rad"]) - np.interp(est["t_s"], t_truth, pitch_true)
-            ax2.plot(est["t_s"], deg(err), color="tab:purple", lw=1.0)
+            _shade(ax2, r.stance, r.failures)
+            err = np.asarray(r.est["pitch_rad"]) - np.interp(r.est["t_s"], r.t_truth, pitch_true)
+            ax2.plot(r.est["t_s"], deg(err), color="tab:purple", lw=1.0)
             ax2.axhline(0.0, color="k", lw=0.5)
             ax2.set_ylabel("estimate - true [deg]")
             ax2.grid(alpha=0.3)
         axes[-1, 0].set_xlabel("time [s]")
         fig.tight_layout()
-        written.append(_save(fig, out / "pitch.png", dpi))
+        return _save(fig, r.out / "pitch.png", r.dpi)
+    return None
 
-    # ------------------------------------------------------------------ tail and leg angles
-    if q is None or rb is None or len(t_truth) == 0:
-        note("joints.png skipped: no usable truth/q")
+
+def _plot_joints(r: _Run) -> Path | None:
+    """joints.png: tail and leg angles with their references [deg]."""
+    deg = np.degrees
+    if r.q is None or r.rb is None or len(r.t_truth) == 0:
+        r.note("joints.png skipped: no usable truth/q")
     else:
         fig = _figure((8, 6))
         ax_t, ax_l = fig.subplots(2, 1, sharex=True)
-        _shade(ax_t, stance, failures)
-        _shade(ax_l, stance, failures)
-        ax_t.plot(t_truth, deg(q[:, rb.q_index("tail")]), color="tab:green", lw=1.4, label="tail")
-        if "tail_ref_rad" in cmd:
-            ax_t.plot(cmd["t_s"], deg(cmd["tail_ref_rad"]), color="tab:green", lw=1.0, ls="--", label="tail ref")
+        _shade(ax_t, r.stance, r.failures)
+        _shade(ax_l, r.stance, r.failures)
+        ax_t.plot(r.t_truth, deg(r.q[:, r.rb.q_index("tail")]), color="tab:green", lw=1.4, label="tail")
+        if "tail_ref_rad" in r.cmd:
+            ax_t.plot(r.cmd["t_s"], deg(r.cmd["tail_ref_rad"]), color="tab:green", lw=1.0, ls="--", label="tail ref")
         ax_t.set_ylabel("tail angle [deg]")
-        ax_t.set_title(f"Tail and legs: {title}")
+        ax_t.set_title(f"Tail and legs: {r.title}")
         ax_t.legend(loc="best", fontsize=8)
         ax_t.grid(alpha=0.3)
         for leg, colour in (("left", "tab:orange"), ("right", "tab:brown")):
-            ax_l.plot(t_truth, deg(q[:, rb.q_index(f"hip_{leg}")]), color=colour, lw=1.4, label=f"hip {leg}")
-            ax_l.plot(t_truth, deg(q[:, rb.q_index(f"spring_{leg}")]), color=colour, lw=1.0, ls=":",
+            ax_l.plot(r.t_truth, deg(r.q[:, r.rb.q_index(f"hip_{leg}")]), color=colour, lw=1.4, label=f"hip {leg}")
+            ax_l.plot(r.t_truth, deg(r.q[:, r.rb.q_index(f"spring_{leg}")]), color=colour, lw=1.0, ls=":",
                       label=f"spring {leg}")
-            if f"hip_{leg}_ref_rad" in cmd:
-                ax_l.plot(cmd["t_s"], deg(cmd[f"hip_{leg}_ref_rad"]), color=colour, lw=1.0, ls="--",
+            if f"hip_{leg}_ref_rad" in r.cmd:
+                ax_l.plot(r.cmd["t_s"], deg(r.cmd[f"hip_{leg}_ref_rad"]), color=colour, lw=1.0, ls="--",
                           label=f"hip {leg} ref")
         ax_l.set_ylabel("leg angle [deg]")
         ax_l.set_xlabel("time [s]")
         ax_l.legend(loc="best", fontsize=7, ncol=3)
         ax_l.grid(alpha=0.3)
         fig.tight_layout()
-        written.append(_save(fig, out / "joints.png", dpi))
+        return _save(fig, r.out / "joints.png", r.dpi)
+    return None
 
-    # ------------------------------------------------------------------ COM path (Fig. 10)
+
+def _plot_com_path(r: _Run) -> Path | None:
+    """com_path.png: the COM path in the sagittal plane (the paper's Fig. 10)."""
     com = None
-    if "com_m" in truth and len(truth["com_m"]):
-        com = np.asarray(truth["com_m"], dtype=float)
-    elif q is not None and rb is not None and len(q):
-        data = rb.create_data()
-        com = np.array([rb.com(qi, data) for qi in q])
+    if "com_m" in r.truth and len(r.truth["com_m"]):
+        com = np.asarray(r.truth["com_m"], dtype=float)
+    elif r.q is not None and r.rb is not None and len(r.q):
+        data = r.rb.create_data()
+        com = np.array([r.rb.com(qi, data) for qi in r.q])
     if com is None:
-        note("com_path.png skipped: neither truth/com_m nor a usable truth/q")
+        r.note("com_path.png skipped: neither truth/com_m nor a usable truth/q")
     else:
         fig = _figure((9, 3.8))
         ax = fig.subplots()
         ax.plot(com[:, 0], com[:, 2], color="0.5", lw=1.0, label="COM (flight)")
-        in_st = np.zeros(len(t_truth), dtype=bool)
-        for a, b in stance:
-            in_st |= (t_truth >= a) & (t_truth <= b)
+        in_st = np.zeros(len(r.t_truth), dtype=bool)
+        for a, b in r.stance:
+            in_st |= (r.t_truth >= a) & (r.t_truth <= b)
         if in_st.any():
             seg = np.where(in_st, com[:, 2], np.nan)
             ax.plot(com[:, 0], seg, color="tab:orange", lw=2.5, label="COM (stance)")
-        for i, (a, b) in enumerate(stance):
-            ia = min(np.searchsorted(t_truth, a), len(t_truth) - 1)
-            ib = min(np.searchsorted(t_truth, b), len(t_truth) - 1)
+        for i, (a, b) in enumerate(r.stance):
+            ia = min(np.searchsorted(r.t_truth, a), len(r.t_truth) - 1)
+            ib = min(np.searchsorted(r.t_truth, b), len(r.t_truth) - 1)
             ax.plot(com[ia, 0], com[ia, 2], "v", color="tab:blue", ms=6, label="touchdown" if i == 0 else None)
             ax.plot(com[ib, 0], com[ib, 2], "^", color="tab:red", ms=6, label="lift-off" if i == 0 else None)
         ax.axhline(0.0, color="k", lw=0.8)
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_xlabel("x [m] (forward)")
         ax.set_ylabel("z [m] (up)")
-        ax.set_title(f"COM path in the sagittal plane: {title}")
+        ax.set_title(f"COM path in the sagittal plane: {r.title}")
         ax.legend(loc="best", fontsize=8)
         ax.grid(alpha=0.3)
         fig.tight_layout()
-        written.append(_save(fig, out / "com_path.png", dpi))
-    return written
+        return _save(fig, r.out / "com_path.png", r.dpi)
+    return None
 
 
 def _figure(size: tuple[float, float]) -> Any:
     """A figure on the Agg canvas, outside pyplot (no global state, no display needed)."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
     fig = Figure(figsize=size)
     FigureCanvasAgg(fig)
     return fig
