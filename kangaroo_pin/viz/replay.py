@@ -15,14 +15,18 @@ moment with ``page.html#t=0.42`` (seconds from the first sample): it is then pau
 
 from __future__ import annotations
 
-import contextlib
 import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import meshcat.animation as ma
+import meshcat.transformations as tf
 import numpy as np
+import pinocchio as pin
 
+from kangaroo_pin.model import load_robot
+from kangaroo_pin.runlog import RunLog, read_run_log
 from kangaroo_pin.viz._server import MeshcatServer, ViewerError
 from kangaroo_pin.viz.scene import RobotScene, model_contact_points
 
@@ -106,8 +110,6 @@ def _postprocess(html: str, *, title: str, duration_s: float, t0_s: float) -> st
 
 
 def _pick_robot(run: Any, nq: int) -> Any:
-    from kangaroo_pin.model import load_robot
-
     root = (run.config.get("robot") or {}).get("root") if isinstance(run.config.get("robot"), dict) else None
     roots = [root] if root else ["sagittal", "free-flyer"]
     for r in roots:
@@ -135,13 +137,68 @@ def write_replay_html(log: Any, out_html: str | Path, *, robot: Any = None, fps:
         ReplayError: no ``truth`` channel, missing ``t_s``/``q``, or q does not fit the model.
         ViewerError: the meshcat server failed.
     """
-    from kangaroo_pin.runlog import RunLog, read_run_log
-
     if camera not in ("auto", "fixed", "follow"):
         raise ReplayError(f"camera={camera!r} is not valid; choose 'auto', 'fixed' or 'follow'")
     if not (fps > 0 and np.isfinite(fps)):
         raise ReplayError(f"fps must be a positive number, got {fps!r}")
     run = log if isinstance(log, RunLog) else read_run_log(log)
+    t_log, q_log = _replayable_truth(run)
+    if robot is None:
+        robot = _pick_robot(run, q_log.shape[1])
+    elif q_log.shape[1] != robot.nq:
+        raise ReplayError(f"{run.path}: truth/q has {q_log.shape[1]} columns but the robot has nq = {robot.nq}")
+    t0, t1 = float(t_log[0]), float(t_log[-1])
+    n_frames = int(np.floor((t1 - t0) * fps + 1e-9)) + 1
+    t_frames = t0 + np.arange(n_frames) / fps
+    idx = np.clip(np.searchsorted(t_log, t_frames, side="right") - 1, 0, len(t_log) - 1)
+    contacts = _logged_contacts(run)
+    data = robot.create_data()
+    base = np.empty((n_frames, 3))  # base positions over the run: framing and following
+    for i, k in enumerate(idx):
+        pin.forwardKinematics(robot.model, data, q_log[k])
+        base[i] = data.oMi[1].translation
+    with MeshcatServer() as server:
+        vis = server.visualizer
+        scene, follow, z_mid = _framed_scene(vis, robot, base, camera, n_contacts=2 if contacts is None else
+                                             contacts[0].shape[1])
+        points = [_frame_contact_points(robot, data, q_log[k], k, contacts, scene) for k in idx]
+        anim = ma.Animation(default_framerate=fps)
+        for i, k in enumerate(idx):
+            with anim.at_frame(vis, i) as frame:
+                for path, T in zip(scene.geometry_paths, scene.placements(q_log[k])):
+                    frame[path].set_transform(T)
+                for path, pt in zip(scene.contact_paths, points[i]):
+                    # three.js boolean tracks ("visible") do not play in meshcat 0.3.2: hide by scaling down
+                    frame[path].set_property("scale", "vector3", [1.0, 1.0, 1.0] if pt is not None else [1e-6] * 3)
+                    if pt is not None:
+                        frame[path].set_transform(tf.translation_matrix(pt))
+                if follow:
+                    frame[RobotScene.STAGE].set_transform(tf.translation_matrix([-base[i, 0], 0.0, -z_mid]))
+        # the static scene shows frame 0 (what a page that does not autoplay displays)
+        scene.display(q_log[idx[0]])
+        for path, pt in zip(scene.contact_paths, points[0]):  # shown or hidden by the clip's scale track
+            vis[path].set_property("visible", True)
+            vis[path].set_property("scale", [1.0, 1.0, 1.0] if pt is not None else [1e-6] * 3)
+            if pt is not None:
+                vis[path].set_transform(tf.translation_matrix(pt))
+        vis.set_animation(anim, play=autoplay, repetitions=1)
+        html = vis.static_html()
+        view_centre = scene.view_centre_m
+    duration = float((n_frames - 1) / fps)
+    page = _postprocess(html, title=title or f"kangaroo-pin replay: {run.path}", duration_s=duration, t0_s=t0)
+    out = Path(out_html)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(page, encoding="utf-8")
+    except OSError as exc:
+        raise ReplayError(f"cannot write the replay page {out}: {exc}") from exc
+    return ReplayPage(path=out, n_frames=n_frames, fps=float(fps), duration_s=duration, start_time_s=t0,
+                      camera="follow" if follow else "fixed", view_centre_m=view_centre,
+                      camera_distance_m=scene.camera_distance_m, fov_deg=scene.style.fov_deg)
+
+
+def _replayable_truth(run: RunLog) -> tuple[np.ndarray, np.ndarray]:
+    """(t [s], q) of the run's truth channel, cut before the first non-finite sample; ReplayError if unusable."""
     if not run.has("truth"):
         raise ReplayError(f"{run.path}: no 'truth' channel to replay; channels present: "
                           f"{', '.join(sorted(run.channels)) or '(none)'}")
@@ -159,91 +216,45 @@ def write_replay_html(log: Any, out_html: str | Path, *, robot: Any = None, fps:
         if bad[0] == 0:
             raise ReplayError(f"{run.path}: truth/q is not finite from the first sample on; nothing to replay")
         t_log, q_log = t_log[: bad[0]], q_log[: bad[0]]
-    if robot is None:
-        robot = _pick_robot(run, q_log.shape[1])
-    elif q_log.shape[1] != robot.nq:
-        raise ReplayError(f"{run.path}: truth/q has {q_log.shape[1]} columns but the robot has nq = {robot.nq}")
+    return t_log, q_log
 
-    t0, t1 = float(t_log[0]), float(t_log[-1])
-    n_frames = int(np.floor((t1 - t0) * fps + 1e-9)) + 1
-    t_frames = t0 + np.arange(n_frames) / fps
-    idx = np.clip(np.searchsorted(t_log, t_frames, side="right") - 1, 0, len(t_log) - 1)
 
-    contacts_logged = "contact_points_m" in truth
-    if contacts_logged:
-        cp = np.asarray(truth["contact_points_m"], dtype=float)
-        if cp.ndim != 3 or cp.shape[2] != 3:
-            raise ReplayError(f"{run.path}: truth/contact_points_m must be (n, k, 3); got {cp.shape}")
-        active = np.asarray(truth["contact_active"], dtype=bool) if "contact_active" in truth else \
-            np.ones(cp.shape[:2], dtype=bool)
-        n_contacts = cp.shape[1]
+def _logged_contacts(run: RunLog) -> tuple[np.ndarray, np.ndarray] | None:
+    """(points (n, k, 3) [m], active (n, k)) as the run logged them, or None when it did not."""
+    truth = run.channels["truth"]
+    if "contact_points_m" not in truth:
+        return None
+    cp = np.asarray(truth["contact_points_m"], dtype=float)
+    if cp.ndim != 3 or cp.shape[2] != 3:
+        raise ReplayError(f"{run.path}: truth/contact_points_m must be (n, k, 3); got {cp.shape}")
+    active = (np.asarray(truth["contact_active"], dtype=bool) if "contact_active" in truth
+              else np.ones(cp.shape[:2], dtype=bool))
+    return cp, active
+
+
+def _framed_scene(vis: Any, robot: Any, base: np.ndarray, camera: str, n_contacts: int
+                  ) -> tuple[RobotScene, bool, float]:
+    """The scene with its camera framing the base's path: (scene, follow, view height [m])."""
+    x_lo, x_hi = float(base[:, 0].min()), float(base[:, 0].max())
+    z_mid = float(np.clip((base[:, 2].min() + base[:, 2].max()) / 2.0, 0.12, None))
+    follow = camera == "follow" or (camera == "auto" and x_hi - x_lo > FOLLOW_SPAN_M)
+    scene = RobotScene(vis, robot, ground_x_range_m=(x_lo - 1.5, x_hi + 1.5), n_contacts=n_contacts)
+    fov = scene.style.fov_deg
+    if follow:
+        scene.set_side_camera(RobotScene.distance_to_fit(1.6, 0.7, fov))
+        scene.set_view_centre(base[0, 0], z_mid)
     else:
-        n_contacts = 2
+        scene.set_side_camera(RobotScene.distance_to_fit(x_hi - x_lo + 1.0, 0.7, fov))
+        scene.set_view_centre((x_lo + x_hi) / 2.0, z_mid)
+    return scene, follow, z_mid
 
-    with contextlib.ExitStack() as stack:
-        server = stack.enter_context(MeshcatServer())
-        vis = server.visualizer
-        import meshcat.animation as ma
-        import meshcat.transformations as tf
 
-        # base positions over the run: framing and following
-        data = robot.create_data()
-        import pinocchio as pin
-
-        base = np.empty((n_frames, 3))
-        for i, k in enumerate(idx):
-            pin.forwardKinematics(robot.model, data, q_log[k])
-            base[i] = data.oMi[1].translation
-        x_lo, x_hi = float(base[:, 0].min()), float(base[:, 0].max())
-        z_mid = float(np.clip((base[:, 2].min() + base[:, 2].max()) / 2.0, 0.12, None))
-        follow = camera == "follow" or (camera == "auto" and x_hi - x_lo > FOLLOW_SPAN_M)
-        scene = RobotScene(vis, robot, ground_x_range_m=(x_lo - 1.5, x_hi + 1.5), n_contacts=n_contacts)
-        fov = scene.style.fov_deg
-        if follow:
-            scene.set_side_camera(RobotScene.distance_to_fit(1.6, 0.7, fov))
-            scene.set_view_centre(base[0, 0], z_mid)
-        else:
-            scene.set_side_camera(RobotScene.distance_to_fit(x_hi - x_lo + 1.0, 0.7, fov))
-            scene.set_view_centre((x_lo + x_hi) / 2.0, z_mid)
-
-        anim = ma.Animation(default_framerate=fps)
-        for i, k in enumerate(idx):
-            if contacts_logged:
-                pts = [cp[k, j] if active[k, j] else None for j in range(n_contacts)]
-            else:
-                found = model_contact_points(robot, q_log[k], data=data)
-                pts = [found[j] if j < len(found) else None for j in range(n_contacts)]
-            if i == 0:
-                first_pts = pts
-            with anim.at_frame(vis, i) as frame:
-                for path, T in zip(scene.geometry_paths, scene.placements(q_log[k])):
-                    frame[path].set_transform(T)
-                for path, p in zip(scene.contact_paths, pts):
-                    # three.js boolean tracks ("visible") do not play in meshcat 0.3.2: hide by scaling down
-                    frame[path].set_property("scale", "vector3", [1.0, 1.0, 1.0] if p is not None else [1e-6] * 3)
-                    if p is not None:
-                        frame[path].set_transform(tf.translation_matrix(p))
-                if follow:
-                    frame[RobotScene.STAGE].set_transform(tf.translation_matrix([-base[i, 0], 0.0, -z_mid]))
-        # the static scene shows frame 0 (what a page that does not autoplay displays)
-        scene.display(q_log[idx[0]])
-        for path, p in zip(scene.contact_paths, first_pts):  # shown or hidden by the clip's scale track
-            vis[path].set_property("visible", True)
-            vis[path].set_property("scale", [1.0, 1.0, 1.0] if p is not None else [1e-6] * 3)
-            if p is not None:
-                vis[path].set_transform(tf.translation_matrix(p))
-        vis.set_animation(anim, play=autoplay, repetitions=1)
-        html = vis.static_html()
-        view_centre = scene.view_centre_m
-
-    duration = float((n_frames - 1) / fps)
-    page = _postprocess(html, title=title or f"kangaroo-pin replay: {run.path}", duration_s=duration, t0_s=t0)
-    out = Path(out_html)
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(page, encoding="utf-8")
-    except OSError as exc:
-        raise ReplayError(f"cannot write the replay page {out}: {exc}") from exc
-    return ReplayPage(path=out, n_frames=n_frames, fps=float(fps), duration_s=duration, start_time_s=t0,
-                      camera="follow" if follow else "fixed", view_centre_m=view_centre,
-                      camera_distance_m=scene.camera_distance_m, fov_deg=fov)
+def _frame_contact_points(robot: Any, data: Any, q: np.ndarray, k: int,
+                          contacts: tuple[np.ndarray, np.ndarray] | None, scene: RobotScene) -> list:
+    """The contact markers of one frame: the logged active points, else the model's contacts at ``q``."""
+    n = len(scene.contact_paths)
+    if contacts is not None:
+        cp, active = contacts
+        return [cp[k, j] if active[k, j] else None for j in range(n)]
+    found = model_contact_points(robot, q, data=data)
+    return [found[j] if j < len(found) else None for j in range(n)]
