@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import yourdfpy as y
 
 from kangaroo_pin.params import LegGeometry, RobotParams
 
@@ -175,108 +176,130 @@ def _round(x: np.ndarray) -> np.ndarray:
     return np.round(np.asarray(x, dtype=float), 12) + 0.0
 
 
-def build_robot(params: RobotParams | None = None):  # -> yourdfpy.Robot
-    """The kangaroo robot as a yourdfpy Robot built from ``params``."""
-    import yourdfpy as y
+Parts = tuple[list[y.Link], list[y.Joint]]
 
+
+def build_robot(params: RobotParams | None = None) -> y.Robot:
+    """The kangaroo robot as a yourdfpy Robot built from ``params``: body, both legs, tail, sensor frames."""
     params = params or RobotParams()
     geo = LegGeometry(params)
     mats = {k: y.Material(name=k, color=y.Color(rgba=np.array(v))) for k, v in COLOURS.items()}
+    links: list[y.Link] = []
+    joints: list[y.Joint] = []
+    parts = [_body_parts(params)]
+    parts += [_leg_parts(params, geo, side, sign) for side, sign in SIDES.items()]
+    parts += [_tail_parts(params), _sensor_parts(params)]
+    for part_links, part_joints in parts:
+        links += part_links
+        joints += part_joints
+    return y.Robot(name="kangaroo", links=links, joints=joints, materials=list(mats.values()))
 
-    def inertial(mp: MassProperties) -> y.Inertial:
-        return y.Inertial(origin=_tf(_round(mp.com)), mass=float(round(mp.mass, 12)), inertia=_round(mp.inertia))
 
-    def visual(name: str, geometry: y.Geometry, origin: np.ndarray, colour: str) -> y.Visual:
-        return y.Visual(name=name, origin=origin, geometry=geometry, material=y.Material(name=colour))
+def _inertial(mp: MassProperties) -> y.Inertial:
+    return y.Inertial(origin=_tf(_round(mp.com)), mass=float(round(mp.mass, 12)), inertia=_round(mp.inertia))
 
-    links: list = []
-    joints: list = []
 
-    # body
+def _visual(name: str, geometry: y.Geometry, origin: np.ndarray, colour: str) -> y.Visual:
+    return y.Visual(name=name, origin=origin, geometry=geometry, material=y.Material(name=colour))
+
+
+def _body_parts(params: RobotParams) -> Parts:
+    """The body box (base_link)."""
     body = body_mass_properties(params)
     body_size = np.array([params.body_length_m, params.body_width_m, params.body_height_m])
     body_geom = y.Geometry(box=y.Box(size=_round(body_size)))
-    links.append(y.Link(name="base_link", inertial=inertial(body),
-                        visuals=[visual("body", body_geom, _tf(body.com), "body")],
-                        collisions=[y.Collision(name="body", origin=_tf(body.com), geometry=body_geom)]))
+    link = y.Link(name="base_link", inertial=_inertial(body), visuals=[_visual("body", body_geom, _tf(body.com), "body")],
+                  collisions=[y.Collision(name="body", origin=_tf(body.com), geometry=body_geom)])
+    return [link], []
 
-    # legs
-    rod_mp, arc_mp = leg_link_mass_properties(params)
-    sx, sz = geo.spring_in_hip
+
+def _arc_visuals(params: RobotParams, geo: LegGeometry, prefix: str, psi0: float, psi1: float,
+                 origin_xz: tuple[float, float], n: int) -> list[y.Visual]:
+    """``n`` boxes along the rim from angle ``psi0`` to ``psi1`` [rad] about the rim centre, in the link frame whose
+    origin is ``origin_xz`` in the hip frame [m]."""
+    out = []
     r = params.rim_radius_m
     w, t = params.leg_strip_width_m, params.leg_strip_thickness_m
+    cx, cz = geo.rim_centre_in_hip
+    dpsi = (psi1 - psi0) / n
+    seg_len = 2 * r * math.sin(abs(dpsi) / 2) + 1e-3
+    for i in range(n):
+        psi = psi0 + (i + 0.5) * dpsi
+        px, pz = cx + r * math.cos(psi) - origin_xz[0], cz + r * math.sin(psi) - origin_xz[1]
+        # box long axis along the rim tangent (-sin psi, cos psi) in (x, z); rotation about +y by a maps
+        # x-axis to (cos a, -sin a): a = -(psi + pi/2)
+        a = -(psi + 0.5 * math.pi)
+        out.append(_visual(f"{prefix}_{i}", y.Geometry(box=y.Box(size=_round(np.array([seg_len, w, t])))),
+                           _round(_tf((px, 0.0, pz), pitch=a)), "leg"))
+    return out
 
-    def arc_visuals(prefix: str, psi0: float, psi1: float, origin_xz: tuple[float, float], n: int) -> list:
-        out = []
-        cx, cz = geo.rim_centre_in_hip
-        dpsi = (psi1 - psi0) / n
-        seg_len = 2 * r * math.sin(abs(dpsi) / 2) + 1e-3
-        for i in range(n):
-            psi = psi0 + (i + 0.5) * dpsi
-            px, pz = cx + r * math.cos(psi) - origin_xz[0], cz + r * math.sin(psi) - origin_xz[1]
-            # box long axis along the rim tangent (-sin psi, cos psi) in (x, z); rotation about +y by a maps
-            # x-axis to (cos a, -sin a): a = -(psi + pi/2)
-            a = -(psi + 0.5 * math.pi)
-            out.append(visual(f"{prefix}_{i}", y.Geometry(box=y.Box(size=_round(np.array([seg_len, w, t])))),
-                              _round(_tf((px, 0.0, pz), pitch=a)), "leg"))
-        return out
 
-    for side, sign in SIDES.items():
-        yoff = sign * params.leg_lateral_offset_m
-        links.append(y.Link(name=f"rod_{side}", inertial=inertial(rod_mp),
-                            visuals=arc_visuals(f"rod_{side}", geo.psi_hip_rad, geo.psi_spring_rad, (0.0, 0.0), 8)
-                            + [visual(f"hub_{side}", y.Geometry(cylinder=y.Cylinder(radius=0.02, length=w)),
-                                      _round(_tf_axis_y()), "leg")]))
-        links.append(y.Link(name=f"arc_{side}", inertial=inertial(arc_mp),
-                            visuals=arc_visuals(f"arc_{side}", geo.psi_spring_rad, geo.psi_tip_rad, (sx, sz), 12)))
-        joints.append(y.Joint(name=f"hip_{side}", type="revolute", parent="base_link", child=f"rod_{side}",
-                              origin=_tf((0.0, yoff, 0.0)), axis=np.array([0.0, 1.0, 0.0]),
-                              limit=y.Limit(effort=params.hip_effort_limit_nm,
-                                            velocity=params.hip_velocity_limit_rad_per_s,
-                                            lower=params.hip_lower_limit_rad, upper=params.hip_upper_limit_rad),
-                              dynamics=y.Dynamics(damping=0.0, friction=0.0)))
-        joints.append(y.Joint(name=f"spring_{side}", type="revolute", parent=f"rod_{side}", child=f"arc_{side}",
-                              origin=_round(_tf((sx, 0.0, sz))), axis=np.array([0.0, 1.0, 0.0]),
-                              limit=y.Limit(effort=1000.0, velocity=1000.0,
-                                            lower=-params.spring_deflection_limit_rad,
-                                            upper=params.spring_deflection_limit_rad),
-                              dynamics=y.Dynamics(damping=params.spring_damping_nms_per_rad, friction=0.0)))
-        cx, cz = geo.rim_centre_in_hip
-        tx, tz = geo.tip_in_hip
-        for frame, (fx, fz) in ((f"arc_centre_{side}", (cx - sx, cz - sz)), (f"arc_tip_{side}", (tx - sx, tz - sz))):
-            links.append(y.Link(name=frame))
-            joints.append(y.Joint(name=f"{frame}_joint", type="fixed", parent=f"arc_{side}", child=frame,
-                                  origin=_round(_tf((fx, 0.0, fz)))))
+def _leg_parts(params: RobotParams, geo: LegGeometry, side: str, sign: float) -> Parts:
+    """One leg: the rigid rod (hip joint), the compliant arc (spring joint), the rim-centre and tip frames."""
+    rod_mp, arc_mp = leg_link_mass_properties(params)
+    sx, sz = geo.spring_in_hip
+    w = params.leg_strip_width_m
+    yoff = sign * params.leg_lateral_offset_m
+    links = [
+        y.Link(name=f"rod_{side}", inertial=_inertial(rod_mp),
+               visuals=_arc_visuals(params, geo, f"rod_{side}", geo.psi_hip_rad, geo.psi_spring_rad, (0.0, 0.0), 8)
+               + [_visual(f"hub_{side}", y.Geometry(cylinder=y.Cylinder(radius=0.02, length=w)),
+                          _round(_tf_axis_y()), "leg")]),
+        y.Link(name=f"arc_{side}", inertial=_inertial(arc_mp),
+               visuals=_arc_visuals(params, geo, f"arc_{side}", geo.psi_spring_rad, geo.psi_tip_rad, (sx, sz), 12)),
+    ]
+    joints = [
+        y.Joint(name=f"hip_{side}", type="revolute", parent="base_link", child=f"rod_{side}",
+                origin=_tf((0.0, yoff, 0.0)), axis=np.array([0.0, 1.0, 0.0]),
+                limit=y.Limit(effort=params.hip_effort_limit_nm, velocity=params.hip_velocity_limit_rad_per_s,
+                              lower=params.hip_lower_limit_rad, upper=params.hip_upper_limit_rad),
+                dynamics=y.Dynamics(damping=0.0, friction=0.0)),
+        y.Joint(name=f"spring_{side}", type="revolute", parent=f"rod_{side}", child=f"arc_{side}",
+                origin=_round(_tf((sx, 0.0, sz))), axis=np.array([0.0, 1.0, 0.0]),
+                limit=y.Limit(effort=1000.0, velocity=1000.0, lower=-params.spring_deflection_limit_rad,
+                              upper=params.spring_deflection_limit_rad),
+                dynamics=y.Dynamics(damping=params.spring_damping_nms_per_rad, friction=0.0)),
+    ]
+    cx, cz = geo.rim_centre_in_hip
+    tx, tz = geo.tip_in_hip
+    for frame, (fx, fz) in ((f"arc_centre_{side}", (cx - sx, cz - sz)), (f"arc_tip_{side}", (tx - sx, tz - sz))):
+        links.append(y.Link(name=frame))
+        joints.append(y.Joint(name=f"{frame}_joint", type="fixed", parent=f"arc_{side}", child=frame,
+                              origin=_round(_tf((fx, 0.0, fz)))))
+    return links, joints
 
-    # tail
+
+def _tail_parts(params: RobotParams) -> Parts:
+    """The tail rod (tail joint) and its tip frame."""
     tail = tail_mass_properties(params)
     L = params.tail_length_m
     tail_geom = y.Geometry(cylinder=y.Cylinder(radius=params.tail_radius_m, length=L))
     tail_origin = _round(_tf((-0.5 * L, 0.0, 0.0), pitch=0.5 * math.pi))  # cylinder axis z -> x
-    links.append(y.Link(name="tail_link", inertial=inertial(tail),
-                        visuals=[visual("tail", tail_geom, tail_origin, "tail")],
-                        collisions=[y.Collision(name="tail", origin=tail_origin, geometry=tail_geom)]))
-    joints.append(y.Joint(name="tail", type="revolute", parent="base_link", child="tail_link",
-                          origin=_tf(tail_pivot_in_body(params)), axis=np.array([0.0, 1.0, 0.0]),
-                          limit=y.Limit(effort=params.tail_effort_limit_nm, velocity=params.tail_velocity_limit_rad_per_s,
-                                        lower=params.tail_lower_limit_rad, upper=params.tail_upper_limit_rad),
-                          dynamics=y.Dynamics(damping=0.0, friction=0.0)))
-    links.append(y.Link(name="tail_tip"))
-    joints.append(y.Joint(name="tail_tip_joint", type="fixed", parent="tail_link", child="tail_tip",
-                          origin=_tf((-L, 0.0, 0.0))))
+    links = [y.Link(name="tail_link", inertial=_inertial(tail), visuals=[_visual("tail", tail_geom, tail_origin, "tail")],
+                    collisions=[y.Collision(name="tail", origin=tail_origin, geometry=tail_geom)]),
+             y.Link(name="tail_tip")]
+    joints = [y.Joint(name="tail", type="revolute", parent="base_link", child="tail_link",
+                      origin=_tf(tail_pivot_in_body(params)), axis=np.array([0.0, 1.0, 0.0]),
+                      limit=y.Limit(effort=params.tail_effort_limit_nm, velocity=params.tail_velocity_limit_rad_per_s,
+                                    lower=params.tail_lower_limit_rad, upper=params.tail_upper_limit_rad),
+                      dynamics=y.Dynamics(damping=0.0, friction=0.0)),
+              y.Joint(name="tail_tip_joint", type="fixed", parent="tail_link", child="tail_tip",
+                      origin=_tf((-L, 0.0, 0.0)))]
+    return links, joints
 
-    # sensors
-    links.append(y.Link(name="imu"))
-    joints.append(y.Joint(name="imu_joint", type="fixed", parent="base_link", child="imu",
-                          origin=_tf(_round(nominal_com_in_body(params)))))
+
+def _sensor_parts(params: RobotParams) -> Parts:
+    """The IMU frame (at the nominal COM) and the two IR sensors, their beams along the frames' +x axes."""
+    links = [y.Link(name="imu")]
+    joints = [y.Joint(name="imu_joint", type="fixed", parent="base_link", child="imu",
+                      origin=_tf(_round(nominal_com_in_body(params))))]
     sensor_geom = y.Geometry(box=y.Box(size=np.array([0.012, 0.03, 0.02])))
     for name, pos in ir_sensor_positions_in_body(params).items():
         # the range is measured along the frame's +x axis (as sensor_msgs/Range); pitch pi/2 turns it down
-        links.append(y.Link(name=name, visuals=[visual(name, sensor_geom, _tf(), "sensor")]))
+        links.append(y.Link(name=name, visuals=[_visual(name, sensor_geom, _tf(), "sensor")]))
         joints.append(y.Joint(name=f"{name}_joint", type="fixed", parent="base_link", child=name,
                               origin=_round(_tf(pos, pitch=0.5 * math.pi))))
-
-    return y.Robot(name="kangaroo", links=links, joints=joints, materials=list(mats.values()))
+    return links, joints
 
 
 def _tf_axis_y() -> np.ndarray:
@@ -288,10 +311,8 @@ def _tf_axis_y() -> np.ndarray:
 
 def urdf_text(params: RobotParams | None = None) -> str:
     """The URDF XML for ``params``, with a header saying where it comes from and what the springs carry."""
-    import yourdfpy
-
     params = params or RobotParams()
-    xml = yourdfpy.URDF(robot=build_robot(params), build_scene_graph=False, load_meshes=False).write_xml_string()
+    xml = y.URDF(robot=build_robot(params), build_scene_graph=False, load_meshes=False).write_xml_string()
     if isinstance(xml, bytes):
         xml = xml.decode()
     header = (
