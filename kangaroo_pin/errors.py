@@ -5,6 +5,8 @@ Errors say what was wrong, where, and what would be valid. Catch ``KangarooError
 
 from __future__ import annotations
 
+import math
+
 
 class KangarooError(Exception):
     """Root of every error kangaroo-pin raises on purpose."""
@@ -72,8 +74,6 @@ def check_range(name: str, value: float, low: float, high: float, unit: str = ""
 
     The message names the parameter, the value and the valid range, in the given unit.
     """
-    import math
-
     v = float(value)
     ok = math.isfinite(v)
     ok = ok and (v > low if low_open else v >= low) and (v < high if high_open else v <= high)

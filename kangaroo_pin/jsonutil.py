@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+import enum
 import math
 from typing import Any
 
@@ -26,9 +28,6 @@ def jsonable(x: Any) -> Any:
         return x
     if hasattr(x, "figures") and callable(x.figures):
         return jsonable(x.figures())
-    import dataclasses
-    import enum
-
     if isinstance(x, enum.Enum):
         return jsonable(x.value)
     if dataclasses.is_dataclass(x) and not isinstance(x, type):

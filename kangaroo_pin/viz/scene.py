@@ -19,7 +19,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+import meshcat.geometry as mg
+import meshcat.transformations as tf
 import numpy as np
+import pinocchio as pin
+from pinocchio.visualize import MeshcatVisualizer
 
 __all__ = ["RobotScene", "model_contact_points", "SceneStyle"]
 
@@ -53,8 +57,6 @@ def model_contact_points(robot: Any, q: np.ndarray, *, tol_m: float = 0.002, dat
     Used by the replay when the log carries no contact points. It ignores whether that point lies on the
     arc's span, so treat it as a display aid, not a contact model.
     """
-    import pinocchio as pin
-
     d = data if data is not None else robot.create_data()
     pin.forwardKinematics(robot.model, d, np.asarray(q, dtype=float))
     r = robot.params.rim_radius_m
@@ -81,9 +83,6 @@ class RobotScene:
 
     def __init__(self, vis: Any, robot: Any, *, ground_x_range_m: tuple[float, float] = (-1.0, 3.0),
                  n_contacts: int = 2, style: SceneStyle | None = None) -> None:
-        import pinocchio as pin
-        from pinocchio.visualize import MeshcatVisualizer
-
         self.vis = vis
         self.robot = robot
         self.style = style or SceneStyle()
@@ -105,9 +104,6 @@ class RobotScene:
 
     # ------------------------------------------------------------------ environment
     def _setup_environment(self, x_range: tuple[float, float]) -> None:
-        import meshcat.geometry as mg
-        import meshcat.transformations as tf
-
         s = self.style
         v = self.vis
         v["/Grid"].set_property("visible", False)
@@ -130,8 +126,6 @@ class RobotScene:
             node.set_transform(tf.translation_matrix([x, -s.ground_depth_m / 2 - 0.001, -s.ground_thickness_m / 2]))
 
     def _make_contacts(self) -> None:
-        import meshcat.geometry as mg
-
         mat = mg.MeshLambertMaterial(color=_rgb_int(self.style.contact_rgb))
         for path in self.contact_paths:
             self.vis[path].set_object(mg.Sphere(self.style.contact_radius_m), mat)
@@ -142,8 +136,6 @@ class RobotScene:
         """Camera at (0, -distance_m, 0) looking at +y (x to the right, z up), vertical field of view
         ``style.fov_deg``. Set through ``/Cameras/default`` directly (Pinocchio's helpers fail on meshcat 0.3.2).
         """
-        import meshcat.transformations as tf
-
         self.vis["/Cameras/default"].set_transform(tf.identity_matrix())
         cam = self.vis["/Cameras/default/rotated/<object>"]
         # the "rotated" node turns three.js's y-up into z-up: local (x, y, z) is world (x, -z, y)
@@ -153,8 +145,6 @@ class RobotScene:
 
     def set_view_centre(self, x_m: float, z_m: float) -> None:
         """Put world point (x_m, 0, z_m) at the centre of the view (shifts the stage)."""
-        import meshcat.transformations as tf
-
         self.view_centre_m = (float(x_m), float(z_m))
         self.vis[self.STAGE].set_transform(tf.translation_matrix([-x_m, 0.0, -z_m]))
 
@@ -167,8 +157,6 @@ class RobotScene:
     # ------------------------------------------------------------------ robot
     def placements(self, q: np.ndarray) -> list[np.ndarray]:
         """World transforms (4x4) of every visual geometry at configuration q, in ``geometry_paths`` order."""
-        import pinocchio as pin
-
         pin.forwardKinematics(self.robot.model, self.data, np.asarray(q, dtype=float))
         pin.updateGeometryPlacements(self.robot.model, self.data, self.visual_model, self.visual_data)
         return [self.visual_data.oMg[i].homogeneous for i in range(self.visual_model.ngeoms)]
@@ -179,8 +167,6 @@ class RobotScene:
 
     def show_contacts(self, points: np.ndarray | None) -> None:
         """Show spheres at ``points`` (k, 3) [m] (world), hide the rest; None or empty hides all."""
-        import meshcat.transformations as tf
-
         pts = np.zeros((0, 3)) if points is None else np.asarray(points, dtype=float).reshape(-1, 3)
         if len(pts) > len(self.contact_paths):
             pts = pts[: len(self.contact_paths)]

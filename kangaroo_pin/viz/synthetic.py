@@ -12,6 +12,10 @@ from typing import Any
 
 import numpy as np
 
+from kangaroo_pin.model import load_robot
+from kangaroo_pin.runlog import RunLogWriter
+from kangaroo_pin.viz.scene import model_contact_points
+
 __all__ = ["synthetic_hop_states", "write_synthetic_log"]
 
 GRAVITY_M_PER_S2 = 9.81
@@ -57,10 +61,6 @@ def write_synthetic_log(path: str | Path, *, robot: Any = None, duration_s: floa
     ``gait`` passes speed_m_per_s, stance_time_s, flight_time_s, x0_m to synthetic_hop_states. The estimate is
     the true pitch plus a bias and white noise from ``numpy.random.default_rng(seed)``.
     """
-    from kangaroo_pin.model import load_robot
-    from kangaroo_pin.runlog import RunLogWriter
-    from kangaroo_pin.viz.scene import model_contact_points
-
     robot = robot or load_robot()
     s = synthetic_hop_states(robot, duration_s=duration_s, rate_hz=rate_hz, **gait)
     rng = np.random.default_rng(seed)
