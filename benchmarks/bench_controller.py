@@ -22,7 +22,6 @@ from _results import write_results  # noqa: E402
 
 def tick_timings(seconds: float = 3.0, seeds: int = 3) -> dict:
     from kangaroo_pin.control.controller import Controller, ControllerConfig
-
     from kangaroo_pin.sim.backend_sim import SimBackend, SimConfig
 
     per_tick, qp_us, ekf_us = [], [], []

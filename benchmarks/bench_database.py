@@ -24,6 +24,7 @@ from kangaroo_pin.control.database import (
     load_default_database,
     save_database,
 )
+from kangaroo_pin.robot.conventions import PAPER_TOUCHDOWN  # noqa: E402
 
 
 def time_lookups(db, mode: str, n: int = 2000) -> float:
@@ -31,7 +32,7 @@ def time_lookups(db, mode: str, n: int = 2000) -> float:
     conds = [(1.4 + 0.2 * rng.random(), math.radians(40 + 6 * rng.random()), math.radians(54 + 6 * rng.random()))
              for _ in range(n)]
     if mode == "exact":
-        conds = [(1.5, math.radians(44.0), math.radians(58.0))] * n
+        conds = [(PAPER_TOUCHDOWN.speed_m_per_s, PAPER_TOUCHDOWN.alpha_rad, PAPER_TOUCHDOWN.beta_rad)] * n
     db.lookup(*conds[0], mode)  # warm
     t0 = time.perf_counter()
     for c in conds:

@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+
 from kangaroo_pin.estimation import (
     ComplementaryFilter,
     MadgwickFilter,
@@ -28,7 +29,6 @@ from kangaroo_pin.estimation import (
     pitch_errors,
     run_estimator,
 )
-
 from kangaroo_pin.estimation_study import nees_monte_carlo
 from kangaroo_pin.robot.sensor_geometry import sensor_geometry_from_model
 from kangaroo_pin.sim.sensors import FaultConfig, SensorSuiteConfig

@@ -22,6 +22,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from kangaroo_pin.params import RSlipParams
+from kangaroo_pin.robot.conventions import PAPER_TOUCHDOWN
 from kangaroo_pin.rslip import (
     eigenvalue_step_study,
     find_fixed_points,
@@ -106,7 +107,7 @@ def best_time(fn, repeat, number):
 
 
 def main() -> dict:
-    v, alpha, beta = 1.5, math.radians(44.0), math.radians(58.0)
+    v, alpha, beta = PAPER_TOUCHDOWN.speed_m_per_s, PAPER_TOUCHDOWN.alpha_rad, PAPER_TOUCHDOWN.beta_rad
     t0 = time.perf_counter()
     stride(v, alpha, beta)  # first call: loads (or compiles) the numba cache
     first_call_s = time.perf_counter() - t0

@@ -32,6 +32,7 @@ import numpy as np
 import pinocchio as pin
 
 from kangaroo_pin.model import load_robot
+from kangaroo_pin.robot.conventions import PAPER_TOUCHDOWN
 from kangaroo_pin.robot.samples import MotorCommand
 from kangaroo_pin.sim import contact as _c
 from kangaroo_pin.sim.backend_sim import SimBackend, SimConfig
@@ -40,7 +41,7 @@ from kangaroo_pin.sim.plant import Plant, PlantConfig
 from kangaroo_pin.sim.study import step_study
 
 OUT = Path(__file__).resolve().parent / "results" / "sim.json"
-V, ALPHA, BETA = 1.5, math.radians(44.0), math.radians(58.0)
+V, ALPHA, BETA = PAPER_TOUCHDOWN.speed_m_per_s, PAPER_TOUCHDOWN.alpha_rad, PAPER_TOUCHDOWN.beta_rad
 
 
 def _best_of(fn, repeats: int = 9) -> float:

@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from kangaroo_pin.robot.conventions import PAPER_TOUCHDOWN
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _results import write_results  # noqa: E402
 
@@ -37,7 +39,6 @@ class _Dithered:
 
 def collect(seeds: int, seconds: float, dither_rad: float = 0.0) -> list[tuple[float, float, float, float, float]]:
     from kangaroo_pin.control.controller import Controller, ControllerConfig
-
     from kangaroo_pin.sim.backend_sim import SimBackend, SimConfig
 
     rng = np.random.default_rng(5)
@@ -81,10 +82,10 @@ def main(argv: list[str] | None = None) -> dict:
     cv, *_ = np.linalg.lstsq(X2, yv, rcond=None)
     rms = lambda X, c: math.degrees(float(np.sqrt(np.mean((X @ c - y) ** 2))))  # noqa: E731
     from kangaroo_pin.control.gait import GaitStabilizer
-
     from kangaroo_pin.params import RobotParams
 
-    st = GaitStabilizer.from_rslip(1.5, math.radians(44), math.radians(58), RobotParams().rslip())
+    st = GaitStabilizer.from_rslip(PAPER_TOUCHDOWN.speed_m_per_s, PAPER_TOUCHDOWN.alpha_rad, PAPER_TOUCHDOWN.beta_rad,
+                                   RobotParams().rslip())
     result = {
         "strides": len(rows),
         "fit_alpha_beta": {"c": c1[0], "lambda": c1[1], "rho": c1[2], "rms_residual_deg": rms(X1, c1)},

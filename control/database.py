@@ -24,6 +24,7 @@ import hashlib
 import io
 import json
 import math
+import multiprocessing as mp
 import os
 import zipfile
 from collections.abc import Callable, Sequence
@@ -32,6 +33,8 @@ from pathlib import Path
 from typing import Literal
 
 import numpy as np
+
+from kangaroo_pin import __version__
 from kangaroo_pin.control.tail_law import tail_flight_trajectory
 from kangaroo_pin.control.trajectories import (
     FlightProfileSettings,
@@ -40,9 +43,10 @@ from kangaroo_pin.control.trajectories import (
     TailStanceProfile,
     fit_quintic,
 )
-
 from kangaroo_pin.errors import DatabaseError, KangarooError, ParameterError
+from kangaroo_pin.model import load_robot
 from kangaroo_pin.params import RobotParams, RSlipParams
+from kangaroo_pin.robot.conventions import PAPER_TOUCHDOWN
 
 FORMAT_NAME = "kangaroo-gait-db"
 FORMAT_VERSION = 1
@@ -141,7 +145,7 @@ def hip_angle_from_rod_angle(theta_rad: np.ndarray | float, zeta_rad: float, pit
 def build_condition(speed: float, alpha: float, beta: float, robot, rslip: RSlipParams,
                     settings: BuildSettings) -> dict:
     """Everything the database stores for one touchdown condition (NaN where it does not apply)."""
-    from kangaroo_pin.rslip import stride
+    from kangaroo_pin.rslip import stride  # build-only: the R-SLIP package loads scipy.optimize (~0.4 s)
 
     nan = math.nan
     out = {"status": Status.OK, "cause": "", "leg_coeffs": [nan] * 6, "tail_coeffs": [nan] * 6}
@@ -374,8 +378,6 @@ _WORKER: dict = {}
 
 
 def _init_worker(rslip: RSlipParams, robot_params: RobotParams, settings: BuildSettings, urdf_path: str | None) -> None:
-    from kangaroo_pin.model import load_robot
-
     _WORKER.update(rslip=rslip, settings=settings, robot=load_robot(urdf_path=urdf_path, params=robot_params))
 
 
@@ -411,11 +413,9 @@ def build_database(grid: Grid | None = None, *, robot_params: RobotParams | None
             if progress:
                 progress(len(c[1]))
     else:
-        import multiprocessing as mp
+        from kangaroo_pin.rslip import stride  # build-only (see build_condition)
 
-        from kangaroo_pin.rslip import stride
-
-        stride(1.5, math.radians(44.0), math.radians(58.0), rslip)  # compile the kernels once, before forking
+        stride(PAPER_TOUCHDOWN.speed_m_per_s, PAPER_TOUCHDOWN.alpha_rad, PAPER_TOUCHDOWN.beta_rad, rslip)  # compile the kernels once, before forking
         ctx = mp.get_context("fork" if os.name == "posix" else "spawn")
         with ctx.Pool(workers, initializer=_init_worker, initargs=(rslip, robot_params, settings, urdf_path)) as pool:
             for out in pool.imap_unordered(_build_chunk, chunks):
@@ -429,8 +429,6 @@ def build_database(grid: Grid | None = None, *, robot_params: RobotParams | None
         dtype = np.int8 if name == "status" else np.float64
         a = np.asarray(vals, dtype=dtype)
         arrays[name] = a.reshape(grid.shape + a.shape[1:])
-    from kangaroo_pin import __version__
-
     return GaitDatabase(grid, arrays, tuple(r["cause"] for r in records), rslip, robot_params, settings,  # type: ignore[index]
                         __version__)
 
