@@ -1,0 +1,104 @@
+"""Controller tick and closed-loop real-time factor of this tree against another commit, in one run, as ratios.
+
+    python benchmarks/ab_speed.py --base COMMIT [--rounds 3] [--seconds 2.0]
+
+The machine's speed drifts by tens of percent between runs, so an absolute figure from another day says little.
+This script checks ``COMMIT`` out into a temporary git worktree with its own virtual environment (the installed
+dependencies shared, the package itself installed from the worktree), then alternates the two trees round by round
+(base, this tree, base, this tree, ...), each round a fresh process running that tree's own
+``benchmarks/bench_controller.py`` functions (``tick_timings``, ``experiment_rtf``, ``reference_workload_us``).
+It reports each tree's median over the rounds and the ratio this tree / base.
+
+Writes benchmarks/results/ab_speed.json and prints it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import venv
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _results import write_results  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+
+_PROBE = """
+import json, sys
+sys.path.insert(0, {bench!r})
+import bench_controller as b
+ref = b.reference_workload_us()
+tick = b.tick_timings(seconds={seconds!r}, seeds=2)
+rtf = b.experiment_rtf()
+print("AB-RESULT " + json.dumps({{"reference_workload_us": ref, "tick_us_mean": tick["tick_us_mean"],
+    "tick_us_median": tick["tick_us_median"], "tick_us_p99": tick["tick_us_p99"],
+    "rtf_unlogged": rtf["unlogged"]["real_time_factor"], "rtf_logged": rtf["logged"]["real_time_factor"]}}))
+"""
+
+FIGURES = ("tick_us_mean", "tick_us_median", "tick_us_p99", "tick_over_reference", "rtf_unlogged", "rtf_logged")
+
+
+def _python_for(commit: str, workdir: Path) -> tuple[Path, Path]:
+    """(python, tree) of ``commit`` checked out under ``workdir`` with the package installed there."""
+    tree = workdir / "tree"
+    subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "-q", str(tree), commit], check=True)
+    env_dir = workdir / "venv"
+    venv.EnvBuilder(system_site_packages=True, with_pip=True).create(env_dir)
+    python = env_dir / "bin" / "python"
+    subprocess.run([str(python), "-m", "pip", "install", "-q", "--no-deps", "-e", str(tree)], check=True,
+                   capture_output=True)
+    return python, tree
+
+
+def _measure(python: Path, tree: Path, seconds: float) -> dict[str, float]:
+    code = _PROBE.format(bench=str(tree / "benchmarks"), seconds=seconds)
+    out = subprocess.run([str(python), "-c", code], check=True, capture_output=True, text=True, cwd=tempfile.gettempdir())
+    line = next(x for x in out.stdout.splitlines() if x.startswith("AB-RESULT "))
+    r = json.loads(line[len("AB-RESULT "):])
+    r["tick_over_reference"] = r["tick_us_mean"] / r["reference_workload_us"]
+    return r
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--base", required=True, help="the commit to compare against (any git revision)")
+    ap.add_argument("--rounds", type=int, default=3, help="alternating rounds per tree (default 3)")
+    ap.add_argument("--seconds", type=float, default=2.0, help="simulated seconds of timed ticks per seed")
+    args = ap.parse_args(argv)
+    if args.rounds < 1 or not 0.1 <= args.seconds <= 60:
+        ap.error("--rounds must be >= 1 and --seconds within [0.1, 60]")
+    base_rev = subprocess.run(["git", "-C", str(ROOT), "rev-parse", args.base], check=True, capture_output=True,
+                              text=True).stdout.strip()
+    head_rev = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], check=True, capture_output=True,
+                              text=True).stdout.strip()
+    with tempfile.TemporaryDirectory(prefix="kangaroo_ab_") as d:
+        base_python, base_tree = _python_for(base_rev, Path(d))
+        try:
+            runs: dict[str, list[dict[str, float]]] = {"base": [], "this": []}
+            with tqdm(total=2 * args.rounds, desc="A/B rounds", file=sys.stderr) as bar:
+                for _ in range(args.rounds):
+                    runs["base"].append(_measure(base_python, base_tree, args.seconds))
+                    bar.update(1)
+                    runs["this"].append(_measure(Path(sys.executable), ROOT, args.seconds))
+                    bar.update(1)
+        finally:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base_tree)], check=False)
+    med = {k: {f: float(np.median([r[f] for r in v])) for f in FIGURES} for k, v in runs.items()}
+    result = {"base_commit": base_rev, "this_commit": head_rev, "rounds": args.rounds,
+              "median": med, "ratio_this_over_base": {f: med["this"][f] / med["base"][f] for f in FIGURES},
+              "runs": runs,
+              "note": "tick figures [us] per controller tick on closed-loop runs against the plant; rtf = simulated "
+                      "over wall time of a 3 s closed-loop experiment without and with the HDF5 log; ratios < 1 for "
+                      "tick times and > 1 for rtf mean this tree is faster"}
+    return write_results("ab_speed", result)
+
+
+if __name__ == "__main__":
+    main()
