@@ -8,7 +8,7 @@ stops). Conditions are never clipped silently.
 
 **Which hip angle**: the quintics describe joint angles relative to the body, as the motors see them, for the
 body pitch at its target (0): hip angle q_hip = zeta/2 - theta - pitch, with theta the R-SLIP rod angle of
-Eq. (1) (docs/conventions in the README). Time runs from touchdown (leg) or lift-off (tail).
+Eq. (1) (docs/rslip.md; the angle conventions in docs/architecture.md). Time runs from touchdown (leg) or lift-off (tail).
 
 **File format** (``kangaroo-gait-db``, version 1): a zip (``.npz``) holding ``meta.json`` and one ``.npy`` per
 array, written with fixed zip timestamps so the same build is the same file bit for bit. ``meta.json`` holds the

@@ -3,7 +3,7 @@
 Defaults are Table I and Table II of Liu et al., "Design of a Kangaroo Robot with Dynamic Jogging Locomotion".
 All values are SI (m, kg, s, rad, N·m/rad); names carry units where they are not obvious.
 
-How the paper's symbols are read (Fig. 5 is not in the text; docs/conventions.md has the sketch):
+How the paper's symbols are read (Fig. 5 is not in the text; docs/model.md reads the geometry):
 
 * ``r_b`` (0.017 m): distance from the hip axis to the body's COM, straight forward along body +x
   (delta_b = 0). With the tail at its nominal 45 deg and the legs vertical this puts the whole robot's COM
@@ -106,7 +106,7 @@ class RobotParams:
     envelope_length_m: float = 0.460
     envelope_width_m: float = 0.265
     envelope_height_m: float = 0.240
-    # Our choices (documented in the README and docs/conventions.md)
+    # Our choices (documented in docs/model.md)
     leg_strip_width_m: float = 0.030  # lateral width of a fibreglass leg strip
     leg_strip_thickness_m: float = 0.006  # radial thickness of the strip
     tail_length_m: float = 2 * 0.177  # uniform rod whose COM sits at r_tv from the pivot
