@@ -113,7 +113,8 @@ def main(argv: list[str] | None = None) -> dict:
     OUT.write_text(json.dumps(result, indent=2))
     for t in table:
         print(f"{t['case']:36s} completed {t['runs_completed']:2d}/{t['seeds']}  strides min/med/max "
-              f"{t['strides_min']}/{t['strides_median']:.0f}/{t['strides_max']}  pitch RMS {t['pitch_rms_deg_median']:.1f} deg  "
+              f"{t['strides_min']}/{t['strides_median']:.0f}/{t['strides_max']}  "
+              f"pitch RMS {t['pitch_rms_deg_median']:.1f} deg  "
               f"speed {t['forward_speed_m_per_s_median']:.2f} m/s  causes {t['failure_causes']}")
     return result
 

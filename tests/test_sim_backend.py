@@ -48,7 +48,7 @@ def _flatten(sample: SensorSample) -> list[float]:
 def _episode(robot, seed, n=100):
     backend = SimBackend(robot=robot)
     out = [_flatten(backend.reset(seed))]
-    for k in range(n):
+    for _ in range(n):
         out.append(_flatten(backend.step(MotorCommand(hip_left_v=3.0, hip_right_v=3.0, tail_v=-2.0))))
     return out, backend
 
@@ -80,7 +80,7 @@ def test_zero_order_hold(robot):
     backend.step(cmd)
     assert np.array_equal(backend.plant.volts, cmd.as_array())
     assert np.array_equal(backend.truth.voltages_v, cmd.as_array())
-    with pytest.raises(Exception):
+    with pytest.raises(ParameterError, match="whole multiple"):
         SimConfig(plant=PlantConfig(dt_s=0.0007))  # the control period must be a whole number of steps
 
 

@@ -104,7 +104,7 @@ def _sweep(args: argparse.Namespace) -> int:
     for r in records[: args.rows]:
         row = {k: r["params"].get(k) for k in axes}
         row["status"] = r["status"] + (" (stored)" if r.get("cached") else "")
-        res = r.get("result") if isinstance(r.get("result"), dict) else {}
+        res = r["result"] if isinstance(r.get("result"), dict) else {}
         for c in spec.columns:
             row[c] = res.get(c, "")
         if r["status"] != "ok":

@@ -20,8 +20,8 @@ from typing import Any
 
 from tqdm import tqdm
 
-from kangaroo_pin.control.controller import Controller
-from kangaroo_pin.errors import SimulationError
+from kangaroo_pin.control.controller import Controller, TickRecord
+from kangaroo_pin.errors import ControlError, SimulationError
 from kangaroo_pin.estimation import PitchEstimate
 from kangaroo_pin.experiment.config import ExperimentConfig
 from kangaroo_pin.experiment.judge import Judge
@@ -31,15 +31,26 @@ from kangaroo_pin.experiment.setup import BackendFactory, Experiment, build_expe
 from kangaroo_pin.runlog import LOG_FILE_NAME
 from kangaroo_pin.sim.truth import TruthState
 
-__all__ = ["run_experiment", "run", "controller_estimate", "controller_qp_solves"]
+__all__ = ["run_experiment", "run", "controller_estimate", "controller_record", "controller_qp_solves"]
 
 
 # ---------------------------------------------------------------- the controller's state the runner reads
-# The one place the runner reads controller state beyond ``last``/``events``: until the controller's public
-# ``estimate`` and ``qp_solves`` properties land (issue 12, the controller's part), their older names.
+# The one place the runner reads controller state beyond ``events``: until the controller's public ``estimate``
+# and ``qp_solves`` properties land (issue 12, the controller's part), their older names.
 def controller_estimate(ctl: Controller) -> PitchEstimate:
-    """The controller's last pitch estimate (a PitchEstimate)."""
-    return getattr(ctl, "estimate", None) or ctl._estimate
+    """The controller's last pitch estimate (ControlError before its first step)."""
+    estimate = getattr(ctl, "estimate", None) or ctl._estimate
+    if estimate is None:
+        raise ControlError("the controller has no pitch estimate before its first step()")
+    return estimate
+
+
+def controller_record(ctl: Controller) -> TickRecord:
+    """What the controller did on its last tick (ControlError before its first step)."""
+    record = ctl.last
+    if record is None:
+        raise ControlError("the controller has no tick record before its first step()")
+    return record
 
 
 def controller_qp_solves(ctl: Controller) -> int:
@@ -122,7 +133,7 @@ def _loop(exp: Experiment, judge: Judge, logger: RunLogger | None, viewer: Any, 
         except SimulationError as exc:
             return _Outcome(tick, f"simulation diverged: {exc}", backend.truth_state().t_s)
         state = backend.truth_state()
-        rec = ctl.last
+        rec = controller_record(ctl)
         strides_before = judge.strides
         touchdown, liftoff = judge.observe(state, rec.pitch_est_rad)
         if bar and judge.strides > strides_before:
@@ -162,4 +173,5 @@ def _log_tick(logger: RunLogger, exp: Experiment, judge: Judge, state: TruthStat
     ctl = exp.controller
     logger.controller_events(t, ctl.events)
     if channels:
-        logger.tick(state, exp.backend.truth_detail(), judge.in_stance, controller_estimate(ctl), ctl.last)
+        logger.tick(state, exp.backend.truth_detail(), judge.in_stance, controller_estimate(ctl),
+                    controller_record(ctl))

@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 import pinocchio as pin
@@ -41,20 +42,29 @@ from kangaroo_pin.errors import ParameterError, SimulationError, check_range
 from kangaroo_pin.model import KangarooModel, load_robot
 from kangaroo_pin.robot.conventions import ACTUATED_JOINTS
 from kangaroo_pin.robot.samples import MotorCommand, SensorSample
+from kangaroo_pin.robot.sensor_specs import EncoderConfig
 from kangaroo_pin.sim.initial import InitialCondition, TouchdownCondition
 from kangaroo_pin.sim.plant import CANDIDATE_NAMES, Plant, PlantConfig, PlantDiverged, TruthSample
 from kangaroo_pin.sim.sensor_truth import SensorTruth
+from kangaroo_pin.sim.sensors import SensorSuite, SensorSuiteConfig
 from kangaroo_pin.sim.terrain import FlatGround, Terrain
 from kangaroo_pin.sim.truth import TruthDetail, TruthState
 
 IR_FRAMES: tuple[str, str] = ("ir_front", "ir_rear")
 
 
-def default_sensor_config():
-    """The sensor suite's defaults with encoder counts matching the drives: 500 lines x4 x 33:1 gearhead."""
-    from kangaroo_pin.robot.sensor_specs import EncoderConfig
-    from kangaroo_pin.sim.sensors import SensorSuiteConfig
+class SensorSuiteLike(Protocol):
+    """What SimBackend needs of a sensor suite: the readings of one tick from the sensors' true quantities."""
 
+    def sample(self, truth: SensorTruth) -> SensorSample: ...
+
+
+SensorSuiteFactory = Callable[[SensorSuiteConfig, np.random.Generator], SensorSuiteLike]
+"""``(config, rng) -> suite``: how SimBackend builds its sensor suite at each reset."""
+
+
+def default_sensor_config() -> SensorSuiteConfig:
+    """The sensor suite's defaults with encoder counts matching the drives: 500 lines x4 x 33:1 gearhead."""
     return SensorSuiteConfig(encoders=EncoderConfig(counts_per_rev=500 * 4 * 33))
 
 
@@ -73,7 +83,7 @@ class SimConfig:
     """
 
     plant: PlantConfig = field(default_factory=PlantConfig)
-    sensors: object | None = None
+    sensors: SensorSuiteConfig | None = None
     control_period_s: float = 0.002
     initial: InitialCondition = field(default_factory=TouchdownCondition)
     ir_max_range_m: float = 2.0
@@ -101,21 +111,18 @@ class SimBackend:
     """
 
     def __init__(self, config: SimConfig | None = None, robot: KangarooModel | None = None,
-                 terrain: Terrain | None = None, sensor_suite_factory: Callable | None = None,
+                 terrain: Terrain | None = None,
+                 sensor_suite_factory: SensorSuiteFactory | None = None,
                  truth_callback: Callable[[TruthSample], None] | None = None) -> None:
         self.config = config or SimConfig()
         self.robot = robot or load_robot()
         self.terrain = terrain or FlatGround()
         self._plant = Plant(self.robot, self.config.plant, self.terrain)
-        if sensor_suite_factory is None:
-            from kangaroo_pin.sim.sensors import SensorSuite
-
-            sensor_suite_factory = SensorSuite
-        self._suite_factory = sensor_suite_factory
+        self._suite_factory = sensor_suite_factory or SensorSuite
         self._sensor_config = self.config.sensors if self.config.sensors is not None else default_sensor_config()
         self._truth_callback = truth_callback
         self._substeps = int(round(self.config.control_period_s / self.config.plant.dt_s))
-        self._suite = None
+        self._suite: SensorSuiteLike | None = None
         self._v_imu_prev = np.zeros(3)
         self._failed: SimulationError | None = None
         self.truth_log: list[TruthSample] = []
@@ -253,10 +260,12 @@ class SimBackend:
         plant.add_velocity(Minv @ J.T @ p)
 
     def _sense(self) -> SensorSample:
+        if self._suite is None:
+            raise SimulationError("SimBackend: no sensor suite before reset(seed)")
         self.sensor_truth = self.compute_sensor_truth()
         self._truth = None
         if self.config.keep_truth_log or self._truth_callback is not None:
-            truth = self.truth
+            truth = self._truth = self._plant.truth_sample()
             if self.config.keep_truth_log:
                 self.truth_log.append(truth)
             if self._truth_callback is not None:
