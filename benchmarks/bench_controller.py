@@ -22,6 +22,7 @@ from _results import write_results  # noqa: E402
 
 def tick_timings(seconds: float = 3.0, seeds: int = 3) -> dict:
     from kangaroo_pin.control.controller import Controller, ControllerConfig
+    from kangaroo_pin.estimation import PitchEkf
 
     from kangaroo_pin.sim.backend_sim import SimBackend, SimConfig
 
@@ -46,7 +47,7 @@ def tick_timings(seconds: float = 3.0, seeds: int = 3) -> dict:
                 break
         # the EKF alone on the same kind of data
         t0 = time.perf_counter()
-        ekf = ctl._ekf_factory()
+        ekf = PitchEkf(ctl.config.ekf, ctl.robot)
         backend.reset(seed + 100)
         samples = [backend.step(cmd) for _ in range(200)]
         t0 = time.perf_counter()

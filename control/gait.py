@@ -14,8 +14,8 @@ so the landing angle that makes the next touchdown angle the commanded one (dead
     beta = beta_c + (alpha_c - f0 - lambda (alpha - alpha_c)) / rho.
 
 At each lift-off the coming touchdown state is predicted from the robot's own sensors: the EKF's height and
-vertical velocity give the ballistic vertical velocity at the touchdown height, and (by default) the commanded
-speed converts it to the touchdown angle. lambda, rho and f0 come from :mod:`kangaroo_pin.rslip` at start-up. The
+vertical velocity give the ballistic vertical velocity at the touchdown height, and the commanded speed converts
+it to the touchdown angle. lambda, rho and f0 come from :mod:`kangaroo_pin.rslip` at start-up. The
 deadbeat correction is limited to +-max_beta_change_rad.
 
 The angle law alone does not hold the forward speed: the robot is not the template (impacts take energy out,
@@ -37,35 +37,38 @@ import math
 from dataclasses import dataclass
 
 from kangaroo_pin.errors import check_range
+from kangaroo_pin.params import RSlipParams
+from kangaroo_pin.rslip import next_alpha
 
 
 @dataclass(frozen=True)
 class GaitStabilizerConfig:
-    """Limits of the landing-angle law [rad]."""
+    """The closed loop's stride-to-stride gait law (module docstring).
 
-    max_beta_change_rad: float = math.radians(10.0)  # |beta - beta_c|
+    Attributes:
+        enabled: choose each touchdown's landing angle (False: the commanded condition every stride).
+        max_beta_change_rad: limit of the angle law's |beta - beta_c| [rad].
+        alpha_range_rad: the predicted touchdown angle is clamped to this range [rad].
+        speed_feedback_rad_per_m_per_s, speed_integral_rad_per_m_per_s: the forward-speed loop's proportional
+            gain and per-stride integral gain [rad per m/s]; speed_integral_limit_rad: its integral's limit [rad].
+            Its target is the commanded touchdown's horizontal speed V cos(alpha).
+    """
+
+    enabled: bool = True
+    max_beta_change_rad: float = math.radians(10.0)
     alpha_range_rad: tuple[float, float] = (math.radians(20.0), math.radians(70.0))
-    gain_scale: float = 1.0  # 1 = deadbeat; < 1 = a softer correction
-    # where the touchdown speed's horizontal part comes from for the angle prediction: "commanded" (the commanded
-    # speed is taken as the touchdown speed) or "kinematic" (the lift-off forward-speed estimate)
-    forward_speed: str = "commanded"
-    lookup_at_estimated_speed: bool = True  # play the entry of the estimated touchdown speed (else the commanded)
-    # the forward-speed loop (module docstring): gains [rad per m/s], integral limit [rad], target [m/s]
     speed_feedback_rad_per_m_per_s: float = 0.1
     speed_integral_rad_per_m_per_s: float = 0.05
     speed_integral_limit_rad: float = math.radians(8.0)
-    target_forward_speed_m_per_s: float | None = None  # None: the commanded condition's V cos(alpha)
 
     def __post_init__(self) -> None:
-        check_range("max_beta_change_rad", self.max_beta_change_rad, 0.0, 0.5)
-        check_range("gain_scale", self.gain_scale, 0.0, 2.0)
+        check_range("max_beta_change_rad", self.max_beta_change_rad, 0.0, 0.5, "rad")
+        lo, hi = self.alpha_range_rad
+        check_range("alpha_range_rad[0]", lo, 0.0, 0.5 * math.pi, "rad")
+        check_range("alpha_range_rad[1]", hi, lo, 0.5 * math.pi, "rad")
         check_range("speed_feedback_rad_per_m_per_s", self.speed_feedback_rad_per_m_per_s, 0.0, 10.0)
         check_range("speed_integral_rad_per_m_per_s", self.speed_integral_rad_per_m_per_s, 0.0, 10.0)
-        check_range("speed_integral_limit_rad", self.speed_integral_limit_rad, 0.0, 0.5)
-        if self.forward_speed not in ("commanded", "kinematic"):
-            from kangaroo_pin.errors import ParameterError
-
-            raise ParameterError(f"forward_speed = {self.forward_speed!r}; valid: 'commanded', 'kinematic'")
+        check_range("speed_integral_limit_rad", self.speed_integral_limit_rad, 0.0, 0.5, "rad")
 
 
 @dataclass(frozen=True)
@@ -81,10 +84,10 @@ class GaitStabilizer:
     config: GaitStabilizerConfig
 
     @classmethod
-    def from_rslip(cls, speed_m_per_s: float, alpha_rad: float, beta_rad: float, rslip_params,
+    def from_rslip(cls, speed_m_per_s: float, alpha_rad: float, beta_rad: float, rslip_params: RSlipParams,
                    config: GaitStabilizerConfig | None = None, step_rad: float = 1e-4) -> GaitStabilizer:
-        from kangaroo_pin.rslip import next_alpha
-
+        """Linearise the template's stride map at the commanded condition by central differences of
+        ``step_rad`` [rad]."""
         f0 = next_alpha(speed_m_per_s, alpha_rad, beta_rad, rslip_params)
         lam = (next_alpha(speed_m_per_s, alpha_rad + step_rad, beta_rad, rslip_params)
                - next_alpha(speed_m_per_s, alpha_rad - step_rad, beta_rad, rslip_params)) / (2 * step_rad)
@@ -93,13 +96,12 @@ class GaitStabilizer:
         return cls(speed_m_per_s, alpha_rad, beta_rad, f0, lam, rho, config or GaitStabilizerConfig())
 
     def predicted_touchdown(self, height_m: float, vertical_velocity_m_per_s: float, touchdown_height_m: float,
-                            gravity_m_per_s2: float, forward_speed_m_per_s: float | None = None
-                            ) -> tuple[float, float] | None:
+                            gravity_m_per_s2: float) -> tuple[float, float] | None:
         """(speed [m/s], velocity angle [rad]) at the coming touchdown, or None if the estimate cannot tell.
 
-        The vertical velocity there is ballistic from the estimated height and vertical velocity; the forward
-        speed is constant in flight: ``forward_speed_m_per_s`` (estimated over the last stance) if given, else the
-        commanded speed's horizontal part is unknown and the commanded speed is taken as the touchdown speed.
+        The vertical velocity there is ballistic from the estimated height [m] and vertical velocity [m/s] down to
+        ``touchdown_height_m``; the commanded speed is taken as the touchdown speed (the forward speed estimated
+        over the last stance in its place was measured worse, docs/control.md).
         """
         if not (math.isfinite(height_m) and math.isfinite(vertical_velocity_m_per_s)):
             return None
@@ -108,26 +110,22 @@ class GaitStabilizer:
             return None
         vz = math.sqrt(vz2)
         lo, hi = self.config.alpha_range_rad
-        if forward_speed_m_per_s is not None and math.isfinite(forward_speed_m_per_s) and forward_speed_m_per_s > 0.05:
-            a = math.atan2(vz, forward_speed_m_per_s)
-            return math.hypot(vz, forward_speed_m_per_s), min(max(a, lo), hi)
         a = math.asin(min(vz / self.speed_m_per_s, 1.0))
         return self.speed_m_per_s, min(max(a, lo), hi)
 
     def landing_angle(self, alpha_rad: float) -> float:
         """The angle law's landing angle for a coming touchdown at velocity angle ``alpha_rad`` [rad]: deadbeat on
-        the template's linearised map, scaled by ``gain_scale``, within +-max_beta_change_rad of beta_c."""
+        the template's linearised map, within +-max_beta_change_rad of beta_c."""
         m = self.config.max_beta_change_rad
         if abs(self.rho) < 1e-9:
             return self.beta_c_rad
         d = (self.alpha_c_rad - self.f0_rad - self.lam * (alpha_rad - self.alpha_c_rad)) / self.rho
-        d *= self.config.gain_scale
         return self.beta_c_rad + min(max(d, -m), m)
 
     @property
     def target_forward_speed_m_per_s(self) -> float:
-        t = self.config.target_forward_speed_m_per_s
-        return self.speed_m_per_s * math.cos(self.alpha_c_rad) if t is None else t
+        """The forward-speed loop's target: the commanded touchdown's horizontal speed V cos(alpha) [m/s]."""
+        return self.speed_m_per_s * math.cos(self.alpha_c_rad)
 
 
 class ForwardSpeedLoop:

@@ -13,18 +13,19 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from kangaroo_pin.errors import check_range
+from kangaroo_pin.robot.conventions import GRAVITY_M_PER_S2
 
-G = 9.81
 FLIGHT = "flight"
 STANCE = "stance"
 
 
 @dataclass(frozen=True)
 class PhaseDetectorConfig:
-    """Thresholds on |specific force| [m/s^2], confirmations [samples], minimum phase durations [fraction]."""
+    """Thresholds on the specific force [m/s^2], confirmations [samples], minimum phase durations [fraction of the
+    expected stance / flight time]."""
 
-    touchdown_threshold_m_per_s2: float = 0.8 * G
-    liftoff_threshold_m_per_s2: float = 0.35 * G
+    touchdown_threshold_m_per_s2: float = 0.8 * GRAVITY_M_PER_S2
+    liftoff_threshold_m_per_s2: float = 0.35 * GRAVITY_M_PER_S2
     confirm_samples: int = 2
     min_stance_fraction: float = 0.4
     min_flight_fraction: float = 0.35
@@ -34,6 +35,8 @@ class PhaseDetectorConfig:
         check_range("liftoff_threshold_m_per_s2", self.liftoff_threshold_m_per_s2, 0.0,
                     self.touchdown_threshold_m_per_s2, low_open=True)
         check_range("confirm_samples", self.confirm_samples, 1, 20)
+        check_range("min_stance_fraction", self.min_stance_fraction, 0.0, 1.0)
+        check_range("min_flight_fraction", self.min_flight_fraction, 0.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -55,11 +58,13 @@ class PhaseDetector:
         self._count = 0
         self._first_t: float | None = None
 
-    def update(self, t_s: float, specific_force_norm_m_per_s2: float | None) -> PhaseEvent | None:
-        if specific_force_norm_m_per_s2 is None:
+    def update(self, t_s: float, specific_force_m_per_s2: float | None) -> PhaseEvent | None:
+        """One tick at ``t_s`` [s] with the thresholded specific force [m/s^2] (None: no IMU reading, the phase
+        is kept): the event if a transition is confirmed on this tick, else None."""
+        if specific_force_m_per_s2 is None:
             return None
         c = self.config
-        f = specific_force_norm_m_per_s2
+        f = specific_force_m_per_s2
         elapsed = t_s - self.phase_start_s
         if self.phase == FLIGHT:
             crossing = f > c.touchdown_threshold_m_per_s2 and elapsed >= c.min_flight_fraction * self.expected_flight_s

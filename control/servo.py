@@ -49,20 +49,23 @@ def torque_limits(motor: MotorParams, joint_rate_rad_per_s: float) -> tuple[floa
 
 
 class RateEstimator:
-    """Joint rates from encoder angles: finite difference over the tick, first-order low-pass [rad/s]."""
+    """Joint rates from encoder angles: the difference over the tick, unfiltered [rad/s].
 
-    def __init__(self, n: int, smoothing: float = 0.5) -> None:
-        check_range("smoothing", smoothing, 0.0, 1.0, high_open=True)
-        self._a = smoothing
+    (A low-pass on it was measured worse, docs/control.md: with the drives' back-EMF every rad/s of rate error is
+    0.84 N m of torque error, so a lagging rate acts as hidden damping.)
+    """
+
+    def __init__(self, n: int) -> None:
         self._prev: np.ndarray | None = None
         self._t: float | None = None
         self.rate = np.zeros(n)
 
-    def update(self, t_s: float, angles: np.ndarray) -> np.ndarray:
-        angles = np.asarray(angles, dtype=float)
+    def update(self, t_s: float, angles_rad: np.ndarray) -> np.ndarray:
+        """The rates after encoder angles ``angles_rad`` [rad] read at ``t_s`` [s] (unchanged on the first sample
+        or a non-increasing time)."""
+        angles = np.asarray(angles_rad, dtype=float)
         if self._prev is not None and self._t is not None and t_s > self._t:
-            raw = (angles - self._prev) / (t_s - self._t)
-            self.rate = self._a * self.rate + (1.0 - self._a) * raw
+            self.rate = (angles - self._prev) / (t_s - self._t)
         self._prev = angles.copy()
         self._t = t_s
         return self.rate

@@ -90,7 +90,7 @@ def test_lift_off_forward_speed_estimate_matches_the_plant():
 
 def test_controller_model_carries_the_rotor_inertia():
     ctl = Controller()
-    arm = ctl._model.armature
+    arm = ctl.belief.model.armature
     for j, motor in ((HIP_JOINTS[0], ctl.config.hip_motor), (TAIL_JOINT, ctl.config.tail_motor)):
         assert arm[ctl.robot.v_index(j)] == pytest.approx(motor.reflected_inertia_kg_m2)
 
@@ -101,6 +101,7 @@ def test_stance_pitch_model_agrees_with_the_plant():
     torques, mid-stance (after the touchdown's sliding transient). Without the rotor inertia (the URDF alone) the
     model is off by several times more."""
     ctl = Controller()
+    belief = ctl.belief
     K = ctl.robot.params.spring_stiffness_nm_per_rad
     bare = pin.Model(ctl.robot.model)  # no armature
     errs, errs_bare, truth = [], [], []
@@ -108,17 +109,19 @@ def test_stance_pitch_model_agrees_with_the_plant():
     def tick(b, q0, v0):
         if not all(b.plant.contact_active[:2]) or ctl.phase.phase != "stance":
             return
-        if ctl._stance_t0 is None or b.plant.t - ctl._stance_t0 < 0.016:
+        touchdowns = [t for t, kind in ctl.events if kind == "touchdown"]
+        if not touchdowns or b.plant.t - touchdowns[-1] < 0.016:
             return
         acc = (b.plant.v[2] - v0[2]) / 0.002
         _, tau_act = b.plant.drive_state()
-        tau = np.zeros(ctl._model.nv)
-        tau[list(ctl._ih) + [ctl._it]] = tau_act
-        for i in ctl._is:
+        tau = np.zeros(belief.model.nv)
+        tau[list(belief.hip_v_indices) + [belief.tail_v_index]] = tau_act
+        for i in belief.spring_v_indices:
             tau[i] = -K * q0[i]
-        J, drift = ctl.stance_contact_model(q0, v0.copy())
-        args = dict(ip=ctl._ip, it=ctl._it, ih=ctl._ih, contact_jacobian=J, contact_drift=drift)
-        errs.append(pitch_model(ctl._model, ctl._model.createData(), q0, v0, tau, **args).g0 - acc)
+        J, drift = belief.stance_contact_model(q0, v0.copy())
+        args = dict(ip=belief.pitch_index, it=belief.tail_v_index, ih=belief.hip_v_indices, contact_jacobian=J,
+                    contact_drift=drift)
+        errs.append(pitch_model(belief.model, belief.model.createData(), q0, v0, tau, **args).g0 - acc)
         errs_bare.append(pitch_model(bare, bare.createData(), q0, v0, tau, **args).g0 - acc)
         truth.append(acc)
 

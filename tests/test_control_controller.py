@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
+from kangaroo_pin.control.config import ServoConfig, StanceConfig
 from kangaroo_pin.control.controller import Controller, ControllerConfig
+from kangaroo_pin.control.modes import ClosedLoop, OpenLoop, TailFeedforward, TickContext, make_mode
 from kangaroo_pin.control.phase import (
     FLIGHT,
     STANCE,
@@ -17,6 +20,8 @@ from kangaroo_pin.control.pitch_qp import QpResult
 from kangaroo_pin.control.servo import RateEstimator, torque_limits, voltage_for_torque
 
 from kangaroo_pin.errors import ControlError, ParameterError
+from kangaroo_pin.estimation import PitchEkfConfig
+from kangaroo_pin.robot.conventions import PAPER_TOUCHDOWN
 from kangaroo_pin.robot.drives import HIP_MOTOR
 
 
@@ -32,7 +37,7 @@ def test_voltage_for_torque_inverts_the_drive_model():
 
 
 def test_rate_estimator_differentiates_encoder_angles():
-    est = RateEstimator(1, smoothing=0.0)
+    est = RateEstimator(1)
     for k in range(5):
         r = est.update(0.002 * k, np.array([3.0 * 0.002 * k]))
     assert r[0] == pytest.approx(3.0)
@@ -67,10 +72,10 @@ def test_the_fallback_acts_on_an_unsolved_qp(monkeypatch):
         backend = SimBackend(SimConfig(keep_truth_log=False))
         s = backend.reset(3)
         if failing:
-            def unsolved(*args, **kwargs):
+            def unsolved(problem):
                 return QpResult(False, "forced failure", np.full(2, np.nan), 0.0, math.nan, math.nan, (), 0.0)
 
-            monkeypatch.setattr(ctl, "_solve_qp", unsolved)
+            monkeypatch.setattr(ctl.qp, "solve_problem", unsolved)
         records = []
         for _ in range(40):
             s = backend.step(ctl.step(s))
@@ -150,16 +155,159 @@ def test_experiment_refuses_an_unplayable_condition_before_writing_anything(tmp_
 def test_gait_config_validation():
     from kangaroo_pin.control.gait import GaitStabilizerConfig
 
-    with pytest.raises(ParameterError, match="forward_speed"):
-        GaitStabilizerConfig(forward_speed="radar")
+    with pytest.raises(ParameterError, match="alpha_range_rad"):
+        GaitStabilizerConfig(alpha_range_rad=(1.0, 0.5))
     with pytest.raises(ParameterError, match="speed_feedback"):
         GaitStabilizerConfig(speed_feedback_rad_per_m_per_s=-1.0)
 
 
 def test_controller_config_refuses_out_of_range_settings():
-    with pytest.raises(ParameterError, match="stance_world_weight"):
-        ControllerConfig(stance_world_weight=1.5)
-    with pytest.raises(ParameterError, match="phase_signal"):
-        ControllerConfig(phase_signal="loudness")
+    with pytest.raises(ParameterError, match="stance.stiff_fraction"):
+        StanceConfig(stiff_fraction=1.5)
     with pytest.raises(ParameterError, match="touchdown_leg_rate_scale"):
-        ControllerConfig(touchdown_leg_rate_scale=-0.1)
+        ServoConfig(touchdown_leg_rate_scale=-0.1)
+    with pytest.raises(ParameterError, match="lookup"):
+        ControllerConfig(lookup="closest")  # type: ignore[arg-type]
+    with pytest.raises(ParameterError, match="servo = .* must be a ServoConfig"):
+        ControllerConfig(servo=StanceConfig())  # type: ignore[arg-type]
+    with pytest.raises(ParameterError, match="speed_m_per_s"):
+        ControllerConfig(speed_m_per_s=-1.0)
+
+
+def test_controller_config_is_nested_plain_typed_fields():
+    """Every field is a plain value or a nested frozen dataclass of them, so a config file can reach each one by
+    its dotted name; the defaults are the paper's condition."""
+    cfg = ControllerConfig()
+    assert (cfg.speed_m_per_s, cfg.alpha_rad, cfg.beta_rad) == (PAPER_TOUCHDOWN.speed_m_per_s,
+                                                               PAPER_TOUCHDOWN.alpha_rad, PAPER_TOUCHDOWN.beta_rad)
+    assert isinstance(cfg.ekf, PitchEkfConfig)
+
+    def leaves(obj, prefix=""):
+        for f in dataclasses.fields(obj):
+            value = getattr(obj, f.name)
+            if dataclasses.is_dataclass(value):
+                yield from leaves(value, f"{prefix}{f.name}.")
+            else:
+                yield f"{prefix}{f.name}", value
+
+    found = dict(leaves(cfg))
+    assert {"servo.hip_gains.kp_nm_per_rad", "stance.stiff_fraction", "qp.kp_per_s2", "gait.enabled",
+            "phase.confirm_samples", "hip_motor.gear_ratio", "mode"} <= set(found)
+    for name, value in found.items():
+        if name.startswith("ekf."):
+            continue  # the estimator's config (its own module's contract)
+        ok = isinstance(value, (bool, int, float, str)) or (
+            isinstance(value, tuple) and all(isinstance(v, (int, float)) for v in value))
+        assert ok, f"{name} = {value!r} is not a plain typed value"
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.stance.stiff_fraction = 0.5  # type: ignore[misc]
+    # a nested override builds a new config with everything else unchanged
+    other = dataclasses.replace(cfg, stance=dataclasses.replace(cfg.stance, stiff_fraction=0.4))
+    assert other.stance.stiff_fraction == 0.4 and other.qp == cfg.qp
+
+
+# ---------------------------------------------------------------- the mode policies
+@pytest.fixture(scope="module")
+def closed_policy():
+    ctl = Controller(ControllerConfig(mode="closed-loop"))
+    return ctl.mode
+
+
+def test_make_mode_maps_each_key_to_its_policy():
+    ctl = Controller(ControllerConfig(mode="open-loop"))
+    for mode, cls in (("open-loop", OpenLoop), ("tail-feedforward", TailFeedforward), ("closed-loop", ClosedLoop)):
+        policy = make_mode(ControllerConfig(mode=mode), ctl.belief, ctl.qp)
+        assert type(policy) is cls and policy.name == mode
+    assert isinstance(ctl.mode, OpenLoop) and ctl.stabilizer is None
+    assert Controller(ControllerConfig(mode="tail-feedforward")).stabilizer is None
+
+
+def test_playback_policies_play_the_database():
+    ff = TailFeedforward(ControllerConfig(), None, None)  # type: ignore[arg-type]
+    ol = OpenLoop(ControllerConfig(), None, None)  # type: ignore[arg-type]
+    ref = (0.9, 2.0, -30.0)
+    assert ff.tail_reference(ref, 0.785) == ref
+    assert ol.tail_reference(ref, 0.785) == (0.785, 0.0, 0.0)  # the tail is held at its flight-start angle
+    assert ff.stance_tail_start(0.6, 3.0, 1.0, 0.785) == (0.6, 3.0)  # from the measured tail
+    assert ol.stance_tail_start(0.6, 3.0, 1.0, 0.785) == (0.785, 0.0)
+    for p in (ff, ol):
+        assert p.stance_tail_target(0.2, 0.785) == 0.785
+        assert p.flight_tail_offset(0.6, 0.785) == 0.0
+        assert p.hips_stiff(True, 0.1, 0.12) and p.hips_stiff(False, None, 0.12)
+        assert p.liftoff_hip_angle(-0.4, None, 0.05) == -0.4
+        assert p.flight_time(0.2, 0.25) == 0.2
+        torques = (1.0, 2.0, 3.0)
+        assert p.correct(None, torques, ((-6, 6),) * 3, True, False, TickContext()) == (torques, None)
+        assert not p.world_frame_legs and not p.uses_gait_law
+
+
+def test_closed_loop_policy_decisions(closed_policy):
+    p = closed_policy
+    s = p.config.stance
+    assert p.world_frame_legs and p.uses_gait_law
+    assert p.stance_tail_start(0.6, 3.0, 1.0, 0.785) == (0.6, 1.0)  # the reference rate: the measured one rings
+    lim = s.tail_return_limit_rad
+    assert p.stance_tail_target(0.785 - 1.0, 0.785) == pytest.approx(0.785 - 1.0 + lim)  # at most lim per stance
+    assert p.stance_tail_target(0.7, 0.785) == pytest.approx(0.785)
+    assert p.flight_tail_offset(0.6, 0.785) == pytest.approx(0.6 - 0.785)
+    T = 0.12
+    assert p.hips_stiff(True, 0.5 * s.stiff_fraction * T, T) and not p.hips_stiff(True, 2 * s.stiff_fraction * T, T)
+    assert p.hips_stiff(False, None, T)
+    assert p.flight_time(0.2, 0.25) == 0.25
+    assert p.liftoff_hip_angle(-0.4, None, 0.05) == -0.4  # without an estimate: as measured
+    # the stance pitch integral: gain x lift-off error per stride, within its limit; reset clears it
+    est = _Estimate(ok=True)
+    p.reset()
+    p.on_liftoff(est, 0.02)
+    assert p.pitch_integral_rad == pytest.approx(s.pitch_integral_gain * 0.02)
+    p.on_liftoff(_Estimate(ok=False), 0.02)  # an unusable estimate does not integrate
+    assert p.pitch_integral_rad == pytest.approx(s.pitch_integral_gain * 0.02)
+    for _ in range(1000):
+        p.on_liftoff(est, 0.5)
+    assert p.pitch_integral_rad == pytest.approx(s.pitch_integral_limit_rad)
+    p.reset()
+    assert p.pitch_integral_rad == 0.0
+
+
+class _Estimate:
+    def __init__(self, ok: bool) -> None:
+        self.ok = ok
+        self.pitch_rad, self.pitch_rate_rad_per_s = 0.03, 0.0
+        self.height_m, self.vertical_velocity_m_per_s = 0.3, 0.5
+
+
+def test_closed_loop_correction_in_flight_moves_the_tail_only(closed_policy):
+    """Flight: the QP's correction goes to the tail (the hips' box is a point), within the tail drive's limits,
+    and it drives the pitch acceleration to the target dynamics'."""
+    p = closed_policy
+    ctx = TickContext()
+    ctx.joint_angles_rad = np.array([-0.5, -0.5, 0.8])
+    ctx.joint_rates_rad_per_s = np.zeros(3)
+    ctx.forward_speed_m_per_s = 1.0
+    bounds = ((-6.0, 6.0), (-6.0, 6.0), (-6.0, 6.0))
+    (t_l, t_r, t_t), res = p.correct(_Estimate(ok=True), (0.5, 0.5, 0.1), bounds, False, True, ctx)
+    assert res is not None and res.solved, res
+    assert (t_l, t_r) == (0.5, 0.5) and res.x[1] == 0.0
+    assert t_t == pytest.approx(0.1 + res.x[0]) and -6.0 <= t_t <= 6.0
+    target = -p.config.qp.kp_per_s2 * 0.03  # pitch 0.03 rad nose-down, at rest: pull it back
+    assert res.pitch_acc_target_rad_per_s2 == pytest.approx(target)
+    # nothing binds: the tail reaches the target pitch acceleration but for the small weight on its torque
+    assert res.pitch_acc_predicted_rad_per_s2 == pytest.approx(target, rel=0.05)
+
+
+def test_public_names_the_runner_reads():
+    """The names a runner uses instead of private state."""
+    from kangaroo_pin.sim.backend_sim import SimBackend, SimConfig
+
+    ctl = Controller()
+    backend = SimBackend(SimConfig(keep_truth_log=False))
+    s = backend.reset(0)
+    ctl.reset(s.t_s)
+    assert ctl.estimate is None and ctl.last is None and ctl.qp_solves == 0
+    for _ in range(250):
+        s = backend.step(ctl.step(s))
+    assert ctl.estimate is not None and ctl.last is not None and ctl.last.t_s == ctl.estimate.t_s
+    assert ctl.qp_solves == 250 and ctl.qp_failures == 0
+    assert ctl.touchdowns >= 1 and [k for _, k in ctl.events][0] == "touchdown"
+    assert ctl.entry is not None and ctl.nominal_entry is not None
+    assert isinstance(ctl.landing_angles, list)

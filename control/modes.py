@@ -1,0 +1,203 @@
+"""The controller's modes as small policy objects: what each mode decides, in one place per mode.
+
+The mode string stays the config's key (``ControllerConfig.mode``); :func:`make_mode` turns it into a policy.
+
+* ``open-loop`` (:class:`OpenLoop`): plays the leg; the tail is held at its nominal (flight-start) angle.
+* ``tail-feedforward`` (:class:`TailFeedforward`): plays the leg and the database's tail trajectories (the
+  paper's robot).
+* ``closed-loop`` (:class:`ClosedLoop`): the feed-forward playback plus regulation on the estimate: leg references
+  held in the world frame, the pitch QP's torque corrections (tail in flight, hips in stance after the stiff
+  part), a gentler tail return, the stride-level stance pitch integral, the flight re-planned over the predicted
+  flight time, and the gait law (landing angle and forward speed) at each lift-off.
+
+Every mode runs the EKF (so every run logs the estimate); only the closed loop acts on it. A policy holds no
+per-run state except :class:`ClosedLoop`'s stance pitch integral (reset with the run).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from kangaroo_pin.control.belief import BeliefModel, Estimate
+from kangaroo_pin.control.config import ControllerConfig, StanceConfig
+from kangaroo_pin.control.pitch_qp import PitchQp, QpResult, build_problem
+from kangaroo_pin.errors import ParameterError
+
+Reference = tuple[float, float, float]  # (angle [rad], rate [rad/s], acceleration [rad/s^2])
+Bounds = tuple[float, float]  # (min, max) torque [N m]
+
+
+class TickContext:
+    """What the closed loop's correction reads of the controller's tick besides the estimate (the controller
+    sets it each tick): the encoders' (hip left, hip right, tail) angles [rad] and rates [rad/s], the solved
+    spring deflection [rad] (0 in flight) and the forward speed the model's root takes [m/s]."""
+
+    __slots__ = ("joint_angles_rad", "joint_rates_rad_per_s", "spring_rad", "forward_speed_m_per_s")
+
+    def __init__(self) -> None:
+        self.joint_angles_rad: np.ndarray = np.zeros(3)
+        self.joint_rates_rad_per_s: np.ndarray = np.zeros(3)
+        self.spring_rad = 0.0
+        self.forward_speed_m_per_s = 0.0
+
+
+class TailFeedforward:
+    """Playback of the database's leg and tail trajectories; the base of the other modes."""
+
+    name = "tail-feedforward"
+    #: the leg references are held in the world frame (shifted by the estimated pitch error)
+    world_frame_legs = False
+    #: the gait law chooses each touchdown's condition
+    uses_gait_law = False
+
+    def __init__(self, config: ControllerConfig, belief: BeliefModel, qp: PitchQp) -> None:
+        """Playback needs none of its arguments (the same signature for every mode: :func:`make_mode`)."""
+
+    def reset(self) -> None:
+        """Start of a run."""
+
+    def tail_reference(self, reference: Reference, tail_start_rad: float) -> Reference:
+        """The tail reference the servo tracks, given the trajectory's."""
+        return reference
+
+    def stance_tail_start(self, tail_rad: float, tail_rate_rad_per_s: float, tail_reference_rate_rad_per_s: float,
+                          tail_start_rad: float) -> tuple[float, float]:
+        """(angle [rad], rate [rad/s]) the stance tail return starts from at a touchdown: the measured ones."""
+        return tail_rad, tail_rate_rad_per_s
+
+    def stance_tail_target(self, tail_rad: float, tail_start_rad: float) -> float:
+        """Where the stance tail return ends [rad]: the flight-start angle."""
+        return tail_start_rad
+
+    def flight_tail_offset(self, tail_rad: float, law_start_rad: float) -> float:
+        """Offset added to the flight tail law [rad]: none (the law is played as stored)."""
+        return 0.0
+
+    def hips_stiff(self, stance: bool, time_in_stance_s: float | None, expected_stance_s: float) -> bool:
+        """Whether the hips use the stiff gains this tick: always in playback."""
+        return True
+
+    def on_liftoff(self, est: Estimate | None, pitch_error_rad: float) -> None:
+        """Per-stride update at a detected lift-off: none."""
+
+    def liftoff_hip_angle(self, hip_rad: float, est: Estimate | None, pitch_error_rad: float) -> float:
+        """The hip angle the flight profile is planned from [rad]: the measured one."""
+        return hip_rad
+
+    def flight_time(self, remaining_s: float, predicted_s: float) -> float:
+        """The flight time the leg profile is planned over [s]: what remains of the database's."""
+        return remaining_s
+
+    def correct(self, est: Estimate, torques_nm: tuple[float, float, float], bounds_nm: tuple[Bounds, Bounds, Bounds],
+                stance: bool, stiff: bool, context: TickContext) -> tuple[tuple[float, float, float], QpResult | None]:
+        """The servos' torques (hip left, hip right, tail) [N m] after the mode's correction, and the QP's result
+        (None: no QP in this mode)."""
+        return torques_nm, None
+
+
+class OpenLoop(TailFeedforward):
+    """Plays the leg; the tail stays at its flight-start angle."""
+
+    name = "open-loop"
+
+    def tail_reference(self, reference: Reference, tail_start_rad: float) -> Reference:
+        return (tail_start_rad, 0.0, 0.0)
+
+    def stance_tail_start(self, tail_rad: float, tail_rate_rad_per_s: float, tail_reference_rate_rad_per_s: float,
+                          tail_start_rad: float) -> tuple[float, float]:
+        return tail_start_rad, 0.0
+
+
+class ClosedLoop(TailFeedforward):
+    """Regulation on the estimate (module docstring)."""
+
+    name = "closed-loop"
+    world_frame_legs = True
+    uses_gait_law = True
+
+    def __init__(self, config: ControllerConfig, belief: BeliefModel, qp: PitchQp) -> None:
+        self.config = config
+        self.stance: StanceConfig = config.stance
+        self.belief = belief
+        self.qp = qp
+        self.pitch_integral_rad = 0.0  # the stance pitch target's shift [rad]
+
+    def reset(self) -> None:
+        self.pitch_integral_rad = 0.0
+
+    def stance_tail_start(self, tail_rad: float, tail_rate_rad_per_s: float, tail_reference_rate_rad_per_s: float,
+                          tail_start_rad: float) -> tuple[float, float]:
+        # the reference rate: the measured one rings at the impact
+        return tail_rad, tail_reference_rate_rad_per_s
+
+    def stance_tail_target(self, tail_rad: float, tail_start_rad: float) -> float:
+        lim = self.stance.tail_return_limit_rad  # a far-off tail returns over several strides, gently
+        return tail_rad + min(max(tail_start_rad - tail_rad, -lim), lim)
+
+    def flight_tail_offset(self, tail_rad: float, law_start_rad: float) -> float:
+        # the law's shape, from where the tail is (the QP corrects on top)
+        return float(tail_rad) - law_start_rad
+
+    def hips_stiff(self, stance: bool, time_in_stance_s: float | None, expected_stance_s: float) -> bool:
+        # stiff in flight and in the first part of the stance; then weak, so that the QP's hip torque turns the body
+        return (not stance or (time_in_stance_s is not None
+                               and time_in_stance_s < self.stance.stiff_fraction * expected_stance_s))
+
+    def on_liftoff(self, est: Estimate | None, pitch_error_rad: float) -> None:
+        if est is not None and est.ok:
+            lim = self.stance.pitch_integral_limit_rad
+            self.pitch_integral_rad = min(max(self.pitch_integral_rad + self.stance.pitch_integral_gain
+                                              * pitch_error_rad, -lim), lim)
+
+    def liftoff_hip_angle(self, hip_rad: float, est: Estimate | None, pitch_error_rad: float) -> float:
+        return hip_rad + pitch_error_rad if est is not None else hip_rad  # planned in the world frame
+
+    def flight_time(self, remaining_s: float, predicted_s: float) -> float:
+        return predicted_s
+
+    def correct(self, est: Estimate, torques_nm: tuple[float, float, float], bounds_nm: tuple[Bounds, Bounds, Bounds],
+                stance: bool, stiff: bool, context: TickContext) -> tuple[tuple[float, float, float], QpResult | None]:
+        """The pitch QP's corrections on the servos' torques: the tail in flight, the hips in stance after the
+        stiff part (one actuator per phase); none when the QP is not solved (the fallback)."""
+        res = self._solve(est, torques_nm, bounds_nm, stance, hip_correction=not (stance and stiff), ctx=context)
+        if not res.solved:
+            return torques_nm, res
+        x_t, x_h = res.x.tolist()
+        t_l, t_r, t_t = torques_nm
+        return (t_l + x_h, t_r + x_h, t_t + x_t), res
+
+    def _solve(self, est: Estimate, tau_nominal: tuple[float, float, float], bounds: tuple[Bounds, Bounds, Bounds],
+               stance: bool, hip_correction: bool, ctx: TickContext) -> QpResult:
+        c = self.config
+        b = self.belief
+        q, v = b.estimated_configuration(est, ctx.joint_angles_rad, ctx.joint_rates_rad_per_s, stance, ctx.spring_rad,
+                                         ctx.forward_speed_m_per_s)
+        model = b.pitch_model(q, v, tau_nominal, stance, ctx.spring_rad)
+        # in flight the legs track their profile; in the stiff part of the stance the servo puts energy in
+        lim = c.qp.hip_correction_limit_nm if (stance and hip_correction) else 0.0
+        hip_lo = max(bounds[0][0] - tau_nominal[0], bounds[1][0] - tau_nominal[1], -lim)
+        hip_hi = min(bounds[0][1] - tau_nominal[0], bounds[1][1] - tau_nominal[1], lim)
+        if hip_lo > hip_hi:  # a hip already at its drive limit: no correction there
+            hip_lo = hip_hi = 0.0
+        # in stance the tail follows its return profile, in flight it corrects the pitch
+        tail_b = (0.0, 0.0) if stance else (bounds[2][0] - tau_nominal[2], bounds[2][1] - tau_nominal[2])
+        problem = build_problem(
+            self.qp.config, model, pitch_rad=float(est.pitch_rad), pitch_rate_rad_per_s=float(est.pitch_rate_rad_per_s),
+            target_rad=c.pitch_target_rad - (self.pitch_integral_rad if stance else 0.0),
+            tail_rad=float(ctx.joint_angles_rad[2]), tail_rate_rad_per_s=float(ctx.joint_rates_rad_per_s[2]),
+            tail_limits_rad=b.tail_limits_rad, tail_torque_bounds_nm=tail_b, hip_torque_bounds_nm=(hip_lo, hip_hi),
+            control_period_s=c.control_period_s, stance=stance)
+        return self.qp.solve_problem(problem)
+
+
+ModePolicy = TailFeedforward  # every mode's policy is one (OpenLoop and ClosedLoop derive from it)
+_POLICIES: dict[str, type[TailFeedforward]] = {"open-loop": OpenLoop, "tail-feedforward": TailFeedforward,
+                                               "closed-loop": ClosedLoop}
+
+
+def make_mode(config: ControllerConfig, belief: BeliefModel, qp: PitchQp) -> ModePolicy:
+    """The policy for ``config.mode`` (its key in :data:`kangaroo_pin.control.config.MODES`)."""
+    policy = _POLICIES.get(config.mode)
+    if policy is None:
+        raise ParameterError(f"mode = {config.mode!r}; valid modes: {', '.join(_POLICIES)}")
+    return policy(config, belief, qp)
