@@ -28,7 +28,7 @@ import pinocchio as pin
 from kangaroo_pin.control.pitch_model import PitchModel, pitch_model
 from kangaroo_pin.model import KangarooModel
 from kangaroo_pin.params import LegGeometry
-from kangaroo_pin.robot.conventions import HIP_JOINTS, SPRING_JOINTS, TAIL_JOINT
+from kangaroo_pin.robot.conventions import ACTUATED_JOINTS, HIP_JOINTS, SPRING_JOINTS, TAIL_JOINT
 from kangaroo_pin.robot.drives import MotorParams, rotor_armature
 
 
@@ -70,7 +70,7 @@ class BeliefModel:
         self.hip_v_indices: tuple[int, int] = (robot.v_index(HIP_JOINTS[0]), robot.v_index(HIP_JOINTS[1]))
         self.tail_v_index = robot.v_index(TAIL_JOINT)
         self.spring_v_indices: tuple[int, int] = (robot.v_index(SPRING_JOINTS[0]), robot.v_index(SPRING_JOINTS[1]))
-        self._iq_joints = (robot.q_index(HIP_JOINTS[0]), robot.q_index(HIP_JOINTS[1]), robot.q_index(TAIL_JOINT))
+        self._iq_joints = tuple(robot.q_index(j) for j in ACTUATED_JOINTS)  # (hip left, hip right, tail)
         self._iq_springs = [robot.q_index(j) for j in SPRING_JOINTS]
         self._fid_imu = robot.frame_id("imu")
         self._fid_centres = [robot.frame_id(f"arc_centre_{s}") for s in ("left", "right")]

@@ -271,7 +271,7 @@ def fast_path_available(solver: osqp.OSQP) -> bool:
     return ext is not None and all(hasattr(ext, a) for a in FAST_PATH_ATTRIBUTES)
 
 
-def _osqp_solve_private(solver: osqp.OSQP, q: np.ndarray, l: np.ndarray, u: np.ndarray, Px: np.ndarray,
+def _osqp_solve_private(solver: osqp.OSQP, q: np.ndarray, lo: np.ndarray, up: np.ndarray, Px: np.ndarray,
                         Ax: np.ndarray) -> tuple[int, str, np.ndarray | None, float, float, float, int]:
     """Update and solve through OSQP's compiled solver object, the one the wrapper's own ``update`` / ``solve``
     call: (status_val, status, x, solve_time [s], prim_res, dual_res, iterations).
@@ -282,17 +282,17 @@ def _osqp_solve_private(solver: osqp.OSQP, q: np.ndarray, l: np.ndarray, u: np.n
     when OSQP's internals no longer fit this function.
     """
     ext = solver._solver
-    ext.update_data_vec(q=q, l=l, u=u)
+    ext.update_data_vec(q=q, l=lo, u=up)
     ext.update_data_mat(P_x=Px, P_i=None, A_x=Ax, A_i=None)
     ext.solve()
     info = ext.info
     return info.status_val, info.status, ext.solution.x, info.solve_time, info.prim_res, info.dual_res, info.iter
 
 
-def _osqp_solve_public(solver: osqp.OSQP, q: np.ndarray, l: np.ndarray, u: np.ndarray, Px: np.ndarray,
+def _osqp_solve_public(solver: osqp.OSQP, q: np.ndarray, lo: np.ndarray, up: np.ndarray, Px: np.ndarray,
                        Ax: np.ndarray) -> tuple[int, str, np.ndarray | None, float, float, float, int]:
     """The same through OSQP's public API (the reference, and the path when the fast one is not available)."""
-    solver.update(q=q, l=l, u=u, Px=Px, Ax=Ax)
+    solver.update(q=q, l=lo, u=up, Px=Px, Ax=Ax)
     res = solver.solve(raise_error=False)
     info = res.info
     return info.status_val, info.status, res.x, info.solve_time, info.prim_res, info.dual_res, info.iter

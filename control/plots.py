@@ -1,4 +1,6 @@
-"""Figures of the gait database: the paper's Fig. 4 (leg over a stride) and Fig. 6 (tail over the flight)."""
+"""Figures of the gait database: the paper's Fig. 4 (leg over a stride) and Fig. 6 (tail over the flight).
+
+Drawn on matplotlib's object API (``Figure``, no pyplot): no GUI backend is chosen or needed."""
 
 from __future__ import annotations
 
@@ -6,17 +8,16 @@ import math
 from pathlib import Path
 
 import numpy as np
+from matplotlib.figure import Figure
+
 from kangaroo_pin.control.database import GaitEntry
 
 
-def _save(fig, out: str | Path) -> Path:
-    import matplotlib.pyplot as plt
-
+def _save(fig: Figure, out: str | Path) -> Path:
     fig.tight_layout()
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=120)
-    plt.close(fig)
     return out
 
 
@@ -35,13 +36,9 @@ def stride_series(entry: GaitEntry, samples: int = 400) -> dict[str, np.ndarray]
 def plot_leg_stride(entry: GaitEntry, out: str | Path, *, rslip_theta: tuple[np.ndarray, np.ndarray] | None = None,
                     zeta_rad: float = math.radians(72.0)) -> Path:
     """Fig. 4: hip angle (relative to the body) over a stride; optionally the R-SLIP solution it was fitted to."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     s = stride_series(entry)
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig = Figure(figsize=(7, 4))
+    ax = fig.subplots()
     ax.axvspan(0, entry.stance_time_s, color="0.9", label="stance")
     ax.plot(s["t_stance_s"], np.degrees(s["hip_stance_rad"]), "C0", lw=2, label="stance quintic a0..a5")
     ax.plot(s["t_flight_s"], np.degrees(s["hip_flight_rad"]), "C1", lw=2, label="flight profile")
@@ -62,13 +59,9 @@ def plot_leg_stride(entry: GaitEntry, out: str | Path, *, rslip_theta: tuple[np.
 def plot_tail_flight(entry: GaitEntry, out: str | Path, *, law_samples: tuple[np.ndarray, np.ndarray] | None = None,
                      stops_rad: tuple[float, float] = (0.0, 0.5 * math.pi)) -> Path:
     """Fig. 6: tail angle over the flight (quintic b0..b5), its stance return, and the stops."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     s = stride_series(entry)
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig = Figure(figsize=(7, 4))
+    ax = fig.subplots()
     ax.axvspan(0, entry.stance_time_s, color="0.9", label="stance")
     ax.plot(s["t_flight_s"], np.degrees(s["tail_flight_rad"]), "C2", lw=2, label="flight quintic b0..b5")
     ax.plot(s["t_stance_s"], np.degrees(s["tail_stance_rad"]), "C2", lw=1, ls="--", label="stance return (cosine)")

@@ -25,12 +25,20 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from kangaroo_pin.control.trajectories import LegFlightProfile, Quintic, fit_quintic
+import pinocchio as pin
 
+from kangaroo_pin.control.trajectories import LegFlightProfile, Quintic, fit_quintic
 from kangaroo_pin.errors import ParameterError
 from kangaroo_pin.model import KangarooModel
 from kangaroo_pin.params import LegGeometry, RobotParams
 from kangaroo_pin.robot.conventions import HIP_JOINTS, SPRING_JOINTS, TAIL_JOINT
+from kangaroo_pin.urdf_gen import (
+    MassProperties,
+    body_mass_properties,
+    combine,
+    leg_link_mass_properties,
+    tail_mass_properties,
+)
 
 ANGULAR_Y_ROW: int = 4  # row of A_G holding the angular momentum about y (pitch axis)
 
@@ -122,7 +130,6 @@ def tail_flight_trajectory(robot: KangarooModel, leg: LegFlightProfile, *, tail_
     ip = robot.pitch_q_index
     plan = PitchPlan(pitch_lo_rad, pitch_rate_lo_rad_per_s, pitch_target_rad, leg.flight_time_s)
     q = robot.nominal_configuration(z=1.0)
-    import pinocchio as pin
 
     def row(t: float, tail: float) -> tuple[np.ndarray, float, float]:
         qh, qdh, _ = leg.state(t)
@@ -170,14 +177,6 @@ class PlanarBodies:
 
     @classmethod
     def from_params(cls, params: RobotParams) -> PlanarBodies:
-        from kangaroo_pin.urdf_gen import (
-            MassProperties,
-            body_mass_properties,
-            combine,
-            leg_link_mass_properties,
-            tail_mass_properties,
-        )
-
         rod, arc = leg_link_mass_properties(params)
         sx, sz = LegGeometry(params).spring_in_hip
         arc_in_hip = MassProperties(arc.mass, arc.com + np.array([sx, 0.0, sz]), arc.inertia)

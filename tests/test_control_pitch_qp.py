@@ -9,6 +9,8 @@ import pinocchio as pin
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+
+from kangaroo_pin import load_robot
 from kangaroo_pin.control.pitch_qp import (
     PitchModel,
     PitchQp,
@@ -16,8 +18,6 @@ from kangaroo_pin.control.pitch_qp import (
     build_problem,
     pitch_model,
 )
-
-from kangaroo_pin import load_robot
 
 TAIL_LIMITS = (0.0, 0.5 * math.pi)
 
