@@ -28,7 +28,7 @@ from kangaroo_pin.control.config import MODES, ControllerConfig, Mode, ServoConf
 from kangaroo_pin.control.database import GaitDatabase, GaitEntry, load_default_database
 from kangaroo_pin.control.forward_speed import StanceForwardSpeed
 from kangaroo_pin.control.gait import ForwardSpeedLoop, GaitStabilizer
-from kangaroo_pin.control.modes import ModePolicy, TickContext, make_mode
+from kangaroo_pin.control.modes import ModePolicy, Reference, TickContext, make_mode
 from kangaroo_pin.control.phase import FLIGHT, STANCE, PhaseDetector
 from kangaroo_pin.control.pitch_qp import PitchQp, QpResult
 from kangaroo_pin.control.servo import RateEstimator, torque_limits, voltage_for_torque
@@ -39,8 +39,6 @@ from kangaroo_pin.model import KangarooModel, load_robot
 from kangaroo_pin.robot.samples import MotorCommand, SensorSample
 
 __all__ = ["MODES", "Controller", "ControllerConfig", "Mode", "ServoConfig", "StanceConfig", "TickRecord"]
-
-Reference = tuple[float, float, float]  # (angle [rad], rate [rad/s], acceleration [rad/s^2])
 
 
 @dataclass(frozen=True)

@@ -35,6 +35,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import osqp
@@ -89,9 +90,8 @@ class PitchQpConfig:
             check_range(name, getattr(self, name), 0.0, 1e12, low_open=True)
 
 
-@dataclass(frozen=True, slots=True)
-class PitchQpProblem:
-    """The QP of one tick: minimise 1/2 x^T P x + q^T x subject to l <= A x <= u, x = (dtau_t, dtau_h) [N m].
+class PitchQpProblem(NamedTuple):
+    """The QP of one tick (immutable; a named tuple, cheap to build every tick): minimise 1/2 x^T P x + q^T x subject to l <= A x <= u, x = (dtau_t, dtau_h) [N m].
 
     A = [[a_t, a_h], [1, 0], [0, 1]]: the tail-acceleration row (``accel_row``, unit norm), the tail torque box,
     the hip torque box.
@@ -159,10 +159,6 @@ class QpResult:
 
 def _unsolved(status: str, target: float, active: tuple[str, ...] = ()) -> QpResult:
     return QpResult(False, status, np.full(2, np.nan), 0.0, math.nan, math.nan, active, target)
-
-
-def _clip_inf(x: float) -> float:
-    return min(max(x, -OSQP_INFINITY), OSQP_INFINITY)
 
 
 def _pin_fixed(model: PitchModel, tail_box: tuple[float, float], hip_box: tuple[float, float]):
@@ -255,8 +251,9 @@ def build_problem(config: PitchQpConfig, model: PitchModel, *, pitch_rad: float,
         r0, r1, r2, r3 = k_tt / nk, k_th / nk, (v_lo - a0) / nk, (v_hi - a0) / nk
     else:
         r0, r1, r2, r3 = 1.0, 0.0, -math.inf, math.inf
-    l0, l1, l2 = _clip_inf(r2), _clip_inf(tl), _clip_inf(hl)
-    u0, u1, u2 = _clip_inf(r3), _clip_inf(th), _clip_inf(hh)
+    inf = OSQP_INFINITY
+    l0, l1, l2 = min(max(r2, -inf), inf), min(max(tl, -inf), inf), min(max(hl, -inf), inf)
+    u0, u1, u2 = min(max(r3, -inf), inf), min(max(th, -inf), inf), min(max(hh, -inf), inf)
     return PitchQpProblem(target, (p00, p01, p11), (q0, q1), (r0, r1), (l0, l1, l2),
                           (max(u0, l0), max(u1, l1), max(u2, l2)), binding, fixed, pinned, pitch_row)
 
