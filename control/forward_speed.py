@@ -9,7 +9,7 @@ directly. Over a stance two things do:
       x_imu(t) = r theta_arc(t) - x(R(a) P_s + R(a + s) (C - P_s)) + x(R(p) r_imu) + const,   a = p + hip,
 
   with P_s the spring joint and C the rim centre in the hip frame, s the spring angle (solved each tick from the
-  EKF's height, :meth:`Controller.stance_spring_angle`), r_imu the IMU in the body frame. Position level: no
+  EKF's height, :meth:`BeliefModel.stance_spring_angle`), r_imu the IMU in the body frame. Position level: no
   differentiation of noisy angles.
 * the accelerometer, rotated to the world with the estimated pitch: a_x = cos(p) f_x + sin(p) (f_z - b_z). Its
   double integral D(t) from a start time t1 gives the IMU's horizontal motion up to the unknown velocity v1 there.
