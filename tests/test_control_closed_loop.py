@@ -158,3 +158,26 @@ def test_closed_loop_meets_the_nominal_headline_figures_over_30_strides():
     assert s["pitch_rms_deg"] < 2.0, s
     assert abs(s["forward_speed_error_percent"]) < 10.0, s
     assert s["qp_failures"] == 0
+
+
+def test_belief_pitch_model_is_pitch_model_with_the_springs_and_the_contact():
+    """BeliefModel.pitch_model = pitch_model on the armature model with the springs' torques -K s and the rolling
+    contact rows (velocity made consistent with them) in stance, and neither in flight."""
+    belief = Controller().belief
+    m = belief.model
+    q = belief.robot.nominal_configuration(z=0.17, pitch=0.05, hip=-0.3, tail=0.8)
+    v = np.zeros(m.nv)
+    v[belief.pitch_index], v[belief.hip_v_indices[0]], v[belief.hip_v_indices[1]] = -0.4, 5.0, 5.0
+    torques, s = (1.0, 1.2, -0.5), -0.3
+    args = dict(ip=belief.pitch_index, it=belief.tail_v_index, ih=belief.hip_v_indices)
+    tau = np.zeros(m.nv)
+    tau[[belief.hip_v_indices[0], belief.hip_v_indices[1], belief.tail_v_index]] = torques
+    flight = belief.pitch_model(q, v.copy(), torques, False, s)
+    assert flight == pitch_model(m, m.createData(), q, v, tau, **args)
+    v_st = v.copy()
+    J, drift = belief.stance_contact_model(q, v_st, solve_velocity=True)
+    assert np.allclose(J @ v_st, 0.0, atol=1e-9)  # the solved forward speed and spring rate roll the arcs
+    tau[list(belief.spring_v_indices)] = -belief.spring_stiffness_nm_per_rad * s
+    stance = belief.pitch_model(q, v.copy(), torques, True, s)
+    assert stance == pitch_model(m, m.createData(), q, v_st, tau, contact_jacobian=J, contact_drift=drift, **args)
+    assert stance != flight
