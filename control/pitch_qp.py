@@ -91,7 +91,8 @@ class PitchQpConfig:
 
 
 class PitchQpProblem(NamedTuple):
-    """The QP of one tick (immutable; a named tuple, cheap to build every tick): minimise 1/2 x^T P x + q^T x subject to l <= A x <= u, x = (dtau_t, dtau_h) [N m].
+    """The QP of one tick: minimise 1/2 x^T P x + q^T x subject to l <= A x <= u, x = (dtau_t, dtau_h) [N m].
+    Immutable (a named tuple: cheap to build every tick).
 
     A = [[a_t, a_h], [1, 0], [0, 1]]: the tail-acceleration row (``accel_row``, unit norm), the tail torque box,
     the hip torque box.
