@@ -16,13 +16,14 @@ from pathlib import Path
 
 import numpy as np
 
+from kangaroo_pin.estimation import PitchEkf
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _results import write_results  # noqa: E402
 
 
 def tick_timings(seconds: float = 3.0, seeds: int = 3) -> dict:
     from kangaroo_pin.control.controller import Controller, ControllerConfig
-    from kangaroo_pin.estimation import PitchEkf
 
     from kangaroo_pin.sim.backend_sim import SimBackend, SimConfig
 
