@@ -50,7 +50,8 @@ def plot_leg_stride(entry: GaitEntry, out: str | Path, *, rslip_theta: tuple[np.
     ax.set_xlabel("time from touchdown [s]")
     ax.set_ylabel("hip angle relative to body [deg]\n(+ = foot backwards)")
     ax.set_title(f"Leg trajectory over a stride: V = {entry.speed_m_per_s:.2f} m/s, "
-                 f"alpha = {math.degrees(entry.alpha_rad):.1f} deg, beta = {math.degrees(entry.beta_rad):.1f} deg", fontsize=9)
+                 f"alpha = {math.degrees(entry.alpha_rad):.1f} deg, beta = {math.degrees(entry.beta_rad):.1f} deg",
+                 fontsize=9)
     ax.legend(loc="best", fontsize=8)
     ax.grid(alpha=0.3)
     return _save(fig, out)
@@ -72,7 +73,8 @@ def plot_tail_flight(entry: GaitEntry, out: str | Path, *, law_samples: tuple[np
         ax.axhline(math.degrees(stop), color="r", lw=0.8)
     ax.set_xlabel("time from touchdown [s]")
     ax.set_ylabel("tail angle relative to body [deg]\n(0 = horizontal back, 90 = up)")
-    ax.set_title(f"Tail trajectory: flight time {entry.flight_time_s * 1e3:.0f} ms, landing {math.degrees(entry.beta_rad):.0f} "
+    ax.set_title(f"Tail trajectory: flight time {entry.flight_time_s * 1e3:.0f} ms, "
+                 f"landing {math.degrees(entry.beta_rad):.0f} "
                  f"deg, lift-off {math.degrees(entry.liftoff_angle_rad):.1f} deg, lift-off pitch 0 deg", fontsize=9)
     ax.legend(loc="best", fontsize=8)
     ax.grid(alpha=0.3)

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
+
 from kangaroo_pin.control.controller import Controller
 from kangaroo_pin.control.forward_speed import StanceForwardSpeed
 from kangaroo_pin.control.gait import (
@@ -16,7 +17,6 @@ from kangaroo_pin.control.gait import (
     GaitStabilizerConfig,
 )
 from kangaroo_pin.control.pitch_qp import pitch_model
-
 from kangaroo_pin.params import RSlipParams
 from kangaroo_pin.robot.conventions import HIP_JOINTS, TAIL_JOINT
 

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+
 from kangaroo_pin.control.config import ServoConfig, StanceConfig
 from kangaroo_pin.control.controller import Controller, ControllerConfig
 from kangaroo_pin.control.modes import ClosedLoop, OpenLoop, TailFeedforward, TickContext, make_mode
@@ -18,7 +19,6 @@ from kangaroo_pin.control.phase import (
 )
 from kangaroo_pin.control.pitch_qp import QpResult
 from kangaroo_pin.control.servo import RateEstimator, torque_limits, voltage_for_torque
-
 from kangaroo_pin.errors import ControlError, ParameterError
 from kangaroo_pin.estimation import PitchEkfConfig
 from kangaroo_pin.robot.conventions import PAPER_TOUCHDOWN
@@ -128,7 +128,6 @@ def test_gait_stabilizer_law():
     import math
 
     from kangaroo_pin.control.gait import GaitStabilizer
-
     from kangaroo_pin.params import RSlipParams
     from kangaroo_pin.rslip import next_alpha
 

@@ -105,7 +105,8 @@ def test_qp_never_violates_the_tail_limits(s):
     pos = s["tail"] + s["tail_rate"] * Th + 0.5 * Th * Th * acc
     lo, hi = TAIL_LIMITS[0] + c.stop_margin_rad, TAIL_LIMITS[1] - c.stop_margin_rad
     # the tail accelerations any admissible correction could give
-    ends = [s["a0"] + s["k_tt"] * t + s["k_th"] * hh for t in (s["tau_lo"], s["tau_hi"]) for hh in (-s["hip"], s["hip"])]
+    ends = [s["a0"] + s["k_tt"] * t + s["k_th"] * hh
+            for t in (s["tau_lo"], s["tau_hi"]) for hh in (-s["hip"], s["hip"])]
     y_lo, y_hi = min(ends), max(ends)
     reach = [s["tail"] + s["tail_rate"] * Th + 0.5 * Th * Th * a for a in (y_lo, y_hi)]
     if reach[1] >= lo and reach[0] <= hi:  # the stop margin can be kept: it is
@@ -117,7 +118,8 @@ def test_qp_never_violates_the_tail_limits(s):
         assert res.status == "braking at the tail stop"
     v_next = s["tail_rate"] + 0.002 * acc
     vmax = c.tail_velocity_limit_rad_per_s
-    s_lo, s_hi = (lo - s["tail"] - s["tail_rate"] * Th) / (0.5 * Th * Th), (hi - s["tail"] - s["tail_rate"] * Th) / (0.5 * Th * Th)
+    h2 = 0.5 * Th * Th
+    s_lo, s_hi = (lo - s["tail"] - s["tail_rate"] * Th) / h2, (hi - s["tail"] - s["tail_rate"] * Th) / h2
     s_lo, s_hi = max(s_lo, y_lo), min(s_hi, y_hi)
     v_lo, v_hi = (-vmax - s["tail_rate"]) / 0.002, (vmax - s["tail_rate"]) / 0.002
     if res.stop_reachable and v_lo <= s_hi and v_hi >= s_lo:  # compatible with the stop: the speed limit holds

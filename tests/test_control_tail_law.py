@@ -5,8 +5,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pinocchio as pin
 import pytest
+
+from kangaroo_pin import load_robot
 from kangaroo_pin.control.database import hip_angle_from_rod_angle
 from kangaroo_pin.control.tail_law import (
     PitchPlan,
@@ -14,8 +15,6 @@ from kangaroo_pin.control.tail_law import (
     tail_flight_trajectory_planar,
 )
 from kangaroo_pin.control.trajectories import LegFlightProfile, fit_quintic
-
-from kangaroo_pin import load_robot
 from kangaroo_pin.params import RobotParams
 from kangaroo_pin.rslip import stride
 

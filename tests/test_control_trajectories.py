@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+
 from kangaroo_pin.control.trajectories import (
     FlightProfileSettings,
     LegFlightProfile,
@@ -13,7 +14,6 @@ from kangaroo_pin.control.trajectories import (
     TailStanceProfile,
     fit_quintic,
 )
-
 from kangaroo_pin.errors import ParameterError
 
 
