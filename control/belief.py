@@ -33,13 +33,19 @@ from kangaroo_pin.robot.drives import MotorParams, rotor_armature
 
 
 class Estimate(Protocol):
-    """What the belief reads of the EKF's estimate (:class:`kangaroo_pin.estimation.PitchEstimate`)."""
+    """What the belief and the modes read of the EKF's estimate (:class:`kangaroo_pin.estimation.PitchEstimate`):
+    whether it is usable, pitch [rad] and its rate [rad/s], IMU height [m] and vertical velocity [m/s]."""
 
-    ok: bool
-    pitch_rad: float
-    pitch_rate_rad_per_s: float
-    height_m: float
-    vertical_velocity_m_per_s: float
+    @property
+    def ok(self) -> bool: ...
+    @property
+    def pitch_rad(self) -> float: ...
+    @property
+    def pitch_rate_rad_per_s(self) -> float: ...
+    @property
+    def height_m(self) -> float: ...
+    @property
+    def vertical_velocity_m_per_s(self) -> float: ...
 
 
 class BeliefModel:

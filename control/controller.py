@@ -28,7 +28,7 @@ from kangaroo_pin.control.config import MODES, ControllerConfig, Mode, ServoConf
 from kangaroo_pin.control.database import GaitDatabase, GaitEntry, load_default_database
 from kangaroo_pin.control.forward_speed import StanceForwardSpeed
 from kangaroo_pin.control.gait import ForwardSpeedLoop, GaitStabilizer
-from kangaroo_pin.control.modes import ModePolicy, Reference, TickContext, make_mode
+from kangaroo_pin.control.modes import Bounds, ModePolicy, Reference, TickContext, make_mode
 from kangaroo_pin.control.phase import FLIGHT, STANCE, PhaseDetector
 from kangaroo_pin.control.pitch_qp import PitchQp, QpResult
 from kangaroo_pin.control.servo import RateEstimator, torque_limits, voltage_for_torque
@@ -233,7 +233,7 @@ class Controller:
                             float(f[2]), float(est.accel_bias_z_m_per_s2))
 
     def _servo_torques(self, hip_ref: Reference, tail_ref: Reference, stiff: bool
-                       ) -> tuple[tuple[float, float, float], tuple[tuple[float, float], ...]]:
+                       ) -> tuple[tuple[float, float, float], tuple[Bounds, Bounds, Bounds]]:
         """The servos' torques (PD + inertia feed-forward) for (hip left, hip right, tail) within the drives'
         limits at the present rates, and those limits [N m]."""
         s = self.config.servo
