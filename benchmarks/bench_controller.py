@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from kangaroo_pin.estimation import PitchEkf
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _results import write_results  # noqa: E402
 
@@ -45,7 +47,7 @@ def tick_timings(seconds: float = 3.0, seeds: int = 3) -> dict:
                 break
         # the EKF alone on the same kind of data
         t0 = time.perf_counter()
-        ekf = ctl._ekf_factory()
+        ekf = PitchEkf(ctl.config.ekf, ctl.robot)
         backend.reset(seed + 100)
         samples = [backend.step(cmd) for _ in range(200)]
         t0 = time.perf_counter()

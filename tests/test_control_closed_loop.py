@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
+
 from kangaroo_pin.control.controller import Controller
 from kangaroo_pin.control.forward_speed import StanceForwardSpeed
 from kangaroo_pin.control.gait import (
@@ -16,7 +17,6 @@ from kangaroo_pin.control.gait import (
     GaitStabilizerConfig,
 )
 from kangaroo_pin.control.pitch_qp import pitch_model
-
 from kangaroo_pin.params import RSlipParams
 from kangaroo_pin.robot.conventions import HIP_JOINTS, TAIL_JOINT
 
@@ -90,7 +90,7 @@ def test_lift_off_forward_speed_estimate_matches_the_plant():
 
 def test_controller_model_carries_the_rotor_inertia():
     ctl = Controller()
-    arm = ctl._model.armature
+    arm = ctl.belief.model.armature
     for j, motor in ((HIP_JOINTS[0], ctl.config.hip_motor), (TAIL_JOINT, ctl.config.tail_motor)):
         assert arm[ctl.robot.v_index(j)] == pytest.approx(motor.reflected_inertia_kg_m2)
 
@@ -101,6 +101,7 @@ def test_stance_pitch_model_agrees_with_the_plant():
     torques, mid-stance (after the touchdown's sliding transient). Without the rotor inertia (the URDF alone) the
     model is off by several times more."""
     ctl = Controller()
+    belief = ctl.belief
     K = ctl.robot.params.spring_stiffness_nm_per_rad
     bare = pin.Model(ctl.robot.model)  # no armature
     errs, errs_bare, truth = [], [], []
@@ -108,17 +109,19 @@ def test_stance_pitch_model_agrees_with_the_plant():
     def tick(b, q0, v0):
         if not all(b.plant.contact_active[:2]) or ctl.phase.phase != "stance":
             return
-        if ctl._stance_t0 is None or b.plant.t - ctl._stance_t0 < 0.016:
+        touchdowns = [t for t, kind in ctl.events if kind == "touchdown"]
+        if not touchdowns or b.plant.t - touchdowns[-1] < 0.016:
             return
         acc = (b.plant.v[2] - v0[2]) / 0.002
         _, tau_act = b.plant.drive_state()
-        tau = np.zeros(ctl._model.nv)
-        tau[list(ctl._ih) + [ctl._it]] = tau_act
-        for i in ctl._is:
+        tau = np.zeros(belief.model.nv)
+        tau[list(belief.hip_v_indices) + [belief.tail_v_index]] = tau_act
+        for i in belief.spring_v_indices:
             tau[i] = -K * q0[i]
-        J, drift = ctl.stance_contact_model(q0, v0.copy())
-        args = dict(ip=ctl._ip, it=ctl._it, ih=ctl._ih, contact_jacobian=J, contact_drift=drift)
-        errs.append(pitch_model(ctl._model, ctl._model.createData(), q0, v0, tau, **args).g0 - acc)
+        J, drift = belief.stance_contact_model(q0, v0.copy())
+        args = dict(ip=belief.pitch_index, it=belief.tail_v_index, ih=belief.hip_v_indices, contact_jacobian=J,
+                    contact_drift=drift)
+        errs.append(pitch_model(belief.model, belief.model.createData(), q0, v0, tau, **args).g0 - acc)
         errs_bare.append(pitch_model(bare, bare.createData(), q0, v0, tau, **args).g0 - acc)
         truth.append(acc)
 
@@ -155,3 +158,26 @@ def test_closed_loop_meets_the_nominal_headline_figures_over_30_strides():
     assert s["pitch_rms_deg"] < 2.0, s
     assert abs(s["forward_speed_error_percent"]) < 10.0, s
     assert s["qp_failures"] == 0
+
+
+def test_belief_pitch_model_is_pitch_model_with_the_springs_and_the_contact():
+    """BeliefModel.pitch_model = pitch_model on the armature model with the springs' torques -K s and the rolling
+    contact rows (velocity made consistent with them) in stance, and neither in flight."""
+    belief = Controller().belief
+    m = belief.model
+    q = belief.robot.nominal_configuration(z=0.17, pitch=0.05, hip=-0.3, tail=0.8)
+    v = np.zeros(m.nv)
+    v[belief.pitch_index], v[belief.hip_v_indices[0]], v[belief.hip_v_indices[1]] = -0.4, 5.0, 5.0
+    torques, s = (1.0, 1.2, -0.5), -0.3
+    args = dict(ip=belief.pitch_index, it=belief.tail_v_index, ih=belief.hip_v_indices)
+    tau = np.zeros(m.nv)
+    tau[[belief.hip_v_indices[0], belief.hip_v_indices[1], belief.tail_v_index]] = torques
+    flight = belief.pitch_model(q, v.copy(), torques, False, s)
+    assert flight == pitch_model(m, m.createData(), q, v, tau, **args)
+    v_st = v.copy()
+    J, drift = belief.stance_contact_model(q, v_st, solve_velocity=True)
+    assert np.allclose(J @ v_st, 0.0, atol=1e-9)  # the solved forward speed and spring rate roll the arcs
+    tau[list(belief.spring_v_indices)] = -belief.spring_stiffness_nm_per_rad * s
+    stance = belief.pitch_model(q, v.copy(), torques, True, s)
+    assert stance == pitch_model(m, m.createData(), q, v_st, tau, contact_jacobian=J, contact_drift=drift, **args)
+    assert stance != flight
