@@ -30,7 +30,8 @@ def _non_default() -> ExperimentConfig:
         "strides": 7, "seed": 3, "max_time_s": 4.5, "controller.mode": "open-loop",
         "controller.alpha_rad": math.radians(43.0), "controller.qp.w_tail": 0.25,
         "controller.phase.confirm_samples": 3, "controller.gait.alpha_range_rad": (0.5, 0.9),
-        "controller.gait.target_forward_speed_m_per_s": 1.1, "plant.body_mass_scale": 1.1,
+        "controller.gait.speed_integral_limit_rad": 0.1, "controller.servo.tail_gains.kp_nm_per_rad": 35.0,
+        "plant.body_mass_scale": 1.1,
         "disturbances.pushes": True, "disturbances.push_impulse_ns": 0.75})
 
 

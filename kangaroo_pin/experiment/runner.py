@@ -4,7 +4,7 @@ One tick: the controller steps on the last sensor sample; a push that is due goe
 with the controller's command; the runner reads the backend's truth (:meth:`TruthBackend.truth_state`), the judge
 counts strides and applies the failure rules, the logger writes the channels. The runner uses the controller only
 through its public names (``step``, ``reset``, ``last``, ``events``, ``nominal_entry``, ``qp_failures``, and the
-estimate and QP solve count read in :func:`controller_estimate` / :func:`controller_qp_solves`) and the backend only
+estimate and tick record read through :func:`controller_estimate` / :func:`controller_record`) and the backend only
 through :class:`~kangaroo_pin.sim.truth.TruthBackend`, so a network or log-replay backend can stand in for the
 simulation.
 """
@@ -31,18 +31,15 @@ from kangaroo_pin.experiment.setup import BackendFactory, Experiment, build_expe
 from kangaroo_pin.runlog import LOG_FILE_NAME
 from kangaroo_pin.sim.truth import TruthState
 
-__all__ = ["run_experiment", "run", "controller_estimate", "controller_record", "controller_qp_solves"]
+__all__ = ["run_experiment", "run", "controller_estimate", "controller_record"]
 
 
 # ---------------------------------------------------------------- the controller's state the runner reads
-# The one place the runner reads controller state beyond ``events``: until the controller's public ``estimate``
-# and ``qp_solves`` properties land (issue 12, the controller's part), their older names.
 def controller_estimate(ctl: Controller) -> PitchEstimate:
     """The controller's last pitch estimate (ControlError before its first step)."""
-    estimate = getattr(ctl, "estimate", None) or ctl._estimate
-    if estimate is None:
+    if ctl.estimate is None:
         raise ControlError("the controller has no pitch estimate before its first step()")
-    return estimate
+    return ctl.estimate
 
 
 def controller_record(ctl: Controller) -> TickRecord:
@@ -51,11 +48,6 @@ def controller_record(ctl: Controller) -> TickRecord:
     if record is None:
         raise ControlError("the controller has no tick record before its first step()")
     return record
-
-
-def controller_qp_solves(ctl: Controller) -> int:
-    """How many times the controller's pitch QP was solved."""
-    return int(ctl.qp_solves) if hasattr(ctl, "qp_solves") else int(ctl.qp.solves)
 
 
 # ---------------------------------------------------------------- the loop
@@ -109,7 +101,7 @@ def run(exp: Experiment, out_dir: str | Path | None = None, *, progress: bool = 
         exp.config, judge, failure=outcome.failure, failure_t=outcome.failure_t,
         sim_time_s=(outcome.ticks + 1) * backend.control_period_s, wall_time_s=wall,
         rslip_speed_m_per_s=ctl.nominal_entry.mean_forward_speed_m_per_s, qp_failures=ctl.qp_failures,
-        qp_solves=controller_qp_solves(ctl), out_dir=str(out_dir) if out_dir is not None else None)
+        qp_solves=ctl.qp_solves, out_dir=str(out_dir) if out_dir is not None else None)
     if logger:
         logger.finish(result.summary(), result.rows, outcome.failure, outcome.failure_t)
     backend.close()
