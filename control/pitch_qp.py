@@ -158,21 +158,27 @@ class QpResult:
     iterations: int = 0
 
 
+#: A torque-correction box narrower than this is a point [N m]: a tenth of a millinewton-metre, about 0.1 mV of drive
+#: voltage, far below what the drives resolve.
+PIN_WIDTH_NM: float = 1e-4
+
+
 def _unsolved(status: str, target: float, active: tuple[str, ...] = ()) -> QpResult:
     return QpResult(False, status, np.full(2, np.nan), 0.0, math.nan, math.nan, active, target)
 
 
 def _pin_fixed(model: PitchModel, tail_box: tuple[float, float], hip_box: tuple[float, float]):
-    """A correction whose box is a point is fixed, not optimised: it moves into the model's constants (OSQP's
-    ADMM stalls when a pinned variable also appears, with a large coefficient, in another row).
+    """A correction whose box is narrower than :data:`PIN_WIDTH_NM` is fixed at the box's middle, not optimised: it
+    moves into the model's constants. OSQP's ADMM stalls (maximum iterations) on such a box when the variable also
+    appears, with a large coefficient, in another row; a box of 1e-5 N m was found to do it.
     Returns ((g0, g_t, g_h, a0, k_tt, k_th), tail box, hip box, (ft, fh), (pin_t, pin_h))."""
     g0, g_t, g_h, a0, k_tt, k_th = model.g0, model.g_t, model.g_h, model.a0, model.k_tt, model.k_th
     tl, th = tail_box
     hl, hh = hip_box
-    pin_t, pin_h = (th - tl) <= 1e-12, (hh - hl) <= 1e-12
+    pin_t, pin_h = (th - tl) <= PIN_WIDTH_NM, (hh - hl) <= PIN_WIDTH_NM
     if not (pin_t or pin_h):
         return (g0, g_t, g_h, a0, k_tt, k_th), (tl, th), (hl, hh), (0.0, 0.0), (False, False)
-    ft, fh = (tl if pin_t else 0.0), (hl if pin_h else 0.0)
+    ft, fh = (0.5 * (tl + th) if pin_t else 0.0), (0.5 * (hl + hh) if pin_h else 0.0)
     coeffs = (g0 + g_t * ft + g_h * fh, 0.0 if pin_t else g_t, 0.0 if pin_h else g_h,
               a0 + k_tt * ft + k_th * fh, 0.0 if pin_t else k_tt, 0.0 if pin_h else k_th)
     if pin_t:
