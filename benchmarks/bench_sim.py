@@ -33,7 +33,8 @@ import pinocchio as pin
 
 from kangaroo_pin.model import load_robot
 from kangaroo_pin.robot.samples import MotorCommand
-from kangaroo_pin.sim import contact as _c
+from kangaroo_pin.sim import contact_kernels as _c
+from kangaroo_pin.sim import rk4_kernels as _rk
 from kangaroo_pin.sim.backend_sim import SimBackend, SimConfig
 from kangaroo_pin.sim.initial import touchdown_state
 from kangaroo_pin.sim.plant import Plant, PlantConfig
@@ -139,7 +140,7 @@ def _per_call_costs(robot) -> dict:
         f"kernel contact_step (Delassus + PGS, {nact} contacts)": t(lambda: _c.contact_step(
             plant._Minv_view, qq, vv, a, plant._geom, plant._rows, plant._act, nact, plant._flags, plant._P, qn,
             vn, imp, info)),
-        "kernel rk_stage": t(lambda: _c.rk_stage(qq, vv, vv, a, 1e-4, qn, vn)),
+        "kernel rk_stage": t(lambda: _rk.rk_stage(qq, vv, vv, a, 1e-4, qn, vn)),
     }
 
 

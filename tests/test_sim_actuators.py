@@ -4,6 +4,8 @@ within a flight phase)."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -12,7 +14,7 @@ from hypothesis import strategies as st
 from kangaroo_pin.errors import ParameterError
 from kangaroo_pin.model import load_robot
 from kangaroo_pin.robot.drives import HIP_MOTOR, TAIL_MOTOR, MotorParams
-from kangaroo_pin.sim import contact as _c
+from kangaroo_pin.sim.drive_kernels import drive_table, generalized_torques
 from kangaroo_pin.sim.plant import Plant, PlantConfig
 
 M = HIP_MOTOR
@@ -40,19 +42,51 @@ def test_torque_speed_line_saturation_and_limits():
     assert M.torque_nm(0.0, 1.0)[0] == pytest.approx(-M.short_circuit_damping_nms_per_rad())
 
 
-@settings(max_examples=200, deadline=None)
-@given(st.floats(-40, 40), st.floats(-60, 60))
-def test_kernel_matches_reference(volts, rate):
-    drives = np.zeros((2, 7))
-    drives[0, :6] = M.as_array()
-    drives[0, 6] = 1.0
+@settings(max_examples=300, deadline=None)
+@given(st.floats(-40, 40), st.floats(-60, 60), st.sampled_from([HIP_MOTOR, MotorParams(supply_voltage_v=12.0,
+                                                                                        current_limit_a=4.0)]))
+def test_kernel_matches_reference(volts, rate, motor):
+    """The compiled drive model equals MotorParams.torque_nm over voltages past the supply and rates past no-load."""
+    drives = drive_table([motor], True, 0.0, 0.0)
     idx = np.array([[0], [0]], dtype=np.int64)
     tau = np.zeros(1)
     out = np.zeros((3, 2))
-    _c.generalized_torques(np.zeros(1), np.array([rate]), np.array([volts]), drives, idx, tau, out)
-    ref_tau, ref_i = M.torque_nm(volts, rate)
-    assert tau[0] == pytest.approx(ref_tau, abs=1e-12)
-    assert out[0, 0] == pytest.approx(ref_i, abs=1e-12)
+    generalized_torques(np.zeros(1), np.array([rate]), np.array([volts]), drives, idx, tau, out)
+    ref_tau, ref_i = motor.torque_nm(volts, rate)
+    assert tau[0] == pytest.approx(ref_tau, rel=1e-14, abs=1e-14)
+    assert out[0, 0] == pytest.approx(ref_i, rel=1e-14, abs=1e-14)
+
+
+@pytest.mark.parametrize(("volts", "rate", "saturates"), [
+    (40.0, 0.0, "current"),  # stall past the supply: both limits, the current's binds
+    (-40.0, 0.0, "current"),
+    (30.0, 28.0, "supply"),  # near no-load speed: the supply clips, the current stays below its limit
+    (-30.0, -28.0, "supply"),
+    (0.0, 200.0, "current"),  # back-driven fast at 0 V: braking current at its limit
+])
+def test_kernel_matches_reference_at_both_saturations(volts, rate, saturates):
+    drives = drive_table([M, M, TAIL_MOTOR], True, 2.0, 0.1)
+    idx = np.array([[0, 1, 2, 3], [0, 1, 2, 3]], dtype=np.int64)
+    q, v = np.array([0.0, 0.0, 0.0, 0.3]), np.array([rate, -rate, 0.5 * rate, -1.0])
+    u = np.array([volts, -volts, 0.5 * volts])
+    tau, out = np.zeros(4), np.zeros((3, 3))
+    generalized_torques(q, v, u, drives, idx, tau, out)
+    for k, motor in enumerate((M, M, TAIL_MOTOR)):
+        ref_tau, ref_i = motor.torque_nm(u[k], v[k])
+        assert (tau[k], out[0, k]) == pytest.approx((ref_tau, ref_i), rel=1e-14, abs=1e-14)
+    assert tau[3] == pytest.approx(-2.0 * 0.3 - 0.1 * -1.0)  # the spring row: -K q - b qdot
+    current = abs(out[0, 0])
+    if saturates == "current":
+        assert current == pytest.approx(M.current_limit_a)
+    else:
+        assert abs(volts) > M.supply_voltage_v and current < M.current_limit_a
+        clipped = math.copysign(M.supply_voltage_v, volts)
+        assert current == pytest.approx(abs(clipped - M.torque_constant_nm_per_a * M.gear_ratio * rate)
+                                        / M.terminal_resistance_ohm)
+    # with the drivers disabled: no current, no torque, the springs still act
+    off = drive_table([M, M, TAIL_MOTOR], False, 2.0, 0.1)
+    generalized_torques(q, v, u, off, idx, tau, out)
+    assert np.all(tau[:3] == 0.0) and np.all(out[0] == 0.0)
 
 
 @pytest.fixture(scope="module")

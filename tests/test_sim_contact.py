@@ -4,21 +4,30 @@ energy, the tail stops, uneven ground and the touchdown geometry."""
 from __future__ import annotations
 
 import math
-from dataclasses import replace
+from dataclasses import fields, replace
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
+from kangaroo_pin.errors import ParameterError
 from kangaroo_pin.model import load_robot
+from kangaroo_pin.robot.conventions import ACTUATED_JOINTS, SPRING_JOINTS
+from kangaroo_pin.sim import contact_kernels
+from kangaroo_pin.sim.contact import candidate_geometry, planar_coulomb_impulse, reference_contact_step
+from kangaroo_pin.sim.contact_kernels import StepScalars
 from kangaroo_pin.sim.initial import (
     drop_state,
     hip_angle_for_landing_angle,
     touchdown_state,
 )
 from kangaroo_pin.sim.plant import CANDIDATE_NAMES, Plant, PlantConfig
+from kangaroo_pin.sim.stance import run_stance
 from kangaroo_pin.sim.terrain import (
     FlatGround,
     HeightProfile,
+    SumOfSinesGround,
     sinusoidal_ground,
     slope_ground,
 )
@@ -198,12 +207,6 @@ def test_uneven_ground(undamped):
     assert isinstance(Plant(undamped).terrain, FlatGround)
 
 
-from hypothesis import given, settings  # noqa: E402
-from hypothesis import strategies as st  # noqa: E402
-
-from kangaroo_pin.sim import contact as _c  # noqa: E402
-
-
 @settings(max_examples=300, deadline=None)
 @given(st.floats(0.05, 5.0), st.floats(0.05, 5.0), st.floats(-0.95, 0.95), st.floats(-3, 3), st.floats(-3, 3),
        st.floats(-1, 1), st.floats(0.0, 2.0))
@@ -211,7 +214,7 @@ def test_local_coulomb_solve_satisfies_the_contact_conditions(a, b, rho, bn, bt,
     """Per-contact solve: lambda_n >= 0, u_n >= target with complementarity, |lambda_t| <= mu lambda_n, stick
     (u_t = 0) inside the cone and sliding against the friction impulse on it."""
     off = rho * math.sqrt(a * b)
-    ln, lt = _c._local_2d(a, off, off, b, bn, bt, target, mu)
+    ln, lt = contact_kernels._local_2d(a, off, off, b, bn, bt, target, mu)
     un = bn + a * ln + off * lt
     ut = bt + off * ln + b * lt
     tol = 1e-9 * (1 + abs(bn) + abs(bt))
@@ -227,8 +230,6 @@ def test_local_coulomb_solve_satisfies_the_contact_conditions(a, b, rho, bn, bt,
 
 def test_free_flyer_stance_matches_the_sagittal_one(robot):
     """The 3-D contact path (lateral friction rows, disc projection) on a symmetric stance: the sagittal answer."""
-    from kangaroo_pin.sim.stance import run_stance
-
     ff = load_robot(root="free-flyer")
     q0, v0 = touchdown_state(robot, V, ALPHA, BETA, time_before_s=0.01)
     qf = ff.nominal_configuration(x=q0[0], z=q0[1], pitch=q0[2], hip=q0[3])
@@ -263,9 +264,6 @@ def test_tail_stops_hold_with_the_free_flyer_root():
 def test_sum_of_sines_ground_heights_and_analytic_slopes():
     """The experiments' uneven ground: scalar and batch paths agree with the plain formula, the analytic slope with
     a central difference (also across the ramp), and the ground is level behind the ramp's start."""
-    from kangaroo_pin.errors import ParameterError
-    from kangaroo_pin.sim.terrain import SumOfSinesGround
-
     k = tuple(2 * np.pi / np.array([0.37, 0.61, 1.13]))
     ph = (0.3, 2.0, 4.4)
     g = SumOfSinesGround(0.005 / 3, k, ph)
@@ -284,3 +282,98 @@ def test_sum_of_sines_ground_heights_and_analytic_slopes():
     assert np.ptp(h) <= 2 * 0.005
     with pytest.raises(ParameterError):
         SumOfSinesGround(0.001, (1.0, 2.0), (0.0,))
+
+
+# ---------------------------------------------------------------- the kernels against the plain reference
+def test_step_scalars_pack_and_unpack_agree(robot):
+    """Every StepScalars field sits at its named index of the packed array, and unpack inverts pack."""
+    plant = Plant(robot)
+    rec = plant.step_scalars
+    P = rec.pack()
+    assert P.shape == (contact_kernels.N_STEP_SCALARS,)
+    assert StepScalars.unpack(P) == rec
+    index = {"rim_radius_m": contact_kernels.RIM_RADIUS_M, "psi_lo_rad": contact_kernels.PSI_LO_RAD,
+             "psi_hi_rad": contact_kernels.PSI_HI_RAD, "dt_s": contact_kernels.DT_S,
+             "contact_margin_m": contact_kernels.CONTACT_MARGIN_M, "tail_lower_rad": contact_kernels.TAIL_LOWER_RAD,
+             "tail_upper_rad": contact_kernels.TAIL_UPPER_RAD, "stop_margin_rad": contact_kernels.STOP_MARGIN_RAD,
+             "tail_q_index": contact_kernels.TAIL_Q_INDEX, "tail_v_index": contact_kernels.TAIL_V_INDEX,
+             "erp": contact_kernels.ERP, "penetration_slop_m": contact_kernels.PENETRATION_SLOP_M,
+             "friction_coefficient": contact_kernels.FRICTION_COEFFICIENT,
+             "max_solver_sweeps": contact_kernels.MAX_SOLVER_SWEEPS,
+             "solver_tolerance": contact_kernels.SOLVER_TOLERANCE,
+             "clearance_accel_bound_m_per_s2": contact_kernels.CLEARANCE_ACCEL_BOUND,
+             "clearance_tail_accel_bound_rad_per_s2": contact_kernels.CLEARANCE_TAIL_ACCEL_BOUND}
+    assert sorted(index.values()) == list(range(len(fields(StepScalars))))
+    for f in fields(StepScalars):
+        assert P[index[f.name]] == getattr(rec, f.name), f.name
+    assert P[contact_kernels.DT_S] == plant.dt and P[contact_kernels.TAIL_V_INDEX] == robot.v_index("tail")
+
+
+def _reference_torques(plant: Plant) -> np.ndarray:
+    """Drive torques from MotorParams.torque_nm (the readable motor model) plus the springs' -K q - b qdot."""
+    robot, cfg = plant.robot, plant.config
+    tau = np.zeros(robot.nv)
+    for joint, motor, u in zip(ACTUATED_JOINTS, (cfg.hip_motor, cfg.hip_motor, cfg.tail_motor), plant.volts):
+        tau[robot.v_index(joint)] = motor.torque_nm(u, plant.v[robot.v_index(joint)])[0]
+    p = robot.params
+    for joint in SPRING_JOINTS:
+        iq, iv = robot.q_index(joint), robot.v_index(joint)
+        tau[iv] = -p.spring_stiffness_nm_per_rad * plant.q[iq] - p.spring_damping_nms_per_rad * plant.v[iv]
+    return tau
+
+
+def _compare_contact_steps(plant: Plant, n_steps: int) -> tuple[int, int]:
+    """Step the plant and the plain reference side by side from the same states; returns how many steps had
+    ground contact rows and how many stop rows."""
+    model, data = plant.model.copy(), plant.model.createData()
+    contacts = stops = 0
+    for _ in range(n_steps):
+        q, v = plant.q.copy(), plant.v.copy()
+        ref = reference_contact_step(model, data, q, v, _reference_torques(plant), plant.candidates,
+                                     plant.step_scalars, plant.terrain)
+        plant.step()
+        if not (plant.last_step_contact or plant.stop_torque_nm != 0.0):
+            continue
+        contacts += plant.last_step_contact
+        stops += plant.stop_torque_nm != 0.0
+        pin_geo = candidate_geometry(model, data, plant.candidates, plant.terrain)  # at q (reference_contact_step)
+        assert np.allclose(plant.points, pin_geo.points_m, rtol=0, atol=1e-12)
+        assert np.allclose(plant.gaps, pin_geo.gaps_m, rtol=0, atol=1e-12)
+        assert np.allclose(plant._rows[0], pin_geo.Jn, rtol=0, atol=1e-12)
+        assert np.allclose(plant._rows[1], pin_geo.Jt1, rtol=0, atol=1e-12)
+        scale = 1.0 + np.abs(ref.impulses).max()
+        assert np.allclose(plant.contact_impulses, ref.impulses, rtol=0, atol=1e-8 * scale)
+        assert np.allclose(plant.v, ref.v_next, rtol=0, atol=1e-7 * (1.0 + np.abs(ref.v_next).max()))
+        assert np.allclose(plant.q, ref.q_next, rtol=0, atol=1e-10)
+    return contacts, stops
+
+
+def test_contact_kernels_agree_with_the_plain_reference_in_stance(robot):
+    """The compiled contact step (geometry, rows, PGS impulses, new state) equals the numpy/Pinocchio reference
+    over a whole stance under drive voltages: rolling, then the arcs leaving the ground."""
+    plant = Plant(robot)
+    q, v = touchdown_state(robot, V, ALPHA, BETA)
+    plant.set_state(q, v)
+    plant.set_voltages(np.array([6.0, 6.0, -3.0]))
+    contacts, _ = _compare_contact_steps(plant, 300)
+    assert contacts > 100
+
+
+def test_contact_kernels_agree_with_the_plain_reference_at_the_tail_stop_and_on_a_slope(robot):
+    """The stop rows (the tail driven into its upper stop) and a sloped ground normal, kernel against reference."""
+    plant = Plant(robot, terrain=slope_ground(math.radians(8.0)))
+    plant.set_state(robot.nominal_configuration(z=0.3), np.zeros(robot.nv))
+    plant.set_voltages(np.array([0.0, 0.0, 24.0]))
+    contacts, stops = _compare_contact_steps(plant, 600)
+    assert contacts > 50 and stops > 50
+
+
+def test_plain_coulomb_solve_agrees_with_the_kernel():
+    rng = np.random.default_rng(3)
+    for _ in range(500):
+        a, b = rng.uniform(0.05, 5.0, 2)
+        off = rng.uniform(-0.95, 0.95) * math.sqrt(a * b)
+        bn, bt, target = rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(-1, 1)
+        mu = rng.uniform(0.1, 2.0)
+        ref = planar_coulomb_impulse(np.array([[a, off], [off, b]]), np.array([bn, bt]), target, mu)
+        assert contact_kernels._local_2d(a, off, off, b, bn, bt, target, mu) == pytest.approx(tuple(ref), abs=1e-9)

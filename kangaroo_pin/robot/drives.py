@@ -11,9 +11,10 @@ The electrical time constant L/R (0.19 ms for the chosen winding) is neglected: 
 step, so the current is taken to follow the voltage instantly. Gearhead efficiency ``eta`` is applied to the
 motor torque in both directions of power flow, and no Coulomb friction or backlash is modelled. The rotor
 inertia reflected through the gearhead, N^2 J_rotor, is carried by Pinocchio as the joint's armature
-(``pin.Model.armature``), so ABA and the Delassus matrix include it. The compiled per-step version of
-this model is ``kangaroo_pin.sim.contact.generalized_torques`` (tested against :meth:`MotorParams.torque_nm`). With the driver disabled (``enabled=False``)
-the windings are open: no current, no torque, the rotor inertia stays.
+(``pin.Model.armature``), so ABA and the Delassus matrix include it. :meth:`MotorParams.torque_nm` is the readable
+model; the plant's compiled per-step version is ``kangaroo_pin.sim.drive_kernels.generalized_torques``, tested
+against it. With the driver disabled (``enabled=False``) the windings are open: no current, no torque, the rotor
+inertia stays.
 
 The figures are the maxon RE 30 (Ø30 mm, graphite brushes, 60 W, 24 V winding, order no. 310007) on a maxon
 GP 32 C planetary gearhead, 33:1 (3 stages); see docs/sim.md for the table and its sources.
@@ -97,13 +98,12 @@ class MotorParams:
         kt = self.torque_constant_nm_per_a
         return self.gear_efficiency * self.gear_ratio ** 2 * kt * kt / self.terminal_resistance_ohm
 
-    def as_array(self) -> np.ndarray:
-        """(R, k_t, N, eta, V_supply, i_max) for the compiled kernel."""
-        return np.array([self.terminal_resistance_ohm, self.torque_constant_nm_per_a, self.gear_ratio,
-                         self.gear_efficiency, self.supply_voltage_v, self.current_limit_a])
-
     def torque_nm(self, volts: float, joint_rate_rad_per_s: float) -> tuple[float, float]:
-        """(joint torque [N m], current [A]) for a terminal voltage command and joint speed (reference version)."""
+        """(joint torque [N m], current [A]) for a terminal voltage command [V] and joint speed [rad/s].
+
+        The reference version of the motor model (the module docstring's four lines); the plant's compiled
+        ``kangaroo_pin.sim.drive_kernels.generalized_torques`` must agree with it.
+        """
         v = min(max(volts, -self.supply_voltage_v), self.supply_voltage_v)
         i = (v - self.torque_constant_nm_per_a * self.gear_ratio * joint_rate_rad_per_s) / self.terminal_resistance_ohm
         i = min(max(i, -self.current_limit_a), self.current_limit_a)

@@ -31,16 +31,24 @@ import pinocchio as pin
 from kangaroo_pin.errors import ParameterError, SimulationError, check_range
 from kangaroo_pin.model import KangarooModel
 from kangaroo_pin.params import LegGeometry
-from kangaroo_pin.robot.conventions import SPRING_JOINTS, TAIL_JOINT
+from kangaroo_pin.robot.conventions import ACTUATED_JOINTS, SPRING_JOINTS, TAIL_JOINT
 from kangaroo_pin.robot.drives import HIP_MOTOR, TAIL_MOTOR, MotorParams, rotor_armature
-from kangaroo_pin.sim import contact as _c
+from kangaroo_pin.sim import contact_kernels as _c
+from kangaroo_pin.sim import rk4_kernels as _rk
+from kangaroo_pin.sim.contact import ContactCandidates
+from kangaroo_pin.sim.contact_kernels import ARC, CIRCLE, POINT, StepScalars
+from kangaroo_pin.sim.drive_kernels import drive_table, generalized_torques, joint_index_table
 from kangaroo_pin.sim.terrain import FlatGround, Terrain
 
 CANDIDATE_NAMES: tuple[str, ...] = ("arc_left", "arc_right", "body_front_bottom", "body_rear_bottom",
                                     "body_front_top", "body_rear_top", "tail_tip")
 """Names of the contact candidates, in the order of every per-contact array."""
 
-ACTUATED: tuple[str, str, str] = ("hip_left", "hip_right", "tail")
+ACTUATED: tuple[str, str, str] = ACTUATED_JOINTS
+"""The driven joints, in the order of the voltages (kangaroo_pin.robot.conventions.ACTUATED_JOINTS)."""
+
+ROOT_JOINT_ID: int = 1
+"""Pinocchio id of the root joint, whose body is the robot's body box."""
 
 PITCH_LOCK_ARMATURE_KG_M2: float = 1e9
 """Armature put on the pitch DoF by ``lock_pitch``: an (effectively) infinite pitch inertia [kg m^2]."""
@@ -173,83 +181,108 @@ class Plant:
         self.robot = robot
         self.config = config or PlantConfig()
         self.terrain = terrain or FlatGround()
-        cfg = self.config
-        p = robot.params
-        self.model = robot.model.copy()
-        m = self.model
-        self._euclidean = m.nq == m.nv
+        self.model = self._model_with_armature(robot, self.config)
+        self.data = self.model.createData()
+        self._euclidean = self.model.nq == self.model.nv
         self._root_nv = robot.root_nv
-        # actuators: rows (R, k_t, N, eta, V_supply, i_max, enabled) per drive, then the springs' (K, b)
-        self._act_v = np.array([robot.v_index(j) for j in ACTUATED], dtype=np.int64)
-        self._act_q = np.array([robot.q_index(j) for j in ACTUATED], dtype=np.int64)
-        drives = np.zeros((4, 7))
-        for k, mp in enumerate((cfg.hip_motor, cfg.hip_motor, cfg.tail_motor)):
-            drives[k, :6] = mp.as_array()
-            drives[k, 6] = 1.0 if cfg.motors_enabled else 0.0
-        self._K = float(p.spring_stiffness_nm_per_rad)
-        self._b = float(p.spring_damping_nms_per_rad)
-        drives[3, 0], drives[3, 1] = self._K, self._b
-        self._drives = drives
-        self._spring_q = np.array([robot.q_index(j) for j in SPRING_JOINTS], dtype=np.int64)
-        self._spring_v = np.array([robot.v_index(j) for j in SPRING_JOINTS], dtype=np.int64)
-        self._idx = np.array([list(self._act_v) + list(self._spring_v), list(self._act_q) + list(self._spring_q)],
-                             dtype=np.int64)
+        self._init_drives_and_springs(robot, self.config)
+        self._tail_q = robot.q_index(TAIL_JOINT)
+        self._tail_v = robot.v_index(TAIL_JOINT)
+        self._tail_lo = float(robot.params.tail_lower_limit_rad)
+        self._tail_hi = float(robot.params.tail_upper_limit_rad)
+        self.candidates = self._contact_candidates(robot, self.config)
+        self._init_candidate_tables(self.candidates)
+        self.step_scalars = self._step_scalars_of(self.config)
+        self._P = self.step_scalars.pack()
+        self._init_state_and_buffers()
+        self._names = self._coordinate_names()
+        if robot.root == "sagittal":
+            self._rate_names = [f"{n}_dot" for n in self._names]
+        else:
+            self._rate_names = ["vx_body", "vy_body", "vz_body", "wx_body", "wy_body", "wz_body"] + [
+                f"{n}_dot" for n in robot.joint_names]
+        self.steps = 0
+        self.smooth_steps = 0
+
+    # ------------------------------------------------------------------ construction steps
+    @staticmethod
+    def _model_with_armature(robot: KangarooModel, cfg: PlantConfig) -> pin.Model:
+        """A copy of the robot's model with the drives' rotor inertia (and the pitch lock) as armature."""
+        m = robot.model.copy()
         arm = rotor_armature(robot, cfg.hip_motor, cfg.tail_motor) if cfg.reflect_rotor_inertia else np.zeros(m.nv)
         if cfg.lock_pitch:
             if robot.root != "sagittal":
                 raise ParameterError("lock_pitch needs the sagittal root")
             arm[2] = PITCH_LOCK_ARMATURE_KG_M2
         m.armature = arm
-        self.data = m.createData()
-        # tail stops
-        self._tail_q = robot.q_index(TAIL_JOINT)
-        self._tail_v = robot.v_index(TAIL_JOINT)
-        self._tail_lo = float(p.tail_lower_limit_rad)
-        self._tail_hi = float(p.tail_upper_limit_rad)
-        # contact candidates
+        return m
+
+    def _init_drives_and_springs(self, robot: KangarooModel, cfg: PlantConfig) -> None:
+        """The tables of :func:`generalized_torques`: the drives (ACTUATED order) and the leg springs."""
+        p = robot.params
+        self._act_v = np.array([robot.v_index(j) for j in ACTUATED], dtype=np.int64)
+        self._act_q = np.array([robot.q_index(j) for j in ACTUATED], dtype=np.int64)
+        self._spring_q = np.array([robot.q_index(j) for j in SPRING_JOINTS], dtype=np.int64)
+        self._spring_v = np.array([robot.v_index(j) for j in SPRING_JOINTS], dtype=np.int64)
+        self._K = float(p.spring_stiffness_nm_per_rad)
+        self._b = float(p.spring_damping_nms_per_rad)
+        self._drives = drive_table((cfg.hip_motor, cfg.hip_motor, cfg.tail_motor), cfg.motors_enabled, self._K,
+                                   self._b)
+        self._idx = joint_index_table(self._act_v, self._act_q, self._spring_v, self._spring_q)
+
+    @staticmethod
+    def _contact_candidates(robot: KangarooModel, cfg: PlantConfig) -> ContactCandidates:
+        """The arcs (rim centres), the body box's four sagittal corners and the tail tip (CANDIDATE_NAMES order)."""
+        p, m = robot.params, robot.model
+        kind = ARC if cfg.rim == "arc" else CIRCLE
         geo = LegGeometry(p)
-        self._bodies = np.array([robot.joint_id("spring_left"), robot.joint_id("spring_right"), 1,
-                                 robot.joint_id(TAIL_JOINT)], dtype=np.int64)
-        kind = _c.ARC if cfg.rim == "arc" else _c.CIRCLE
-        centre_l = np.array(m.frames[robot.frame_id("arc_centre_left")].placement.translation)
-        centre_r = np.array(m.frames[robot.frame_id("arc_centre_right")].placement.translation)
-        xb, hb = p.r_b_m, 0.5 * p.body_height_m
-        half = 0.5 * p.body_length_m
-        tail_tip = np.array(m.frames[robot.frame_id("tail_tip")].placement.translation)
-        self._cand_int = np.array([[0, kind], [1, kind], [2, _c.POINT], [2, _c.POINT], [2, _c.POINT],
-                                   [2, _c.POINT], [3, _c.POINT]], dtype=np.int64)
-        self._cand_local = np.array([centre_l, centre_r, [xb + half, 0, -hb], [xb - half, 0, -hb],
-                                     [xb + half, 0, hb], [xb - half, 0, hb], tail_tip], dtype=float)
-        nb = len(self._bodies)
-        self._mask = np.zeros((nb, m.nv))
+        xb, hb, half = p.r_b_m, 0.5 * p.body_height_m, 0.5 * p.body_length_m
+
+        def frame_point(name: str) -> np.ndarray:
+            return np.array(m.frames[robot.frame_id(name)].placement.translation)
+
+        local = np.array([frame_point("arc_centre_left"), frame_point("arc_centre_right"), [xb + half, 0, -hb],
+                          [xb - half, 0, -hb], [xb + half, 0, hb], [xb - half, 0, hb], frame_point("tail_tip")],
+                         dtype=float)
+        body, tail = ROOT_JOINT_ID, robot.joint_id(TAIL_JOINT)
+        joint_ids = (robot.joint_id(SPRING_JOINTS[0]), robot.joint_id(SPRING_JOINTS[1]), body, body, body, body, tail)
+        return ContactCandidates(names=CANDIDATE_NAMES, joint_ids=joint_ids, kinds=(kind, kind) + (POINT,) * 5,
+                                 local_points_m=local, rim_radius_m=float(p.rim_radius_m),
+                                 psi_lo_rad=geo.psi_spring_rad, psi_hi_rad=geo.psi_tip_rad)
+
+    def _init_candidate_tables(self, cands: ContactCandidates) -> None:
+        """The kernels' candidate tables: bodies (one placement each), body index and kind, local points, and
+        each body's mask of supporting velocity columns."""
+        m = self.model
+        self._bodies = np.array(list(dict.fromkeys(cands.joint_ids)), dtype=np.int64)
+        body_index = {int(jid): b for b, jid in enumerate(self._bodies)}
+        self._cand_int = np.array([[body_index[jid], kind] for jid, kind in zip(cands.joint_ids, cands.kinds)],
+                                  dtype=np.int64)
+        self._cand_local = np.array(cands.local_points_m, dtype=float)
+        self._r = cands.rim_radius_m
+        self._mask = np.zeros((len(self._bodies), m.nv))
         for bi, jid in enumerate(self._bodies):
             for sj in m.supports[int(jid)]:
                 if sj == 0:
                     continue
                 jm = m.joints[sj]
                 self._mask[bi, jm.idx_v:jm.idx_v + jm.nv] = 1.0
-        self._r = float(p.rim_radius_m)
-        P = np.zeros(_c.N_P)
-        P[_c.P_RIM] = self._r
-        P[_c.P_PSI_LO] = geo.psi_spring_rad
-        P[_c.P_PSI_HI] = geo.psi_tip_rad
-        P[_c.P_DT] = cfg.dt_s
-        P[_c.P_MARGIN] = cfg.contact_margin_m
-        P[_c.P_TAIL_LO] = self._tail_lo
-        P[_c.P_TAIL_HI] = self._tail_hi
-        P[_c.P_STOP_MARGIN] = cfg.stop_margin_rad
-        P[_c.P_TAIL_Q] = self._tail_q
-        P[_c.P_TAIL_V] = self._tail_v
-        P[_c.P_ERP] = cfg.erp
-        P[_c.P_SLOP] = cfg.penetration_slop_m
-        P[_c.P_MU] = cfg.friction_coefficient
-        P[_c.P_MAX_SWEEPS] = cfg.max_solver_sweeps
-        P[_c.P_TOL] = cfg.solver_tolerance
-        if self.terrain.is_flat:
-            P[_c.P_ACCEL_BOUND] = cfg.clearance_accel_bound_m_per_s2
-            P[_c.P_TAIL_ACCEL_BOUND] = cfg.clearance_tail_accel_bound_rad_per_s2
-        self._P = P
-        nc = len(CANDIDATE_NAMES)
+
+    def _step_scalars_of(self, cfg: PlantConfig) -> StepScalars:
+        flat = self.terrain.is_flat  # the clearance skip is for flat ground only
+        return StepScalars(
+            rim_radius_m=self._r, psi_lo_rad=self.candidates.psi_lo_rad, psi_hi_rad=self.candidates.psi_hi_rad,
+            dt_s=cfg.dt_s, contact_margin_m=cfg.contact_margin_m, tail_lower_rad=self._tail_lo,
+            tail_upper_rad=self._tail_hi, stop_margin_rad=cfg.stop_margin_rad, tail_q_index=self._tail_q,
+            tail_v_index=self._tail_v, erp=cfg.erp, penetration_slop_m=cfg.penetration_slop_m,
+            friction_coefficient=cfg.friction_coefficient, max_solver_sweeps=cfg.max_solver_sweeps,
+            solver_tolerance=cfg.solver_tolerance,
+            clearance_accel_bound_m_per_s2=cfg.clearance_accel_bound_m_per_s2 if flat else 0.0,
+            clearance_tail_accel_bound_rad_per_s2=cfg.clearance_tail_accel_bound_rad_per_s2 if flat else 0.0)
+
+    def _init_state_and_buffers(self) -> None:
+        """State (q, v, t, volts), the last step's outputs, the kernels' work arrays and views into pin.Data."""
+        m, nc, nb = self.model, len(CANDIDATE_NAMES), len(self._bodies)
         self._H = np.zeros((nb, 4, 4))
         self._terrain = np.zeros((3, nc))
         if self.terrain.is_flat:
@@ -277,8 +310,8 @@ class Plant:
         self._stages = np.zeros((6, m.nv))
         self._scratch_q = np.zeros(m.nq)
         self._shadow = np.full(2 * m.nv, np.nan)  # (q, v) after the last RK4 step: detects outside edits
-        self._rk4 = cfg.smooth_integrator == "rk4"
-        self._speed2 = cfg.max_speed ** 2
+        self._rk4 = self.config.smooth_integrator == "rk4"
+        self._speed2 = self.config.max_speed ** 2
         # persistent views into pin.Data (Pinocchio updates them in place)
         d = self.data
         self._Jview = d.J
@@ -287,14 +320,6 @@ class Plant:
         for jid in self._bodies:
             views += [d.oMi[int(jid)].rotation, d.oMi[int(jid)].translation]
         self._oMi_views = tuple(views)
-        self._names = self._coordinate_names()
-        if robot.root == "sagittal":
-            self._rate_names = [f"{n}_dot" for n in self._names]
-        else:
-            self._rate_names = ["vx_body", "vy_body", "vz_body", "wx_body", "wy_body", "wz_body"] + [
-                f"{n}_dot" for n in robot.joint_names]
-        self.steps = 0
-        self.smooth_steps = 0
 
     # ------------------------------------------------------------------ last-step outputs
     @property
@@ -334,7 +359,7 @@ class Plant:
         """(currents [A], joint torques [N m]) of the drives (hip_left, hip_right, tail) at the current state."""
         tau = np.zeros(self.model.nv)
         out = np.zeros((3, 3))
-        _c.generalized_torques(self.q, self.v, self.volts, self._drives, self._idx, tau, out)
+        generalized_torques(self.q, self.v, self.volts, self._drives, self._idx, tau, out)
         return out[0].copy(), out[1].copy()
 
     # ------------------------------------------------------------------ state
@@ -384,7 +409,7 @@ class Plant:
 
     # ------------------------------------------------------------------ physics
     def _torques(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        _c.generalized_torques(q, v, self.volts, self._drives, self._idx, self._tau, self._drive_out)
+        generalized_torques(q, v, self.volts, self._drives, self._idx, self._tau, self._drive_out)
         return self._tau
 
     def _integrate(self, q: np.ndarray, v: np.ndarray, h: float) -> np.ndarray:
@@ -409,7 +434,7 @@ class Plant:
 
     def step(self) -> None:
         """Advance the state by one physics step dt."""
-        if self._skip > 0 and _c.state_unchanged(self.q, self.v, self._shadow):
+        if self._skip > 0 and _rk.state_unchanged(self.q, self.v, self._shadow):
             self._skip -= 1  # certainly clear of ground and stops (see clearance_accel_bound_m_per_s2)
             self._step_rk4()
         else:
@@ -434,7 +459,7 @@ class Plant:
     def _step_rk4(self) -> None:
         m, d, dt = self.model, self.data, self.config.dt_s
         q0, v0 = self.q, self.v
-        gt = _c.generalized_torques
+        gt = generalized_torques
         volts, drives, idx, tau, out = self.volts, self._drives, self._idx, self._tau, self._drive_out
         aba = pin.aba
         gt(q0, v0, volts, drives, idx, tau, out)
@@ -443,7 +468,7 @@ class Plant:
         if self._euclidean:
             st = self._stages
             q2, v2, q3, v3, q4, v4 = st
-            stage = _c.rk_stage
+            stage = _rk.rk_stage
             stage(q0, v0, v0, a1, 0.5 * dt, q2, v2)
             gt(q2, v2, volts, drives, idx, tau, out)
             a2 = aba(m, d, q2, v2, tau)
@@ -453,7 +478,7 @@ class Plant:
             stage(q0, v0, v3, a3, dt, q4, v4)
             gt(q4, v4, volts, drives, idx, tau, out)
             a4 = aba(m, d, q4, v4, tau)
-            s = _c.rk4_combine(q0, v0, st, a1, a2, a3, a4, dt, self._q_next, self._v_next, self._shadow)
+            s = _rk.rk4_combine(q0, v0, st, a1, a2, a3, a4, dt, self._q_next, self._v_next, self._shadow)
         else:
             q2 = self._integrate(q0, v0, 0.5 * dt)
             v2 = v0 + 0.5 * dt * a1
