@@ -127,6 +127,8 @@ class MadgwickFilter:
     """``ahrs.filters.Madgwick`` (IMU variant), pitch extracted from its quaternion."""
 
     def __init__(self, config: MadgwickConfig | None = None, tick_s: float = 0.002) -> None:
+        # imported here, not at module top: ahrs is an optional dependency (the "test" extra), only this baseline
+        # needs it, and the EKF and the complementary filter must import without it
         from ahrs.filters import Madgwick
 
         self.config = config or MadgwickConfig()

@@ -32,6 +32,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
@@ -155,6 +156,18 @@ class _Entry:
     updates: list = field(default_factory=list)
 
 
+class _ImuReading(NamedTuple):
+    """One tick's IMU input: pitch rate [rad/s], specific force x, z [m/s^2], whether it was a good reading, and
+    the extra gyro [rad^2/s^2] and accelerometer [m^2/s^4] variances to add for it."""
+
+    omega: float
+    fx: float
+    fz: float
+    good: bool
+    gyro_var_extra: float
+    accel_var_extra: float
+
+
 class PitchEkf:
     """Pitch / height EKF for the kangaroo robot. One :meth:`update` call per control tick.
 
@@ -255,10 +268,30 @@ class PitchEkf:
         if self._t is not None and t < self._t:
             return self._refuse(Rejection("sample", TIME_WENT_BACKWARDS, t,
                                           f"t_s={t!r} s is before the last accepted {self._t!r} s"))
-        # ---- IMU reading: validate, else hold the last good one with inflated noise
+        reading = self._imu_reading(sample.imu, t, rej, flags)
+        entry = self._predict_to(t, reading, flags)
+        if reading.good:
+            self._accel_update(t, entry, rej, flags, used)
+        for ir in (sample.ir_front, sample.ir_rear):
+            if ir is None:
+                continue
+            out = self._ir_reading(ir, t)
+            if isinstance(out, Rejection):
+                rej.append(out)
+            else:
+                used.append(out)
+        if FLAG_REACQUIRE in self._pending_flags:
+            flags.add(FLAG_REACQUIRE)
+        if FLAG_BIAS_FAULT in self._pending_flags:
+            flags.add(FLAG_BIAS_FAULT)
+        self._pending_flags.clear()
+        return self._finish(t, reading.omega, rej, flags, used)
+
+    # ------------------------------------------------------------------ the tick's steps
+    def _imu_reading(self, imu, t: float, rej: list[Rejection], flags: set[str]) -> _ImuReading:
+        """The tick's IMU input: the validated reading, else the last good one with inflated noise."""
         gyro_extra = 0.0
         accel_extra = 0.0
-        imu = sample.imu
         omega, fx, fz = self._last_gyro, self._last_f[0], self._last_f[1]
         good_imu = False
         if imu is not None:
@@ -282,65 +315,60 @@ class PitchEkf:
             flags.add(FLAG_IMU_MISSING)
             gyro_extra += self.config.missing_gyro_std_rad_per_s ** 2
             accel_extra += self.config.missing_accel_std_m_per_s2 ** 2
-        # ---- predict
+        return _ImuReading(omega, fx, fz, good_imu, gyro_extra, accel_extra)
+
+    def _predict_to(self, t: float, reading: _ImuReading, flags: set[str]) -> _Entry:
+        """Predict the state to t with the trapezoidal IMU inputs; record the tick in the history."""
         if self._t is None:
             dt = 0.0
         else:
             dt = t - self._t
             if dt > self.config.max_dt_s:
                 flags.add(FLAG_TIME_GAP)
+        omega, fx, fz = reading.omega, reading.fx, reading.fz
         # trapezoidal inputs: the mean of the previous and the current reading over the interval
         w_in = 0.5 * (omega + self._last_gyro) if self._have_imu else omega
         fx_in = 0.5 * (fx + self._last_f[0]) if self._have_imu else fx
         fz_in = 0.5 * (fz + self._last_f[1]) if self._have_imu else fz
+        gyro_extra, accel_extra = reading.gyro_var_extra, reading.accel_var_extra
         if dt > 0.0:
             self._x, self._P = self._predict(self._x, self._P, dt, w_in, fx_in, fz_in, gyro_extra, accel_extra)
         self._t = t
         entry = _Entry(t, dt, w_in, fx_in, fz_in, gyro_extra, accel_extra, self._x, self._P)
         self._history.append(entry)
-        if good_imu:
+        if reading.good:
             self._last_gyro, self._last_f = omega, (fx, fz)
             self._have_imu = True
             self._track_phase_and_static(omega, fx, fz)
         else:
             self._window.clear()
             self._window_bad = 0
-        # ---- accelerometer gravity-direction update (quasi-static only)
-        if good_imu and self._quasi_static():
-            flags.add(FLAG_QUASI_STATIC)
-            if t - self._t_last_accel_update >= self.config.accel_update_period_s:
-                self._t_last_accel_update = t
-                n_w = len(self._window)
-                mfx = sum(v[2] for v in self._window) / n_w
-                mfz = sum(v[3] for v in self._window) / n_w
-                mw = sum(v[1] for v in self._window) / n_w
-                # the window mean describes its middle: advance by the (small) residual rate to now
-                z = math.atan2(-mfx, mfz - self._x[4]) + (mw - self._x[1]) * 0.5 * (n_w - 1) * self.config.tick_s
-                r = self.config.accel_pitch_std_rad ** 2
-                y = z - self._x[0]
-                s = self._P[0, 0] + r
-                if y * y / s > self._gate:
-                    rej.append(Rejection("accel", ACCEL_GATED, t, f"NIS {y * y / s:.1f}"))
-                else:
-                    self._x, self._P = self._apply(self._x, self._P, ("acc", z, r))
-                    entry.updates.append(("acc", z, r))
-                    entry.x, entry.P = self._x, self._P
-                    used.append("accel_gravity")
-        # ---- IR readings (delayed)
-        for ir in (sample.ir_front, sample.ir_rear):
-            if ir is None:
-                continue
-            out = self._ir_reading(ir, t)
-            if isinstance(out, Rejection):
-                rej.append(out)
-            else:
-                used.append(out)
-        if FLAG_REACQUIRE in self._pending_flags:
-            flags.add(FLAG_REACQUIRE)
-        if FLAG_BIAS_FAULT in self._pending_flags:
-            flags.add(FLAG_BIAS_FAULT)
-        self._pending_flags.clear()
-        return self._finish(t, omega, rej, flags, used)
+        return entry
+
+    def _accel_update(self, t: float, entry: _Entry, rej: list[Rejection], flags: set[str], used: list[str]) -> None:
+        """The accelerometer's gravity-direction pitch update, only while quasi-static and at most once a period."""
+        if not self._quasi_static():
+            return
+        flags.add(FLAG_QUASI_STATIC)
+        if t - self._t_last_accel_update < self.config.accel_update_period_s:
+            return
+        self._t_last_accel_update = t
+        n_w = len(self._window)
+        mfx = sum(v[2] for v in self._window) / n_w
+        mfz = sum(v[3] for v in self._window) / n_w
+        mw = sum(v[1] for v in self._window) / n_w
+        # the window mean describes its middle: advance by the (small) residual rate to now
+        z = math.atan2(-mfx, mfz - self._x[4]) + (mw - self._x[1]) * 0.5 * (n_w - 1) * self.config.tick_s
+        r = self.config.accel_pitch_std_rad ** 2
+        y = z - self._x[0]
+        s = self._P[0, 0] + r
+        if y * y / s > self._gate:
+            rej.append(Rejection("accel", ACCEL_GATED, t, f"NIS {y * y / s:.1f}"))
+            return
+        self._x, self._P = self._apply(self._x, self._P, ("acc", z, r))
+        entry.updates.append(("acc", z, r))
+        entry.x, entry.P = self._x, self._P
+        used.append("accel_gravity")
 
     # ------------------------------------------------------------------ validation
     def _check_imu(self, imu, t: float) -> str | None:

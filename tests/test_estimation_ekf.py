@@ -8,8 +8,10 @@ import math
 
 import numpy as np
 import pytest
+from filterpy.kalman import ExtendedKalmanFilter
 from kangaroo_pin.estimation import PitchEkf, PitchEkfConfig
 from kangaroo_pin.estimation import ekf as ekf_mod
+from kangaroo_pin.estimation.kernels import propagate_covariance
 
 from kangaroo_pin.errors import EstimationError, ParameterError
 from kangaroo_pin.model import load_robot
@@ -91,9 +93,22 @@ def test_predict_jacobian_matches_finite_differences(geometry):
     assert P == pytest.approx(F @ F.T + Q, rel=1e-6, abs=1e-10)
 
 
-def test_joseph_update_equals_filterpy(geometry):
-    from filterpy.kalman import ExtendedKalmanFilter
+def test_covariance_kernel_equals_numpy():
+    """The compiled F P F^T + Q agrees with numpy to rounding, on covariances from 1e-12 to 1e2 in scale."""
+    rng = np.random.default_rng(11)
+    out = np.empty((5, 5))
+    for _ in range(2000):
+        F = np.eye(5) + rng.normal(0, 0.01, (5, 5))
+        A = rng.normal(size=(5, 5)) * 10.0 ** rng.uniform(-6, 1, 5)
+        P = A @ A.T
+        Q = np.diag(rng.uniform(1e-10, 1e-4, 5))
+        propagate_covariance(F, P, Q, out)
+        ref = F @ P @ F.T + Q
+        assert np.allclose(out, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+        assert np.allclose(out, out.T, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
 
+
+def test_joseph_update_equals_filterpy(geometry):
     f = PitchEkf(model=geometry)
     rng = np.random.default_rng(5)
     for _ in range(20):

@@ -8,6 +8,7 @@ saturates), free fall in flight. Scores are taken over the hopping part only.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -17,6 +18,7 @@ from kangaroo_pin.estimation import (
     MadgwickFilter,
     PitchEkf,
     PitchEkfConfig,
+    nees,
     pitch_errors,
     run_estimator,
 )
@@ -118,8 +120,6 @@ def test_nees_monte_carlo_is_consistent(geometry):
 
 def test_an_overconfident_filter_fails_the_nees_check(geometry):
     """The check can fail: a filter that believes the IR is 5x less noisy than it is scores far outside."""
-    import dataclasses
-
     traj = hopping_trajectory(HoppingConfig(stand_s=0.0, run_s=3.0))
     base = PitchEkfConfig().sensors
     believed = dataclasses.replace(base, ir=dataclasses.replace(base.ir, noise_v=0.002))
@@ -130,10 +130,6 @@ def test_an_overconfident_filter_fails_the_nees_check(geometry):
 
 
 def _nees_with_mismatch(traj, geometry, filter_sensors, true_sensors, runs=10):
-    import dataclasses
-
-    from kangaroo_pin.estimation import nees
-
     vals = []
     for r in range(runs):
         sub = traj.slice(100 + 37 * r, 400 + 37 * r)

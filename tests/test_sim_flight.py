@@ -11,6 +11,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from kangaroo_pin.model import load_robot
+from kangaroo_pin.sim.initial import touchdown_state
 from kangaroo_pin.sim.plant import Plant, PlantConfig
 
 T_FLIGHT = 0.25
@@ -150,8 +151,6 @@ def test_free_flyer_root_flies_like_the_sagittal_root(robot):
 
 def test_skipping_clear_contact_checks_changes_nothing(robot):
     """The clearance skip only omits evaluations that cannot find a contact: trajectories are bit-identical."""
-    from kangaroo_pin.sim.initial import touchdown_state
-
     out = []
     for bound in (1000.0, 0.0):
         plant = Plant(robot, PlantConfig(clearance_accel_bound_m_per_s2=bound))

@@ -4,6 +4,7 @@ one stance of kangaroo_pin.rslip.stride: stance time and lift-off angle within 2
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import pytest
 
@@ -50,8 +51,6 @@ def test_stance_matches_rslip(light, speed, alpha_deg, beta_deg):
 
 def test_comparison_can_fail(light):
     """The same comparison with the springs made stiffer (not the R-SLIP's) misses the 2 % band."""
-    from dataclasses import replace
-
     robot, cfg = light
     stiff = replace(robot, params=replace(robot.params, spring_stiffness_nm_per_rad=1.3 * 16.2))
     speed, alpha, beta = 1.5, math.radians(44.0), math.radians(58.0)

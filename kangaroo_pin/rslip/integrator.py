@@ -25,6 +25,7 @@ import math
 
 import numpy as np
 from numba import njit
+from scipy.integrate._ivp import dop853_coefficients as _dop
 
 from kangaroo_pin.rslip.dynamics import (
     accelerations,
@@ -76,8 +77,6 @@ def _step(y: np.ndarray, h: float, p: np.ndarray, work: np.ndarray) -> np.ndarra
 
 # Dormand-Prince 8(5,3) tableau (the 12-stage 8th-order solution of DOP853), taken from scipy so the numbers are
 # not retyped. Used as a fixed-step 8th-order Runge-Kutta method; the embedded error estimates are not needed.
-from scipy.integrate._ivp import dop853_coefficients as _dop  # noqa: E402
-
 RK8_A = np.ascontiguousarray(_dop.A[:_dop.N_STAGES, :_dop.N_STAGES], dtype=np.float64)
 RK8_B = np.ascontiguousarray(_dop.B, dtype=np.float64)
 N_STAGES = int(_dop.N_STAGES)
@@ -178,6 +177,67 @@ def _locate(y: np.ndarray, h: float, p: np.ndarray, sgn: float, work: np.ndarray
 
 
 @njit(cache=True)
+def _leg_kinematics(theta: float, phi: float, r: float, l_bar: float) -> tuple:
+    """(J00, J01, J10, J11, z): the Jacobian (theta_dot, phi_dot) -> COM velocity (x, z) and the COM height [m]."""
+    s = math.sin(phi - theta)
+    c = math.cos(phi - theta)
+    st = math.sin(theta)
+    j00 = -r - r * s - l_bar * st
+    j01 = r + r * s
+    j10 = -r * c + l_bar * math.cos(theta)
+    j11 = r * c
+    z = r + r * s + l_bar * st
+    return j00, j01, j10, j11, z
+
+
+@njit(cache=True)
+def _accepted_step_status(stats: np.ndarray, z: float, det: float, det0: float, vx: float, j00: float, k: float,
+                          phi_rest_offset: float, r: float, l_bar: float, fz_tol: float) -> int:
+    """The failure checks at an accepted step: a status code, or -1 to go on.
+
+    stats (4,) is updated in place, in the order of the checks: min vertical ground force [N], max vertical
+    ground force [N], min COM height [m], min |det J| [m^2].
+    """
+    if z < stats[2]:
+        stats[2] = z
+    if z <= 0.0:
+        return HIT_GROUND
+    if abs(det) < stats[3]:
+        stats[3] = abs(det)
+    if abs(det) < SINGULAR_TOL * r * l_bar or det * det0 <= 0.0:
+        return SINGULAR
+    if vx < 0.0:
+        return REVERSED
+    fz = j00 * k * phi_rest_offset / det  # vertical ground force [N] (phi_rest_offset = phi0 - phi [rad])
+    if fz < stats[0]:
+        stats[0] = fz
+    if fz > stats[1]:
+        stats[1] = fz
+    if fz < fz_tol:
+        return PULLING
+    return -1
+
+
+@njit(cache=True)
+def _stance_output(status: int, t: float, y: tuple, stats: np.ndarray, n_steps: int, r: float,
+                   l_bar: float) -> np.ndarray:
+    """The stance kernel's output vector (see the OUT_* indices)."""
+    out = np.zeros(N_OUT)
+    out[OUT_STATUS] = status
+    out[OUT_T] = t
+    out[OUT_THETA] = y[0]
+    out[OUT_PHI] = y[1]
+    out[OUT_THD] = y[2]
+    out[OUT_PHD] = y[3]
+    out[OUT_MIN_FZ] = stats[0]
+    out[OUT_MAX_FZ] = stats[1]
+    out[OUT_MIN_Z] = stats[2]
+    out[OUT_NSTEPS] = n_steps
+    out[OUT_MIN_DET] = stats[3] / (r * l_bar)
+    return out
+
+
+@njit(cache=True)
 def stance_kernel(y0: np.ndarray, p: np.ndarray, h: float, t_max: float) -> np.ndarray:
     """Integrate one stance from y0 = (theta, phi, theta_dot, phi_dot) until lift-off or failure.
 
@@ -187,17 +247,13 @@ def stance_kernel(y0: np.ndarray, p: np.ndarray, h: float, t_max: float) -> np.n
     towards h. Returns the output vector (see the OUT_* indices).
     """
     m, r, l_bar, k, g, phi0 = p[0], p[1], p[2], p[3], p[4], p[5]
-    out = np.zeros(N_OUT)
     y0_, y1_, y2_, y3_ = y0[0], y0[1], y0[2], y0[3]
     t = 0.0
     # the spring leaves rest in the direction of its first motion; lift-off is the return through phi0
     sgn = 0.0
-    min_fz = 0.0
-    max_fz = 0.0
-    min_z = 1e300
     fz_tol = -1e-9 * m * g
     det0 = -r * l_bar * (math.cos(y0[0]) + math.sin(y0[1]))
-    min_det = abs(det0)
+    stats = np.array([0.0, 0.0, 1e300, abs(det0)])  # min fz, max fz, min z, min |det|
     work = np.empty((4, N_STAGES))
     e_start = energy(y0[0], y0[1], y0[2], y0[3], m, r, l_bar, k, g, phi0)
     e_prev = e_start
@@ -212,14 +268,7 @@ def stance_kernel(y0: np.ndarray, p: np.ndarray, h: float, t_max: float) -> np.n
             break
         n0, n1, n2, n3 = _rk8(y0_, y1_, y2_, y3_, hl, p, work)
         n += 1
-        s = math.sin(n1 - n0)
-        c = math.cos(n1 - n0)
-        st = math.sin(n0)
-        j00 = -r - r * s - l_bar * st
-        j01 = r + r * s
-        j10 = -r * c + l_bar * math.cos(n0)
-        j11 = r * c
-        z = r + r * s + l_bar * st
+        j00, j01, j10, j11, z = _leg_kinematics(n0, n1, r, l_bar)
         vx = j00 * n2 + j01 * n3
         vz = j10 * n2 + j11 * n3
         e = 0.5 * m * (vx * vx + vz * vz) + 0.5 * k * (phi0 - n1) ** 2 + m * g * z
@@ -243,44 +292,16 @@ def stance_kernel(y0: np.ndarray, p: np.ndarray, h: float, t_max: float) -> np.n
         t += hl
         e_prev = e
         hl = min(h, 2.0 * hl)
-        if z < min_z:
-            min_z = z
-        if z <= 0.0:
-            status = HIT_GROUND
-            break
         det = j00 * j11 - j01 * j10
-        if abs(det) < min_det:
-            min_det = abs(det)
-        if abs(det) < SINGULAR_TOL * r * l_bar or det * det0 <= 0.0:
-            status = SINGULAR
+        status = _accepted_step_status(stats, z, det, det0, vx, j00, k, phi0 - y1_, r, l_bar, fz_tol)
+        if status >= 0:
             break
-        if vx < 0.0:
-            status = REVERSED
-            break
-        fz = j00 * k * (phi0 - y1_) / det  # vertical ground force [N]
-        if fz < min_fz:
-            min_fz = fz
-        if fz > max_fz:
-            max_fz = fz
-        if fz < fz_tol:
-            status = PULLING
-            break
+        status = NO_LIFTOFF
     if status == OK:
         e1 = energy(y0_, y1_, y2_, y3_, m, r, l_bar, k, g, phi0)
         if not abs(e1 - e_start) <= ENERGY_TOL * abs(e_start):
             status = INACCURATE
-    out[OUT_STATUS] = status
-    out[OUT_T] = t
-    out[OUT_THETA] = y0_
-    out[OUT_PHI] = y1_
-    out[OUT_THD] = y2_
-    out[OUT_PHD] = y3_
-    out[OUT_MIN_FZ] = min_fz
-    out[OUT_MAX_FZ] = max_fz
-    out[OUT_MIN_Z] = min_z
-    out[OUT_NSTEPS] = n
-    out[OUT_MIN_DET] = min_det / (r * l_bar)
-    return out
+    return _stance_output(status, t, (y0_, y1_, y2_, y3_), stats, n, r, l_bar)
 
 
 @njit(cache=True)

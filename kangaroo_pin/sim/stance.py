@@ -15,6 +15,7 @@ import numpy as np
 import pinocchio as pin
 
 from kangaroo_pin.errors import SimulationError
+from kangaroo_pin.robot.conventions import SPRING_JOINTS
 from kangaroo_pin.sim.plant import Plant
 
 
@@ -63,8 +64,8 @@ def run_stance(plant: Plant, *, touchdown_time_s: float | None = None, max_time_
         SimulationError: no touchdown or no lift-off within max_time_s.
     """
     robot = plant.robot
-    isp = robot.q_index("spring_left")
-    isr = robot.q_index("spring_right")
+    isp = robot.q_index(SPRING_JOINTS[0])
+    isr = robot.q_index(SPRING_JOINTS[1])
     dt = plant.dt
     mu = plant.config.friction_coefficient
     t_end = plant.t + max_time_s
