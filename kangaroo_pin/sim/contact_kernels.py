@@ -247,18 +247,10 @@ def _stacked_rows(act: np.ndarray, Jn: np.ndarray, Jt1: np.ndarray, Jt2: np.ndar
 
 
 @numba.njit(cache=True)
-def _contact_impulse(W: np.ndarray, u: np.ndarray, lam: np.ndarray, a: int, target: float,
-                     mu: float) -> tuple[float, float, float]:
-    """New (n, t1, t2) impulse of the contact whose rows start at ``a``, the others' impulses held.
-
-    Planar (no lateral row, W[t2, t2] ~ 0): the exact 2x2 Coulomb solve. 3-D: that solve with t2's impulse held,
-    alternated with t2's own row, the tangential pair projected onto the friction disc.
-    """
-    bn = u[a] - W[a, a] * lam[a] - W[a, a + 1] * lam[a + 1] - W[a, a + 2] * lam[a + 2]
-    bt = u[a + 1] - W[a + 1, a] * lam[a] - W[a + 1, a + 1] * lam[a + 1] - W[a + 1, a + 2] * lam[a + 2]
-    if W[a + 2, a + 2] <= 1e-12 * (W[a, a] + 1e-300):
-        ln, lt = _local_2d(W[a, a], W[a, a + 1], W[a + 1, a], W[a + 1, a + 1], bn, bt, target, mu)
-        return ln, lt, 0.0
+def _lateral_contact_impulse(W: np.ndarray, u: np.ndarray, lam: np.ndarray, a: int, bn: float, bt: float,
+                             target: float, mu: float) -> tuple[float, float, float]:
+    """3-D contact (rows a, a + 1, a + 2 = n, t1, t2): the exact planar (n, t1) solve with t2's impulse held,
+    alternated with t2's own row, the tangential pair projected onto the friction disc."""
     bs = u[a + 2] - W[a + 2, a] * lam[a] - W[a + 2, a + 1] * lam[a + 1] - W[a + 2, a + 2] * lam[a + 2]
     n0, n1, n2 = lam[a], lam[a + 1], lam[a + 2]
     for _ in range(6):
@@ -274,35 +266,13 @@ def _contact_impulse(W: np.ndarray, u: np.ndarray, lam: np.ndarray, a: int, targ
 
 
 @numba.njit(cache=True)
-def _pgs_sweep(W: np.ndarray, u: np.ndarray, lam: np.ndarray, act: np.ndarray, target_n: np.ndarray, mu: float,
-               lim_target: np.ndarray, lim_lo: np.ndarray, lim_hi: np.ndarray) -> tuple[float, float]:
-    """One Gauss-Seidel sweep over the contacts then the stops, updating lam and u = J v in place.
-
-    Returns (largest impulse change, largest normal / stop impulse) of the sweep [N s].
-    """
+def _stop_sweep(W: np.ndarray, u: np.ndarray, lam: np.ndarray, first: int, lim_target: np.ndarray,
+                lim_lo: np.ndarray, lim_hi: np.ndarray, dmax: float, lmax: float) -> tuple[float, float]:
+    """Gauss-Seidel over the joint-stop rows (from row ``first``), updating lam and u in place; returns the
+    sweep's (largest impulse change, largest impulse) including the contacts' ``dmax``, ``lmax``."""
     m = u.shape[0]
-    nc = act.shape[0]
-    dmax = 0.0
-    lmax = 0.0
-    for c in range(nc):
-        a = 3 * c
-        old0 = lam[a]
-        old1 = lam[a + 1]
-        old2 = lam[a + 2]
-        n0, n1, n2 = _contact_impulse(W, u, lam, a, target_n[act[c]], mu)
-        d0 = n0 - old0
-        d1 = n1 - old1
-        d2 = n2 - old2
-        if d0 != 0.0 or d1 != 0.0 or d2 != 0.0:
-            for r in range(m):
-                u[r] += W[r, a] * d0 + W[r, a + 1] * d1 + W[r, a + 2] * d2
-        lam[a] = n0
-        lam[a + 1] = n1
-        lam[a + 2] = n2
-        dmax = max(dmax, abs(d0), abs(d1), abs(d2))
-        lmax = max(lmax, abs(n0))
     for l in range(lim_target.shape[0]):
-        a = 3 * nc + l
+        a = first + l
         new = lam[a] - (u[a] - lim_target[l]) / W[a, a]
         new = min(max(new, lim_lo[l]), lim_hi[l])
         d = new - lam[a]
@@ -313,17 +283,6 @@ def _pgs_sweep(W: np.ndarray, u: np.ndarray, lam: np.ndarray, act: np.ndarray, t
         dmax = max(dmax, abs(d))
         lmax = max(lmax, abs(new))
     return dmax, lmax
-
-
-@numba.njit(cache=True)
-def _largest_change(u: np.ndarray, u_start: np.ndarray) -> tuple[float, float]:
-    """(max |u - u_start|, max |u|)."""
-    du = 0.0
-    umax = 0.0
-    for r in range(u.shape[0]):
-        du = max(du, abs(u[r] - u_start[r]))
-        umax = max(umax, abs(u[r]))
-    return du, umax
 
 
 @numba.njit(cache=True)
@@ -352,13 +311,40 @@ def solve_impulses(Minv: np.ndarray, v_free: np.ndarray, act: np.ndarray, Jn: np
     lam = np.zeros(m)
     sweeps = max_iter + 1
     u_start = np.empty(m)
+    # (the per-contact work stays in this loop: a compiled helper taking the arrays would pay numba's reference
+    # counting on every call, ~20 % of the step)
     for it in range(max_iter):
+        dmax = 0.0
+        lmax = 0.0
         for r in range(m):
             u_start[r] = u[r]
-        dmax, lmax = _pgs_sweep(W, u, lam, act, target_n, mu, lim_target, lim_lo, lim_hi)
+        for c in range(nc):
+            a = 3 * c
+            # this contact's velocity without its own impulse, then its new impulse with the others held
+            bn = u[a] - W[a, a] * lam[a] - W[a, a + 1] * lam[a + 1] - W[a, a + 2] * lam[a + 2]
+            bt = u[a + 1] - W[a + 1, a] * lam[a] - W[a + 1, a + 1] * lam[a + 1] - W[a + 1, a + 2] * lam[a + 2]
+            old0, old1, old2 = lam[a], lam[a + 1], lam[a + 2]
+            if W[a + 2, a + 2] <= 1e-12 * (W[a, a] + 1e-300):  # planar: no lateral row
+                n0, n1 = _local_2d(W[a, a], W[a, a + 1], W[a + 1, a], W[a + 1, a + 1], bn, bt, target_n[act[c]], mu)
+                n2 = 0.0
+            else:
+                n0, n1, n2 = _lateral_contact_impulse(W, u, lam, a, bn, bt, target_n[act[c]], mu)
+            d0, d1, d2 = n0 - old0, n1 - old1, n2 - old2
+            if d0 != 0.0 or d1 != 0.0 or d2 != 0.0:
+                for r in range(m):
+                    u[r] += W[r, a] * d0 + W[r, a + 1] * d1 + W[r, a + 2] * d2
+            lam[a], lam[a + 1], lam[a + 2] = n0, n1, n2
+            dmax = max(dmax, abs(d0), abs(d1), abs(d2))
+            lmax = max(lmax, abs(n0))
+        if nl > 0:
+            dmax, lmax = _stop_sweep(W, u, lam, 3 * nc, lim_target, lim_lo, lim_hi, dmax, lmax)
         # converged when the impulses stop changing, or the contact velocities do (redundant contacts, e.g. a
         # body lying on two corners and two arcs, leave an internal impulse the velocities do not see)
-        du, umax = _largest_change(u, u_start)
+        du = 0.0
+        umax = 0.0
+        for r in range(m):
+            du = max(du, abs(u[r] - u_start[r]))
+            umax = max(umax, abs(u[r]))
         if dmax <= tol * (1.0 + lmax) or (it > 0 and du <= tol * (1.0 + umax)):
             sweeps = it + 1
             break
@@ -423,47 +409,6 @@ def _time_to_close(gap: float, speed: float, accel: float) -> float:
 
 
 @numba.njit(cache=True)
-def _normal_targets(geom: np.ndarray, act: np.ndarray, P: np.ndarray) -> np.ndarray:
-    """(ncand,) lower bound on each active candidate's normal velocity [m/s]: -gap / dt for an open gap
-    (speculative contact), erp * (depth - slop) / dt to push out a penetration."""
-    inv_dt = 1.0 / P[DT_S]
-    erp = P[ERP]
-    target = np.zeros(geom.shape[0])
-    for c in range(act.shape[0]):
-        i = act[c]
-        g = geom[i, 6]
-        if g >= 0.0:
-            target[i] = -g * inv_dt
-        else:
-            target[i] = erp * max(-g - P[PENETRATION_SLOP_M], 0.0) * inv_dt
-    return target
-
-
-@numba.njit(cache=True)
-def _tail_stop_rows(q: np.ndarray, flags: np.ndarray, P: np.ndarray) -> tuple:
-    """The tail stops' one-sided joint rows (col, sign, target [rad/s], lo, hi) for the flagged sides."""
-    nl = flags[0] + flags[1]
-    inv_dt = 1.0 / P[DT_S]
-    erp = P[ERP]
-    lim_col = np.empty(nl, dtype=np.int64)
-    lim_sign = np.empty(nl)
-    lim_target = np.empty(nl)
-    lim_lo = np.zeros(nl)
-    lim_hi = np.full(nl, np.inf)
-    iq = int(P[TAIL_Q_INDEX])
-    k = 0
-    for side in range(2):
-        if flags[side] == 0:
-            continue
-        gap = q[iq] - P[TAIL_LOWER_RAD] if side == 0 else P[TAIL_UPPER_RAD] - q[iq]
-        lim_col[k] = int(P[TAIL_V_INDEX])
-        lim_sign[k] = 1.0 if side == 0 else -1.0
-        lim_target[k] = -gap * inv_dt if gap >= 0.0 else erp * (-gap) * inv_dt
-        k += 1
-    return lim_col, lim_sign, lim_target, lim_lo, lim_hi
-
-
-@numba.njit(cache=True)
 def contact_step(Minv: np.ndarray, q: np.ndarray, v: np.ndarray, a: np.ndarray, geom: np.ndarray,
                  rows: np.ndarray, act_all: np.ndarray, nact: int, flags: np.ndarray, P: np.ndarray,
                  q_out: np.ndarray, v_out: np.ndarray, impulses_out: np.ndarray, info: np.ndarray) -> float:
@@ -489,8 +434,32 @@ def contact_step(Minv: np.ndarray, q: np.ndarray, v: np.ndarray, a: np.ndarray, 
     if nact > 0 or nl > 0:
         act = act_all[:nact]
         inv_dt = 1.0 / dt
-        target = _normal_targets(geom, act, P)
-        lim_col, lim_sign, lim_target, lim_lo, lim_hi = _tail_stop_rows(q, flags, P)
+        erp = P[ERP]
+        # lower bounds on the rows' velocities: -gap / dt for an open gap (speculative contact), erp * depth / dt
+        # beyond the slop to push out a penetration; the same for the tail stops' one-sided joint rows
+        target = np.zeros(ncand)
+        for c in range(nact):
+            i = act[c]
+            g = geom[i, 6]
+            if g >= 0.0:
+                target[i] = -g * inv_dt
+            else:
+                target[i] = erp * max(-g - P[PENETRATION_SLOP_M], 0.0) * inv_dt
+        lim_col = np.empty(nl, dtype=np.int64)
+        lim_sign = np.empty(nl)
+        lim_target = np.empty(nl)
+        lim_lo = np.zeros(nl)
+        lim_hi = np.full(nl, np.inf)
+        iq = int(P[TAIL_Q_INDEX])
+        k = 0
+        for side in range(2):
+            if flags[side] == 0:
+                continue
+            gap = q[iq] - P[TAIL_LOWER_RAD] if side == 0 else P[TAIL_UPPER_RAD] - q[iq]
+            lim_col[k] = int(P[TAIL_V_INDEX])
+            lim_sign[k] = 1.0 if side == 0 else -1.0
+            lim_target[k] = -gap * inv_dt if gap >= 0.0 else erp * (-gap) * inv_dt
+            k += 1
         lam_c = np.zeros((nact, 3))
         lam_l = np.zeros(nl)
         sweeps = solve_impulses(Minv, vf, act, rows[0], rows[1], rows[2], target, P[FRICTION_COEFFICIENT], lim_col,
