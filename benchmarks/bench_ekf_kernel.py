@@ -24,13 +24,14 @@ from collections.abc import Callable
 import numba
 import numpy as np
 from _results import write_results
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
+
 from kangaroo_pin.estimation import ekf as ekf_module
 from kangaroo_pin.estimation import kernels
 from kangaroo_pin.estimation.config import N_STATES
 from kangaroo_pin.estimation.ekf import PitchEkf
-from llvmlite import ir
-from numba import njit, types
-from numba.extending import intrinsic
 
 
 @intrinsic

@@ -19,9 +19,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from kangaroo_pin.estimation.ekf import PitchEstimate
 
 from kangaroo_pin.errors import check_range
+from kangaroo_pin.estimation.ekf import PitchEstimate
 from kangaroo_pin.robot.conventions import STANDARD_GRAVITY_M_PER_S2 as STANDARD_GRAVITY
 from kangaroo_pin.robot.samples import SensorSample
 
@@ -97,7 +97,7 @@ class ComplementaryFilter:
         acc_pitch = math.atan2(-a[0], a[2])
         if self._pitch is None:
             self._pitch, self._t = acc_pitch, t
-        dt = t - self._t
+        dt = t - (t if self._t is None else self._t)
         self._t = t
         self._rate = float(g[1] - self._cal.bias[1])
         self._pitch += self._rate * dt
@@ -156,7 +156,7 @@ class MadgwickFilter:
             th = math.atan2(-a[0], a[2])
             self._q = np.array([math.cos(th / 2), 0.0, math.sin(th / 2), 0.0])
             self._t = t
-        dt = t - self._t
+        dt = t - (t if self._t is None else self._t)
         self._t = t
         gc = g - self._cal.bias
         self._rate = float(gc[1])

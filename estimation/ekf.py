@@ -36,10 +36,10 @@ from typing import NamedTuple
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
-from kangaroo_pin.estimation.config import N_STATES, STATE_NAMES, PitchEkfConfig
-from kangaroo_pin.estimation.kernels import propagate_covariance
 
 from kangaroo_pin.errors import EstimationError
+from kangaroo_pin.estimation.config import N_STATES, STATE_NAMES, PitchEkfConfig
+from kangaroo_pin.estimation.kernels import propagate_covariance
 from kangaroo_pin.robot.ir_sensor import (
     ADC_MAX_CODE,
     ir_distance_from_code,
@@ -614,7 +614,7 @@ class PitchEkf:
             return
         term = max(-4.0 * sd, min(4.0 * sd, a * y))
         self._pitch_innov.append((term, sd * sd))
-        if len(self._pitch_innov) < self._pitch_innov.maxlen:
+        if len(self._pitch_innov) < self.config.bias_fault_window:
             return
         num = sum(v[0] for v in self._pitch_innov)
         den = sum(v[1] for v in self._pitch_innov)

@@ -5,8 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from kangaroo_pin.estimation.ekf import PitchEstimate
 
+from kangaroo_pin.estimation.ekf import PitchEstimate
 from kangaroo_pin.robot.samples import SensorSample
 
 

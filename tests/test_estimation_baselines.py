@@ -6,13 +6,13 @@ import math
 
 import numpy as np
 import pytest
+
 from kangaroo_pin.estimation import (
     ComplementaryConfig,
     ComplementaryFilter,
     MadgwickConfig,
     MadgwickFilter,
 )
-
 from kangaroo_pin.robot.samples import ImuSample, SensorSample
 
 G = 9.80665

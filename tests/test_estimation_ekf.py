@@ -9,11 +9,11 @@ import math
 import numpy as np
 import pytest
 from filterpy.kalman import ExtendedKalmanFilter
+
+from kangaroo_pin.errors import EstimationError, ParameterError
 from kangaroo_pin.estimation import PitchEkf, PitchEkfConfig
 from kangaroo_pin.estimation import ekf as ekf_mod
 from kangaroo_pin.estimation.kernels import propagate_covariance
-
-from kangaroo_pin.errors import EstimationError, ParameterError
 from kangaroo_pin.model import load_robot
 from kangaroo_pin.robot.ir_sensor import (
     AdcConfig,
@@ -255,7 +255,7 @@ def test_nan_imu_is_rejected_and_never_enters_the_state(geometry):
     ref, _ = _warm(geometry)
     bad = ImuSample(t, np.array([0.0, math.nan, 0.0]), np.array([0.0, 0.0, G]))
     est = f.update(sample(t, bad))
-    est_ref = ref.update(sample(t, None))       # a missing reading: the same hold-and-inflate path
+    ref.update(sample(t, None))  # a missing reading: the same hold-and-inflate path
     assert est.rejections[0].reason == ekf_mod.IMU_NOT_FINITE
     assert "imu_missing" in est.flags
     assert np.all(np.isfinite(f.x)) and np.all(np.isfinite(f.P))

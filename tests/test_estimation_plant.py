@@ -11,9 +11,9 @@ import math
 
 import numpy as np
 import pytest
+
 from kangaroo_pin.control.controller import Controller, ControllerConfig
 from kangaroo_pin.estimation import ComplementaryFilter, MadgwickFilter, PitchEkf
-
 from kangaroo_pin.sim.backend_sim import SimBackend, SimConfig
 
 

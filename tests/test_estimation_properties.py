@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from kangaroo_pin.estimation import PitchEkf, PitchEkfConfig
 
+from kangaroo_pin.estimation import PitchEkf, PitchEkfConfig
 from kangaroo_pin.robot.ir_sensor import AdcConfig, IrConfig, ir_valid_code_range
 from kangaroo_pin.robot.samples import ImuSample, IrSample, SensorSample
 from kangaroo_pin.robot.sensor_geometry import sensor_geometry_from_model

@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 import pytest
+
 from kangaroo_pin.estimation import (
     ComplementaryFilter,
     MadgwickFilter,
@@ -22,7 +23,6 @@ from kangaroo_pin.estimation import (
     pitch_errors,
     run_estimator,
 )
-
 from kangaroo_pin.estimation_study import nees_monte_carlo
 from kangaroo_pin.robot.conventions import STANDARD_GRAVITY_M_PER_S2 as STANDARD_GRAVITY
 from kangaroo_pin.robot.sensor_geometry import sensor_geometry_from_model

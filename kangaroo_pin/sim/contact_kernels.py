@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import astuple, dataclass, fields
+from typing import Any
 
 import numba
 import numpy as np
@@ -82,7 +83,8 @@ class StepScalars:
     @classmethod
     def unpack(cls, P: np.ndarray) -> StepScalars:
         """The record of a packed array (integer fields converted back to int)."""
-        values = [int(x) if f.type in ("int", int) else float(x) for f, x in zip(fields(cls), P)]
+        values: list[Any] = [int(x) if f.type in ("int", int) else float(x)
+                             for f, x in zip(fields(cls), P, strict=True)]
         return cls(*values)
 
 

@@ -38,8 +38,8 @@ def drive_table(motors: Sequence[MotorParams], enabled: bool, spring_stiffness_n
     return drives
 
 
-def joint_index_table(drive_v: Sequence[int], drive_q: Sequence[int], spring_v: Sequence[int],
-                      spring_q: Sequence[int]) -> np.ndarray:
+def joint_index_table(drive_v: Sequence[int] | np.ndarray, drive_q: Sequence[int] | np.ndarray,
+                      spring_v: Sequence[int] | np.ndarray, spring_q: Sequence[int] | np.ndarray) -> np.ndarray:
     """The (2, ndrive + nspring) int64 ``idx`` table: v indices (drives, then springs) over q indices."""
     return np.array([list(drive_v) + list(spring_v), list(drive_q) + list(spring_q)], dtype=np.int64)
 

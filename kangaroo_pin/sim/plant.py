@@ -420,7 +420,7 @@ class Plant:
     def _geometry_and_classify(self, q: np.ndarray, v: np.ndarray) -> int:
         pin.computeJointJacobians(self.model, self.data, q)
         H = self._H
-        _c.pack_placements(*self._oMi_views, H)
+        _c.pack_placements(*self._oMi_views, H)  # type: ignore[call-arg]  # (numba's Dispatcher stub: no *args)
         if not self.terrain.is_flat:
             ter = self._terrain
             _c.anchor_abscissae(H, self._cand_int[:, 0], self._cand_local, ter[0])

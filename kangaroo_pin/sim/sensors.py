@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -151,14 +151,14 @@ class SensorSuite:
         imu = config.imu
         self._gyro_bias = rng.normal(0.0, imu.gyro_initial_bias_std_rad_per_s, 3)
         self._accel_bias = rng.normal(0.0, imu.accel_initial_bias_std_m_per_s2, 3)
-        self._ir_next = {name: None for name in IR_SENSORS}
+        self._ir_next: dict[str, float | None] = {name: None for name in IR_SENSORS}
         self._ir_phase = {name: float(rng.uniform(0.0, config.ir.update_period_s)) for name in IR_SENSORS}
         self._history: deque[tuple[float, dict[str, float]]] = deque()
         self._t_last: float | None = None
         self._imu_next: float | None = None
         self._enc_next: float | None = None
         self._last_out: dict[str, object] = {}
-        self._stuck: dict[int, object] = {}
+        self._stuck: dict[int, Any] = {}
         self._gyro_fault_bias = np.zeros(3)
         self._accel_fault_bias = np.zeros(3)
         # no fault scheduled: the fault terms are zeros and the stuck/dropout checks pass everything through, so

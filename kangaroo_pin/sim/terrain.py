@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -47,7 +48,7 @@ class Terrain:
         if f(0.0) <= 0.0:
             return 0.0
         n = 64
-        t_prev, f_prev = 0.0, f(0.0)
+        t_prev = 0.0
         for k in range(1, n + 1):
             t = max_range_m * k / n
             ft = f(t)
@@ -60,7 +61,7 @@ class Terrain:
                     else:
                         hi = mid
                 return 0.5 * (lo + hi)
-            t_prev, f_prev = t, ft
+            t_prev = t
         return math.inf
 
 
@@ -106,8 +107,8 @@ class HeightProfile(Terrain):
         vectorised: height_fn/slope_fn accept numpy arrays.
     """
 
-    height_fn: Callable[[float], float]
-    slope_fn: Callable[[float], float] | None = None
+    height_fn: Callable[[Any], Any]
+    slope_fn: Callable[[Any], Any] | None = None
     vectorised: bool = False
 
     def height_m(self, x_m: float) -> float:
