@@ -52,16 +52,19 @@ def _python_for(commit: str, workdir: Path) -> tuple[Path, Path]:
     env_dir = workdir / "venv"
     venv.EnvBuilder(system_site_packages=True, with_pip=True).create(env_dir)
     python = env_dir / "bin" / "python"
-    subprocess.run([str(python), "-m", "pip", "install", "-q", "--no-deps", "-e", str(tree)], check=True,
-                   capture_output=True)
+    subprocess.run(
+        [str(python), "-m", "pip", "install", "-q", "--no-deps", "-e", str(tree)], check=True, capture_output=True
+    )
     return python, tree
 
 
 def _measure(python: Path, tree: Path, seconds: float) -> dict[str, float]:
     code = _PROBE.format(bench=str(tree / "benchmarks"), seconds=seconds)
-    out = subprocess.run([str(python), "-c", code], check=True, capture_output=True, text=True, cwd=tempfile.gettempdir())
+    out = subprocess.run(
+        [str(python), "-c", code], check=True, capture_output=True, text=True, cwd=tempfile.gettempdir()
+    )
     line = next(x for x in out.stdout.splitlines() if x.startswith("AB-RESULT "))
-    r = json.loads(line[len("AB-RESULT "):])
+    r = json.loads(line[len("AB-RESULT ") :])
     r["tick_over_reference"] = r["tick_us_mean"] / r["reference_workload_us"]
     return r
 
@@ -74,10 +77,12 @@ def main(argv: list[str] | None = None) -> dict:
     args = ap.parse_args(argv)
     if args.rounds < 1 or not 0.1 <= args.seconds <= 60:
         ap.error("--rounds must be >= 1 and --seconds within [0.1, 60]")
-    base_rev = subprocess.run(["git", "-C", str(ROOT), "rev-parse", args.base], check=True, capture_output=True,
-                              text=True).stdout.strip()
-    head_rev = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], check=True, capture_output=True,
-                              text=True).stdout.strip()
+    base_rev = subprocess.run(
+        ["git", "-C", str(ROOT), "rev-parse", args.base], check=True, capture_output=True, text=True
+    ).stdout.strip()
+    head_rev = subprocess.run(
+        ["git", "-C", str(ROOT), "rev-parse", "HEAD"], check=True, capture_output=True, text=True
+    ).stdout.strip()
     with tempfile.TemporaryDirectory(prefix="kangaroo_ab_") as d:
         base_python, base_tree = _python_for(base_rev, Path(d))
         try:
@@ -91,12 +96,17 @@ def main(argv: list[str] | None = None) -> dict:
         finally:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base_tree)], check=False)
     med = {k: {f: float(np.median([r[f] for r in v])) for f in FIGURES} for k, v in runs.items()}
-    result = {"base_commit": base_rev, "this_commit": head_rev, "rounds": args.rounds,
-              "median": med, "ratio_this_over_base": {f: med["this"][f] / med["base"][f] for f in FIGURES},
-              "runs": runs,
-              "note": "tick figures [us] per controller tick on closed-loop runs against the plant; rtf = simulated "
-                      "over wall time of a 3 s closed-loop experiment without and with the HDF5 log; ratios < 1 for "
-                      "tick times and > 1 for rtf mean this tree is faster"}
+    result = {
+        "base_commit": base_rev,
+        "this_commit": head_rev,
+        "rounds": args.rounds,
+        "median": med,
+        "ratio_this_over_base": {f: med["this"][f] / med["base"][f] for f in FIGURES},
+        "runs": runs,
+        "note": "tick figures [us] per controller tick on closed-loop runs against the plant; rtf = simulated "
+        "over wall time of a 3 s closed-loop experiment without and with the HDF5 log; ratios < 1 for "
+        "tick times and > 1 for rtf mean this tree is faster",
+    }
     return write_results("ab_speed", result)
 
 

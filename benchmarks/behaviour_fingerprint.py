@@ -27,8 +27,19 @@ from headline import CASES, case_config  # noqa: E402
 
 from kangaroo_pin.experiment import run_experiment  # noqa: E402
 
-FIGURES = ("strides_completed", "completed", "failure_cause", "failure_time_s", "pitch_rms_deg", "pitch_max_deg",
-           "estimate_rms_error_deg", "forward_speed_m_per_s", "qp_failures", "qp_solves", "sim_time_s")
+FIGURES = (
+    "strides_completed",
+    "completed",
+    "failure_cause",
+    "failure_time_s",
+    "pitch_rms_deg",
+    "pitch_max_deg",
+    "estimate_rms_error_deg",
+    "forward_speed_m_per_s",
+    "qp_failures",
+    "qp_solves",
+    "sim_time_s",
+)
 
 
 def one(job: tuple[str, int, int]) -> dict[str, Any]:
@@ -39,6 +50,7 @@ def one(job: tuple[str, int, int]) -> dict[str, Any]:
 
 def differences(a: list[dict[str, Any]], b: list[dict[str, Any]]) -> list[str]:
     """One line per run whose figures differ between fingerprints ``a`` and ``b`` (NaN equals NaN)."""
+
     def same(x: Any, y: Any) -> bool:
         return x == y or (isinstance(x, float) and isinstance(y, float) and math.isnan(x) and math.isnan(y))
 

@@ -56,10 +56,17 @@ def tick_timings(seconds: float = 3.0, seeds: int = 3) -> dict:
         ekf_us.append((time.perf_counter() - t0) / len(samples) * 1e6)
         del ekf_update
     a = np.array(per_tick) * 1e6
-    return {"ticks_timed": int(a.size), "tick_us_mean": float(a.mean()), "tick_us_median": float(np.median(a)),
-            "tick_us_p99": float(np.percentile(a, 99)), "tick_us_max": float(a.max()),
-            "osqp_solve_us_mean": float(np.mean(qp_us)) if qp_us else None,
-            "ekf_update_us_mean": float(np.mean(ekf_us)), "budget_us": 2000.0, "target_us": 200.0}
+    return {
+        "ticks_timed": int(a.size),
+        "tick_us_mean": float(a.mean()),
+        "tick_us_median": float(np.median(a)),
+        "tick_us_p99": float(np.percentile(a, 99)),
+        "tick_us_max": float(a.max()),
+        "osqp_solve_us_mean": float(np.mean(qp_us)) if qp_us else None,
+        "ekf_update_us_mean": float(np.mean(ekf_us)),
+        "budget_us": 2000.0,
+        "target_us": 200.0,
+    }
 
 
 def experiment_rtf() -> dict:
@@ -70,8 +77,11 @@ def experiment_rtf() -> dict:
         with tempfile.TemporaryDirectory() as d:
             cfg = ExperimentConfig(strides=30, seed=0, max_time_s=3.0)
             r = run_experiment(cfg, Path(d) / "run" if logged else None, progress=False)
-            out["logged" if logged else "unlogged"] = {"sim_time_s": r.sim_time_s, "wall_time_s": r.wall_time_s,
-                                                        "real_time_factor": r.sim_time_s / r.wall_time_s}
+            out["logged" if logged else "unlogged"] = {
+                "sim_time_s": r.sim_time_s,
+                "wall_time_s": r.wall_time_s,
+                "real_time_factor": r.sim_time_s / r.wall_time_s,
+            }
     out["target_real_time_factor"] = 10.0
     return out
 
@@ -104,10 +114,13 @@ def main() -> dict:
     ref = 0.5 * (ref_before + ref_after)
     tick["reference_workload_us"] = ref
     tick["tick_over_reference"] = tick["tick_us_mean"] / ref
-    result = {"machine": {"cpus": os.cpu_count(), "load_avg_1min": os.getloadavg()[0]},
-              "controller_tick": tick, "closed_loop_experiment": experiment_rtf(),
-              "note": "absolute times vary by tens of percent between runs on this machine; tick_over_reference "
-                      "(the tick against one ABA + one computeMinverse timed in the same run) is the stable figure"}
+    result = {
+        "machine": {"cpus": os.cpu_count(), "load_avg_1min": os.getloadavg()[0]},
+        "controller_tick": tick,
+        "closed_loop_experiment": experiment_rtf(),
+        "note": "absolute times vary by tens of percent between runs on this machine; tick_over_reference "
+        "(the tick against one ABA + one computeMinverse timed in the same run) is the stable figure",
+    }
     return write_results("controller", result)
 
 

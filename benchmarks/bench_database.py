@@ -17,6 +17,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _results import RESULTS, write_results  # noqa: E402
+
 from kangaroo_pin.control.database import (
     Grid,
     build_database,
@@ -29,8 +30,10 @@ from kangaroo_pin.robot.conventions import PAPER_TOUCHDOWN  # noqa: E402
 
 def time_lookups(db, mode: str, n: int = 2000) -> float:
     rng = np.random.default_rng(0)
-    conds = [(1.4 + 0.2 * rng.random(), math.radians(40 + 6 * rng.random()), math.radians(54 + 6 * rng.random()))
-             for _ in range(n)]
+    conds = [
+        (1.4 + 0.2 * rng.random(), math.radians(40 + 6 * rng.random()), math.radians(54 + 6 * rng.random()))
+        for _ in range(n)
+    ]
     if mode == "exact":
         conds = [(PAPER_TOUCHDOWN.speed_m_per_s, PAPER_TOUCHDOWN.alpha_rad, PAPER_TOUCHDOWN.beta_rad)] * n
     db.lookup(*conds[0], mode)  # warm

@@ -70,8 +70,11 @@ def propagate_covariance_numpy(F: np.ndarray, P: np.ndarray, Q: np.ndarray, out:
     out[:] = F @ P @ F.T + Q
 
 
-VARIANTS: dict[str, Callable] = {"numpy": propagate_covariance_numpy, "numba_plain": kernels.propagate_covariance,
-                                 "numba_fma": propagate_covariance_fma}
+VARIANTS: dict[str, Callable] = {
+    "numpy": propagate_covariance_numpy,
+    "numba_plain": kernels.propagate_covariance,
+    "numba_fma": propagate_covariance_fma,
+}
 
 
 def _us_per_call(fn: Callable[[], object], n: int) -> float:
@@ -137,17 +140,24 @@ def main() -> dict:
         ekf_module.propagate_covariance = kernels.propagate_covariance
     fastest_product = min(product_us.values())
     fastest_predict = min(predict_us.values())
-    return write_results("ekf_kernel", {
-        "benchmark": "EKF covariance prediction F P F^T + Q (5 x 5): numpy vs plain numba vs FMA numba",
-        "machine": {"platform": platform.platform(), "numpy": np.__version__, "numba": numba.__version__,
-                    "load_average_1min": os.getloadavg()[0]},
-        "product_us": product_us,
-        "product_ratio_to_fastest": {k: v / fastest_product for k, v in product_us.items()},
-        "predict_us": predict_us,
-        "predict_ratio_to_fastest": {k: v / fastest_predict for k, v in predict_us.items()},
-        "agreement_with_numpy": _agreement(rng),
-        "kept": "numba_plain",
-    })
+    return write_results(
+        "ekf_kernel",
+        {
+            "benchmark": "EKF covariance prediction F P F^T + Q (5 x 5): numpy vs plain numba vs FMA numba",
+            "machine": {
+                "platform": platform.platform(),
+                "numpy": np.__version__,
+                "numba": numba.__version__,
+                "load_average_1min": os.getloadavg()[0],
+            },
+            "product_us": product_us,
+            "product_ratio_to_fastest": {k: v / fastest_product for k, v in product_us.items()},
+            "predict_us": predict_us,
+            "predict_ratio_to_fastest": {k: v / fastest_predict for k, v in predict_us.items()},
+            "agreement_with_numpy": _agreement(rng),
+            "kept": "numba_plain",
+        },
+    )
 
 
 if __name__ == "__main__":

@@ -114,9 +114,13 @@ def time_update_paths(samples, geometry, n: int = 3000) -> dict:
     for _ in range(n):
         numpy_joseph(x, P, H, 1e-3, 4e-6)
     t_np = (time.perf_counter() - t0) / n * 1e6
-    return {"predictions_per_tick": calls["predict"] / len(samples),
-            "measurement_updates_per_tick": calls["update"] / len(samples),
-            "one_prediction_us": t_pred, "one_update_filterpy_us": t_fp, "one_update_plain_numpy_joseph_us": t_np}
+    return {
+        "predictions_per_tick": calls["predict"] / len(samples),
+        "measurement_updates_per_tick": calls["update"] / len(samples),
+        "one_prediction_us": t_pred,
+        "one_update_filterpy_us": t_fp,
+        "one_update_plain_numpy_joseph_us": t_np,
+    }
 
 
 def accuracy(seeds: list[int], geometry, faults=(), hop_cfg: HoppingConfig | None = None) -> dict:
@@ -125,16 +129,26 @@ def accuracy(seeds: list[int], geometry, faults=(), hop_cfg: HoppingConfig | Non
     mask = hop.t_s >= hop_cfg.stand_s + hop_cfg.launch_s
     rows: dict[str, list[dict]] = {"ekf": [], "complementary": [], "madgwick": []}
     for seed in seeds:
-        run = simulate_sensors(hop, SensorSuiteConfig(faults=tuple(faults)), rng=np.random.default_rng(seed),
-                               geometry=geometry)
-        for name, est in (("ekf", PitchEkf(PitchEkfConfig(), model=geometry)), ("complementary",
-                          ComplementaryFilter()), ("madgwick", MadgwickFilter())):
+        run = simulate_sensors(
+            hop, SensorSuiteConfig(faults=tuple(faults)), rng=np.random.default_rng(seed), geometry=geometry
+        )
+        for name, est in (
+            ("ekf", PitchEkf(PitchEkfConfig(), model=geometry)),
+            ("complementary", ComplementaryFilter()),
+            ("madgwick", MadgwickFilter()),
+        ):
             log = run_estimator(est, run.samples, keep_covariance=False)
             e = pitch_errors(log, hop.pitch_rad, mask)
             fl = pitch_errors(log, hop.pitch_rad, mask & hop.in_flight)
             st = pitch_errors(log, hop.pitch_rad, mask & ~hop.in_flight)
-            rows[name].append({"rmse_deg": e["rmse_deg"], "max_deg": e["max_deg"], "flight_rmse_deg": fl["rmse_deg"],
-                               "stance_rmse_deg": st["rmse_deg"]})
+            rows[name].append(
+                {
+                    "rmse_deg": e["rmse_deg"],
+                    "max_deg": e["max_deg"],
+                    "flight_rmse_deg": fl["rmse_deg"],
+                    "stance_rmse_deg": st["rmse_deg"],
+                }
+            )
     out = {}
     for name, rs in rows.items():
         out[name] = {k: float(np.mean([r[k] for r in rs])) for k in rs[0]}
@@ -161,53 +175,80 @@ def main() -> None:
     acc = accuracy(seeds, geometry)
     t0 = 2.5
     fault_cases = {
-        "ir_dropout_200ms": (FaultConfig("ir_front", "dropout", t0, t0 + 0.2),
-                             FaultConfig("ir_rear", "dropout", t0, t0 + 0.2)),
-        "ir_outlier_spikes_10pct_0.4V": (FaultConfig("ir_front", "spike", 1.5, magnitude=0.4, probability=0.1),
-                                         FaultConfig("ir_rear", "spike", 1.5, magnitude=0.4, probability=0.1)),
+        "ir_dropout_200ms": (
+            FaultConfig("ir_front", "dropout", t0, t0 + 0.2),
+            FaultConfig("ir_rear", "dropout", t0, t0 + 0.2),
+        ),
+        "ir_outlier_spikes_10pct_0.4V": (
+            FaultConfig("ir_front", "spike", 1.5, magnitude=0.4, probability=0.1),
+            FaultConfig("ir_rear", "spike", 1.5, magnitude=0.4, probability=0.1),
+        ),
         "gyro_bias_step_2deg_per_s": (FaultConfig("gyro", "bias_step", t0, magnitude=2 * DEG, axis=1),),
     }
     faults = {name: accuracy(seeds[:3], geometry, f)["ekf"] for name, f in fault_cases.items()}
     nees_traj = hopping_trajectory(HoppingConfig(stand_s=0.0, run_s=3.0))
     res = nees_monte_carlo(nees_traj, runs=50, run_ticks=300, seed=0, geometry=geometry)
     result = {
-        "machine": {"python": platform.python_version(), "numpy": np.__version__, "cpus": os.cpu_count(),
-                    "platform": platform.platform()},
-        "data": {"trajectory": dataclasses.asdict(hop_cfg), "scored": "hopping part only (after stand + launch)",
-                 "seeds": seeds},
+        "machine": {
+            "python": platform.python_version(),
+            "numpy": np.__version__,
+            "cpus": os.cpu_count(),
+            "platform": platform.platform(),
+        },
+        "data": {
+            "trajectory": dataclasses.asdict(hop_cfg),
+            "scored": "hopping part only (after stand + launch)",
+            "seeds": seeds,
+        },
         "timing_us_per_update": timing,
         "target_us": 50.0,
         "accuracy_pitch": acc,
         "faults_ekf_pitch": faults,
-        "nees_monte_carlo": {"runs": 50, "ticks_per_run": 300, "mean_anees": res.mean_anees,
-                             "bounds_95": list(res.bounds), "fraction_of_ticks_inside": res.fraction_inside,
-                             "per_state_e2_over_P": res.per_state.tolist(), "states": 5},
+        "nees_monte_carlo": {
+            "runs": 50,
+            "ticks_per_run": 300,
+            "mean_anees": res.mean_anees,
+            "bounds_95": list(res.bounds),
+            "fraction_of_ticks_inside": res.fraction_inside,
+            "per_state_e2_over_P": res.per_state.tolist(),
+            "states": 5,
+        },
     }
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text(json.dumps(result, indent=2) + "\n")
     t = timing
-    print(f"EKF update: mean {t['mean_us']:.1f} us, median {t['median_us']:.1f} us, p99 {t['p99_us']:.1f} us, "
-          f"max {t['max_us']:.1f} us per 500 Hz tick (target 50 us; {100 * t['fraction_of_2ms_tick']:.1f} % of "
-          f"the 2 ms tick); ticks with an IR reading {t['mean_us_ticks_with_ir']:.1f} us, without "
-          f"{t['mean_us_ticks_without_ir']:.1f} us; load avg {t['load_average_1min_before_after']}")
+    print(
+        f"EKF update: mean {t['mean_us']:.1f} us, median {t['median_us']:.1f} us, p99 {t['p99_us']:.1f} us, "
+        f"max {t['max_us']:.1f} us per 500 Hz tick (target 50 us; {100 * t['fraction_of_2ms_tick']:.1f} % of "
+        f"the 2 ms tick); ticks with an IR reading {t['mean_us_ticks_with_ir']:.1f} us, without "
+        f"{t['mean_us_ticks_without_ir']:.1f} us; load avg {t['load_average_1min_before_after']}"
+    )
     b = t["breakdown"]
-    print(f"per tick: {b['predictions_per_tick']:.2f} predictions (replay of delayed IR) and "
-          f"{b['measurement_updates_per_tick']:.2f} updates; one prediction {b['one_prediction_us']:.1f} us, one "
-          f"update via filterpy {b['one_update_filterpy_us']:.1f} us (plain numpy Joseph "
-          f"{b['one_update_plain_numpy_joseph_us']:.1f} us)")
+    print(
+        f"per tick: {b['predictions_per_tick']:.2f} predictions (replay of delayed IR) and "
+        f"{b['measurement_updates_per_tick']:.2f} updates; one prediction {b['one_prediction_us']:.1f} us, one "
+        f"update via filterpy {b['one_update_filterpy_us']:.1f} us (plain numpy Joseph "
+        f"{b['one_update_plain_numpy_joseph_us']:.1f} us)"
+    )
     print(f"\npitch while hopping, mean over {len(seeds)} seeds (worst seed):")
     print(f"{'estimator':<15}{'RMSE deg':>18}{'max deg':>18}{'flight RMSE':>13}{'stance RMSE':>13}")
     for name in ("ekf", "complementary", "madgwick"):
         a = acc[name]
-        print(f"{name:<15}{a['rmse_deg']:>10.3f} ({a['rmse_deg_worst_seed']:.3f}){a['max_deg']:>10.3f} "
-              f"({a['max_deg_worst_seed']:.3f}){a['flight_rmse_deg']:>13.3f}{a['stance_rmse_deg']:>13.3f}")
-    print(f"baseline / EKF RMSE: complementary {acc['ratio_complementary_over_ekf']:.1f}x, "
-          f"madgwick {acc['ratio_madgwick_over_ekf']:.1f}x")
+        print(
+            f"{name:<15}{a['rmse_deg']:>10.3f} ({a['rmse_deg_worst_seed']:.3f}){a['max_deg']:>10.3f} "
+            f"({a['max_deg_worst_seed']:.3f}){a['flight_rmse_deg']:>13.3f}{a['stance_rmse_deg']:>13.3f}"
+        )
+    print(
+        f"baseline / EKF RMSE: complementary {acc['ratio_complementary_over_ekf']:.1f}x, "
+        f"madgwick {acc['ratio_madgwick_over_ekf']:.1f}x"
+    )
     for name, a in faults.items():
         print(f"EKF with {name}: RMSE {a['rmse_deg']:.3f} deg, max {a['max_deg']:.3f} deg")
-    print(f"NEES (50 runs x 0.6 s, 5 states): mean ANEES {res.mean_anees:.2f}, 95 % bounds "
-          f"[{res.bounds[0]:.2f}, {res.bounds[1]:.2f}], {100 * res.fraction_inside:.0f} % of ticks inside; "
-          f"per-state e^2/P {np.round(res.per_state, 2).tolist()}")
+    print(
+        f"NEES (50 runs x 0.6 s, 5 states): mean ANEES {res.mean_anees:.2f}, 95 % bounds "
+        f"[{res.bounds[0]:.2f}, {res.bounds[1]:.2f}], {100 * res.fraction_inside:.0f} % of ticks inside; "
+        f"per-state e^2/P {np.round(res.per_state, 2).tolist()}"
+    )
     print(f"\nwrote {OUT}")
 
 

@@ -67,18 +67,25 @@ def main(rounds: int = 7) -> dict:
             qp._osqp_solve = fn
             dt, solutions[name] = replay(qp, problems)
             per_path[name].append(dt)
-        identical &= all(np.array_equal(a, b, equal_nan=True) for a, b in zip(solutions["private"],
-                                                                                 solutions["public"]))
+        identical &= all(
+            np.array_equal(a, b, equal_nan=True) for a, b in zip(solutions["private"], solutions["public"])
+        )
     private_us = float(np.median(per_path["private"])) * 1e6
     public_us = float(np.median(per_path["public"])) * 1e6
-    result = {"machine": {"cpus": os.cpu_count(), "load_avg_1min": os.getloadavg()[0]},
-              "osqp_version": __import__("osqp").__version__,
-              "problems": len(problems), "problems_solved_by_osqp": n_osqp, "rounds": rounds,
-              "private_us_per_tick": private_us, "public_us_per_tick": public_us,
-              "public_minus_private_us": public_us - private_us, "public_over_private": public_us / private_us,
-              "solutions_bit_identical": bool(identical),
-              "note": "PitchQp.solve_problem per tick (median over rounds), the same recorded problems on both "
-                      "paths; the public path is used when it costs less than ~10 us a tick more"}
+    result = {
+        "machine": {"cpus": os.cpu_count(), "load_avg_1min": os.getloadavg()[0]},
+        "osqp_version": __import__("osqp").__version__,
+        "problems": len(problems),
+        "problems_solved_by_osqp": n_osqp,
+        "rounds": rounds,
+        "private_us_per_tick": private_us,
+        "public_us_per_tick": public_us,
+        "public_minus_private_us": public_us - private_us,
+        "public_over_private": public_us / private_us,
+        "solutions_bit_identical": bool(identical),
+        "note": "PitchQp.solve_problem per tick (median over rounds), the same recorded problems on both "
+        "paths; the public path is used when it costs less than ~10 us a tick more",
+    }
     return write_results("qp_api", result)
 
 

@@ -45,8 +45,14 @@ def scipy_stride(v, alpha, beta, rtol=1e-9, atol=1e-12, params=P):
 
     Returns (stance_time, alpha_next) or (nan, nan) on failure.
     """
-    m, r, l_bar, k, g, phi0 = (params.mass_kg, params.rim_radius_m, params.l_bar_m, params.stiffness_nm_per_rad,
-                               params.gravity_m_per_s2, params.phi0_rad)
+    m, r, l_bar, k, g, phi0 = (
+        params.mass_kg,
+        params.rim_radius_m,
+        params.l_bar_m,
+        params.stiffness_nm_per_rad,
+        params.gravity_m_per_s2,
+        params.phi0_rad,
+    )
     y0 = touchdown_state(v, alpha, beta, params)
     theta0 = y0[0]
 
@@ -79,6 +85,7 @@ def scipy_stride(v, alpha, beta, rtol=1e-9, atol=1e-12, params=P):
 
 def scipy_fixed_points(v, beta):
     """The same algorithm as find_fixed_points, with the scipy stride."""
+
     def f(a):
         return scipy_stride(v, a, beta)[1]
 
@@ -141,10 +148,16 @@ def main() -> dict:
     fp = find_fixed_points(v, beta)
     fp0 = fp[0]
     study = eigenvalue_step_study(v, fp0.alpha_rad, beta)
-    beta_star = brentq(lambda b: stride(v, alpha, b, history=False).next_alpha_rad - alpha, math.radians(56.0),
-                       math.radians(60.0), xtol=1e-13)
-    lam_44 = (stride(v, alpha + 1e-5, beta_star, history=False).next_alpha_rad
-              - stride(v, alpha - 1e-5, beta_star, history=False).next_alpha_rad) / 2e-5
+    beta_star = brentq(
+        lambda b: stride(v, alpha, b, history=False).next_alpha_rad - alpha,
+        math.radians(56.0),
+        math.radians(60.0),
+        xtol=1e-13,
+    )
+    lam_44 = (
+        stride(v, alpha + 1e-5, beta_star, history=False).next_alpha_rad
+        - stride(v, alpha - 1e-5, beta_star, history=False).next_alpha_rad
+    ) / 2e-5
 
     # stiffness evidence: one leg (16.2) vs both legs in parallel (32.4)
     one_leg = RSlipParams(stiffness_nm_per_rad=16.2)
@@ -156,33 +169,49 @@ def main() -> dict:
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform()},
         "stride": {
             "condition": {"speed_m_per_s": v, "alpha_deg": 44.0, "beta_deg": 58.0},
-            "ours_s": t_ours, "ours_with_history_s": t_ours_hist, "scipy_dop853_rtol1e-9_s": t_base,
-            "speedup": t_base / t_ours, "speedup_with_history": t_base / t_ours_hist,
+            "ours_s": t_ours,
+            "ours_with_history_s": t_ours_hist,
+            "scipy_dop853_rtol1e-9_s": t_base,
+            "speedup": t_base / t_ours,
+            "speedup_with_history": t_base / t_ours_hist,
             "stance_time_reference_s": t_ref,
-            "stance_time_rel_error_ours": err_ours, "stance_time_rel_error_scipy": err_base,
+            "stance_time_rel_error_ours": err_ours,
+            "stance_time_rel_error_scipy": err_base,
             "first_call_s": first_call_s,
-            "method": "numba fixed-step 8th-order Dormand-Prince RK, h = tau/8 = %.3g s (energy-checked, steps "
-                      "refined only near a singular leg), Hermite + Newton event location on the last step" % (
-                          default_step_s(P)),
+            "method": f"numba fixed-step 8th-order Dormand-Prince RK, h = tau/8 = {default_step_s(P):.3g} s "
+            "(energy-checked, steps refined only near a singular leg), Hermite + Newton event location on the last "
+            "step",
         },
         "fig3_map": {
-            "speeds_m_per_s": SPEEDS, "n_betas": len(BETAS), "ours_s": t_map, "n_fixed_points": len(pts),
+            "speeds_m_per_s": SPEEDS,
+            "n_betas": len(BETAS),
+            "ours_s": t_map,
+            "n_fixed_points": len(pts),
             "n_stable": sum(p.stable for p in pts),
-            "scipy_subset_jobs": len(subset), "scipy_subset_s": t_base_subset,
-            "scipy_full_map_extrapolated_s": t_base_map_est, "speedup_extrapolated": t_base_map_est / t_map,
+            "scipy_subset_jobs": len(subset),
+            "scipy_subset_s": t_base_subset,
+            "scipy_full_map_extrapolated_s": t_base_map_est,
+            "speedup_extrapolated": t_base_map_est / t_map,
             "max_alpha_star_difference_ours_vs_scipy_rad": agree,
         },
         "default_condition": {
-            "stance_time_s": res.stance_time_s, "flight_time_s": res.flight_time_s, "period_s": res.period_s,
-            "liftoff_angle_deg": math.degrees(res.liftoff_angle_rad), "apex_height_m": res.apex_height_m,
+            "stance_time_s": res.stance_time_s,
+            "flight_time_s": res.flight_time_s,
+            "period_s": res.period_s,
+            "liftoff_angle_deg": math.degrees(res.liftoff_angle_rad),
+            "apex_height_m": res.apex_height_m,
             "mean_forward_speed_m_per_s": res.mean_forward_speed_m_per_s,
-            "next_alpha_deg": math.degrees(res.next_alpha_rad), "rim_roll_deg": math.degrees(res.rim_roll_rad),
-            "arc_margin_deg": math.degrees(res.arc_margin_rad), "max_ground_force_n": res.max_ground_force_n,
+            "next_alpha_deg": math.degrees(res.next_alpha_rad),
+            "rim_roll_deg": math.degrees(res.rim_roll_rad),
+            "arc_margin_deg": math.degrees(res.arc_margin_rad),
+            "max_ground_force_n": res.max_ground_force_n,
             "fixed_point_alpha_star_deg_at_beta_58": math.degrees(fp0.alpha_rad),
-            "fixed_point_eigenvalue": fp0.eigenvalue, "fixed_point_stable": fp0.stable,
+            "fixed_point_eigenvalue": fp0.eigenvalue,
+            "fixed_point_stable": fp0.stable,
             "fixed_point_residual_rad": fp0.residual_rad,
             "eigenvalue_step_study": [[s, lam] for s, lam in study],
-            "beta_star_deg_for_alpha_44": math.degrees(beta_star), "eigenvalue_at_alpha_44_beta_star": lam_44,
+            "beta_star_deg_for_alpha_44": math.degrees(beta_star),
+            "eigenvalue_at_alpha_44_beta_star": lam_44,
         },
         "stiffness_evidence": {
             "one_leg_16.2_cause_at_default": one.cause.value,

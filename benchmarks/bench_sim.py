@@ -85,9 +85,16 @@ def _scenario(robot, name: str, sim_time_s: float = 1.0) -> dict:
     run()  # warm-up (numba cache load)
     wall = _best_of(run)
     sim = n * plant.dt
-    return {"scenario": name, "steps": n, "sim_time_s": sim, "wall_time_s": wall, "steps_per_s": n / wall,
-            "us_per_step": wall / n * 1e6, "real_time_factor": sim / wall,
-            "contact_step_fraction": 1.0 - plant.smooth_steps / max(plant.steps, 1)}
+    return {
+        "scenario": name,
+        "steps": n,
+        "sim_time_s": sim,
+        "wall_time_s": wall,
+        "steps_per_s": n / wall,
+        "us_per_step": wall / n * 1e6,
+        "real_time_factor": sim / wall,
+        "contact_step_fraction": 1.0 - plant.smooth_steps / max(plant.steps, 1),
+    }
 
 
 def _backend(robot, sim_time_s: float = 1.0, keep_truth_log: bool = True) -> dict:
@@ -102,8 +109,14 @@ def _backend(robot, sim_time_s: float = 1.0, keep_truth_log: bool = True) -> dic
     run()
     wall = _best_of(run, 2)
     name = "backend (truth log)" if keep_truth_log else "backend (no truth log)"
-    return {"scenario": name, "ticks": ticks, "sim_time_s": sim_time_s, "wall_time_s": wall,
-            "real_time_factor": sim_time_s / wall, "us_per_tick": wall / ticks * 1e6}
+    return {
+        "scenario": name,
+        "ticks": ticks,
+        "sim_time_s": sim_time_s,
+        "wall_time_s": wall,
+        "real_time_factor": sim_time_s / wall,
+        "us_per_tick": wall / ticks * 1e6,
+    }
 
 
 def _per_call_costs(robot) -> dict:
@@ -134,13 +147,42 @@ def _per_call_costs(robot) -> dict:
         "pin.aba": t(lambda: pin.aba(m, d, qq, vv, tau)),
         "pin.computeMinverse": t(lambda: pin.computeMinverse(m, d, qq)),
         "kernel pack_placements": t(lambda: _c.pack_placements(*plant._oMi_views, plant._H)),
-        "kernel step_geometry (candidates, rows, active set)": t(lambda: _c.step_geometry(
-            plant._H, plant._Jview, qq, vv, plant._cand_int, plant._cand_local, plant._mask, plant._P,
-            plant._terrain, plant._geom, plant._rows, plant._act, plant._flags)),
+        "kernel step_geometry (candidates, rows, active set)": t(
+            lambda: _c.step_geometry(
+                plant._H,
+                plant._Jview,
+                qq,
+                vv,
+                plant._cand_int,
+                plant._cand_local,
+                plant._mask,
+                plant._P,
+                plant._terrain,
+                plant._geom,
+                plant._rows,
+                plant._act,
+                plant._flags,
+            )
+        ),
         "kernel generalized_torques (drives + springs)": t(lambda: plant._torques(qq, vv)),
-        f"kernel contact_step (Delassus + PGS, {nact} contacts)": t(lambda: _c.contact_step(
-            plant._Minv_view, qq, vv, a, plant._geom, plant._rows, plant._act, nact, plant._flags, plant._P, qn,
-            vn, imp, info)),
+        f"kernel contact_step (Delassus + PGS, {nact} contacts)": t(
+            lambda: _c.contact_step(
+                plant._Minv_view,
+                qq,
+                vv,
+                a,
+                plant._geom,
+                plant._rows,
+                plant._act,
+                nact,
+                plant._flags,
+                plant._P,
+                qn,
+                vn,
+                imp,
+                info,
+            )
+        ),
         "kernel rk_stage": t(lambda: _rk.rk_stage(qq, vv, vv, a, 1e-4, qn, vn)),
     }
 
@@ -160,9 +202,15 @@ def _cprofile(robot) -> list[dict]:
     prof.disable()
     stats = pstats.Stats(prof, stream=io.StringIO())
     rows = []
-    for (file, line, func), (cc, nc, tt, ct, _) in stats.stats.items():
-        rows.append({"function": f"{Path(file).name}:{func}", "calls_per_step": nc / n,
-                     "self_us_per_step": tt / n * 1e6, "cumulative_us_per_step": ct / n * 1e6})
+    for (file, _line, func), (_cc, nc, tt, ct, _) in stats.stats.items():
+        rows.append(
+            {
+                "function": f"{Path(file).name}:{func}",
+                "calls_per_step": nc / n,
+                "self_us_per_step": tt / n * 1e6,
+                "cumulative_us_per_step": ct / n * 1e6,
+            }
+        )
     rows.sort(key=lambda r: -r["self_us_per_step"])
     return rows[:12]
 
@@ -178,9 +226,13 @@ def main() -> int:
     stride = next(s for s in scenarios if s["scenario"] == "stride")
     result = {
         "benchmark": "plant (kangaroo_pin.sim) on one core",
-        "machine": {"platform": platform.platform(), "python": platform.python_version(),
-                    "pinocchio": pin.__version__, "cpus": os.cpu_count(),
-                    "load_average_1min": os.getloadavg()[0]},
+        "machine": {
+            "platform": platform.platform(),
+            "python": platform.python_version(),
+            "pinocchio": pin.__version__,
+            "cpus": os.cpu_count(),
+            "load_average_1min": os.getloadavg()[0],
+        },
         "physics_step_ms": PlantConfig().dt_s * 1e3,
         "target_real_time_factor": 20.0,
         "stride_real_time_factor": stride["real_time_factor"],

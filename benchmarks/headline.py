@@ -54,10 +54,27 @@ def one(args: tuple[str, int, int]) -> dict:
 
     r = run_experiment(case_config(case, seed, strides), None, progress=False)
     s = r.summary()
-    return {"case": case, "seed": seed, **{k: s[k] for k in (
-        "strides_completed", "completed", "failure_cause", "failure_time_s", "pitch_rms_deg", "pitch_max_deg",
-        "estimate_rms_error_deg", "forward_speed_m_per_s", "rslip_forward_speed_m_per_s",
-        "forward_speed_error_percent", "qp_failures", "real_time_factor")}}
+    return {
+        "case": case,
+        "seed": seed,
+        **{
+            k: s[k]
+            for k in (
+                "strides_completed",
+                "completed",
+                "failure_cause",
+                "failure_time_s",
+                "pitch_rms_deg",
+                "pitch_max_deg",
+                "estimate_rms_error_deg",
+                "forward_speed_m_per_s",
+                "rslip_forward_speed_m_per_s",
+                "forward_speed_error_percent",
+                "qp_failures",
+                "real_time_factor",
+            )
+        },
+    }
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -94,28 +111,41 @@ def main(argv: list[str] | None = None) -> dict:
         n = np.array([r["strides_completed"] for r in rs])
         causes = collections.Counter((r["failure_cause"] or "none").split(" (")[0] for r in rs)
         ft = [r["failure_time_s"] for r in rs if r["failure_time_s"] is not None]
-        table.append({
-            "case": case, "seeds": len(rs), "strides_requested": args.strides,
-            "runs_completed": int(sum(r["completed"] for r in rs)),
-            "strides_min": int(n.min()), "strides_median": float(np.median(n)), "strides_max": int(n.max()),
-            "failure_time_s_median": float(np.median(ft)) if ft else None,
-            "pitch_rms_deg_median": float(np.median([r["pitch_rms_deg"] for r in rs])),
-            "pitch_max_deg_median": float(np.median([r["pitch_max_deg"] for r in rs])),
-            "estimate_rms_error_deg_median": float(np.median([r["estimate_rms_error_deg"] for r in rs])),
-            "forward_speed_m_per_s_median": float(np.nanmedian([r["forward_speed_m_per_s"] for r in rs])),
-            "rslip_forward_speed_m_per_s": rs[0]["rslip_forward_speed_m_per_s"],
-            "failure_causes": dict(causes.most_common()),
-        })
-    result = {"machine": {"cpus": os.cpu_count()}, "wall_time_s": wall,
-              "condition": {"speed_m_per_s": 1.5, "alpha_deg": 44.0, "beta_deg": 58.0}, "table": table,
-              "runs": rows, **({"updates": updates} if updates else {})}
+        table.append(
+            {
+                "case": case,
+                "seeds": len(rs),
+                "strides_requested": args.strides,
+                "runs_completed": int(sum(r["completed"] for r in rs)),
+                "strides_min": int(n.min()),
+                "strides_median": float(np.median(n)),
+                "strides_max": int(n.max()),
+                "failure_time_s_median": float(np.median(ft)) if ft else None,
+                "pitch_rms_deg_median": float(np.median([r["pitch_rms_deg"] for r in rs])),
+                "pitch_max_deg_median": float(np.median([r["pitch_max_deg"] for r in rs])),
+                "estimate_rms_error_deg_median": float(np.median([r["estimate_rms_error_deg"] for r in rs])),
+                "forward_speed_m_per_s_median": float(np.nanmedian([r["forward_speed_m_per_s"] for r in rs])),
+                "rslip_forward_speed_m_per_s": rs[0]["rslip_forward_speed_m_per_s"],
+                "failure_causes": dict(causes.most_common()),
+            }
+        )
+    result = {
+        "machine": {"cpus": os.cpu_count()},
+        "wall_time_s": wall,
+        "condition": {"speed_m_per_s": 1.5, "alpha_deg": 44.0, "beta_deg": 58.0},
+        "table": table,
+        "runs": rows,
+        **({"updates": updates} if updates else {}),
+    }
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text(json.dumps(result, indent=2))
     for t in table:
-        print(f"{t['case']:36s} completed {t['runs_completed']:2d}/{t['seeds']}  strides min/med/max "
-              f"{t['strides_min']}/{t['strides_median']:.0f}/{t['strides_max']}  "
-              f"pitch RMS {t['pitch_rms_deg_median']:.1f} deg  "
-              f"speed {t['forward_speed_m_per_s_median']:.2f} m/s  causes {t['failure_causes']}")
+        print(
+            f"{t['case']:36s} completed {t['runs_completed']:2d}/{t['seeds']}  strides min/med/max "
+            f"{t['strides_min']}/{t['strides_median']:.0f}/{t['strides_max']}  "
+            f"pitch RMS {t['pitch_rms_deg_median']:.1f} deg  "
+            f"speed {t['forward_speed_m_per_s_median']:.2f} m/s  causes {t['failure_causes']}"
+        )
     return result
 
 

@@ -3,8 +3,9 @@
 At each touchdown (from the simulation's truth) record the velocity angle alpha_k, the speed V_k and the landing
 angle beta_k the controller played; fit alpha_{k+1} = c + lambda alpha_k + rho beta_k (+ kappa V_k) and
 V_{k+1} likewise, by least squares over several seeds. The stabiliser chooses beta from alpha, which confounds
-the fit: ``--dither-deg`` adds a uniform random offset to each landing angle so beta's own effect shows. The template's linearisation at the commanded condition (what the gait stabiliser
-uses) is printed beside it. Writes benchmarks/results/stride_map.json.
+the fit: ``--dither-deg`` adds a uniform random offset to each landing angle so beta's own effect shows. The
+template's linearisation at the commanded condition (what the gait stabiliser uses) is printed beside it.
+Writes benchmarks/results/stride_map.json.
 
     python benchmarks/stride_map_sysid.py [--seeds 8] [--seconds 12] [--dither-deg 4]
 """
@@ -84,21 +85,36 @@ def main(argv: list[str] | None = None) -> dict:
     from kangaroo_pin.control.gait import GaitStabilizer
     from kangaroo_pin.params import RobotParams
 
-    st = GaitStabilizer.from_rslip(PAPER_TOUCHDOWN.speed_m_per_s, PAPER_TOUCHDOWN.alpha_rad, PAPER_TOUCHDOWN.beta_rad,
-                                   RobotParams().rslip())
+    st = GaitStabilizer.from_rslip(
+        PAPER_TOUCHDOWN.speed_m_per_s, PAPER_TOUCHDOWN.alpha_rad, PAPER_TOUCHDOWN.beta_rad, RobotParams().rslip()
+    )
     result = {
         "strides": len(rows),
         "fit_alpha_beta": {"c": c1[0], "lambda": c1[1], "rho": c1[2], "rms_residual_deg": rms(X1, c1)},
-        "fit_alpha_beta_speed": {"c": c2[0], "lambda": c2[1], "rho": c2[2], "kappa_rad_per_m_per_s": c2[3],
-                                 "rms_residual_deg": rms(X2, c2)},
-        "fit_speed_next": {"c": cv[0], "d_alpha": cv[1], "d_beta": cv[2], "d_speed": cv[3],
-                           "rms_residual_m_per_s": float(np.sqrt(np.mean((X2 @ cv - yv) ** 2)))},
-        "dither_deg": args.dither_deg, "seeds": args.seeds, "seconds": args.seconds,
+        "fit_alpha_beta_speed": {
+            "c": c2[0],
+            "lambda": c2[1],
+            "rho": c2[2],
+            "kappa_rad_per_m_per_s": c2[3],
+            "rms_residual_deg": rms(X2, c2),
+        },
+        "fit_speed_next": {
+            "c": cv[0],
+            "d_alpha": cv[1],
+            "d_beta": cv[2],
+            "d_speed": cv[3],
+            "rms_residual_m_per_s": float(np.sqrt(np.mean((X2 @ cv - yv) ** 2))),
+        },
+        "dither_deg": args.dither_deg,
+        "seeds": args.seeds,
+        "seconds": args.seconds,
         "template_at_commanded_condition": {"lambda": st.lam, "rho": st.rho},
-        "note": (f"with the touchdown speed as a regressor the robot's lambda is {c2[1]:.2f} (template "
-                 f"{st.lam:.2f}) and its rho {c2[2]:.2f} ({c2[2] / st.rho:.0%} of the template's {st.rho:.2f}); "
-                 f"a touchdown 0.1 m/s faster raises the next touchdown angle by {math.degrees(0.1 * c2[3]):.1f} "
-                 "deg"),
+        "note": (
+            f"with the touchdown speed as a regressor the robot's lambda is {c2[1]:.2f} (template "
+            f"{st.lam:.2f}) and its rho {c2[2]:.2f} ({c2[2] / st.rho:.0%} of the template's {st.rho:.2f}); "
+            f"a touchdown 0.1 m/s faster raises the next touchdown angle by {math.degrees(0.1 * c2[3]):.1f} "
+            "deg"
+        ),
     }
     return write_results("stride_map", result)
 

@@ -125,9 +125,15 @@ class BeliefModel:
         roots = [math.remainder(x, 2 * math.pi) for x in (base - a - delta, -base - a - delta)]
         return min(roots, key=abs)
 
-    def estimated_configuration(self, est: Estimate, joint_angles_rad: np.ndarray, joint_rates_rad_per_s: np.ndarray,
-                                stance: bool, spring_rad: float, forward_speed_m_per_s: float
-                                ) -> tuple[np.ndarray, np.ndarray]:
+    def estimated_configuration(
+        self,
+        est: Estimate,
+        joint_angles_rad: np.ndarray,
+        joint_rates_rad_per_s: np.ndarray,
+        stance: bool,
+        spring_rad: float,
+        forward_speed_m_per_s: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
         """(q, v) of the model from the estimate, the encoders' (hip left, hip right, tail) angles [rad] and rates
         [rad/s], and the forward speed taken for the root [m/s].
 
@@ -148,8 +154,9 @@ class BeliefModel:
         v[self.hip_v_indices[0]], v[self.hip_v_indices[1]], v[self.tail_v_index] = joint_rates_rad_per_s
         return q, v
 
-    def stance_contact_model(self, q: np.ndarray, v: np.ndarray, solve_velocity: bool = False
-                             ) -> tuple[np.ndarray, np.ndarray]:
+    def stance_contact_model(
+        self, q: np.ndarray, v: np.ndarray, solve_velocity: bool = False
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The rolling contact of both arcs on flat ground: (J, J-dot v) of its rows [1, m/s^2].
 
         Rows per arc: the rim centre's horizontal velocity minus r times the arc's angular rate (rolling, no
@@ -185,8 +192,14 @@ class BeliefModel:
             drift.append(acc.linear[2])
         return J, np.array(drift)
 
-    def pitch_model(self, q: np.ndarray, v: np.ndarray, joint_torques_nm: tuple[float, float, float], stance: bool,
-                    spring_rad: float) -> PitchModel:
+    def pitch_model(
+        self,
+        q: np.ndarray,
+        v: np.ndarray,
+        joint_torques_nm: tuple[float, float, float],
+        stance: bool,
+        spring_rad: float,
+    ) -> PitchModel:
         """The QP's pitch model at (q, v) with the servos' (hip left, hip right, tail) torques [N m].
 
         In stance: the rolling contact (``v`` is made consistent with it, in place) and the springs' torques
@@ -200,8 +213,18 @@ class BeliefModel:
         if stance:
             for i in self.spring_v_indices:
                 tau[i] = -self.spring_stiffness_nm_per_rad * spring_rad
-        return pitch_model(m, d, q, v, tau, ip=self.pitch_index, it=self.tail_v_index, ih=self.hip_v_indices,
-                           contact_jacobian=J, contact_drift=drift)
+        return pitch_model(
+            m,
+            d,
+            q,
+            v,
+            tau,
+            ip=self.pitch_index,
+            it=self.tail_v_index,
+            ih=self.hip_v_indices,
+            contact_jacobian=J,
+            contact_drift=drift,
+        )
 
     def com_forward_speed(self, imu_forward_speed_m_per_s: float, q: np.ndarray, v: np.ndarray) -> float:
         """Horizontal COM velocity [m/s]: the IMU's plus the COM's velocity relative to the IMU from the joint and

@@ -136,9 +136,16 @@ class ControllerConfig:
         check_range("beta_rad", self.beta_rad, 0.0, 0.5 * math.pi, "rad")
         check_range("control_period_s", self.control_period_s, 0.0, 0.1, "s", low_open=True)
         check_range("pitch_target_rad", self.pitch_target_rad, -0.5, 0.5, "rad")
-        groups = (("servo", ServoConfig), ("stance", StanceConfig), ("qp", PitchQpConfig),
-                  ("gait", GaitStabilizerConfig), ("phase", PhaseDetectorConfig), ("ekf", PitchEkfConfig),
-                  ("hip_motor", MotorParams), ("tail_motor", MotorParams))
+        groups = (
+            ("servo", ServoConfig),
+            ("stance", StanceConfig),
+            ("qp", PitchQpConfig),
+            ("gait", GaitStabilizerConfig),
+            ("phase", PhaseDetectorConfig),
+            ("ekf", PitchEkfConfig),
+            ("hip_motor", MotorParams),
+            ("tail_motor", MotorParams),
+        )
         for name, kind in groups:
             if not isinstance(getattr(self, name), kind):
                 raise ParameterError(f"{name} = {getattr(self, name)!r}: must be a {kind.__name__}")

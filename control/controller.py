@@ -77,8 +77,12 @@ class Controller:
         gait law's choices [rad]), last_forward_speed_estimate (at the last lift-off [m/s], or None).
     """
 
-    def __init__(self, config: ControllerConfig | None = None, robot: KangarooModel | None = None,
-                 database: GaitDatabase | None = None) -> None:
+    def __init__(
+        self,
+        config: ControllerConfig | None = None,
+        robot: KangarooModel | None = None,
+        database: GaitDatabase | None = None,
+    ) -> None:
         self.config = c = config or ControllerConfig()
         self.robot = robot or load_robot()
         self.database = database or load_default_database()
@@ -93,8 +97,9 @@ class Controller:
         self.stabilizer: GaitStabilizer | None = None
         self._speed_loop: ForwardSpeedLoop | None = None
         if self.mode.uses_gait_law and c.gait.enabled:
-            self.stabilizer = GaitStabilizer.from_rslip(c.speed_m_per_s, c.alpha_rad, c.beta_rad,
-                                                        self.database.rslip_params, c.gait)
+            self.stabilizer = GaitStabilizer.from_rslip(
+                c.speed_m_per_s, c.alpha_rad, c.beta_rad, self.database.rslip_params, c.gait
+            )
             self._speed_loop = ForwardSpeedLoop(self.stabilizer)
         self._imu_touchdown_height_m = self.belief.imu_touchdown_height_m(self.entry.beta_rad)
         self._tick = TickContext()
@@ -110,16 +115,18 @@ class Controller:
         self._flight_tail_offset = 0.0
         self.landing_angles: list[float] = []
         b = self.belief
-        self._speed = StanceForwardSpeed(b.rim_radius_m, b.spring_in_hip_m, b.centre_from_spring_m, b.imu_in_body_m,
-                                         self.config.control_period_s)
+        self._speed = StanceForwardSpeed(
+            b.rim_radius_m, b.spring_in_hip_m, b.centre_from_spring_m, b.imu_in_body_m, self.config.control_period_s
+        )
         self.last_forward_speed_estimate: float | None = None
         if self._speed_loop is not None:
             self._speed_loop.reset()
         self.mode.reset()
         self._spring_est = 0.0
         self.ekf = PitchEkf(self.config.ekf, self.robot)
-        self.phase = PhaseDetector(self.config.phase, e.stance_time_s, e.flight_time_s, FLIGHT,
-                                   t0_s - 0.5 * e.flight_time_s)
+        self.phase = PhaseDetector(
+            self.config.phase, e.stance_time_s, e.flight_time_s, FLIGHT, t0_s - 0.5 * e.flight_time_s
+        )
         self._rates = RateEstimator(3)
         self._rates_prev: np.ndarray | None = None
         self._angles = np.array([e.leg_stance.position(0.0), e.leg_stance.position(0.0), e.settings.tail_start_rad])
@@ -190,8 +197,18 @@ class Controller:
         v_l = voltage_for_torque(c.hip_motor, t_l, e_l)
         v_r = voltage_for_torque(c.hip_motor, t_r, e_r)
         v_t = voltage_for_torque(c.tail_motor, t_t, e_t)
-        self.last = TickRecord(t, self.phase.phase, hq, tail_ref[0], (t_l + t_r) / 2.0, t_t, np.array((v_l, v_r, v_t)),
-                               float(est.pitch_rad), float(est.pitch_rate_rad_per_s), qp_res)
+        self.last = TickRecord(
+            t,
+            self.phase.phase,
+            hq,
+            tail_ref[0],
+            (t_l + t_r) / 2.0,
+            t_t,
+            np.array((v_l, v_r, v_t)),
+            float(est.pitch_rad),
+            float(est.pitch_rate_rad_per_s),
+            qp_res,
+        )
         return MotorCommand(v_l, v_r, v_t)
 
     def _read_encoders(self, sample: SensorSample) -> np.ndarray:
@@ -229,11 +246,20 @@ class Controller:
             self._spring_est = self.belief.stance_spring_angle(float(est.pitch_rad), hip_mean, float(est.height_m))
         if stance and sample.imu is not None:
             f = sample.imu.accel_m_per_s2
-            self._speed.add(sample.t_s, float(est.pitch_rad), hip_mean, self._spring_est, True, float(f[0]),
-                            float(f[2]), float(est.accel_bias_z_m_per_s2))
+            self._speed.add(
+                sample.t_s,
+                float(est.pitch_rad),
+                hip_mean,
+                self._spring_est,
+                True,
+                float(f[0]),
+                float(f[2]),
+                float(est.accel_bias_z_m_per_s2),
+            )
 
-    def _servo_torques(self, hip_ref: Reference, tail_ref: Reference, stiff: bool
-                       ) -> tuple[tuple[float, float, float], tuple[Bounds, Bounds, Bounds]]:
+    def _servo_torques(
+        self, hip_ref: Reference, tail_ref: Reference, stiff: bool
+    ) -> tuple[tuple[float, float, float], tuple[Bounds, Bounds, Bounds]]:
         """The servos' torques (PD + inertia feed-forward) for (hip left, hip right, tail) within the drives'
         limits at the present rates, and those limits [N m]."""
         s = self.config.servo
@@ -261,8 +287,11 @@ class Controller:
         if self.phase.phase == STANCE and self._stance_t0 is not None:
             tau = t - self._stance_t0
             q = e.leg_stance
-            hip = (q.position(tau), q.velocity(tau) if tau < q.duration_s else 0.0,
-                   q.acceleration(tau) if tau < q.duration_s else 0.0)
+            hip = (
+                q.position(tau),
+                q.velocity(tau) if tau < q.duration_s else 0.0,
+                q.acceleration(tau) if tau < q.duration_s else 0.0,
+            )
             tail = self._tail_stance.state(tau) if self._tail_stance else (e.settings.tail_start_rad, 0.0, 0.0)
         elif self._leg_flight is None or self._flight_t0 is None:  # before the first touchdown: hold the landing angle
             hip = (e.leg_stance.position(0.0), 0.0, 0.0)
@@ -271,8 +300,11 @@ class Controller:
             tau = t - self._flight_t0
             hip = self._leg_flight.state(tau)
             q = self._flight_tail
-            tail = (q.position(tau) + self._flight_tail_offset, q.velocity(tau) if tau < q.duration_s else 0.0,
-                    q.acceleration(tau) if tau < q.duration_s else 0.0)
+            tail = (
+                q.position(tau) + self._flight_tail_offset,
+                q.velocity(tau) if tau < q.duration_s else 0.0,
+                q.acceleration(tau) if tau < q.duration_s else 0.0,
+            )
         return hip, self.mode.tail_reference(tail, e.settings.tail_start_rad)
 
     def _on_event(self, kind: str, t_event: float, t_now: float) -> None:
@@ -292,8 +324,9 @@ class Controller:
         self.phase.expected_stance_s, self.phase.expected_flight_s = e.stance_time_s, e.flight_time_s
         start = e.settings.tail_start_rad
         qt, qdt = self.mode.stance_tail_start(self._angles[2], self._rates.rate[2], self._tail_ref_rate, start)
-        self._tail_stance = TailStanceProfile(qt, qdt, self.mode.stance_tail_target(qt, start), e.stance_time_s,
-                                              e.settings.tail_stance_slow_fraction)
+        self._tail_stance = TailStanceProfile(
+            qt, qdt, self.mode.stance_tail_target(qt, start), e.stance_time_s, e.settings.tail_stance_slow_fraction
+        )
 
     def _on_liftoff(self, t_event: float, t_now: float) -> None:
         """Estimate the forward speed, run the per-stride loops, choose the coming touchdown and plan the flight."""
@@ -310,10 +343,14 @@ class Controller:
         remaining = e.flight_time_s - (t_now - t_event)
         remaining = self.mode.flight_time(remaining, self._predicted_flight_time(remaining))
         try:
-            self._leg_flight = LegFlightProfile(qh, qdh, nxt.leg_stance.position(0.0),
-                                                self.config.servo.touchdown_leg_rate_scale
-                                                * nxt.leg_stance.velocity(0.0),
-                                                remaining, e.settings.flight_profile)
+            self._leg_flight = LegFlightProfile(
+                qh,
+                qdh,
+                nxt.leg_stance.position(0.0),
+                self.config.servo.touchdown_leg_rate_scale * nxt.leg_stance.velocity(0.0),
+                remaining,
+                e.settings.flight_profile,
+            )
         except (ParameterError, ControlError):
             self._leg_flight = e.leg_flight()
 
@@ -325,8 +362,9 @@ class Controller:
         st, est = self.stabilizer, self._estimate
         if st is None or est is None or self._speed_loop is None:
             return self._next_entry
-        pred = st.predicted_touchdown(est.height_m, est.vertical_velocity_m_per_s, self._imu_touchdown_height_m,
-                                      self.belief.gravity_m_per_s2)
+        pred = st.predicted_touchdown(
+            est.height_m, est.vertical_velocity_m_per_s, self._imu_touchdown_height_m, self.belief.gravity_m_per_s2
+        )
         if pred is None:
             return self._next_entry
         speed, alpha = pred
@@ -345,8 +383,14 @@ class Controller:
         est = self._estimate
         if v_imu is None or est is None:
             return None
-        q, v = self.belief.estimated_configuration(est, self._angles, self._rates.rate, self.phase.phase == STANCE,
-                                                   self._spring_est, self.entry.mean_forward_speed_m_per_s)
+        q, v = self.belief.estimated_configuration(
+            est,
+            self._angles,
+            self._rates.rate,
+            self.phase.phase == STANCE,
+            self._spring_est,
+            self.entry.mean_forward_speed_m_per_s,
+        )
         return self.belief.com_forward_speed(v_imu, q, v)
 
     def _predicted_flight_time(self, nominal_s: float) -> float:
@@ -356,7 +400,7 @@ class Controller:
         if est is None or not (math.isfinite(est.height_m) and math.isfinite(est.vertical_velocity_m_per_s)):
             return nominal_s
         g = self.belief.gravity_m_per_s2
-        disc = est.vertical_velocity_m_per_s ** 2 + 2.0 * g * (est.height_m - self._imu_touchdown_height_m)
+        disc = est.vertical_velocity_m_per_s**2 + 2.0 * g * (est.height_m - self._imu_touchdown_height_m)
         if disc < 0:
             return nominal_s
         t = (est.vertical_velocity_m_per_s + math.sqrt(disc)) / g

@@ -8,7 +8,8 @@ stops). Conditions are never clipped silently.
 
 **Which hip angle**: the quintics describe joint angles relative to the body, as the motors see them, for the
 body pitch at its target (0): hip angle q_hip = zeta/2 - theta - pitch, with theta the R-SLIP rod angle of
-Eq. (1) (docs/rslip.md; the angle conventions in docs/architecture.md). Time runs from touchdown (leg) or lift-off (tail).
+Eq. (1) (docs/rslip.md; the angle conventions in docs/architecture.md). Time runs from touchdown (leg) or lift-off
+(tail).
 
 **File format** (``kangaroo-gait-db``, version 1): a zip (``.npz``) holding ``meta.json`` and one ``.npy`` per
 array, written with fixed zip timestamps so the same build is the same file bit for bit. ``meta.json`` holds the
@@ -104,8 +105,12 @@ class Grid:
         return cls.from_ranges(DEFAULT_SPEEDS, DEFAULT_ALPHAS_DEG, DEFAULT_BETAS_DEG)
 
     @classmethod
-    def from_ranges(cls, speed: tuple[float, float, float], alpha_deg: tuple[float, float, float],
-                    beta_deg: tuple[float, float, float]) -> Grid:
+    def from_ranges(
+        cls,
+        speed: tuple[float, float, float],
+        alpha_deg: tuple[float, float, float],
+        beta_deg: tuple[float, float, float],
+    ) -> Grid:
         """Axes from (start, stop, step) triples, stop included; angles in degrees (the CLI's units)."""
 
         def axis(a, b, s):
@@ -114,8 +119,11 @@ class Grid:
             n = int(round((b - a) / s)) + 1
             return [round(a + i * s, 10) for i in range(n)]
 
-        return cls(tuple(axis(*speed)), tuple(math.radians(x) for x in axis(*alpha_deg)),
-                   tuple(math.radians(x) for x in axis(*beta_deg)))
+        return cls(
+            tuple(axis(*speed)),
+            tuple(math.radians(x) for x in axis(*alpha_deg)),
+            tuple(math.radians(x) for x in axis(*beta_deg)),
+        )
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -132,9 +140,21 @@ class Grid:
 
 # ---------------------------------------------------------------- one condition
 ARRAY_FIELDS: tuple[str, ...] = (
-    "status", "leg_coeffs", "stance_time_s", "flight_time_s", "liftoff_angle_rad", "landing_angle_rad",
-    "tail_coeffs", "leg_fit_residual_rad", "tail_fit_residual_rad", "tail_min_rad", "tail_max_rad",
-    "next_alpha_rad", "mean_forward_speed_m_per_s", "apex_height_m")
+    "status",
+    "leg_coeffs",
+    "stance_time_s",
+    "flight_time_s",
+    "liftoff_angle_rad",
+    "landing_angle_rad",
+    "tail_coeffs",
+    "leg_fit_residual_rad",
+    "tail_fit_residual_rad",
+    "tail_min_rad",
+    "tail_max_rad",
+    "next_alpha_rad",
+    "mean_forward_speed_m_per_s",
+    "apex_height_m",
+)
 
 
 def hip_angle_from_rod_angle(theta_rad: np.ndarray | float, zeta_rad: float, pitch_rad: float = 0.0):
@@ -142,8 +162,9 @@ def hip_angle_from_rod_angle(theta_rad: np.ndarray | float, zeta_rad: float, pit
     return 0.5 * zeta_rad - np.asarray(theta_rad) - pitch_rad
 
 
-def build_condition(speed: float, alpha: float, beta: float, robot, rslip: RSlipParams,
-                    settings: BuildSettings) -> dict:
+def build_condition(
+    speed: float, alpha: float, beta: float, robot, rslip: RSlipParams, settings: BuildSettings
+) -> dict:
     """Everything the database stores for one touchdown condition (NaN where it does not apply)."""
     from kangaroo_pin.rslip import stride  # build-only: the R-SLIP package loads scipy.optimize (~0.4 s)
 
@@ -156,9 +177,14 @@ def build_condition(speed: float, alpha: float, beta: float, robot, rslip: RSlip
     if not res.ok:
         out.update(status=Status.STRIDE_FAILED, cause=res.cause.value)
         return out
-    out.update(stance_time_s=res.stance_time_s, flight_time_s=res.flight_time_s,
-               liftoff_angle_rad=res.liftoff_angle_rad, next_alpha_rad=res.next_alpha_rad,
-               mean_forward_speed_m_per_s=res.mean_forward_speed_m_per_s, apex_height_m=res.apex_height_m)
+    out.update(
+        stance_time_s=res.stance_time_s,
+        flight_time_s=res.flight_time_s,
+        liftoff_angle_rad=res.liftoff_angle_rad,
+        next_alpha_rad=res.next_alpha_rad,
+        mean_forward_speed_m_per_s=res.mean_forward_speed_m_per_s,
+        apex_height_m=res.apex_height_m,
+    )
     q_hip = hip_angle_from_rod_angle(res.theta_rad, rslip.zeta_rad, settings.pitch_target_rad)
     qd_hip = -np.asarray(res.theta_dot_rad_per_s)
     # the quintic meets the R-SLIP's touchdown angle and rate exactly (the landing angle is beta); the flight
@@ -166,27 +192,47 @@ def build_condition(speed: float, alpha: float, beta: float, robot, rslip: RSlip
     leg_q, leg_res = fit_quintic(res.t_s, q_hip, start=(q_hip[0], qd_hip[0]))
     out.update(leg_coeffs=list(leg_q.coeffs), leg_fit_residual_rad=leg_res)
     try:
-        leg = LegFlightProfile(q_lo=leg_q.position(leg_q.duration_s), qd_lo=leg_q.velocity(leg_q.duration_s),
-                               q_td=leg_q.position(0.0), qd_td=leg_q.velocity(0.0), flight_time_s=res.flight_time_s,
-                               settings=settings.flight_profile)
+        leg = LegFlightProfile(
+            q_lo=leg_q.position(leg_q.duration_s),
+            qd_lo=leg_q.velocity(leg_q.duration_s),
+            q_td=leg_q.position(0.0),
+            qd_td=leg_q.velocity(0.0),
+            flight_time_s=res.flight_time_s,
+            settings=settings.flight_profile,
+        )
     except KangarooError as exc:
         out.update(status=Status.LEG_PROFILE_INFEASIBLE, cause=str(exc))
         return out
-    tail = tail_flight_trajectory(robot, leg, tail_start_rad=settings.tail_start_rad,
-                                  pitch_target_rad=settings.pitch_target_rad, steps=settings.tail_steps)
-    stance = TailStanceProfile(tail.quintic.position(tail.quintic.duration_s),
-                               tail.quintic.velocity(tail.quintic.duration_s), settings.tail_start_rad,
-                               res.stance_time_s, settings.tail_stance_slow_fraction)
+    tail = tail_flight_trajectory(
+        robot,
+        leg,
+        tail_start_rad=settings.tail_start_rad,
+        pitch_target_rad=settings.pitch_target_rad,
+        steps=settings.tail_steps,
+    )
+    stance = TailStanceProfile(
+        tail.quintic.position(tail.quintic.duration_s),
+        tail.quintic.velocity(tail.quintic.duration_s),
+        settings.tail_start_rad,
+        res.stance_time_s,
+        settings.tail_stance_slow_fraction,
+    )
     lo = min(tail.range_rad[0], stance.range_rad[0])
     hi = max(tail.range_rad[1], stance.range_rad[1])
-    out.update(tail_coeffs=list(tail.quintic.coeffs), tail_fit_residual_rad=tail.fit_residual_rad,
-               tail_min_rad=lo, tail_max_rad=hi)
+    out.update(
+        tail_coeffs=list(tail.quintic.coeffs),
+        tail_fit_residual_rad=tail.fit_residual_rad,
+        tail_min_rad=lo,
+        tail_max_rad=hi,
+    )
     low_stop = robot.params.tail_lower_limit_rad + settings.tail_margin_rad
     high_stop = robot.params.tail_upper_limit_rad - settings.tail_margin_rad
     if lo < low_stop or hi > high_stop:
-        out.update(status=Status.TAIL_OUT_OF_RANGE,
-                   cause=f"tail would reach [{math.degrees(lo):.1f}, {math.degrees(hi):.1f}] deg; allowed "
-                         f"[{math.degrees(low_stop):.1f}, {math.degrees(high_stop):.1f}] deg")
+        out.update(
+            status=Status.TAIL_OUT_OF_RANGE,
+            cause=f"tail would reach [{math.degrees(lo):.1f}, {math.degrees(hi):.1f}] deg; allowed "
+            f"[{math.degrees(low_stop):.1f}, {math.degrees(high_stop):.1f}] deg",
+        )
     return out
 
 
@@ -212,14 +258,25 @@ class GaitEntry:
     def leg_flight(self) -> LegFlightProfile:
         """The leg's flight profile, continuous with the end and the start of the stance quintic."""
         q = self.leg_stance
-        return LegFlightProfile(q.position(q.duration_s), q.velocity(q.duration_s), q.position(0.0), q.velocity(0.0),
-                                self.flight_time_s, self.settings.flight_profile)
+        return LegFlightProfile(
+            q.position(q.duration_s),
+            q.velocity(q.duration_s),
+            q.position(0.0),
+            q.velocity(0.0),
+            self.flight_time_s,
+            self.settings.flight_profile,
+        )
 
     def tail_stance(self) -> TailStanceProfile:
         """The tail's stance return, continuous with the end of its flight quintic."""
         q = self.tail_flight
-        return TailStanceProfile(q.position(q.duration_s), q.velocity(q.duration_s), self.settings.tail_start_rad,
-                                 self.stance_time_s, self.settings.tail_stance_slow_fraction)
+        return TailStanceProfile(
+            q.position(q.duration_s),
+            q.velocity(q.duration_s),
+            self.settings.tail_start_rad,
+            self.stance_time_s,
+            self.settings.tail_stance_slow_fraction,
+        )
 
     @property
     def period_s(self) -> float:
@@ -248,9 +305,11 @@ class GaitDatabase:
 
     def coverage(self) -> dict[str, tuple[float, float]]:
         g = self.grid
-        return {"speed_m_per_s": (g.speed_m_per_s[0], g.speed_m_per_s[-1]),
-                "alpha_deg": (math.degrees(g.alpha_rad[0]), math.degrees(g.alpha_rad[-1])),
-                "beta_deg": (math.degrees(g.beta_rad[0]), math.degrees(g.beta_rad[-1]))}
+        return {
+            "speed_m_per_s": (g.speed_m_per_s[0], g.speed_m_per_s[-1]),
+            "alpha_deg": (math.degrees(g.alpha_rad[0]), math.degrees(g.alpha_rad[-1])),
+            "beta_deg": (math.degrees(g.beta_rad[0]), math.degrees(g.beta_rad[-1])),
+        }
 
     def status_counts(self) -> dict[str, int]:
         s = self.arrays["status"].ravel()
@@ -264,22 +323,41 @@ class GaitDatabase:
             flat = int(np.ravel_multi_index(idx, self.grid.shape))
             raise DatabaseError(
                 f"condition V = {v:.3f} m/s, alpha = {math.degrees(al):.2f} deg, beta = {math.degrees(be):.2f} deg "
-                f"is not playable: {Status.NAMES[status]} ({self.causes[flat]})")
-        return self._make_entry(*(self._axis_value(n, i) for n, i in zip(range(3), idx)),
-                                {k: a[k][idx] for k in ARRAY_FIELDS})
+                f"is not playable: {Status.NAMES[status]} ({self.causes[flat]})"
+            )
+        return self._make_entry(
+            *(self._axis_value(n, i) for n, i in zip(range(3), idx)), {k: a[k][idx] for k in ARRAY_FIELDS}
+        )
 
     def _axis_value(self, axis: int, i: int) -> float:
         return (self.grid.speed_m_per_s, self.grid.alpha_rad, self.grid.beta_rad)[axis][i]
 
     def _make_entry(self, v: float, al: float, be: float, rec: dict) -> GaitEntry:
-        return GaitEntry(v, al, be, Quintic(tuple(float(c) for c in rec["leg_coeffs"]), float(rec["stance_time_s"])),
-                         Quintic(tuple(float(c) for c in rec["tail_coeffs"]), float(rec["flight_time_s"])),
-                         float(rec["stance_time_s"]), float(rec["flight_time_s"]), float(rec["liftoff_angle_rad"]),
-                         float(rec["landing_angle_rad"]), float(rec["next_alpha_rad"]),
-                         float(rec["mean_forward_speed_m_per_s"]), float(rec["apex_height_m"]), self.settings)
+        return GaitEntry(
+            v,
+            al,
+            be,
+            Quintic(tuple(float(c) for c in rec["leg_coeffs"]), float(rec["stance_time_s"])),
+            Quintic(tuple(float(c) for c in rec["tail_coeffs"]), float(rec["flight_time_s"])),
+            float(rec["stance_time_s"]),
+            float(rec["flight_time_s"]),
+            float(rec["liftoff_angle_rad"]),
+            float(rec["landing_angle_rad"]),
+            float(rec["next_alpha_rad"]),
+            float(rec["mean_forward_speed_m_per_s"]),
+            float(rec["apex_height_m"]),
+            self.settings,
+        )
 
-    def lookup(self, speed_m_per_s: float, alpha_rad: float, beta_rad: float, mode: LookupMode = "interpolate",
-               *, clamp: bool = False) -> GaitEntry:
+    def lookup(
+        self,
+        speed_m_per_s: float,
+        alpha_rad: float,
+        beta_rad: float,
+        mode: LookupMode = "interpolate",
+        *,
+        clamp: bool = False,
+    ) -> GaitEntry:
         """The entry for a touchdown condition.
 
         Args:
@@ -305,14 +383,17 @@ class GaitDatabase:
                         f"{name} = {_fmt(d, x[d])} is outside the database's coverage: speed "
                         f"{cov['speed_m_per_s'][0]}..{cov['speed_m_per_s'][1]} m/s, alpha {cov['alpha_deg'][0]:.1f}.."
                         f"{cov['alpha_deg'][1]:.1f} deg, beta {cov['beta_deg'][0]:.1f}..{cov['beta_deg'][1]:.1f} deg "
-                        "(pass clamp=True to clamp)")
+                        "(pass clamp=True to clamp)"
+                    )
         if mode == "exact":
             idx = []
             for d, axis in enumerate(axes):
                 i = int(np.argmin(np.abs(axis - x[d])))
                 if abs(axis[i] - x[d]) > 1e-9:
-                    raise DatabaseError(f"{names[d]} = {_fmt(d, x[d])} is not a grid point (nearest {_fmt(d, axis[i])});"
-                                        " use mode='nearest' or 'interpolate'")
+                    raise DatabaseError(
+                        f"{names[d]} = {_fmt(d, x[d])} is not a grid point (nearest {_fmt(d, axis[i])});"
+                        " use mode='nearest' or 'interpolate'"
+                    )
                 idx.append(i)
             return self._entry_at(tuple(idx))
         if mode == "nearest":
@@ -333,31 +414,49 @@ class GaitDatabase:
         for di in (0, 1):
             for dj in (0, 1):
                 for dk in (0, 1):
-                    w = ((weights[0] if di else 1 - weights[0]) * (weights[1] if dj else 1 - weights[1])
-                         * (weights[2] if dk else 1 - weights[2]))
+                    w = (
+                        (weights[0] if di else 1 - weights[0])
+                        * (weights[1] if dj else 1 - weights[1])
+                        * (weights[2] if dk else 1 - weights[2])
+                    )
                     if w <= 1e-12:
                         continue
-                    idx = (min(lo_idx[0] + di, len(axes[0]) - 1), min(lo_idx[1] + dj, len(axes[1]) - 1),
-                           min(lo_idx[2] + dk, len(axes[2]) - 1))
+                    idx = (
+                        min(lo_idx[0] + di, len(axes[0]) - 1),
+                        min(lo_idx[1] + dj, len(axes[1]) - 1),
+                        min(lo_idx[2] + dk, len(axes[2]) - 1),
+                    )
                     corners.append(idx)
                     cw.append(w)
         bad = [c for c in corners if self.arrays["status"][c] != Status.OK]
         if bad:
-            txt = ", ".join(f"({self.grid.speed_m_per_s[c[0]]:.2f} m/s, {math.degrees(self.grid.alpha_rad[c[1]]):.1f} deg, "
-                            f"{math.degrees(self.grid.beta_rad[c[2]]):.1f} deg: {Status.NAMES[int(self.arrays['status'][c])]})"
-                            for c in bad)
-            raise DatabaseError(f"cannot interpolate at V = {x[0]:.3f} m/s, alpha = {math.degrees(x[1]):.2f} deg, "
-                                f"beta = {math.degrees(x[2]):.2f} deg: neighbouring conditions are not playable: {txt}")
+            txt = ", ".join(
+                f"({self.grid.speed_m_per_s[c[0]]:.2f} m/s, {math.degrees(self.grid.alpha_rad[c[1]]):.1f} deg, "
+                f"{math.degrees(self.grid.beta_rad[c[2]]):.1f} deg: {Status.NAMES[int(self.arrays['status'][c])]})"
+                for c in bad
+            )
+            raise DatabaseError(
+                f"cannot interpolate at V = {x[0]:.3f} m/s, alpha = {math.degrees(x[1]):.2f} deg, "
+                f"beta = {math.degrees(x[2]):.2f} deg: neighbouring conditions are not playable: {txt}"
+            )
         rec: dict = {}
-        for key in ("stance_time_s", "flight_time_s", "liftoff_angle_rad", "landing_angle_rad", "next_alpha_rad",
-                    "mean_forward_speed_m_per_s", "apex_height_m"):
+        for key in (
+            "stance_time_s",
+            "flight_time_s",
+            "liftoff_angle_rad",
+            "landing_angle_rad",
+            "next_alpha_rad",
+            "mean_forward_speed_m_per_s",
+            "apex_height_m",
+        ):
             rec[key] = sum(w * float(self.arrays[key][c]) for c, w in zip(corners, cw))
         rec["landing_angle_rad"] = float(x[2])
         for key, dur in (("leg_coeffs", "stance_time_s"), ("tail_coeffs", "flight_time_s")):
             # blend in normalised time s = t / T: c_s[k] = c[k] T^k, then back with the blended T
             powers = np.arange(6)
-            cs = sum(w * np.asarray(self.arrays[key][c]) * float(self.arrays[dur][c]) ** powers
-                     for c, w in zip(corners, cw))
+            cs = sum(
+                w * np.asarray(self.arrays[key][c]) * float(self.arrays[dur][c]) ** powers for c, w in zip(corners, cw)
+            )
             rec[key] = cs / rec[dur] ** powers
         return self._make_entry(float(x[0]), float(x[1]), float(x[2]), rec)
 
@@ -366,7 +465,9 @@ class GaitDatabase:
         axes = [np.asarray(a) for a in (self.grid.speed_m_per_s, self.grid.alpha_rad, self.grid.beta_rad)]
         idx = tuple(int(np.argmin(np.abs(axis - v))) for axis, v in zip(axes, (speed_m_per_s, alpha_rad, beta_rad)))
         flat = int(np.ravel_multi_index(idx, self.grid.shape))
-        return f"{Status.NAMES[int(self.arrays['status'][idx])]}" + (f": {self.causes[flat]}" if self.causes[flat] else "")
+        return f"{Status.NAMES[int(self.arrays['status'][idx])]}" + (
+            f": {self.causes[flat]}" if self.causes[flat] else ""
+        )
 
 
 def _fmt(axis: int, value: float) -> str:
@@ -383,13 +484,21 @@ def _init_worker(rslip: RSlipParams, robot_params: RobotParams, settings: BuildS
 
 def _build_chunk(args: tuple[Grid, list[int]]) -> list[tuple[int, dict]]:
     grid, indices = args
-    return [(i, build_condition(*grid.condition(i), _WORKER["robot"], _WORKER["rslip"], _WORKER["settings"]))
-            for i in indices]
+    return [
+        (i, build_condition(*grid.condition(i), _WORKER["robot"], _WORKER["rslip"], _WORKER["settings"]))
+        for i in indices
+    ]
 
 
-def build_database(grid: Grid | None = None, *, robot_params: RobotParams | None = None,
-                   settings: BuildSettings | None = None, workers: int = 1, urdf_path: str | None = None,
-                   progress: Callable[[int], None] | None = None) -> GaitDatabase:
+def build_database(
+    grid: Grid | None = None,
+    *,
+    robot_params: RobotParams | None = None,
+    settings: BuildSettings | None = None,
+    workers: int = 1,
+    urdf_path: str | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> GaitDatabase:
     """Build the database over ``grid`` (default :meth:`Grid.default`) with ``workers`` processes.
 
     The result does not depend on ``workers`` (each condition is computed independently and deterministically).
@@ -415,7 +524,9 @@ def build_database(grid: Grid | None = None, *, robot_params: RobotParams | None
     else:
         from kangaroo_pin.rslip import stride  # build-only (see build_condition)
 
-        stride(PAPER_TOUCHDOWN.speed_m_per_s, PAPER_TOUCHDOWN.alpha_rad, PAPER_TOUCHDOWN.beta_rad, rslip)  # compile the kernels once, before forking
+        stride(
+            PAPER_TOUCHDOWN.speed_m_per_s, PAPER_TOUCHDOWN.alpha_rad, PAPER_TOUCHDOWN.beta_rad, rslip
+        )  # compile the kernels once, before forking
         ctx = mp.get_context("fork" if os.name == "posix" else "spawn")
         with ctx.Pool(workers, initializer=_init_worker, initargs=(rslip, robot_params, settings, urdf_path)) as pool:
             for out in pool.imap_unordered(_build_chunk, chunks):
@@ -429,8 +540,15 @@ def build_database(grid: Grid | None = None, *, robot_params: RobotParams | None
         dtype = np.int8 if name == "status" else np.float64
         a = np.asarray(vals, dtype=dtype)
         arrays[name] = a.reshape(grid.shape + a.shape[1:])
-    return GaitDatabase(grid, arrays, tuple(r["cause"] for r in records), rslip, robot_params, settings,  # type: ignore[index]
-                        __version__)
+    return GaitDatabase(
+        grid,
+        arrays,
+        tuple(r["cause"] for r in records),
+        rslip,
+        robot_params,
+        settings,  # type: ignore[index]
+        __version__,
+    )
 
 
 # ---------------------------------------------------------------- file format
@@ -456,16 +574,22 @@ def _checksum(arrays: dict[str, np.ndarray], causes: Sequence[str]) -> str:
 
 def _meta(db: GaitDatabase) -> dict:
     return {
-        "format": FORMAT_NAME, "format_version": FORMAT_VERSION, "software_version": db.software_version,
-        "rslip_params": _params_dict(db.rslip_params), "robot_params": _params_dict(db.robot_params),
+        "format": FORMAT_NAME,
+        "format_version": FORMAT_VERSION,
+        "software_version": db.software_version,
+        "rslip_params": _params_dict(db.rslip_params),
+        "robot_params": _params_dict(db.robot_params),
         "settings": _params_dict(db.settings),
-        "grid": {"speed_m_per_s": list(db.grid.speed_m_per_s), "alpha_rad": list(db.grid.alpha_rad),
-                 "beta_rad": list(db.grid.beta_rad)},
+        "grid": {
+            "speed_m_per_s": list(db.grid.speed_m_per_s),
+            "alpha_rad": list(db.grid.alpha_rad),
+            "beta_rad": list(db.grid.beta_rad),
+        },
         "arrays": {k: {"dtype": str(v.dtype), "shape": list(v.shape)} for k, v in sorted(db.arrays.items())},
         "causes": list(db.causes),
         "status_names": {str(k): v for k, v in Status.NAMES.items()},
         "units": "SI: m, s, rad; quintic coefficients of powers of t [rad/s^k] with t from touchdown (leg) or "
-                 "lift-off (tail); joint angles relative to the body",
+        "lift-off (tail); joint angles relative to the body",
         "checksum_sha256": _checksum(db.arrays, db.causes),
     }
 
@@ -500,8 +624,12 @@ def _dataclass_from(cls, d: dict):
     return cls(**kwargs)
 
 
-def load_database(path: str | Path, *, expected_robot_params: RobotParams | None = RobotParams(),
-                  expected_settings: BuildSettings | None = None) -> GaitDatabase:
+def load_database(
+    path: str | Path,
+    *,
+    expected_robot_params: RobotParams | None = RobotParams(),
+    expected_settings: BuildSettings | None = None,
+) -> GaitDatabase:
     """Read a database file and check it.
 
     Args:
@@ -516,26 +644,32 @@ def load_database(path: str | Path, *, expected_robot_params: RobotParams | None
         with zipfile.ZipFile(path) as z:
             meta = json.loads(z.read("meta.json"))
             if meta.get("format") != FORMAT_NAME:
-                raise DatabaseError(f"{path}: not a gait database (format {meta.get('format')!r}, expected "
-                                    f"{FORMAT_NAME!r})")
+                raise DatabaseError(
+                    f"{path}: not a gait database (format {meta.get('format')!r}, expected {FORMAT_NAME!r})"
+                )
             version = int(meta.get("format_version", -1))
             if version > FORMAT_VERSION:
-                raise DatabaseError(f"{path}: format version {version} is newer than this software reads "
-                                    f"(<= {FORMAT_VERSION}); upgrade kangaroo-pin or rebuild the database")
+                raise DatabaseError(
+                    f"{path}: format version {version} is newer than this software reads "
+                    f"(<= {FORMAT_VERSION}); upgrade kangaroo-pin or rebuild the database"
+                )
             if version < 1:
                 raise DatabaseError(f"{path}: invalid format version {version}")
             arrays = {}
             for name, spec in meta["arrays"].items():
                 a = np.lib.format.read_array(io.BytesIO(z.read(f"{name}.npy")), allow_pickle=False)
                 if str(a.dtype) != spec["dtype"] or list(a.shape) != spec["shape"]:
-                    raise DatabaseError(f"{path}: array {name} has dtype/shape {a.dtype}/{list(a.shape)}, metadata "
-                                        f"says {spec['dtype']}/{spec['shape']}: the file is corrupted")
+                    raise DatabaseError(
+                        f"{path}: array {name} has dtype/shape {a.dtype}/{list(a.shape)}, metadata "
+                        f"says {spec['dtype']}/{spec['shape']}: the file is corrupted"
+                    )
                 arrays[name] = a
     except FileNotFoundError:
         raise DatabaseError(f"{path}: no such database file") from None
     except (zipfile.BadZipFile, KeyError, ValueError, OSError, EOFError, json.JSONDecodeError) as exc:
-        raise DatabaseError(f"{path}: cannot read the database ({type(exc).__name__}: {exc}); the file is corrupted "
-                            "or not a database") from None
+        raise DatabaseError(
+            f"{path}: cannot read the database ({type(exc).__name__}: {exc}); the file is corrupted or not a database"
+        ) from None
     missing = [f for f in ARRAY_FIELDS if f not in arrays]
     if missing:
         raise DatabaseError(f"{path}: arrays {missing} are missing: the file is corrupted")
@@ -546,11 +680,15 @@ def load_database(path: str | Path, *, expected_robot_params: RobotParams | None
     rslip = _dataclass_from(RSlipParams, meta["rslip_params"])
     settings = _dataclass_from(BuildSettings, meta["settings"])
     if expected_robot_params is not None and robot_params != expected_robot_params:
-        diffs = [f"{f.name}: file {getattr(robot_params, f.name)!r}, expected {getattr(expected_robot_params, f.name)!r}"
-                 for f in dataclasses.fields(RobotParams)
-                 if getattr(robot_params, f.name) != getattr(expected_robot_params, f.name)]
-        raise DatabaseError(f"{path}: built for different robot parameters ({'; '.join(diffs)}); rebuild it with "
-                            "`kangaroo database build`")
+        diffs = [
+            f"{f.name}: file {getattr(robot_params, f.name)!r}, expected {getattr(expected_robot_params, f.name)!r}"
+            for f in dataclasses.fields(RobotParams)
+            if getattr(robot_params, f.name) != getattr(expected_robot_params, f.name)
+        ]
+        raise DatabaseError(
+            f"{path}: built for different robot parameters ({'; '.join(diffs)}); rebuild it with "
+            "`kangaroo database build`"
+        )
     if expected_settings is not None and settings != expected_settings:
         raise DatabaseError(f"{path}: built with different build settings ({settings} != {expected_settings})")
     g = meta["grid"]

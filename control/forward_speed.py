@@ -59,9 +59,15 @@ class StanceForwardSpeed:
         control_period_s: time between samples [s] (the accelerometer reads the mean over one period).
     """
 
-    def __init__(self, rim_radius_m: float, spring_in_hip_m: tuple[float, float],
-                 centre_from_spring_m: tuple[float, float], imu_in_body_m: tuple[float, float],
-                 control_period_s: float, config: ForwardSpeedConfig | None = None) -> None:
+    def __init__(
+        self,
+        rim_radius_m: float,
+        spring_in_hip_m: tuple[float, float],
+        centre_from_spring_m: tuple[float, float],
+        imu_in_body_m: tuple[float, float],
+        control_period_s: float,
+        config: ForwardSpeedConfig | None = None,
+    ) -> None:
         self.config = config or ForwardSpeedConfig()
         self._r = rim_radius_m
         self._ps = spring_in_hip_m
@@ -88,8 +94,17 @@ class StanceForwardSpeed:
         ix, iz = self._imu
         return self._r * (a + spring_rad) - cx + (ix * math.cos(pitch_rad) + iz * math.sin(pitch_rad))
 
-    def add(self, t_s: float, pitch_rad: float, hip_rad: float, spring_rad: float, rolling: bool,
-            accel_x_m_per_s2: float, accel_z_m_per_s2: float, accel_bias_z_m_per_s2: float = 0.0) -> None:
+    def add(
+        self,
+        t_s: float,
+        pitch_rad: float,
+        hip_rad: float,
+        spring_rad: float,
+        rolling: bool,
+        accel_x_m_per_s2: float,
+        accel_z_m_per_s2: float,
+        accel_bias_z_m_per_s2: float = 0.0,
+    ) -> None:
         """One tick: the estimate (pitch, mean hip angle, solved spring angle), whether the leg is in stance, and
         the accelerometer's specific force in the IMU frame (x forward, z up) with the EKF's z bias."""
         c = self.config

@@ -84,19 +84,31 @@ class GaitStabilizer:
     config: GaitStabilizerConfig
 
     @classmethod
-    def from_rslip(cls, speed_m_per_s: float, alpha_rad: float, beta_rad: float, rslip_params: RSlipParams,
-                   config: GaitStabilizerConfig | None = None, step_rad: float = 1e-4) -> GaitStabilizer:
+    def from_rslip(
+        cls,
+        speed_m_per_s: float,
+        alpha_rad: float,
+        beta_rad: float,
+        rslip_params: RSlipParams,
+        config: GaitStabilizerConfig | None = None,
+        step_rad: float = 1e-4,
+    ) -> GaitStabilizer:
         """Linearise the template's stride map at the commanded condition by central differences of
         ``step_rad`` [rad]."""
         f0 = next_alpha(speed_m_per_s, alpha_rad, beta_rad, rslip_params)
-        lam = (next_alpha(speed_m_per_s, alpha_rad + step_rad, beta_rad, rslip_params)
-               - next_alpha(speed_m_per_s, alpha_rad - step_rad, beta_rad, rslip_params)) / (2 * step_rad)
-        rho = (next_alpha(speed_m_per_s, alpha_rad, beta_rad + step_rad, rslip_params)
-               - next_alpha(speed_m_per_s, alpha_rad, beta_rad - step_rad, rslip_params)) / (2 * step_rad)
+        lam = (
+            next_alpha(speed_m_per_s, alpha_rad + step_rad, beta_rad, rslip_params)
+            - next_alpha(speed_m_per_s, alpha_rad - step_rad, beta_rad, rslip_params)
+        ) / (2 * step_rad)
+        rho = (
+            next_alpha(speed_m_per_s, alpha_rad, beta_rad + step_rad, rslip_params)
+            - next_alpha(speed_m_per_s, alpha_rad, beta_rad - step_rad, rslip_params)
+        ) / (2 * step_rad)
         return cls(speed_m_per_s, alpha_rad, beta_rad, f0, lam, rho, config or GaitStabilizerConfig())
 
-    def predicted_touchdown(self, height_m: float, vertical_velocity_m_per_s: float, touchdown_height_m: float,
-                            gravity_m_per_s2: float) -> tuple[float, float] | None:
+    def predicted_touchdown(
+        self, height_m: float, vertical_velocity_m_per_s: float, touchdown_height_m: float, gravity_m_per_s2: float
+    ) -> tuple[float, float] | None:
         """(speed [m/s], velocity angle [rad]) at the coming touchdown, or None if the estimate cannot tell.
 
         The vertical velocity there is ballistic from the estimated height [m] and vertical velocity [m/s] down to
@@ -105,7 +117,7 @@ class GaitStabilizer:
         """
         if not (math.isfinite(height_m) and math.isfinite(vertical_velocity_m_per_s)):
             return None
-        vz2 = vertical_velocity_m_per_s ** 2 + 2.0 * gravity_m_per_s2 * (height_m - touchdown_height_m)
+        vz2 = vertical_velocity_m_per_s**2 + 2.0 * gravity_m_per_s2 * (height_m - touchdown_height_m)
         if vz2 <= 0:
             return None
         vz = math.sqrt(vz2)

@@ -60,8 +60,9 @@ class TailFeedforward:
         """The tail reference the servo tracks, given the trajectory's."""
         return reference
 
-    def stance_tail_start(self, tail_rad: float, tail_rate_rad_per_s: float, tail_reference_rate_rad_per_s: float,
-                          tail_start_rad: float) -> tuple[float, float]:
+    def stance_tail_start(
+        self, tail_rad: float, tail_rate_rad_per_s: float, tail_reference_rate_rad_per_s: float, tail_start_rad: float
+    ) -> tuple[float, float]:
         """(angle [rad], rate [rad/s]) the stance tail return starts from at a touchdown: the measured ones."""
         return tail_rad, tail_rate_rad_per_s
 
@@ -88,8 +89,15 @@ class TailFeedforward:
         """The flight time the leg profile is planned over [s]: what remains of the database's."""
         return remaining_s
 
-    def correct(self, est: Estimate, torques_nm: tuple[float, float, float], bounds_nm: tuple[Bounds, Bounds, Bounds],
-                stance: bool, stiff: bool, context: TickContext) -> tuple[tuple[float, float, float], QpResult | None]:
+    def correct(
+        self,
+        est: Estimate,
+        torques_nm: tuple[float, float, float],
+        bounds_nm: tuple[Bounds, Bounds, Bounds],
+        stance: bool,
+        stiff: bool,
+        context: TickContext,
+    ) -> tuple[tuple[float, float, float], QpResult | None]:
         """The servos' torques (hip left, hip right, tail) [N m] after the mode's correction, and the QP's result
         (None: no QP in this mode)."""
         return torques_nm, None
@@ -103,8 +111,9 @@ class OpenLoop(TailFeedforward):
     def tail_reference(self, reference: Reference, tail_start_rad: float) -> Reference:
         return (tail_start_rad, 0.0, 0.0)
 
-    def stance_tail_start(self, tail_rad: float, tail_rate_rad_per_s: float, tail_reference_rate_rad_per_s: float,
-                          tail_start_rad: float) -> tuple[float, float]:
+    def stance_tail_start(
+        self, tail_rad: float, tail_rate_rad_per_s: float, tail_reference_rate_rad_per_s: float, tail_start_rad: float
+    ) -> tuple[float, float]:
         return tail_start_rad, 0.0
 
 
@@ -125,8 +134,9 @@ class ClosedLoop(TailFeedforward):
     def reset(self) -> None:
         self.pitch_integral_rad = 0.0
 
-    def stance_tail_start(self, tail_rad: float, tail_rate_rad_per_s: float, tail_reference_rate_rad_per_s: float,
-                          tail_start_rad: float) -> tuple[float, float]:
+    def stance_tail_start(
+        self, tail_rad: float, tail_rate_rad_per_s: float, tail_reference_rate_rad_per_s: float, tail_start_rad: float
+    ) -> tuple[float, float]:
         # the reference rate: the measured one rings at the impact
         return tail_rad, tail_reference_rate_rad_per_s
 
@@ -140,14 +150,16 @@ class ClosedLoop(TailFeedforward):
 
     def hips_stiff(self, stance: bool, time_in_stance_s: float | None, expected_stance_s: float) -> bool:
         # stiff in flight and in the first part of the stance; then weak, so that the QP's hip torque turns the body
-        return (not stance or (time_in_stance_s is not None
-                               and time_in_stance_s < self.stance.stiff_fraction * expected_stance_s))
+        return not stance or (
+            time_in_stance_s is not None and time_in_stance_s < self.stance.stiff_fraction * expected_stance_s
+        )
 
     def on_liftoff(self, est: Estimate | None, pitch_error_rad: float) -> None:
         if est is not None and est.ok:
             lim = self.stance.pitch_integral_limit_rad
-            self.pitch_integral_rad = min(max(self.pitch_integral_rad + self.stance.pitch_integral_gain
-                                              * pitch_error_rad, -lim), lim)
+            self.pitch_integral_rad = min(
+                max(self.pitch_integral_rad + self.stance.pitch_integral_gain * pitch_error_rad, -lim), lim
+            )
 
     def liftoff_hip_angle(self, hip_rad: float, est: Estimate | None, pitch_error_rad: float) -> float:
         return hip_rad + pitch_error_rad if est is not None else hip_rad  # planned in the world frame
@@ -155,8 +167,15 @@ class ClosedLoop(TailFeedforward):
     def flight_time(self, remaining_s: float, predicted_s: float) -> float:
         return predicted_s
 
-    def correct(self, est: Estimate, torques_nm: tuple[float, float, float], bounds_nm: tuple[Bounds, Bounds, Bounds],
-                stance: bool, stiff: bool, context: TickContext) -> tuple[tuple[float, float, float], QpResult | None]:
+    def correct(
+        self,
+        est: Estimate,
+        torques_nm: tuple[float, float, float],
+        bounds_nm: tuple[Bounds, Bounds, Bounds],
+        stance: bool,
+        stiff: bool,
+        context: TickContext,
+    ) -> tuple[tuple[float, float, float], QpResult | None]:
         """The pitch QP's corrections on the servos' torques: the tail in flight, the hips in stance after the
         stiff part (one actuator per phase); none when the QP is not solved (the fallback)."""
         res = self._solve(est, torques_nm, bounds_nm, stance, hip_correction=not (stance and stiff), ctx=context)
@@ -166,12 +185,20 @@ class ClosedLoop(TailFeedforward):
         t_l, t_r, t_t = torques_nm
         return (t_l + x_h, t_r + x_h, t_t + x_t), res
 
-    def _solve(self, est: Estimate, tau_nominal: tuple[float, float, float], bounds: tuple[Bounds, Bounds, Bounds],
-               stance: bool, hip_correction: bool, ctx: TickContext) -> QpResult:
+    def _solve(
+        self,
+        est: Estimate,
+        tau_nominal: tuple[float, float, float],
+        bounds: tuple[Bounds, Bounds, Bounds],
+        stance: bool,
+        hip_correction: bool,
+        ctx: TickContext,
+    ) -> QpResult:
         c = self.config
         b = self.belief
-        q, v = b.estimated_configuration(est, ctx.joint_angles_rad, ctx.joint_rates_rad_per_s, stance, ctx.spring_rad,
-                                         ctx.forward_speed_m_per_s)
+        q, v = b.estimated_configuration(
+            est, ctx.joint_angles_rad, ctx.joint_rates_rad_per_s, stance, ctx.spring_rad, ctx.forward_speed_m_per_s
+        )
         model = b.pitch_model(q, v, tau_nominal, stance, ctx.spring_rad)
         # in flight the legs track their profile; in the stiff part of the stance the servo puts energy in
         lim = c.qp.hip_correction_limit_nm if (stance and hip_correction) else 0.0
@@ -182,17 +209,28 @@ class ClosedLoop(TailFeedforward):
         # in stance the tail follows its return profile, in flight it corrects the pitch
         tail_b = (0.0, 0.0) if stance else (bounds[2][0] - tau_nominal[2], bounds[2][1] - tau_nominal[2])
         problem = build_problem(
-            self.qp.config, model, pitch_rad=float(est.pitch_rad), pitch_rate_rad_per_s=float(est.pitch_rate_rad_per_s),
+            self.qp.config,
+            model,
+            pitch_rad=float(est.pitch_rad),
+            pitch_rate_rad_per_s=float(est.pitch_rate_rad_per_s),
             target_rad=c.pitch_target_rad - (self.pitch_integral_rad if stance else 0.0),
-            tail_rad=float(ctx.joint_angles_rad[2]), tail_rate_rad_per_s=float(ctx.joint_rates_rad_per_s[2]),
-            tail_limits_rad=b.tail_limits_rad, tail_torque_bounds_nm=tail_b, hip_torque_bounds_nm=(hip_lo, hip_hi),
-            control_period_s=c.control_period_s, stance=stance)
+            tail_rad=float(ctx.joint_angles_rad[2]),
+            tail_rate_rad_per_s=float(ctx.joint_rates_rad_per_s[2]),
+            tail_limits_rad=b.tail_limits_rad,
+            tail_torque_bounds_nm=tail_b,
+            hip_torque_bounds_nm=(hip_lo, hip_hi),
+            control_period_s=c.control_period_s,
+            stance=stance,
+        )
         return self.qp.solve_problem(problem)
 
 
 ModePolicy = TailFeedforward  # every mode's policy is one (OpenLoop and ClosedLoop derive from it)
-_POLICIES: dict[str, type[TailFeedforward]] = {"open-loop": OpenLoop, "tail-feedforward": TailFeedforward,
-                                               "closed-loop": ClosedLoop}
+_POLICIES: dict[str, type[TailFeedforward]] = {
+    "open-loop": OpenLoop,
+    "tail-feedforward": TailFeedforward,
+    "closed-loop": ClosedLoop,
+}
 
 
 def make_mode(config: ControllerConfig, belief: BeliefModel, qp: PitchQp) -> ModePolicy:

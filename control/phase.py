@@ -32,8 +32,13 @@ class PhaseDetectorConfig:
 
     def __post_init__(self) -> None:
         check_range("touchdown_threshold_m_per_s2", self.touchdown_threshold_m_per_s2, 0.0, 100.0, low_open=True)
-        check_range("liftoff_threshold_m_per_s2", self.liftoff_threshold_m_per_s2, 0.0,
-                    self.touchdown_threshold_m_per_s2, low_open=True)
+        check_range(
+            "liftoff_threshold_m_per_s2",
+            self.liftoff_threshold_m_per_s2,
+            0.0,
+            self.touchdown_threshold_m_per_s2,
+            low_open=True,
+        )
         check_range("confirm_samples", self.confirm_samples, 1, 20)
         check_range("min_stance_fraction", self.min_stance_fraction, 0.0, 1.0)
         check_range("min_flight_fraction", self.min_flight_fraction, 0.0, 1.0)
@@ -48,8 +53,14 @@ class PhaseEvent:
 class PhaseDetector:
     """Tracks the phase; :meth:`update` returns a PhaseEvent on the tick a transition is confirmed."""
 
-    def __init__(self, config: PhaseDetectorConfig, expected_stance_s: float, expected_flight_s: float,
-                 initial_phase: str = FLIGHT, t0_s: float = 0.0) -> None:
+    def __init__(
+        self,
+        config: PhaseDetectorConfig,
+        expected_stance_s: float,
+        expected_flight_s: float,
+        initial_phase: str = FLIGHT,
+        t0_s: float = 0.0,
+    ) -> None:
         self.config = config
         self.expected_stance_s = expected_stance_s
         self.expected_flight_s = expected_flight_s

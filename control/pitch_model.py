@@ -52,8 +52,9 @@ def constrained_operator(Minv: np.ndarray, J: np.ndarray | None, eps: float = 1e
     return _constrained(Minv, J, eps)[0]
 
 
-def _constrained(Minv: np.ndarray, J: np.ndarray | None, eps: float = 1e-8
-                 ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+def _constrained(
+    Minv: np.ndarray, J: np.ndarray | None, eps: float = 1e-8
+) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
     """(K, M^-1 J^T, J M^-1 J^T + eps I) (the last two None in flight), so that callers reuse the products."""
     if J is None or len(J) == 0:
         return Minv, None, None
@@ -67,9 +68,19 @@ def _constrained(Minv: np.ndarray, J: np.ndarray | None, eps: float = 1e-8
     return Minv - MJ @ np.linalg.solve(G, MJ.T), MJ, G
 
 
-def pitch_model(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, tau_nominal: np.ndarray, *, ip: int,
-                it: int, ih: tuple[int, int], contact_jacobian: np.ndarray | None = None,
-                contact_drift: np.ndarray | None = None) -> PitchModel:
+def pitch_model(
+    model: pin.Model,
+    data: pin.Data,
+    q: np.ndarray,
+    v: np.ndarray,
+    tau_nominal: np.ndarray,
+    *,
+    ip: int,
+    it: int,
+    ih: tuple[int, int],
+    contact_jacobian: np.ndarray | None = None,
+    contact_drift: np.ndarray | None = None,
+) -> PitchModel:
     """The affine pitch / tail acceleration model for torque corrections (see the module docstring).
 
     Args:

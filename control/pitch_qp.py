@@ -48,8 +48,17 @@ CONSTRAINT_NAMES: tuple[str, ...] = ("tail_stop", "tail_velocity", "tail_torque"
 #: OSQP's infinity: bounds are clipped to +-this (``osqp.constant("OSQP_INFTY")``; a test checks it).
 OSQP_INFINITY: float = 1e30
 
-__all__ = ["CONSTRAINT_NAMES", "PitchModel", "PitchQp", "PitchQpConfig", "PitchQpProblem", "QpResult",
-           "build_problem", "constrained_operator", "pitch_model"]
+__all__ = [
+    "CONSTRAINT_NAMES",
+    "PitchModel",
+    "PitchQp",
+    "PitchQpConfig",
+    "PitchQpProblem",
+    "QpResult",
+    "build_problem",
+    "constrained_operator",
+    "pitch_model",
+]
 
 
 @dataclass(frozen=True)
@@ -83,8 +92,9 @@ class PitchQpConfig:
         check_range("kd_per_s", self.kd_per_s, 0.0, 1e4)
         check_range("stop_horizon_s", self.stop_horizon_s, 0.0, 1.0, "s", low_open=True)
         check_range("stop_margin_rad", self.stop_margin_rad, 0.0, 0.5, "rad")
-        check_range("tail_velocity_limit_rad_per_s", self.tail_velocity_limit_rad_per_s, 0.0, 1e3, "rad/s",
-                    low_open=True)
+        check_range(
+            "tail_velocity_limit_rad_per_s", self.tail_velocity_limit_rad_per_s, 0.0, 1e3, "rad/s", low_open=True
+        )
         check_range("hip_correction_limit_nm", self.hip_correction_limit_nm, 0.0, 100.0, "N m")
         for name in ("w_pitch", "w_tail", "w_tail_stance", "w_hip"):
             check_range(name, getattr(self, name), 0.0, 1e12, low_open=True)
@@ -179,8 +189,14 @@ def _pin_fixed(model: PitchModel, tail_box: tuple[float, float], hip_box: tuple[
     if not (pin_t or pin_h):
         return (g0, g_t, g_h, a0, k_tt, k_th), (tl, th), (hl, hh), (0.0, 0.0), (False, False)
     ft, fh = (0.5 * (tl + th) if pin_t else 0.0), (0.5 * (hl + hh) if pin_h else 0.0)
-    coeffs = (g0 + g_t * ft + g_h * fh, 0.0 if pin_t else g_t, 0.0 if pin_h else g_h,
-              a0 + k_tt * ft + k_th * fh, 0.0 if pin_t else k_tt, 0.0 if pin_h else k_th)
+    coeffs = (
+        g0 + g_t * ft + g_h * fh,
+        0.0 if pin_t else g_t,
+        0.0 if pin_h else g_h,
+        a0 + k_tt * ft + k_th * fh,
+        0.0 if pin_t else k_tt,
+        0.0 if pin_h else k_th,
+    )
     if pin_t:
         tl = th = 0.0
     if pin_h:
@@ -188,11 +204,21 @@ def _pin_fixed(model: PitchModel, tail_box: tuple[float, float], hip_box: tuple[
     return coeffs, (tl, th), (hl, hh), (ft, fh), (pin_t, pin_h)
 
 
-def build_problem(config: PitchQpConfig, model: PitchModel, *, pitch_rad: float, pitch_rate_rad_per_s: float,
-                  target_rad: float, tail_rad: float, tail_rate_rad_per_s: float,
-                  tail_limits_rad: tuple[float, float], tail_torque_bounds_nm: tuple[float, float],
-                  hip_torque_bounds_nm: tuple[float, float], control_period_s: float,
-                  stance: bool = False) -> PitchQpProblem:
+def build_problem(
+    config: PitchQpConfig,
+    model: PitchModel,
+    *,
+    pitch_rad: float,
+    pitch_rate_rad_per_s: float,
+    target_rad: float,
+    tail_rad: float,
+    tail_rate_rad_per_s: float,
+    tail_limits_rad: tuple[float, float],
+    tail_torque_bounds_nm: tuple[float, float],
+    hip_torque_bounds_nm: tuple[float, float],
+    control_period_s: float,
+    stance: bool = False,
+) -> PitchQpProblem:
     """The QP's data for one tick (module docstring); no solver involved.
 
     Args:
@@ -212,8 +238,9 @@ def build_problem(config: PitchQpConfig, model: PitchModel, *, pitch_rad: float,
     hl, hh = hip_torque_bounds_nm
     if tl > th or hl > hh:
         bad = tuple(n for n, b in (("tail_torque", tl > th), ("hip_torque", hl > hh)) if b)
-        return PitchQpProblem(target, error=f"inconsistent bounds on {', '.join(bad)}: lower above upper",
-                              error_constraints=bad)
+        return PitchQpProblem(
+            target, error=f"inconsistent bounds on {', '.join(bad)}: lower above upper", error_constraints=bad
+        )
     (g0, g_t, g_h, a0, k_tt, k_th), (tl, th), (hl, hh), fixed, pinned = _pin_fixed(model, (tl, th), (hl, hh))
     wp = c.w_pitch
     p00 = 2.0 * (wp * g_t * g_t + (c.w_tail_stance if stance else c.w_tail))
@@ -222,8 +249,22 @@ def build_problem(config: PitchQpConfig, model: PitchModel, *, pitch_rad: float,
     e0 = 2.0 * wp * (g0 - target)
     q0, q1 = e0 * g_t, e0 * g_h
     isf = math.isfinite
-    if not (isf(p00) and isf(p01) and isf(p11) and isf(q0) and isf(q1) and isf(a0) and isf(k_tt) and isf(k_th)
-            and isf(tl) and isf(th) and isf(hl) and isf(hh) and isf(tail_rad) and isf(tail_rate_rad_per_s)):
+    if not (
+        isf(p00)
+        and isf(p01)
+        and isf(p11)
+        and isf(q0)
+        and isf(q1)
+        and isf(a0)
+        and isf(k_tt)
+        and isf(k_th)
+        and isf(tl)
+        and isf(th)
+        and isf(hl)
+        and isf(hh)
+        and isf(tail_rad)
+        and isf(tail_rate_rad_per_s)
+    ):
         return PitchQpProblem(target, error="non-finite problem data")
     Th, Tc = c.stop_horizon_s, control_period_s
     h2 = 0.5 * Th * Th
@@ -261,8 +302,18 @@ def build_problem(config: PitchQpConfig, model: PitchModel, *, pitch_rad: float,
     inf = OSQP_INFINITY
     l0, l1, l2 = min(max(r2, -inf), inf), min(max(tl, -inf), inf), min(max(hl, -inf), inf)
     u0, u1, u2 = min(max(r3, -inf), inf), min(max(th, -inf), inf), min(max(hh, -inf), inf)
-    return PitchQpProblem(target, (p00, p01, p11), (q0, q1), (r0, r1), (l0, l1, l2),
-                          (max(u0, l0), max(u1, l1), max(u2, l2)), binding, fixed, pinned, pitch_row)
+    return PitchQpProblem(
+        target,
+        (p00, p01, p11),
+        (q0, q1),
+        (r0, r1),
+        (l0, l1, l2),
+        (max(u0, l0), max(u1, l1), max(u2, l2)),
+        binding,
+        fixed,
+        pinned,
+        pitch_row,
+    )
 
 
 #: What the fast path uses of OSQP's compiled solver object (``OSQP()._solver``); :func:`fast_path_available`.
@@ -275,8 +326,9 @@ def fast_path_available(solver: osqp.OSQP) -> bool:
     return ext is not None and all(hasattr(ext, a) for a in FAST_PATH_ATTRIBUTES)
 
 
-def _osqp_solve_private(solver: osqp.OSQP, q: np.ndarray, lo: np.ndarray, up: np.ndarray, Px: np.ndarray,
-                        Ax: np.ndarray) -> tuple[int, str, np.ndarray | None, float, float, float, int]:
+def _osqp_solve_private(
+    solver: osqp.OSQP, q: np.ndarray, lo: np.ndarray, up: np.ndarray, Px: np.ndarray, Ax: np.ndarray
+) -> tuple[int, str, np.ndarray | None, float, float, float, int]:
     """Update and solve through OSQP's compiled solver object, the one the wrapper's own ``update`` / ``solve``
     call: (status_val, status, x, solve_time [s], prim_res, dual_res, iterations).
 
@@ -293,8 +345,9 @@ def _osqp_solve_private(solver: osqp.OSQP, q: np.ndarray, lo: np.ndarray, up: np
     return info.status_val, info.status, ext.solution.x, info.solve_time, info.prim_res, info.dual_res, info.iter
 
 
-def _osqp_solve_public(solver: osqp.OSQP, q: np.ndarray, lo: np.ndarray, up: np.ndarray, Px: np.ndarray,
-                       Ax: np.ndarray) -> tuple[int, str, np.ndarray | None, float, float, float, int]:
+def _osqp_solve_public(
+    solver: osqp.OSQP, q: np.ndarray, lo: np.ndarray, up: np.ndarray, Px: np.ndarray, Ax: np.ndarray
+) -> tuple[int, str, np.ndarray | None, float, float, float, int]:
     """The same through OSQP's public API (the reference, and the path when the fast one is not available)."""
     solver.update(q=q, l=lo, u=up, Px=Px, Ax=Ax)
     res = solver.solve(raise_error=False)
@@ -316,8 +369,20 @@ class PitchQp:
         A = sp.csc_matrix(np.array([[1.0, 1.0], [1.0, 0.0], [0.0, 1.0]]))
         P = sp.triu(sp.csc_matrix(np.ones((2, 2))), format="csc")
         self._solver = osqp.OSQP()
-        self._solver.setup(P, np.zeros(2), A, -np.ones(3), np.ones(3), verbose=False, warm_starting=True,
-                           polishing=False, eps_abs=1e-6, eps_rel=1e-6, max_iter=10000, adaptive_rho_interval=25)
+        self._solver.setup(
+            P,
+            np.zeros(2),
+            A,
+            -np.ones(3),
+            np.ones(3),
+            verbose=False,
+            warm_starting=True,
+            polishing=False,
+            eps_abs=1e-6,
+            eps_rel=1e-6,
+            max_iter=10000,
+            adaptive_rho_interval=25,
+        )
         # preallocated problem data (OSQP copies them in at each update)
         self._q = np.zeros(2)
         self._l = np.zeros(3)
@@ -343,31 +408,63 @@ class PitchQp:
         ft, fh = p.fixed_nm
         if p.braking_x is not None:
             x0, x1 = p.braking_x
-            return QpResult(True, "braking at the tail stop", np.array([x0 + ft, x1 + fh]), 0.0, 0.0, 0.0,
-                            ("tail_stop",), target, g0 + g_t * x0 + g_h * x1, False, 0)
+            return QpResult(
+                True,
+                "braking at the tail stop",
+                np.array([x0 + ft, x1 + fh]),
+                0.0,
+                0.0,
+                0.0,
+                ("tail_stop",),
+                target,
+                g0 + g_t * x0 + g_h * x1,
+                False,
+                0,
+            )
         ql, qu, qq, Px, Ax = self._l, self._u, self._q, self._Px, self._Ax
         (qq[0], qq[1]), (ql[0], ql[1], ql[2]), (qu[0], qu[1], qu[2]) = p.q, p.lower, p.upper
         r0, r1 = p.accel_row
         Ax[0], Ax[2] = r0, r1  # CSC order of A: column 0 rows (0, 1), column 1 rows (0, 2)
         Px[0], Px[1], Px[2] = p.P_upper  # P's upper triangle in CSC order: (0,0), (0,1), (1,1)
         t0 = time.perf_counter()
-        status_val, status, xs, solve_time, prim_res, dual_res, iters = self._osqp_solve(self._solver, qq, ql, qu,
-                                                                                         Px, Ax)
+        status_val, status, xs, solve_time, prim_res, dual_res, iters = self._osqp_solve(
+            self._solver, qq, ql, qu, Px, Ax
+        )
         wall = time.perf_counter() - t0
         if xs is not None:
             x0, x1 = float(xs[0]), float(xs[1])
         solved = status_val == 1 and xs is not None and math.isfinite(x0) and math.isfinite(x1)
         if not solved:
             self.failures += 1
-            return QpResult(False, str(status), np.full(2, np.nan), float(solve_time), float(prim_res),
-                            float(dual_res), (), target, iterations=int(iters))
+            return QpResult(
+                False,
+                str(status),
+                np.full(2, np.nan),
+                float(solve_time),
+                float(prim_res),
+                float(dual_res),
+                (),
+                target,
+                iterations=int(iters),
+            )
         if p.pinned[0]:
             x0 = 0.0
         if p.pinned[1]:
             x1 = 0.0
         active = _active_constraints(p, x0, x1)
-        return QpResult(True, str(status), np.array([x0 + ft, x1 + fh]), float(solve_time) or wall, float(prim_res),
-                        float(dual_res), active, target, g0 + g_t * x0 + g_h * x1, True, int(iters))
+        return QpResult(
+            True,
+            str(status),
+            np.array([x0 + ft, x1 + fh]),
+            float(solve_time) or wall,
+            float(prim_res),
+            float(dual_res),
+            active,
+            target,
+            g0 + g_t * x0 + g_h * x1,
+            True,
+            int(iters),
+        )
 
 
 def _active_constraints(p: PitchQpProblem, x0: float, x1: float) -> tuple[str, ...]:

@@ -29,12 +29,23 @@ def stride_series(entry: GaitEntry, samples: int = 400) -> dict[str, np.ndarray]
     leg_fl, _, _ = entry.leg_flight().evaluate(tf)
     tail_st, _, _ = entry.tail_stance().evaluate(ts)
     tail_fl, _, _ = entry.tail_flight.evaluate(tf)
-    return {"t_stance_s": ts, "t_flight_s": tf + entry.stance_time_s, "hip_stance_rad": leg_st,
-            "hip_flight_rad": leg_fl, "tail_stance_rad": tail_st, "tail_flight_rad": tail_fl}
+    return {
+        "t_stance_s": ts,
+        "t_flight_s": tf + entry.stance_time_s,
+        "hip_stance_rad": leg_st,
+        "hip_flight_rad": leg_fl,
+        "tail_stance_rad": tail_st,
+        "tail_flight_rad": tail_fl,
+    }
 
 
-def plot_leg_stride(entry: GaitEntry, out: str | Path, *, rslip_theta: tuple[np.ndarray, np.ndarray] | None = None,
-                    zeta_rad: float = math.radians(72.0)) -> Path:
+def plot_leg_stride(
+    entry: GaitEntry,
+    out: str | Path,
+    *,
+    rslip_theta: tuple[np.ndarray, np.ndarray] | None = None,
+    zeta_rad: float = math.radians(72.0),
+) -> Path:
     """Fig. 4: hip angle (relative to the body) over a stride; optionally the R-SLIP solution it was fitted to."""
     s = stride_series(entry)
     fig = Figure(figsize=(7, 4))
@@ -49,16 +60,23 @@ def plot_leg_stride(entry: GaitEntry, out: str | Path, *, rslip_theta: tuple[np.
         ax.axvline(entry.stance_time_s + tb, color="C1", ls="--", lw=0.6)
     ax.set_xlabel("time from touchdown [s]")
     ax.set_ylabel("hip angle relative to body [deg]\n(+ = foot backwards)")
-    ax.set_title(f"Leg trajectory over a stride: V = {entry.speed_m_per_s:.2f} m/s, "
-                 f"alpha = {math.degrees(entry.alpha_rad):.1f} deg, beta = {math.degrees(entry.beta_rad):.1f} deg",
-                 fontsize=9)
+    ax.set_title(
+        f"Leg trajectory over a stride: V = {entry.speed_m_per_s:.2f} m/s, "
+        f"alpha = {math.degrees(entry.alpha_rad):.1f} deg, beta = {math.degrees(entry.beta_rad):.1f} deg",
+        fontsize=9,
+    )
     ax.legend(loc="best", fontsize=8)
     ax.grid(alpha=0.3)
     return _save(fig, out)
 
 
-def plot_tail_flight(entry: GaitEntry, out: str | Path, *, law_samples: tuple[np.ndarray, np.ndarray] | None = None,
-                     stops_rad: tuple[float, float] = (0.0, 0.5 * math.pi)) -> Path:
+def plot_tail_flight(
+    entry: GaitEntry,
+    out: str | Path,
+    *,
+    law_samples: tuple[np.ndarray, np.ndarray] | None = None,
+    stops_rad: tuple[float, float] = (0.0, 0.5 * math.pi),
+) -> Path:
     """Fig. 6: tail angle over the flight (quintic b0..b5), its stance return, and the stops."""
     s = stride_series(entry)
     fig = Figure(figsize=(7, 4))
@@ -73,9 +91,12 @@ def plot_tail_flight(entry: GaitEntry, out: str | Path, *, law_samples: tuple[np
         ax.axhline(math.degrees(stop), color="r", lw=0.8)
     ax.set_xlabel("time from touchdown [s]")
     ax.set_ylabel("tail angle relative to body [deg]\n(0 = horizontal back, 90 = up)")
-    ax.set_title(f"Tail trajectory: flight time {entry.flight_time_s * 1e3:.0f} ms, "
-                 f"landing {math.degrees(entry.beta_rad):.0f} "
-                 f"deg, lift-off {math.degrees(entry.liftoff_angle_rad):.1f} deg, lift-off pitch 0 deg", fontsize=9)
+    ax.set_title(
+        f"Tail trajectory: flight time {entry.flight_time_s * 1e3:.0f} ms, "
+        f"landing {math.degrees(entry.beta_rad):.0f} "
+        f"deg, lift-off {math.degrees(entry.liftoff_angle_rad):.1f} deg, lift-off pitch 0 deg",
+        fontsize=9,
+    )
     ax.legend(loc="best", fontsize=8)
     ax.grid(alpha=0.3)
     return _save(fig, out)

@@ -108,10 +108,17 @@ def _rk4(f, y0: float, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return y, yd
 
 
-def tail_flight_trajectory(robot: KangarooModel, leg: LegFlightProfile, *, tail_start_rad: float,
-                           tail_rate_lo_rad_per_s: float = 0.0, pitch_lo_rad: float = 0.0,
-                           pitch_rate_lo_rad_per_s: float = 0.0, pitch_target_rad: float = 0.0,
-                           steps: int = 100) -> TailFlightSolution:
+def tail_flight_trajectory(
+    robot: KangarooModel,
+    leg: LegFlightProfile,
+    *,
+    tail_start_rad: float,
+    tail_rate_lo_rad_per_s: float = 0.0,
+    pitch_lo_rad: float = 0.0,
+    pitch_rate_lo_rad_per_s: float = 0.0,
+    pitch_target_rad: float = 0.0,
+    steps: int = 100,
+) -> TailFlightSolution:
     """Tail trajectory over a flight from Pinocchio's A_G(q) on the robot model (sagittal root).
 
     Both legs follow ``leg``; the springs are taken at rest (their arcs carry 0.19 kg and ring down quickly).
@@ -183,8 +190,18 @@ class PlanarBodies:
         leg = combine([rod, arc_in_hip])
         body = body_mass_properties(params)
         tail = tail_mass_properties(params)
-        return cls(body.mass, (body.com[0], body.com[2]), body.inertia[1, 1], 2 * leg.mass, (leg.com[0], leg.com[2]),
-                   2 * leg.inertia[1, 1], tail.mass, (-params.r_th_m, 0.0), params.r_tv_m, tail.inertia[1, 1])
+        return cls(
+            body.mass,
+            (body.com[0], body.com[2]),
+            body.inertia[1, 1],
+            2 * leg.mass,
+            (leg.com[0], leg.com[2]),
+            2 * leg.inertia[1, 1],
+            tail.mass,
+            (-params.r_th_m, 0.0),
+            params.r_tv_m,
+            tail.inertia[1, 1],
+        )
 
 
 def _rot(a: float, x: float, z: float) -> tuple[float, float]:
@@ -230,10 +247,17 @@ def planar_momentum_coefficients(b: PlanarBodies, pitch: float, hip: float, tail
     return momentum(1, 0, 0), momentum(0, 1, 0), momentum(0, 0, 1)
 
 
-def tail_flight_trajectory_planar(params: RobotParams, leg: LegFlightProfile, *, tail_start_rad: float,
-                                  tail_rate_lo_rad_per_s: float = 0.0, pitch_lo_rad: float = 0.0,
-                                  pitch_rate_lo_rad_per_s: float = 0.0, pitch_target_rad: float = 0.0,
-                                  steps: int = 100) -> TailFlightSolution:
+def tail_flight_trajectory_planar(
+    params: RobotParams,
+    leg: LegFlightProfile,
+    *,
+    tail_start_rad: float,
+    tail_rate_lo_rad_per_s: float = 0.0,
+    pitch_lo_rad: float = 0.0,
+    pitch_rate_lo_rad_per_s: float = 0.0,
+    pitch_target_rad: float = 0.0,
+    steps: int = 100,
+) -> TailFlightSolution:
     """The same tail law from the planar first-principles model (no Pinocchio): the cross-check."""
     b = PlanarBodies.from_params(params)
     plan = PitchPlan(pitch_lo_rad, pitch_rate_lo_rad_per_s, pitch_target_rad, leg.flight_time_s)

@@ -65,8 +65,9 @@ class Quintic:
         return pos, vel, acc
 
 
-def fit_quintic(t: np.ndarray, y: np.ndarray, *, start: tuple[float, float] | None = None,
-                end: tuple[float, float] | None = None) -> tuple[Quintic, float]:
+def fit_quintic(
+    t: np.ndarray, y: np.ndarray, *, start: tuple[float, float] | None = None, end: tuple[float, float] | None = None
+) -> tuple[Quintic, float]:
     """Least-squares quintic through samples (t, y) on [0, t[-1]]; returns it and the max |error| [rad].
 
     ``start = (y(0), y'(0))`` and/or ``end = (y(T), y'(T))`` are met exactly (equality-constrained least squares,
@@ -144,12 +145,15 @@ class LegFlightProfile:
     def __post_init__(self) -> None:
         check_range("flight_time_s", self.flight_time_s, 0.0, 10.0, "s", low_open=True)
         if self.qd_td <= 0.0:
-            raise ParameterError(f"qd_td = {self.qd_td} rad/s: the leg must arrive swinging backwards (> 0) so the "
-                                 "final acceleration phase can end on the stance quintic's rate")
+            raise ParameterError(
+                f"qd_td = {self.qd_td} rad/s: the leg must arrive swinging backwards (> 0) so the "
+                "final acceleration phase can end on the stance quintic's rate"
+            )
         if self.cosine_time_s < self.settings.min_cosine_fraction * self.flight_time_s:
             raise ParameterError(
                 f"flight time {self.flight_time_s:.4f} s is too short for this profile: the cosine swing would "
-                f"last {self.cosine_time_s:.4f} s (< {self.settings.min_cosine_fraction:.0%} of the flight)")
+                f"last {self.cosine_time_s:.4f} s (< {self.settings.min_cosine_fraction:.0%} of the flight)"
+            )
 
     @property
     def decel_time_s(self) -> float:
@@ -199,9 +203,11 @@ class LegFlightProfile:
             T = t3 - t2
             s = (t - t2) / T
             dq = self.q_up - self.q_rest
-            return (self.q_rest + 0.5 * dq * (1.0 - math.cos(math.pi * s)),
-                    0.5 * dq * math.pi / T * math.sin(math.pi * s),
-                    0.5 * dq * (math.pi / T) ** 2 * math.cos(math.pi * s))
+            return (
+                self.q_rest + 0.5 * dq * (1.0 - math.cos(math.pi * s)),
+                0.5 * dq * math.pi / T * math.sin(math.pi * s),
+                0.5 * dq * (math.pi / T) ** 2 * math.cos(math.pi * s),
+            )
         acc = self.qd_td / (t4 - t3)
         tau = t - t3
         return self.q_up + 0.5 * acc * tau * tau, acc * tau, acc
@@ -246,9 +252,11 @@ class TailStanceProfile:
         T = self.stance_time_s - t1
         s = (t - t1) / T
         dq = self.q_flight_start - self.q_rest
-        return (self.q_rest + 0.5 * dq * (1.0 - math.cos(math.pi * s)),
-                0.5 * dq * math.pi / T * math.sin(math.pi * s),
-                0.5 * dq * (math.pi / T) ** 2 * math.cos(math.pi * s))
+        return (
+            self.q_rest + 0.5 * dq * (1.0 - math.cos(math.pi * s)),
+            0.5 * dq * math.pi / T * math.sin(math.pi * s),
+            0.5 * dq * (math.pi / T) ** 2 * math.cos(math.pi * s),
+        )
 
     def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         out = np.array([self.state(float(ti)) for ti in np.asarray(t, dtype=float)])

@@ -23,7 +23,19 @@ from kangaroo_pin.estimation.evaluation import (
 )
 
 __all__ = [
-    "PitchEkf", "PitchEkfConfig", "PitchEstimate", "Rejection", "STATE_NAMES", "N_STATES",
-    "ComplementaryFilter", "ComplementaryConfig", "MadgwickFilter", "MadgwickConfig",
-    "EstimateLog", "run_estimator", "pitch_errors", "nees", "NeesResult",
+    "PitchEkf",
+    "PitchEkfConfig",
+    "PitchEstimate",
+    "Rejection",
+    "STATE_NAMES",
+    "N_STATES",
+    "ComplementaryFilter",
+    "ComplementaryConfig",
+    "MadgwickFilter",
+    "MadgwickConfig",
+    "EstimateLog",
+    "run_estimator",
+    "pitch_errors",
+    "nees",
+    "NeesResult",
 ]

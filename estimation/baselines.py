@@ -59,9 +59,9 @@ def _valid_imu(sample: SensorSample):
 @dataclass(frozen=True)
 class ComplementaryConfig:
     """Attributes:
-        time_constant_s: crossover time constant [s]: gyro above 1/(2 pi tau), accelerometer below.
-        accel_gate_m_per_s2: the accelerometer term is used only when | |f| - g | is below this.
-        calibration_s: stand-still gyro bias calibration at the start [s].
+    time_constant_s: crossover time constant [s]: gyro above 1/(2 pi tau), accelerometer below.
+    accel_gate_m_per_s2: the accelerometer term is used only when | |f| - g | is below this.
+    calibration_s: stand-still gyro bias calibration at the start [s].
     """
 
     time_constant_s: float = 1.0
@@ -90,8 +90,9 @@ class ComplementaryFilter:
         t = float(sample.t_s)
         m = _valid_imu(sample)
         if m is None or (self._t is not None and t < self._t):
-            return PitchEstimate(t_s=t, pitch_rad=math.nan if self._pitch is None else self._pitch,
-                                 pitch_rate_rad_per_s=self._rate)
+            return PitchEstimate(
+                t_s=t, pitch_rad=math.nan if self._pitch is None else self._pitch, pitch_rate_rad_per_s=self._rate
+            )
         g, a = m
         self._cal.feed(t, g)
         acc_pitch = math.atan2(-a[0], a[2])
@@ -104,15 +105,16 @@ class ComplementaryFilter:
         if abs(math.sqrt(a @ a) - cfg.gravity_m_per_s2) < cfg.accel_gate_m_per_s2:
             k = dt / (cfg.time_constant_s + dt)
             self._pitch += k * (acc_pitch - self._pitch)
-        return PitchEstimate(t_s=t, pitch_rad=self._pitch, pitch_rate_rad_per_s=self._rate,
-                             gyro_bias_rad_per_s=float(self._cal.bias[1]))
+        return PitchEstimate(
+            t_s=t, pitch_rad=self._pitch, pitch_rate_rad_per_s=self._rate, gyro_bias_rad_per_s=float(self._cal.bias[1])
+        )
 
 
 @dataclass(frozen=True)
 class MadgwickConfig:
     """Attributes:
-        gain: Madgwick's beta (ahrs' default for IMUs, 0.033).
-        calibration_s: stand-still gyro bias calibration at the start [s].
+    gain: Madgwick's beta (ahrs' default for IMUs, 0.033).
+    calibration_s: stand-still gyro bias calibration at the start [s].
     """
 
     gain: float = 0.033
@@ -162,5 +164,9 @@ class MadgwickFilter:
         self._rate = float(gc[1])
         if dt > 0.0:
             self._q = self._mad.updateIMU(self._q, gyr=gc, acc=a, dt=dt)
-        return PitchEstimate(t_s=t, pitch_rad=self.pitch_from_quaternion(self._q), pitch_rate_rad_per_s=self._rate,
-                             gyro_bias_rad_per_s=float(self._cal.bias[1]))
+        return PitchEstimate(
+            t_s=t,
+            pitch_rad=self.pitch_from_quaternion(self._q),
+            pitch_rate_rad_per_s=self._rate,
+            gyro_bias_rad_per_s=float(self._cal.bias[1]),
+        )

@@ -18,8 +18,13 @@ from kangaroo_pin.robot.sensor_specs import SensorSpecs
 _DEG = math.pi / 180.0
 
 #: State order of the EKF.
-STATE_NAMES: tuple[str, ...] = ("pitch_rad", "gyro_bias_rad_per_s", "height_m", "vertical_velocity_m_per_s",
-                                "accel_bias_z_m_per_s2")
+STATE_NAMES: tuple[str, ...] = (
+    "pitch_rad",
+    "gyro_bias_rad_per_s",
+    "height_m",
+    "vertical_velocity_m_per_s",
+    "accel_bias_z_m_per_s2",
+)
 N_STATES: int = len(STATE_NAMES)
 
 
@@ -123,24 +128,35 @@ class PitchEkfConfig:
         # the filter knows the sensors' specifications only (a simulated suite's fault schedule is not its business)
         object.__setattr__(self, "sensors", self.sensors.specs())
         check_range("gravity_m_per_s2", self.gravity_m_per_s2, 0.0, 100.0, "m/s^2", low_open=True)
-        check_range("initial_pitch_rad", self.initial_pitch_rad, -math.pi / 2, math.pi / 2, "rad",
-                    low_open=True, high_open=True)
+        check_range(
+            "initial_pitch_rad", self.initial_pitch_rad, -math.pi / 2, math.pi / 2, "rad", low_open=True, high_open=True
+        )
         check_range("initial_height_m", self.initial_height_m, 0.0, 10.0, "m")
         check_range("initial_vertical_velocity_m_per_s", self.initial_vertical_velocity_m_per_s, -20, 20, "m/s")
         check_range("initial_gyro_bias_rad_per_s", self.initial_gyro_bias_rad_per_s, -1.0, 1.0, "rad/s")
         check_range("initial_accel_bias_z_m_per_s2", self.initial_accel_bias_z_m_per_s2, -5.0, 5.0, "m/s^2")
         for name in ("initial_pitch_std_rad", "initial_height_std_m", "initial_vertical_velocity_std_m_per_s"):
             check_range(name, getattr(self, name), 0.0, 100.0, low_open=True)
-        for name in ("gyro_bias_random_walk_rad_per_s_rts", "accel_bias_random_walk_m_per_s2_rts",
-                     "vertical_accel_extra_std_m_per_s2", "ir_sigma_floor_m", "missing_gyro_std_rad_per_s",
-                     "missing_accel_std_m_per_s2", "saturation_accel_std_m_per_s2", "reacquire_pitch_std_rad",
-                     "reacquire_height_std_m", "reacquire_velocity_std_m_per_s",
-                     "bias_fault_inflation_std_rad_per_s", "bias_fault_pitch_inflation_std_rad"):
+        for name in (
+            "gyro_bias_random_walk_rad_per_s_rts",
+            "accel_bias_random_walk_m_per_s2_rts",
+            "vertical_accel_extra_std_m_per_s2",
+            "ir_sigma_floor_m",
+            "missing_gyro_std_rad_per_s",
+            "missing_accel_std_m_per_s2",
+            "saturation_accel_std_m_per_s2",
+            "reacquire_pitch_std_rad",
+            "reacquire_height_std_m",
+            "reacquire_velocity_std_m_per_s",
+            "bias_fault_inflation_std_rad_per_s",
+            "bias_fault_pitch_inflation_std_rad",
+        ):
             check_range(name, getattr(self, name), 0.0, 1e3)
         check_range("gate_probability", self.gate_probability, 0.5, 1.0, high_open=True)
         check_range("bias_fault_probability", self.bias_fault_probability, 0.5, 1.0, high_open=True)
-        check_range("history_s", self.history_s, self.sensors.ir.latency_s + 2 * self.sensors.imu.sample_period_s,
-                    5.0, "s")
+        check_range(
+            "history_s", self.history_s, self.sensors.ir.latency_s + 2 * self.sensors.imu.sample_period_s, 5.0, "s"
+        )
         check_range("static_window_s", self.static_window_s, 0.0, 10.0, "s", low_open=True)
         check_range("static_accel_tolerance_m_per_s2", self.static_accel_tolerance_m_per_s2, 0.0, 100.0)
         check_range("static_gyro_std_rad_per_s", self.static_gyro_std_rad_per_s, 0.0, 10.0)

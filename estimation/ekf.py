@@ -127,8 +127,15 @@ class PitchEstimate:
     @property
     def state(self) -> np.ndarray:
         """State vector (5,) in STATE_NAMES order."""
-        return np.array([self.pitch_rad, self.gyro_bias_rad_per_s, self.height_m, self.vertical_velocity_m_per_s,
-                         self.accel_bias_z_m_per_s2])
+        return np.array(
+            [
+                self.pitch_rad,
+                self.gyro_bias_rad_per_s,
+                self.height_m,
+                self.vertical_velocity_m_per_s,
+                self.accel_bias_z_m_per_s2,
+            ]
+        )
 
     @property
     def pitch_std_rad(self) -> float:
@@ -184,10 +191,10 @@ class PitchEkf:
         self.geometry = model if isinstance(model, SensorGeometry) else sensor_geometry_from_model(model)
         imu = cfg.sensors.imu
         self._g = cfg.gravity_m_per_s2
-        self._gyro_var = imu.gyro_sigma_rad_per_s ** 2
-        self._accel_var = imu.accel_sigma_m_per_s2 ** 2 + cfg.vertical_accel_extra_std_m_per_s2 ** 2
-        self._qbg = cfg.gyro_bias_random_walk_rad_per_s_rts ** 2
-        self._qba = cfg.accel_bias_random_walk_m_per_s2_rts ** 2
+        self._gyro_var = imu.gyro_sigma_rad_per_s**2
+        self._accel_var = imu.accel_sigma_m_per_s2**2 + cfg.vertical_accel_extra_std_m_per_s2**2
+        self._qbg = cfg.gyro_bias_random_walk_rad_per_s_rts**2
+        self._qba = cfg.accel_bias_random_walk_m_per_s2_rts**2
         self._gate = cfg.gate_nis
         self._bias_fault_z = cfg.bias_fault_z
         self._ir_codes = ir_valid_code_range(cfg.sensors.ir, cfg.sensors.adc)
@@ -203,11 +210,26 @@ class PitchEkf:
         self._F = np.eye(N_STATES)
         propagate_covariance(self._F, self._F, self._F, np.empty((N_STATES, N_STATES)))  # load the compiled
         # kernel now (the first call in a process takes milliseconds), not on the first tick
-        x0 = np.array([cfg.initial_pitch_rad, cfg.initial_gyro_bias_rad_per_s, cfg.initial_height_m,
-                       cfg.initial_vertical_velocity_m_per_s, cfg.initial_accel_bias_z_m_per_s2])
-        p0 = np.diag(np.square([cfg.initial_pitch_std_rad, imu.gyro_initial_bias_std_rad_per_s,
-                                cfg.initial_height_std_m, cfg.initial_vertical_velocity_std_m_per_s,
-                                imu.accel_initial_bias_std_m_per_s2]))
+        x0 = np.array(
+            [
+                cfg.initial_pitch_rad,
+                cfg.initial_gyro_bias_rad_per_s,
+                cfg.initial_height_m,
+                cfg.initial_vertical_velocity_m_per_s,
+                cfg.initial_accel_bias_z_m_per_s2,
+            ]
+        )
+        p0 = np.diag(
+            np.square(
+                [
+                    cfg.initial_pitch_std_rad,
+                    imu.gyro_initial_bias_std_rad_per_s,
+                    cfg.initial_height_std_m,
+                    cfg.initial_vertical_velocity_std_m_per_s,
+                    imu.accel_initial_bias_std_m_per_s2,
+                ]
+            )
+        )
         self._x = x0
         self._P = p0
         self._t: float | None = None
@@ -266,8 +288,9 @@ class PitchEkf:
         if not math.isfinite(t):
             return self._refuse(Rejection("sample", TIME_NOT_FINITE, t, f"t_s={sample.t_s!r}"))
         if self._t is not None and t < self._t:
-            return self._refuse(Rejection("sample", TIME_WENT_BACKWARDS, t,
-                                          f"t_s={t!r} s is before the last accepted {self._t!r} s"))
+            return self._refuse(
+                Rejection("sample", TIME_WENT_BACKWARDS, t, f"t_s={t!r} s is before the last accepted {self._t!r} s")
+            )
         reading = self._imu_reading(sample.imu, t, rej, flags)
         entry = self._predict_to(t, reading, flags)
         if reading.good:
@@ -305,16 +328,16 @@ class PitchEkf:
                 lim_a = self.config.saturation_fraction * imu_cfg.accel_range_m_per_s2
                 if abs(a3[0]) >= lim_a or abs(a3[1]) >= lim_a or abs(a3[2]) >= lim_a:
                     flags.add(FLAG_ACCEL_SATURATED)
-                    accel_extra += self.config.saturation_accel_std_m_per_s2 ** 2
+                    accel_extra += self.config.saturation_accel_std_m_per_s2**2
                 if abs(omega) >= self.config.saturation_fraction * imu_cfg.gyro_range_rad_per_s:
                     flags.add(FLAG_GYRO_SATURATED)
-                    gyro_extra += self.config.missing_gyro_std_rad_per_s ** 2
+                    gyro_extra += self.config.missing_gyro_std_rad_per_s**2
             else:
                 rej.append(Rejection("imu", reason, t))
         if not good_imu:
             flags.add(FLAG_IMU_MISSING)
-            gyro_extra += self.config.missing_gyro_std_rad_per_s ** 2
-            accel_extra += self.config.missing_accel_std_m_per_s2 ** 2
+            gyro_extra += self.config.missing_gyro_std_rad_per_s**2
+            accel_extra += self.config.missing_accel_std_m_per_s2**2
         return _ImuReading(omega, fx, fz, good_imu, gyro_extra, accel_extra)
 
     def _predict_to(self, t: float, reading: _ImuReading, flags: set[str]) -> _Entry:
@@ -359,7 +382,7 @@ class PitchEkf:
         mw = sum(v[1] for v in self._window) / n_w
         # the window mean describes its middle: advance by the (small) residual rate to now
         z = math.atan2(-mfx, mfz - self._x[4]) + (mw - self._x[1]) * 0.5 * (n_w - 1) * self.config.tick_s
-        r = self.config.accel_pitch_std_rad ** 2
+        r = self.config.accel_pitch_std_rad**2
         y = z - self._x[0]
         s = self._P[0, 0] + r
         if y * y / s > self._gate:
@@ -374,13 +397,21 @@ class PitchEkf:
     def _check_imu(self, imu, t: float) -> str | None:
         g3, a3 = imu.gyro_rad_per_s, imu.accel_m_per_s2
         nd = np.ndarray
-        if (g3.shape if type(g3) is nd else np.shape(g3)) != (3,) or \
-                (a3.shape if type(a3) is nd else np.shape(a3)) != (3,):
+        if (g3.shape if type(g3) is nd else np.shape(g3)) != (3,) or (a3.shape if type(a3) is nd else np.shape(a3)) != (
+            3,
+        ):
             return IMU_BAD_SHAPE
         try:
             ti = float(imu.t_s)
-            finite = (math.isfinite(ti) and math.isfinite(g3[0]) and math.isfinite(g3[1]) and math.isfinite(g3[2])
-                      and math.isfinite(a3[0]) and math.isfinite(a3[1]) and math.isfinite(a3[2]))
+            finite = (
+                math.isfinite(ti)
+                and math.isfinite(g3[0])
+                and math.isfinite(g3[1])
+                and math.isfinite(g3[2])
+                and math.isfinite(a3[0])
+                and math.isfinite(a3[1])
+                and math.isfinite(a3[2])
+            )
         except (TypeError, ValueError):
             return IMU_NOT_FINITE
         if not finite:
@@ -395,16 +426,32 @@ class PitchEkf:
         last = self._last_estimate
         if last is None:
             x, P = self._x, self._P
-            return PitchEstimate(t_s=r.t_s, pitch_rad=float(x[0]), pitch_rate_rad_per_s=math.nan,
-                                 gyro_bias_rad_per_s=float(x[1]), height_m=float(x[2]),
-                                 vertical_velocity_m_per_s=float(x[3]), accel_bias_z_m_per_s2=float(x[4]),
-                                 covariance=P.copy(), phase=self._phase, rejections=(r,),
-                                 flags=frozenset({FLAG_SAMPLE_REJECTED}))
-        return PitchEstimate(t_s=last.t_s, pitch_rad=last.pitch_rad, pitch_rate_rad_per_s=last.pitch_rate_rad_per_s,
-                             gyro_bias_rad_per_s=last.gyro_bias_rad_per_s, height_m=last.height_m,
-                             vertical_velocity_m_per_s=last.vertical_velocity_m_per_s,
-                             accel_bias_z_m_per_s2=last.accel_bias_z_m_per_s2, covariance=last.covariance,
-                             phase=last.phase, rejections=(r,), flags=frozenset({FLAG_SAMPLE_REJECTED}))
+            return PitchEstimate(
+                t_s=r.t_s,
+                pitch_rad=float(x[0]),
+                pitch_rate_rad_per_s=math.nan,
+                gyro_bias_rad_per_s=float(x[1]),
+                height_m=float(x[2]),
+                vertical_velocity_m_per_s=float(x[3]),
+                accel_bias_z_m_per_s2=float(x[4]),
+                covariance=P.copy(),
+                phase=self._phase,
+                rejections=(r,),
+                flags=frozenset({FLAG_SAMPLE_REJECTED}),
+            )
+        return PitchEstimate(
+            t_s=last.t_s,
+            pitch_rad=last.pitch_rad,
+            pitch_rate_rad_per_s=last.pitch_rate_rad_per_s,
+            gyro_bias_rad_per_s=last.gyro_bias_rad_per_s,
+            height_m=last.height_m,
+            vertical_velocity_m_per_s=last.vertical_velocity_m_per_s,
+            accel_bias_z_m_per_s2=last.accel_bias_z_m_per_s2,
+            covariance=last.covariance,
+            phase=last.phase,
+            rejections=(r,),
+            flags=frozenset({FLAG_SAMPLE_REJECTED}),
+        )
 
     @staticmethod
     def _count(d: dict[str, int], key: str) -> None:
@@ -433,7 +480,7 @@ class PitchEkf:
         n = len(w)
         m = sum(v[1] for v in w) / n
         var = sum((v[1] - m) ** 2 for v in w) / (n - 1)
-        if var >= self.config.static_gyro_std_rad_per_s ** 2:
+        if var >= self.config.static_gyro_std_rad_per_s**2:
             return False
         # not turning: the bias-corrected mean rate is small (allowing for the bias still being uncertain)
         return abs(m - self._x[1]) < self.config.static_rate_max_rad_per_s + 3.0 * math.sqrt(self._P[1, 1])
@@ -461,8 +508,17 @@ class PitchEkf:
         self._q_dt, self._q_last = dt, Q
         return Q
 
-    def _predict(self, x: np.ndarray, P: np.ndarray, dt: float, omega: float, fx: float, fz: float,
-                 gyro_extra: float, accel_extra: float) -> tuple[np.ndarray, np.ndarray]:
+    def _predict(
+        self,
+        x: np.ndarray,
+        P: np.ndarray,
+        dt: float,
+        omega: float,
+        fx: float,
+        fz: float,
+        gyro_extra: float,
+        accel_extra: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
         th, bg, h, v, ba = x.tolist()
         s, c = math.sin(th), math.cos(th)
         fzc = fz - ba
@@ -493,8 +549,8 @@ class PitchEkf:
         th, _, h, _, _ = x.tolist()
         s, c = math.sin(th), math.cos(th)
         lx, lz, ux, uz = self._lx[i], self._lz[i], self._ux[i], self._uz[i]
-        A = h - s * lx + c * lz          # height of the sensor [m]
-        B = s * ux - c * uz              # cosine of the beam's angle to the downward vertical
+        A = h - s * lx + c * lz  # height of the sensor [m]
+        B = s * ux - c * uz  # cosine of the beam's angle to the downward vertical
         dA = -c * lx - s * lz
         dB = c * ux + s * uz
         r = A / B
@@ -510,8 +566,7 @@ class PitchEkf:
         fp.x = x
         fp.P = P
         H2 = H.reshape(1, N_STATES)
-        fp.update(self._z_dummy, HJacobian=lambda _x: H2, Hx=lambda _x: self._hx_dummy - y,
-                  R=np.array(((r,),)))
+        fp.update(self._z_dummy, HJacobian=lambda _x: H2, Hx=lambda _x: self._hx_dummy - y, R=np.array(((r,),)))
         Pn = fp.P
         return fp.x, 0.5 * (Pn + Pn.T)
 
@@ -539,13 +594,20 @@ class PitchEkf:
             return self._reject(Rejection(name, IR_CODE_NOT_INTEGER, t, f"adc_code={code!r}"))
         code = int(code)
         if not 0 <= code <= ADC_MAX_CODE:
-            return self._reject(Rejection(name, IR_CODE_OUT_OF_ADC_RANGE, t,
-                                          f"adc_code={code} outside 0..{ADC_MAX_CODE}"))
+            return self._reject(
+                Rejection(name, IR_CODE_OUT_OF_ADC_RANGE, t, f"adc_code={code} outside 0..{ADC_MAX_CODE}")
+            )
         lo, hi = self._ir_codes
         if not lo <= code <= hi:
-            return self._reject(Rejection(name, IR_OUT_OF_SENSOR_RANGE, t,
-                                          f"adc_code={code} outside the sensor's valid {lo}..{hi} "
-                                          f"({cfg.sensors.ir.range_min_m}-{cfg.sensors.ir.range_max_m} m)"))
+            return self._reject(
+                Rejection(
+                    name,
+                    IR_OUT_OF_SENSOR_RANGE,
+                    t,
+                    f"adc_code={code} outside the sensor's valid {lo}..{hi} "
+                    f"({cfg.sensors.ir.range_min_m}-{cfg.sensors.ir.range_max_m} m)",
+                )
+            )
         t_ir = float(ir.t_s) if isinstance(ir.t_s, (int, float, np.floating, np.integer)) else math.nan
         if not math.isfinite(t_ir) or t_ir > t + 1e-9:
             return self._reject(Rejection(name, IR_TIME_INVALID, t, f"t_s={ir.t_s!r}, tick {t!r}"))
@@ -557,15 +619,19 @@ class PitchEkf:
         while j > 0 and hist[j].t - t_meas > 0.5 * cfg.tick_s:
             j -= 1
         if t_meas < hist[0].t - 0.5 * cfg.tick_s:
-            return self._reject(Rejection(name, IR_TOO_OLD, t, f"measured at {t_meas:.4f} s, history starts "
-                                                             f"{hist[0].t:.4f} s"))
+            return self._reject(
+                Rejection(name, IR_TOO_OLD, t, f"measured at {t_meas:.4f} s, history starts {hist[0].t:.4f} s")
+            )
         i = self.geometry.index(name)
         # prior at entry j: the posterior of j-1 predicted with j's inputs, then j's earlier updates
         e = hist[j]
         if j > 0:
             p = hist[j - 1]
-            x, P = self._predict(p.x, p.P, e.dt, e.omega, e.fx, e.fz, e.gyro_var_extra, e.accel_var_extra) \
-                if e.dt > 0.0 else (p.x, p.P)
+            x, P = (
+                self._predict(p.x, p.P, e.dt, e.omega, e.fx, e.fz, e.gyro_var_extra, e.accel_var_extra)
+                if e.dt > 0.0
+                else (p.x, p.P)
+            )
             for u in e.updates:
                 x, P = self._apply(x, P, u)
         else:
@@ -580,8 +646,11 @@ class PitchEkf:
             self._gated_streak += 1
             if self._gated_streak >= cfg.reacquire_after_rejections:
                 self._reacquire()
-            return self._reject(Rejection(name, IR_GATED, t, f"NIS {nis:.1f} > {self._gate:.1f} "
-                                                            f"(range {z:.4f} m, predicted {pred:.4f} m)"))
+            return self._reject(
+                Rejection(
+                    name, IR_GATED, t, f"NIS {nis:.1f} > {self._gate:.1f} (range {z:.4f} m, predicted {pred:.4f} m)"
+                )
+            )
         self._gated_streak = 0
         Hp0 = H[0]
         upd = ("ir", i, z, r)
@@ -623,8 +692,8 @@ class PitchEkf:
             self._pending_flags.add(FLAG_BIAS_FAULT)
             self._count(self.flag_counts, FLAG_BIAS_FAULT)
             d = np.zeros(N_STATES)
-            d[0] = self.config.bias_fault_pitch_inflation_std_rad ** 2
-            d[1] = self.config.bias_fault_inflation_std_rad_per_s ** 2
+            d[0] = self.config.bias_fault_pitch_inflation_std_rad**2
+            d[1] = self.config.bias_fault_inflation_std_rad_per_s**2
             self._inflate(d)
 
     def _reject(self, r: Rejection) -> Rejection:
@@ -635,9 +704,9 @@ class PitchEkf:
         """Too many IR readings in a row failed the gate: the filter, not both sensors, is probably wrong."""
         cfg = self.config
         d = np.zeros(N_STATES)
-        d[0] = cfg.reacquire_pitch_std_rad ** 2
-        d[2] = cfg.reacquire_height_std_m ** 2
-        d[3] = cfg.reacquire_velocity_std_m_per_s ** 2
+        d[0] = cfg.reacquire_pitch_std_rad**2
+        d[2] = cfg.reacquire_height_std_m**2
+        d[3] = cfg.reacquire_velocity_std_m_per_s**2
         self._inflate(d)
         self._gated_streak = 0
         self._pending_flags.add(FLAG_REACQUIRE)
@@ -659,9 +728,19 @@ class PitchEkf:
             if r.source in ("imu", "accel"):
                 self._count(self.rejection_counts, r.reason)
         x0, x1, x2, x3, x4 = self._x.tolist()
-        est = PitchEstimate(t_s=t, pitch_rad=x0, pitch_rate_rad_per_s=float(omega - x1),
-                            gyro_bias_rad_per_s=x1, height_m=x2, vertical_velocity_m_per_s=x3, accel_bias_z_m_per_s2=x4,
-                            covariance=self._P.copy(), phase=self._phase, used=tuple(used), rejections=tuple(rej),
-                            flags=frozenset(flags))
+        est = PitchEstimate(
+            t_s=t,
+            pitch_rad=x0,
+            pitch_rate_rad_per_s=float(omega - x1),
+            gyro_bias_rad_per_s=x1,
+            height_m=x2,
+            vertical_velocity_m_per_s=x3,
+            accel_bias_z_m_per_s2=x4,
+            covariance=self._P.copy(),
+            phase=self._phase,
+            used=tuple(used),
+            rejections=tuple(rej),
+            flags=frozenset(flags),
+        )
         self._last_estimate = est
         return est

@@ -39,7 +39,7 @@ def pitch_errors(log: EstimateLog, true_pitch_rad: np.ndarray, mask: np.ndarray 
     err = log.pitch_rad - true_pitch_rad
     if mask is not None:
         err = err[mask]
-    rmse = float(np.sqrt(np.mean(err ** 2)))
+    rmse = float(np.sqrt(np.mean(err**2)))
     mx = float(np.max(np.abs(err)))
     return {"rmse_rad": rmse, "max_rad": mx, "rmse_deg": float(np.degrees(rmse)), "max_deg": float(np.degrees(mx))}
 

@@ -21,16 +21,32 @@ def main() -> int:
     ap.add_argument("--controller", default="closed-loop", choices=["open-loop", "tail-feedforward", "closed-loop"])
     ap.add_argument("--out", default=None, help="run directory for the log and plots")
     args = ap.parse_args()
-    cfg = apply_overrides(ExperimentConfig(strides=100000, seed=args.seed, max_time_s=args.duration),
-                          {"controller.mode": args.controller})
+    cfg = apply_overrides(
+        ExperimentConfig(strides=100000, seed=args.seed, max_time_s=args.duration), {"controller.mode": args.controller}
+    )
     result = run_experiment(cfg, args.out, progress=False, overwrite=True)
     summary = result.summary()
     if args.out:
         from kangaroo_pin.plots import plot_run
 
         summary["plots"] = [str(p) for p in plot_run(args.out, args.out)]
-    print(json.dumps({k: summary[k] for k in ("controller", "strides_completed", "failure_cause", "pitch_rms_deg",
-                                               "forward_speed_m_per_s", "sim_time_s", "real_time_factor")}, indent=2))
+    print(
+        json.dumps(
+            {
+                k: summary[k]
+                for k in (
+                    "controller",
+                    "strides_completed",
+                    "failure_cause",
+                    "pitch_rms_deg",
+                    "forward_speed_m_per_s",
+                    "sim_time_s",
+                    "real_time_factor",
+                )
+            },
+            indent=2,
+        )
+    )
     return 0
 
 

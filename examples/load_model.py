@@ -1,7 +1,7 @@
 """Load the kangaroo robot into Pinocchio and print its mass properties; optionally sample configurations.
 
-    python examples/load_model.py                 # summary at the nominal configuration
-    python examples/load_model.py --samples 100   # COM spread over random joint configurations
+python examples/load_model.py                 # summary at the nominal configuration
+python examples/load_model.py --samples 100   # COM spread over random joint configurations
 """
 
 from __future__ import annotations
@@ -40,8 +40,10 @@ def main() -> None:
             qi[i] = rng.uniform(lo[i], hi[i])
         coms.append(robot.com(qi))
     coms = np.array(coms)
-    print(f"COM over {args.samples} random hip/tail angles: x {coms[:, 0].mean():+.4f} +- {coms[:, 0].std():.4f} m, "
-          f"z {coms[:, 2].mean():+.4f} +- {coms[:, 2].std():.4f} m")
+    print(
+        f"COM over {args.samples} random hip/tail angles: x {coms[:, 0].mean():+.4f} +- {coms[:, 0].std():.4f} m, "
+        f"z {coms[:, 2].mean():+.4f} +- {coms[:, 2].std():.4f} m"
+    )
 
 
 if __name__ == "__main__":

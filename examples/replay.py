@@ -31,8 +31,10 @@ def main() -> None:
         run = write_synthetic_log(out / "log.h5", duration_s=args.duration, overwrite=True)
         print(f"wrote a synthetic run: {run}")
     page = write_replay_html(run, out / "replay.html", fps=args.fps)
-    print(f"wrote {page.path} ({page.n_frames} frames, {page.duration_s:.2f} s, camera {page.camera}); "
-          f"open it in a browser, offline; #t=SECONDS opens it paused at a moment")
+    print(
+        f"wrote {page.path} ({page.n_frames} frames, {page.duration_s:.2f} s, camera {page.camera}); "
+        f"open it in a browser, offline; #t=SECONDS opens it paused at a moment"
+    )
     for p in plot_run(run, out / "figures"):
         print(f"wrote {p}")
 

@@ -1,6 +1,6 @@
 """One stride of the R-SLIP template: touchdown -> stance -> lift-off -> flight -> next touchdown.
 
-    python examples/rslip_stride.py --speed 1.5 --alpha-deg 30 --beta-deg 60 --plot stride.png
+python examples/rslip_stride.py --speed 1.5 --alpha-deg 30 --beta-deg 60 --plot stride.png
 """
 
 from __future__ import annotations

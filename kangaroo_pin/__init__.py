@@ -21,5 +21,13 @@ def __getattr__(name: str):  # lazy: importing the package must not import Pinoc
     raise AttributeError(f"module 'kangaroo_pin' has no attribute {name!r}")
 
 
-__all__ = ["KangarooError", "ModelError", "ParameterError", "RobotParams", "RSlipParams", "load_robot",
-           "KangarooModel", "__version__"]
+__all__ = [
+    "KangarooError",
+    "ModelError",
+    "ParameterError",
+    "RobotParams",
+    "RSlipParams",
+    "load_robot",
+    "KangarooModel",
+    "__version__",
+]

@@ -46,8 +46,19 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-__all__ = ["to_dict", "from_dict", "to_json", "from_json", "to_toml", "from_toml", "load_config", "apply_overrides",
-           "parse_override", "field_paths", "ConfigError"]
+__all__ = [
+    "to_dict",
+    "from_dict",
+    "to_json",
+    "from_json",
+    "to_toml",
+    "from_toml",
+    "load_config",
+    "apply_overrides",
+    "parse_override",
+    "field_paths",
+    "ConfigError",
+]
 
 T = TypeVar("T")
 _BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
@@ -89,14 +100,14 @@ def from_dict(cls: type[T], data: Mapping[str, Any], *, path: str = "") -> T:
             named), or a value the dataclass refuses; the message names the dotted field.
     """
     if not isinstance(data, Mapping):
-        raise ConfigError(f"{path or cls.__name__}: expected a table of {cls.__name__}'s fields, got "
-                          f"{_describe(data)}")
+        raise ConfigError(f"{path or cls.__name__}: expected a table of {cls.__name__}'s fields, got {_describe(data)}")
     hints = _hints(cls)
     unknown = [k for k in data if k not in hints]
     if unknown:
         where = f"{path}: " if path else ""
-        raise ConfigError(f"{where}unknown key(s) {', '.join(map(repr, unknown))} for {cls.__name__}; valid keys: "
-                          f"{', '.join(hints)}")
+        raise ConfigError(
+            f"{where}unknown key(s) {', '.join(map(repr, unknown))} for {cls.__name__}; valid keys: {', '.join(hints)}"
+        )
     kwargs = {k: _convert(v, hints[k], _join(path, k)) for k, v in data.items()}
     try:
         return cls(**kwargs)
@@ -128,8 +139,10 @@ def _convert(value: Any, tp: Any, path: str) -> Any:
     if tp is Any or tp is object:
         if value is None:
             return None
-        raise ConfigError(f"{path}: the field is typed {_type_name(tp)}, which a config file cannot set; only its "
-                          f"default (None) can be read")
+        raise ConfigError(
+            f"{path}: the field is typed {_type_name(tp)}, which a config file cannot set; only its "
+            f"default (None) can be read"
+        )
     if origin in (Union, types.UnionType):
         return _convert_union(value, typing.get_args(tp), path)
     if origin is Literal:
@@ -197,8 +210,10 @@ def _convert_scalar(value: Any, tp: Any, path: str) -> Any:
         if isinstance(value, str):
             return value
     else:
-        raise ConfigError(f"{path}: the field's type {_type_name(tp)} is not one a config file can set (bool, int, "
-                          f"float, str, Literal, X | None, tuple, list, dict, dataclass)")
+        raise ConfigError(
+            f"{path}: the field's type {_type_name(tp)} is not one a config file can set (bool, int, "
+            f"float, str, Literal, X | None, tuple, list, dict, dataclass)"
+        )
     raise ConfigError(f"{path}: expected {_type_name(tp)}, got {_describe(value)}")
 
 
@@ -253,8 +268,10 @@ def _set_dotted(data: dict[str, Any], cls: type, name: str, value: Any) -> None:
         hints = _hints(node_cls)
         sub = _nested_type(hints.get(key))
         if key not in hints or sub is None:
-            raise ConfigError(f"{_join('.'.join(done), key)}: not a group of {node_cls.__name__}; its groups: "
-                              f"{', '.join(k for k, t in hints.items() if _nested_type(t)) or '(none)'}")
+            raise ConfigError(
+                f"{_join('.'.join(done), key)}: not a group of {node_cls.__name__}; its groups: "
+                f"{', '.join(k for k, t in hints.items() if _nested_type(t)) or '(none)'}"
+            )
         if not isinstance(node.get(key), dict):  # an optional group that is None: start from its defaults
             node[key] = to_dict(sub())
         node, node_cls = node[key], sub
@@ -262,8 +279,10 @@ def _set_dotted(data: dict[str, Any], cls: type, name: str, value: Any) -> None:
     hints = _hints(node_cls)
     if parts[-1] not in hints:
         where = ".".join(done)
-        raise ConfigError(f"{name}: {node_cls.__name__} has no field {parts[-1]!r}; valid"
-                          f"{' under ' + where if where else ''}: {', '.join(hints)}")
+        raise ConfigError(
+            f"{name}: {node_cls.__name__} has no field {parts[-1]!r}; valid"
+            f"{' under ' + where if where else ''}: {', '.join(hints)}"
+        )
     node[parts[-1]] = to_dict(value)
 
 
@@ -335,11 +354,16 @@ def _toml_table(obj: Any, path: str, lines: list[str]) -> None:
             tables.append((name, value))
         elif value is None:
             f = defaults[name]
-            default = f.default if f.default is not dataclasses.MISSING else (
-                f.default_factory() if f.default_factory is not dataclasses.MISSING else dataclasses.MISSING)
+            default = (
+                f.default
+                if f.default is not dataclasses.MISSING
+                else (f.default_factory() if f.default_factory is not dataclasses.MISSING else dataclasses.MISSING)
+            )
             if default is not None:
-                raise ConfigError(f"{_join(path, name)} is None but its default is {default!r}: TOML has no null; "
-                                  f"write this config as JSON")
+                raise ConfigError(
+                    f"{_join(path, name)} is None but its default is {default!r}: TOML has no null; "
+                    f"write this config as JSON"
+                )
         else:
             lines.append(f"{_toml_key(name)} = {_toml_value(to_dict(value), _join(path, name))}")
     for name, value in tables:
@@ -368,6 +392,9 @@ def _toml_value(v: Any, path: str) -> str:
     if isinstance(v, list):
         return "[" + ", ".join(_toml_value(x, f"{path}[{i}]") for i, x in enumerate(v)) + "]"
     if isinstance(v, dict):
-        return "{ " + ", ".join(f"{_toml_key(k)} = {_toml_value(x, _join(path, k))}" for k, x in v.items()
-                                if x is not None) + " }"
+        return (
+            "{ "
+            + ", ".join(f"{_toml_key(k)} = {_toml_value(x, _join(path, k))}" for k, x in v.items() if x is not None)
+            + " }"
+        )
     raise ConfigError(f"{path}: {_describe(v)} cannot be written as TOML")

@@ -73,8 +73,9 @@ class ControlError(KangarooError):
     """Bad configuration of the controller (e.g. a commanded condition outside the database)."""
 
 
-def check_range(name: str, value: float, low: float, high: float, unit: str = "", *,
-                low_open: bool = False, high_open: bool = False) -> float:
+def check_range(
+    name: str, value: float, low: float, high: float, unit: str = "", *, low_open: bool = False, high_open: bool = False
+) -> float:
     """Return ``value`` if it lies in [low, high] (ends open as asked), else raise ParameterError.
 
     The message names the parameter, the value and the valid range, in the given unit.

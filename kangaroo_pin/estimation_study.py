@@ -20,9 +20,15 @@ from kangaroo_pin.sim.sensors import SensorSuiteConfig
 from kangaroo_pin.sim.synthetic_hop import TruthTrajectory, simulate_sensors
 
 
-def nees_monte_carlo(trajectory: TruthTrajectory, runs: int = 50, run_ticks: int = 300, seed: int = 0,
-                     config: PitchEkfConfig | None = None, initial_std: np.ndarray | None = None,
-                     geometry: SensorGeometry | None = None) -> NeesResult:
+def nees_monte_carlo(
+    trajectory: TruthTrajectory,
+    runs: int = 50,
+    run_ticks: int = 300,
+    seed: int = 0,
+    config: PitchEkfConfig | None = None,
+    initial_std: np.ndarray | None = None,
+    geometry: SensorGeometry | None = None,
+) -> NeesResult:
     """NEES over ``runs`` short runs, each starting at a random tick of ``trajectory``.
 
     Each run draws fresh sensor noise and biases, and starts the filter from the truth plus a draw from its own
@@ -38,13 +44,18 @@ def nees_monte_carlo(trajectory: TruthTrajectory, runs: int = 50, run_ticks: int
     """
     base = config or PitchEkfConfig()
     geometry = geometry or sensor_geometry_from_model()
-    imu = dataclasses.replace(base.sensors.imu,
-                              gyro_bias_random_walk_rad_per_s_rts=base.gyro_bias_random_walk_rad_per_s_rts,
-                              accel_bias_random_walk_m_per_s2_rts=base.accel_bias_random_walk_m_per_s2_rts)
+    imu = dataclasses.replace(
+        base.sensors.imu,
+        gyro_bias_random_walk_rad_per_s_rts=base.gyro_bias_random_walk_rad_per_s_rts,
+        accel_bias_random_walk_m_per_s2_rts=base.accel_bias_random_walk_m_per_s2_rts,
+    )
     sensors = SensorSuiteConfig.from_specs(dataclasses.replace(base.sensors, imu=imu))
-    sd = np.asarray(initial_std if initial_std is not None else
-                    [math.radians(2.0), imu.gyro_initial_bias_std_rad_per_s, 0.02, 0.2,
-                     imu.accel_initial_bias_std_m_per_s2], dtype=float)
+    sd = np.asarray(
+        initial_std
+        if initial_std is not None
+        else [math.radians(2.0), imu.gyro_initial_bias_std_rad_per_s, 0.02, 0.2, imu.accel_initial_bias_std_m_per_s2],
+        dtype=float,
+    )
     rng = np.random.default_rng(seed)
     starts = rng.integers(0, len(trajectory) - run_ticks, runs)
     all_nees, ratios = [], []
@@ -54,15 +65,23 @@ def nees_monte_carlo(trajectory: TruthTrajectory, runs: int = 50, run_ticks: int
         truth = run.truth_states()
         x0 = truth[0] + rng.normal(0.0, sd)
         cfg = dataclasses.replace(
-            base, sensors=sensors, initial_pitch_rad=float(x0[0]), initial_pitch_std_rad=float(sd[0]),
-            initial_gyro_bias_rad_per_s=float(x0[1]), initial_height_m=float(x0[2]),
-            initial_height_std_m=float(sd[2]), initial_vertical_velocity_m_per_s=float(x0[3]),
-            initial_vertical_velocity_std_m_per_s=float(sd[3]), initial_accel_bias_z_m_per_s2=float(x0[4]))
+            base,
+            sensors=sensors,
+            initial_pitch_rad=float(x0[0]),
+            initial_pitch_std_rad=float(sd[0]),
+            initial_gyro_bias_rad_per_s=float(x0[1]),
+            initial_height_m=float(x0[2]),
+            initial_height_std_m=float(sd[2]),
+            initial_vertical_velocity_m_per_s=float(x0[3]),
+            initial_vertical_velocity_std_m_per_s=float(sd[3]),
+            initial_accel_bias_z_m_per_s2=float(x0[4]),
+        )
         log = run_estimator(PitchEkf(cfg, model=geometry), run.samples)
         all_nees.append(nees(log.states, log.covariances, truth))
         d = log.covariances[:, range(N_STATES), range(N_STATES)]
         ratios.append(np.mean((log.states - truth) ** 2 / d, axis=0))
     arr = np.array(all_nees)
     lo, hi = chi2.ppf([0.025, 0.975], N_STATES * runs) / runs
-    return NeesResult(nees=arr, anees=arr.mean(axis=0), bounds=(float(lo), float(hi)),
-                      per_state=np.mean(ratios, axis=0))
+    return NeesResult(
+        nees=arr, anees=arr.mean(axis=0), bounds=(float(lo), float(hi)), per_state=np.mean(ratios, axis=0)
+    )

@@ -123,8 +123,9 @@ class KangarooModel:
     def neutral(self) -> np.ndarray:
         return pin.neutral(self.model)
 
-    def nominal_configuration(self, *, x: float = 0.0, z: float | None = None, pitch: float = 0.0,
-                              hip: float = 0.0, tail: float | None = None) -> np.ndarray:
+    def nominal_configuration(
+        self, *, x: float = 0.0, z: float | None = None, pitch: float = 0.0, hip: float = 0.0, tail: float | None = None
+    ) -> np.ndarray:
         """A configuration: root at (x, z) [m] with ``pitch`` [rad], both hips at ``hip`` [rad], springs at rest,
         tail at ``tail`` [rad] (default: its nominal 45 deg). ``z`` defaults to standing on the tips (2 r)."""
         q = self.neutral()
@@ -167,19 +168,21 @@ class KangarooModel:
 
     def centroidal_momentum(self, q: np.ndarray, v: np.ndarray, data: pin.Data | None = None) -> np.ndarray:
         """h_G (6,): [linear momentum N s; angular momentum about the COM N m s], world axes (Pinocchio)."""
-        return momentum.centroidal_momentum(self.model, data or self._data, np.asarray(q, dtype=float),
-                                            np.asarray(v, dtype=float))
+        return momentum.centroidal_momentum(
+            self.model, data or self._data, np.asarray(q, dtype=float), np.asarray(v, dtype=float)
+        )
 
-    def centroidal_map_time_variation(self, q: np.ndarray, v: np.ndarray,
-                                      data: pin.Data | None = None) -> np.ndarray:
+    def centroidal_map_time_variation(self, q: np.ndarray, v: np.ndarray, data: pin.Data | None = None) -> np.ndarray:
         """dA_G/dt (6, nv) along velocity v (Pinocchio's computeCentroidalMapTimeVariation)."""
-        return momentum.centroidal_map_time_variation(self.model, data or self._data, np.asarray(q, dtype=float),
-                                                      np.asarray(v, dtype=float))
+        return momentum.centroidal_map_time_variation(
+            self.model, data or self._data, np.asarray(q, dtype=float), np.asarray(v, dtype=float)
+        )
 
     def centroidal_momentum_bias(self, q: np.ndarray, v: np.ndarray, data: pin.Data | None = None) -> np.ndarray:
         """dA_G v (6,): dh_G/dt at zero joint acceleration [N; N m] (Pinocchio)."""
-        return momentum.centroidal_momentum_bias(self.model, data or self._data, np.asarray(q, dtype=float),
-                                                 np.asarray(v, dtype=float))
+        return momentum.centroidal_momentum_bias(
+            self.model, data or self._data, np.asarray(q, dtype=float), np.asarray(v, dtype=float)
+        )
 
     def frame_placement(self, q: np.ndarray, frame: str, data: pin.Data | None = None) -> pin.SE3:
         """World placement of a named frame."""
@@ -194,17 +197,24 @@ class KangarooModel:
         for name in self.joint_names:
             j = self.joint_id(name)
             iq, iv = self.q_index(name), self.v_index(name)
-            joints.append({
-                "name": name, "idx_q": iq, "idx_v": iv,
-                "lower_rad": float(self.model.lowerPositionLimit[iq]),
-                "upper_rad": float(self.model.upperPositionLimit[iq]),
-                "velocity_limit_rad_per_s": float(self.model.velocityLimit[iv]),
-                "effort_limit_nm": float(self.model.effortLimit[iv]),
-                "actuated": name in HIP_JOINTS + (TAIL_JOINT,),
-                "body_mass_kg": float(self.model.inertias[j].mass),
-            })
+            joints.append(
+                {
+                    "name": name,
+                    "idx_q": iq,
+                    "idx_v": iv,
+                    "lower_rad": float(self.model.lowerPositionLimit[iq]),
+                    "upper_rad": float(self.model.upperPositionLimit[iq]),
+                    "velocity_limit_rad_per_s": float(self.model.velocityLimit[iv]),
+                    "effort_limit_nm": float(self.model.effortLimit[iv]),
+                    "actuated": name in HIP_JOINTS + (TAIL_JOINT,),
+                    "body_mass_kg": float(self.model.inertias[j].mass),
+                }
+            )
         return {
-            "urdf": str(self.urdf_path), "root": self.root, "nq": self.nq, "nv": self.nv,
+            "urdf": str(self.urdf_path),
+            "root": self.root,
+            "nq": self.nq,
+            "nv": self.nv,
             "joints": joints,
             "link_masses_kg": self.link_masses_kg(),
             "total_mass_kg": self.total_mass_kg,
@@ -213,8 +223,9 @@ class KangarooModel:
         }
 
 
-def load_robot(root: RootKind = "sagittal", urdf_path: str | Path | None = None,
-               params: RobotParams | None = None) -> KangarooModel:
+def load_robot(
+    root: RootKind = "sagittal", urdf_path: str | Path | None = None, params: RobotParams | None = None
+) -> KangarooModel:
     """Load the kangaroo robot into Pinocchio.
 
     Args:
@@ -234,5 +245,6 @@ def load_robot(root: RootKind = "sagittal", urdf_path: str | Path | None = None,
         model = pin.buildModelFromUrdf(str(path), joint, "root")
     except (RuntimeError, ValueError) as exc:  # pragma: no cover - validation catches the known cases first
         raise ModelError(f"Pinocchio could not build the model: {exc}", path=str(path)) from exc
-    return KangarooModel(model=model, params=params or RobotParams(), root=root, urdf_path=path,
-                         _data=model.createData())
+    return KangarooModel(
+        model=model, params=params or RobotParams(), root=root, urdf_path=path, _data=model.createData()
+    )

@@ -25,8 +25,9 @@ def centroidal_momentum(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.n
     return np.concatenate([h.linear, h.angular])
 
 
-def centroidal_map_time_variation(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray,
-                                  eps: float = 1e-6) -> np.ndarray:
+def centroidal_map_time_variation(
+    model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, eps: float = 1e-6
+) -> np.ndarray:
     """dA_G/dt (6, nv) along v, such that dh_G/dt = A_G(q) a + dA_G v; central differences of Pinocchio's A_G.
 
     Why not Pinocchio's computeCentroidalMapTimeVariation / dccrba: in Pinocchio 4.1 they are wrong for a

@@ -126,23 +126,34 @@ class RobotParams:
     def __post_init__(self) -> None:
         for name in ("body_mass_kg", "legs_mass_total_kg", "tail_mass_kg"):
             check_range(name, getattr(self, name), 0.0, 1e3, "kg", low_open=True)
-        for name in ("r_th_m", "r_tv_m", "rim_radius_m", "envelope_length_m", "envelope_width_m",
-                     "envelope_height_m", "leg_strip_width_m", "leg_strip_thickness_m", "tail_length_m",
-                     "tail_radius_m", "ir_baseline_m"):
+        for name in (
+            "r_th_m",
+            "r_tv_m",
+            "rim_radius_m",
+            "envelope_length_m",
+            "envelope_width_m",
+            "envelope_height_m",
+            "leg_strip_width_m",
+            "leg_strip_thickness_m",
+            "tail_length_m",
+            "tail_radius_m",
+            "ir_baseline_m",
+        ):
             check_range(name, getattr(self, name), 0.0, 10.0, "m", low_open=True)
         check_range("r_b_m", self.r_b_m, 0.0, 1.0, "m")
         check_range("zeta_rad", self.zeta_rad, 0.0, math.pi, "rad", low_open=True, high_open=True)
-        check_range("spring_stiffness_nm_per_rad", self.spring_stiffness_nm_per_rad, 0.0, 1e6, "N·m/rad",
-                    low_open=True)
+        check_range("spring_stiffness_nm_per_rad", self.spring_stiffness_nm_per_rad, 0.0, 1e6, "N·m/rad", low_open=True)
         check_range("spring_damping_nms_per_rad", self.spring_damping_nms_per_rad, 0.0, 1e3, "N·m·s/rad")
         if not self.tail_lower_limit_rad < self.tail_nominal_rad < self.tail_upper_limit_rad:
             raise ParameterError(
                 f"tail_nominal_rad = {self.tail_nominal_rad} must lie strictly between the stops "
-                f"[{self.tail_lower_limit_rad}, {self.tail_upper_limit_rad}] rad")
+                f"[{self.tail_lower_limit_rad}, {self.tail_upper_limit_rad}] rad"
+            )
         if self.envelope_height_m <= 2 * self.rim_radius_m:
             raise ParameterError(
                 f"envelope_height_m = {self.envelope_height_m} m must exceed the leg diameter "
-                f"2 r = {2 * self.rim_radius_m} m: the body sits on top of the standing legs")
+                f"2 r = {2 * self.rim_radius_m} m: the body sits on top of the standing legs"
+            )
         if self.body_width_m <= 0:
             raise ParameterError("envelope_width_m must exceed the two leg strips (2 leg_strip_width_m)")
         # the leg COM must be reachable by a hub at the hip plus the rim
@@ -150,7 +161,8 @@ class RobotParams:
         if not 0.0 < self.r_l_m <= rim_com:
             raise ParameterError(
                 f"r_l_m = {self.r_l_m} m must lie in (0, {rim_com:.4f}] m: a leg's COM lies between its hub "
-                f"at the hip and the COM of its half-circle rim")
+                f"at the hip and the COM of its half-circle rim"
+            )
         check_range("ir_baseline_m", self.ir_baseline_m, 0.0, self.envelope_length_m, "m", low_open=True)
 
     # ---- derived quantities (no state of their own) ----
@@ -205,9 +217,13 @@ class RobotParams:
 
     def rslip(self) -> RSlipParams:
         """The R-SLIP template of this robot: total mass, and both legs' springs in parallel."""
-        return RSlipParams(mass_kg=self.total_mass_kg, rim_radius_m=self.rim_radius_m, zeta_rad=self.zeta_rad,
-                           stiffness_nm_per_rad=2.0 * self.spring_stiffness_nm_per_rad,
-                           gravity_m_per_s2=self.gravity_m_per_s2)
+        return RSlipParams(
+            mass_kg=self.total_mass_kg,
+            rim_radius_m=self.rim_radius_m,
+            zeta_rad=self.zeta_rad,
+            stiffness_nm_per_rad=2.0 * self.spring_stiffness_nm_per_rad,
+            gravity_m_per_s2=self.gravity_m_per_s2,
+        )
 
 
 @dataclass(frozen=True)

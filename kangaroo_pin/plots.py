@@ -52,8 +52,7 @@ def stance_intervals(run: Any) -> list[tuple[float, float]]:
                 out.append((start, t))
                 start = None
         if start is not None:
-            t_end = max((float(ch["t_s"][-1]) for ch in run.channels.values() if len(ch.get("t_s", []))),
-                        default=start)
+            t_end = max((float(ch["t_s"][-1]) for ch in run.channels.values() if len(ch.get("t_s", []))), default=start)
             out.append((start, t_end))
         return out
     tr = run.channels.get("truth", {})
@@ -100,8 +99,9 @@ class _Run:
     dpi: int
 
 
-def plot_run(log: Any, out_dir: str | Path, *, robot: Any = None, notes: list[str] | None = None,
-             dpi: int = 120) -> list[Path]:
+def plot_run(
+    log: Any, out_dir: str | Path, *, robot: Any = None, notes: list[str] | None = None, dpi: int = 120
+) -> list[Path]:
     """Draw the standard figures of a run to PNG files in ``out_dir``; returns the paths written.
 
     Args:
@@ -132,8 +132,10 @@ def plot_run(log: Any, out_dir: str | Path, *, robot: Any = None, notes: list[st
     q = np.asarray(truth["q"], dtype=float) if "q" in truth else None
     rb = _robot_for(run, q.shape[1], robot) if q is not None and q.ndim == 2 else None
     if q is not None and rb is None:
-        note(f"truth/q has {q.shape[1] if q.ndim == 2 else q.shape} columns, which fits no robot model: "
-             f"joint angles and COM from q skipped")
+        note(
+            f"truth/q has {q.shape[1] if q.ndim == 2 else q.shape} columns, which fits no robot model: "
+            f"joint angles and COM from q skipped"
+        )
     title = f"{run.path.parent.name}/{run.path.name}" if run.path.name == "log.h5" else run.path.name
 
     r = _Run(out, title, stance, failures, truth, est, cmd, t_truth, q, rb, note, dpi)
@@ -200,11 +202,23 @@ def _plot_joints(r: _Run) -> Path | None:
         ax_t.grid(alpha=0.3)
         for leg, colour in (("left", "tab:orange"), ("right", "tab:brown")):
             ax_l.plot(r.t_truth, deg(r.q[:, r.rb.q_index(f"hip_{leg}")]), color=colour, lw=1.4, label=f"hip {leg}")
-            ax_l.plot(r.t_truth, deg(r.q[:, r.rb.q_index(f"spring_{leg}")]), color=colour, lw=1.0, ls=":",
-                      label=f"spring {leg}")
+            ax_l.plot(
+                r.t_truth,
+                deg(r.q[:, r.rb.q_index(f"spring_{leg}")]),
+                color=colour,
+                lw=1.0,
+                ls=":",
+                label=f"spring {leg}",
+            )
             if f"hip_{leg}_ref_rad" in r.cmd:
-                ax_l.plot(r.cmd["t_s"], deg(r.cmd[f"hip_{leg}_ref_rad"]), color=colour, lw=1.0, ls="--",
-                          label=f"hip {leg} ref")
+                ax_l.plot(
+                    r.cmd["t_s"],
+                    deg(r.cmd[f"hip_{leg}_ref_rad"]),
+                    color=colour,
+                    lw=1.0,
+                    ls="--",
+                    label=f"hip {leg} ref",
+                )
         ax_l.set_ylabel("leg angle [deg]")
         ax_l.set_xlabel("time [s]")
         ax_l.legend(loc="best", fontsize=7, ncol=3)

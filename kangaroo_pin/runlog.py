@@ -42,8 +42,19 @@ import numpy as np
 
 from kangaroo_pin.errors import KangarooError
 
-__all__ = ["RunLogError", "RunLogExistsError", "RunLogSchemaError", "RunLogWriter", "RunLog", "read_run_log",
-           "resolve_log_path", "LOG_FILE_NAME", "FORMAT_NAME", "FORMAT_VERSION", "STANDARD_CHANNELS"]
+__all__ = [
+    "RunLogError",
+    "RunLogExistsError",
+    "RunLogSchemaError",
+    "RunLogWriter",
+    "RunLog",
+    "read_run_log",
+    "resolve_log_path",
+    "LOG_FILE_NAME",
+    "FORMAT_NAME",
+    "FORMAT_VERSION",
+    "STANDARD_CHANNELS",
+]
 
 LOG_FILE_NAME: str = "log.h5"
 """File name of the log inside a run directory (``runs/NAME/log.h5``)."""
@@ -90,8 +101,9 @@ def _to_json(obj: Any, what: str) -> str:
     try:
         return json.dumps(obj, default=_json_default, allow_nan=True)
     except (TypeError, ValueError) as exc:
-        raise RunLogError(f"the {what} must be JSON-serialisable (dicts, lists, numbers, strings, numpy arrays, "
-                          f"dataclasses): {exc}") from exc
+        raise RunLogError(
+            f"the {what} must be JSON-serialisable (dicts, lists, numbers, strings, numpy arrays, dataclasses): {exc}"
+        ) from exc
 
 
 def resolve_log_path(path: str | Path) -> Path:
@@ -104,12 +116,16 @@ def resolve_log_path(path: str | Path) -> Path:
     if p.is_dir():
         candidate = p / LOG_FILE_NAME
         if not candidate.is_file():
-            raise RunLogError(f"{p}: the run directory holds no {LOG_FILE_NAME}; pass a run directory "
-                              f"(runs/NAME containing {LOG_FILE_NAME}) or the .h5 file itself")
+            raise RunLogError(
+                f"{p}: the run directory holds no {LOG_FILE_NAME}; pass a run directory "
+                f"(runs/NAME containing {LOG_FILE_NAME}) or the .h5 file itself"
+            )
         return candidate
     if not p.exists():
-        raise RunLogError(f"{p}: no such file or directory; pass a run directory (runs/NAME containing "
-                          f"{LOG_FILE_NAME}) or a .h5 run log")
+        raise RunLogError(
+            f"{p}: no such file or directory; pass a run directory (runs/NAME containing "
+            f"{LOG_FILE_NAME}) or a .h5 run log"
+        )
     return p
 
 
@@ -122,8 +138,7 @@ class _FieldSpec:
     def dtype(self) -> Any:  # read for every field of every record: built once
         import h5py
 
-        return {"float": np.float64, "int": np.int64, "bool": np.bool_,
-                "str": h5py.string_dtype("utf-8")}[self.kind]
+        return {"float": np.float64, "int": np.int64, "bool": np.bool_, "str": h5py.string_dtype("utf-8")}[self.kind]
 
 
 def _field_spec(channel: str, name: str, value: Any) -> _FieldSpec:
@@ -137,9 +152,11 @@ def _field_spec(channel: str, name: str, value: Any) -> _FieldSpec:
     elif arr.dtype.kind == "f":
         kind = "float"
     else:
-        raise RunLogSchemaError(f"channel {channel!r}, field {name!r}: values must be numbers, booleans, "
-                                f"fixed-size numeric arrays or strings; got {type(value).__name__} "
-                                f"(dtype {arr.dtype})")
+        raise RunLogSchemaError(
+            f"channel {channel!r}, field {name!r}: values must be numbers, booleans, "
+            f"fixed-size numeric arrays or strings; got {type(value).__name__} "
+            f"(dtype {arr.dtype})"
+        )
     return _FieldSpec(kind, tuple(int(s) for s in arr.shape))
 
 
@@ -156,8 +173,12 @@ class _Channel:
         self.datasets = {}
         for k, spec in self.specs.items():
             self.datasets[k] = group.create_dataset(
-                k, shape=(0, *spec.shape), maxshape=(None, *spec.shape), dtype=spec.dtype,
-                chunks=(chunk_rows, *spec.shape) if spec.shape else (chunk_rows,))
+                k,
+                shape=(0, *spec.shape),
+                maxshape=(None, *spec.shape),
+                dtype=spec.dtype,
+                chunks=(chunk_rows, *spec.shape) if spec.shape else (chunk_rows,),
+            )
             self.datasets[k].attrs["kind"] = spec.kind
         group.attrs["fields"] = json.dumps(list(self.specs))
         group.attrs["n_records"] = 0
@@ -169,8 +190,10 @@ class _Channel:
         if record.keys() != self.specs.keys():
             keys, expected = set(record), set(self.specs)
             missing, extra = sorted(expected - keys), sorted(keys - expected)
-            raise RunLogSchemaError(f"channel {self.name!r}: a record must have the fields of the channel's first "
-                                    f"record {sorted(expected)}; missing {missing}, unexpected {extra}")
+            raise RunLogSchemaError(
+                f"channel {self.name!r}: a record must have the fields of the channel's first "
+                f"record {sorted(expected)}; missing {missing}, unexpected {extra}"
+            )
         out = {}
         for k, spec in self.specs.items():
             v = record[k]
@@ -178,8 +201,9 @@ class _Channel:
             # values that already have the field's dtype and shape are kept as they are (np.stack takes scalars and
             # arrays alike at the flush): what np.asarray(v).astype(dtype, copy=False) below would give
             if not spec.shape:
-                if ((tv is float or tv is np.float64) and spec.kind == "float") or \
-                        ((tv is bool or tv is np.bool_) and spec.kind == "bool"):
+                if ((tv is float or tv is np.float64) and spec.kind == "float") or (
+                    (tv is bool or tv is np.bool_) and spec.kind == "bool"
+                ):
                     out[k] = v
                     continue
             elif tv is np.ndarray and v.shape == spec.shape and v.dtype == spec.dtype:
@@ -187,16 +211,19 @@ class _Channel:
                 continue
             if spec.kind == "str":
                 if not isinstance(v, str):
-                    raise RunLogSchemaError(f"channel {self.name!r}, field {k!r}: expected a string, got "
-                                            f"{type(v).__name__}")
+                    raise RunLogSchemaError(
+                        f"channel {self.name!r}, field {k!r}: expected a string, got {type(v).__name__}"
+                    )
                 out[k] = v
                 continue
             if isinstance(v, str):
                 raise RunLogSchemaError(f"channel {self.name!r}, field {k!r}: expected a {spec.kind}, got a string")
             arr = np.asarray(v)
             if arr.shape != spec.shape:
-                raise RunLogSchemaError(f"channel {self.name!r}, field {k!r}: expected shape {spec.shape} (fixed by "
-                                        f"the first record), got {arr.shape}")
+                raise RunLogSchemaError(
+                    f"channel {self.name!r}, field {k!r}: expected shape {spec.shape} (fixed by "
+                    f"the first record), got {arr.shape}"
+                )
             out[k] = arr.astype(spec.dtype, copy=False)
         t = float(out["t_s"])
         if not math.isfinite(t):
@@ -216,8 +243,11 @@ class _Channel:
         for k, spec in self.specs.items():
             ds = self.datasets[k]
             rows = [r[k] for r in self.pending]
-            data = np.array(rows, dtype=spec.dtype) if spec.kind == "str" else \
-                np.ascontiguousarray(np.stack(rows), dtype=spec.dtype)
+            data = (
+                np.array(rows, dtype=spec.dtype)
+                if spec.kind == "str"
+                else np.ascontiguousarray(np.stack(rows), dtype=spec.dtype)
+            )
             # HDF5's own extend / hyperslab write (what ds.resize and ds[start:stop] = data do, without h5py's
             # per-call selection machinery: about a third of a flush)
             ds.id.set_extent((stop, *spec.shape))
@@ -252,31 +282,45 @@ class RunLogWriter:
     ``"running"``.
     """
 
-    def __init__(self, path: str | Path, config: dict[str, Any], *, software_version: str | None = None,
-                 overwrite: bool = False, flush_every: int = 500, flush_interval_s: float = 1.0,
-                 chunk_rows: int = 1024) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        config: dict[str, Any],
+        *,
+        software_version: str | None = None,
+        overwrite: bool = False,
+        flush_every: int = 500,
+        flush_interval_s: float = 1.0,
+        chunk_rows: int = 1024,
+    ) -> None:
         import h5py
 
         if not isinstance(config, dict):
             raise RunLogError(f"config must be a dict, got {type(config).__name__}")
         if flush_every < 1 or not (flush_interval_s > 0) or chunk_rows < 1:
-            raise RunLogError(f"flush_every ({flush_every}) and chunk_rows ({chunk_rows}) must be >= 1 and "
-                              f"flush_interval_s ({flush_interval_s}) > 0")
+            raise RunLogError(
+                f"flush_every ({flush_every}) and chunk_rows ({chunk_rows}) must be >= 1 and "
+                f"flush_interval_s ({flush_interval_s}) > 0"
+            )
         if software_version is None:
             from kangaroo_pin import __version__ as software_version
         self.path = Path(path)
         if self.path.is_dir():
-            raise RunLogError(f"{self.path} is a directory; give the log file's path (e.g. "
-                              f"{self.path / LOG_FILE_NAME})")
+            raise RunLogError(
+                f"{self.path} is a directory; give the log file's path (e.g. {self.path / LOG_FILE_NAME})"
+            )
         if self.path.exists() and not overwrite:
-            raise RunLogExistsError(f"{self.path} exists already; pass overwrite=True (CLI: --overwrite) to replace "
-                                    f"it, or choose another run name")
+            raise RunLogExistsError(
+                f"{self.path} exists already; pass overwrite=True (CLI: --overwrite) to replace "
+                f"it, or choose another run name"
+            )
         config_json = _to_json(config, "config")
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
         except (FileExistsError, NotADirectoryError) as exc:
-            raise RunLogError(f"{self.path}: cannot create the directory {self.path.parent} "
-                              f"(a file is in the way): {exc}") from exc
+            raise RunLogError(
+                f"{self.path}: cannot create the directory {self.path.parent} (a file is in the way): {exc}"
+            ) from exc
         except OSError as exc:
             raise RunLogError(f"{self.path}: cannot create the directory {self.path.parent}: {exc}") from exc
         try:
@@ -314,11 +358,14 @@ class RunLogWriter:
         """Buffer one record on ``channel`` (created by its first record); written at the next flush."""
         self._require_open()
         if not isinstance(channel, str) or not _NAME_RE.match(channel):
-            raise RunLogError(f"channel name {channel!r} is not valid: use letters, digits and _, starting with a "
-                              f"letter (standard channels: {', '.join(STANDARD_CHANNELS)})")
+            raise RunLogError(
+                f"channel name {channel!r} is not valid: use letters, digits and _, starting with a "
+                f"letter (standard channels: {', '.join(STANDARD_CHANNELS)})"
+            )
         if not isinstance(record, dict) or "t_s" not in record:
-            raise RunLogSchemaError(f"channel {channel!r}: a record is a dict holding the time t_s [s]; got "
-                                    f"{record!r:.200}")
+            raise RunLogSchemaError(
+                f"channel {channel!r}: a record is a dict holding the time t_s [s]; got {record!r:.200}"
+            )
         ch = self._channels.get(channel)
         if ch is None or record.keys() != ch.specs.keys():  # a known channel's own fields are valid names
             for k in record:
@@ -329,8 +376,11 @@ class RunLogWriter:
             self._channels[channel] = ch
         ch.pending.append(ch.check(record))
         self._n_pending += 1
-        if channel == EVENTS_CHANNEL or self._n_pending >= self._flush_every or \
-                time.monotonic() - self._last_flush >= self._flush_interval_s:
+        if (
+            channel == EVENTS_CHANNEL
+            or self._n_pending >= self._flush_every
+            or time.monotonic() - self._last_flush >= self._flush_interval_s
+        ):
             self.flush()
 
     def event(self, t_s: float, kind: str, detail: str = "") -> None:
@@ -427,8 +477,9 @@ class RunLog:
         try:
             return self.channels[name]
         except KeyError:
-            raise RunLogError(f"{self.path}: no channel {name!r}; the log has: "
-                              f"{', '.join(sorted(self.channels)) or '(none)'}") from None
+            raise RunLogError(
+                f"{self.path}: no channel {name!r}; the log has: {', '.join(sorted(self.channels)) or '(none)'}"
+            ) from None
 
     def events(self) -> list[tuple[float, str, str]]:
         """The events as (t_s, kind, detail) tuples, in time order (empty if none were logged)."""
@@ -461,31 +512,45 @@ def read_run_log(path: str | Path, *, channels: bool = True) -> RunLog:
             try:
                 f = h5py.File(p, "r", locking=False)
             except OSError as exc2:
-                raise RunLogError(f"{p}: the log is open for writing by another process (a run in progress?) "
-                                  f"and could not be read meanwhile: {exc2}; read it when the run ends") from exc2
+                raise RunLogError(
+                    f"{p}: the log is open for writing by another process (a run in progress?) "
+                    f"and could not be read meanwhile: {exc2}; read it when the run ends"
+                ) from exc2
         elif "open for write" in str(exc):
             try:  # a file in the superblock-v3 format whose writer died (not written by this module)
                 f = h5py.File(p, "r", swmr=True)
             except OSError:
-                raise RunLogError(f"{p}: the file is marked open for writing (its writer may still run or have "
-                                  f"died); try `h5clear -s {p}`: {exc}") from exc
+                raise RunLogError(
+                    f"{p}: the file is marked open for writing (its writer may still run or have "
+                    f"died); try `h5clear -s {p}`: {exc}"
+                ) from exc
         else:
             raise RunLogError(f"{p}: not a readable HDF5 file: {exc}") from exc
     with f:
         a = f.attrs
         if a.get("format") != FORMAT_NAME:
-            raise RunLogError(f"{p}: an HDF5 file but not a kangaroo-pin run log (root attribute format="
-                              f"{a.get('format')!r}, expected {FORMAT_NAME!r})")
+            raise RunLogError(
+                f"{p}: an HDF5 file but not a kangaroo-pin run log (root attribute format="
+                f"{a.get('format')!r}, expected {FORMAT_NAME!r})"
+            )
         version = int(a.get("format_version", 0))
         if version > FORMAT_VERSION:
-            raise RunLogError(f"{p}: log format version {version} is newer than this reader ({FORMAT_VERSION}); "
-                              f"upgrade kangaroo-pin")
+            raise RunLogError(
+                f"{p}: log format version {version} is newer than this reader ({FORMAT_VERSION}); upgrade kangaroo-pin"
+            )
         data = _read_channels(f) if channels else {}
         summary = json.loads(a.get("summary_json", "null"))
-        return RunLog(path=p, config=json.loads(a.get("config_json", "{}")),
-                      software_version=str(a.get("software_version", "")), summary=summary,
-                      status=str(a.get("status", "")), error=str(a.get("error", "")),
-                      created_utc=str(a.get("created_utc", "")), channels=data, format_version=version)
+        return RunLog(
+            path=p,
+            config=json.loads(a.get("config_json", "{}")),
+            software_version=str(a.get("software_version", "")),
+            summary=summary,
+            status=str(a.get("status", "")),
+            error=str(a.get("error", "")),
+            created_utc=str(a.get("created_utc", "")),
+            channels=data,
+            format_version=version,
+        )
 
 
 def _read_channels(f: Any) -> dict[str, dict[str, np.ndarray]]:

@@ -42,8 +42,20 @@ import numpy as np
 from kangaroo_pin.config_io import field_paths
 from kangaroo_pin.errors import KangarooError
 
-__all__ = ["SweepError", "TaskSpec", "TASKS", "register_task", "get_task", "run_sweep", "grid", "params_key",
-           "load_results", "summarize", "RESULTS_FILE", "experiment_run_task"]
+__all__ = [
+    "SweepError",
+    "TaskSpec",
+    "TASKS",
+    "register_task",
+    "get_task",
+    "run_sweep",
+    "grid",
+    "params_key",
+    "load_results",
+    "summarize",
+    "RESULTS_FILE",
+    "experiment_run_task",
+]
 
 RESULTS_FILE: str = "results.jsonl"
 
@@ -151,10 +163,18 @@ class _Store:
 
 
 # ---------------------------------------------------------------------------------------------------- executor
-def run_sweep(task: Callable[..., Any], params_list: list[dict[str, Any]], *, store: str | Path,
-              scheduler: str | None = None, workers: int | None = None, progress: bool = True,
-              retry_failed: bool = False, task_name: str | None = None,
-              connect_timeout_s: float = 20.0) -> list[dict[str, Any]]:
+def run_sweep(
+    task: Callable[..., Any],
+    params_list: list[dict[str, Any]],
+    *,
+    store: str | Path,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    progress: bool = True,
+    retry_failed: bool = False,
+    task_name: str | None = None,
+    connect_timeout_s: float = 20.0,
+) -> list[dict[str, Any]]:
     """Run ``task(**params)`` for every params dict; store each result as it arrives; return all records.
 
     Args:
@@ -198,8 +218,15 @@ def run_sweep(task: Callable[..., Any], params_list: list[dict[str, Any]], *, st
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=len(seen), initial=len(seen) - len(todo), desc=f"sweep {name}", file=sys.stderr,
-                   dynamic_ncols=True, leave=False, unit="item")
+        bar = tqdm(
+            total=len(seen),
+            initial=len(seen) - len(todo),
+            desc=f"sweep {name}",
+            file=sys.stderr,
+            dynamic_ncols=True,
+            leave=False,
+            unit="item",
+        )
 
     def arrived(rec: dict[str, Any], store_it: bool = True) -> None:
         if store_it:
@@ -228,12 +255,27 @@ def run_sweep(task: Callable[..., Any], params_list: list[dict[str, Any]], *, st
 
 
 def _lost(key: str, params: dict[str, Any], name: str, why: str) -> dict[str, Any]:
-    return {"key": key, "task": name, "params": jsonable(params), "status": "failed", "result": None,
-            "error": why, "elapsed_s": None, "host": None, "pid": None, "finished_utc": None}
+    return {
+        "key": key,
+        "task": name,
+        "params": jsonable(params),
+        "status": "failed",
+        "result": None,
+        "error": why,
+        "elapsed_s": None,
+        "host": None,
+        "pid": None,
+        "finished_utc": None,
+    }
 
 
-def _run_processes(task: Callable[..., Any], todo: list[tuple[str, dict[str, Any]]], name: str,
-                   workers: int | None, arrived: Callable[..., None]) -> None:
+def _run_processes(
+    task: Callable[..., Any],
+    todo: list[tuple[str, dict[str, Any]]],
+    name: str,
+    workers: int | None,
+    arrived: Callable[..., None],
+) -> None:
     from concurrent.futures import ProcessPoolExecutor, as_completed
     from concurrent.futures.process import BrokenProcessPool
 
@@ -246,8 +288,10 @@ def _run_processes(task: Callable[..., Any], todo: list[tuple[str, dict[str, Any
             try:
                 arrived(fut.result())
             except BrokenProcessPool as exc:  # a worker died: not the item's fault; not stored, retried later
-                arrived(_lost(k, p, name, f"worker process died ({exc}); not stored, rerun the sweep to retry"),
-                        store_it=False)
+                arrived(
+                    _lost(k, p, name, f"worker process died ({exc}); not stored, rerun the sweep to retry"),
+                    store_it=False,
+                )
             except Exception as exc:  # e.g. the task or its result could not be pickled
                 arrived(_lost(k, p, name, f"{type(exc).__name__}: {exc}"))
     except BaseException:
@@ -257,13 +301,20 @@ def _run_processes(task: Callable[..., Any], todo: list[tuple[str, dict[str, Any
         pool.shutdown(wait=True)
 
 
-def _run_dask(task: Callable[..., Any], todo: list[tuple[str, dict[str, Any]]], name: str, scheduler: str,
-              arrived: Callable[..., None], connect_timeout_s: float) -> None:
+def _run_dask(
+    task: Callable[..., Any],
+    todo: list[tuple[str, dict[str, Any]]],
+    name: str,
+    scheduler: str,
+    arrived: Callable[..., None],
+    connect_timeout_s: float,
+) -> None:
     try:
         from distributed import Client, as_completed
     except ImportError as exc:
-        raise SweepError("a Dask scheduler was given but dask.distributed is not installed "
-                         "(pip install 'kangaroo-pin[sweep]')") from exc
+        raise SweepError(
+            "a Dask scheduler was given but dask.distributed is not installed (pip install 'kangaroo-pin[sweep]')"
+        ) from exc
     try:
         client = Client(scheduler, timeout=f"{connect_timeout_s}s")
     except Exception as exc:  # OSError / TimeoutError from the connection attempt
@@ -275,8 +326,9 @@ def _run_dask(task: Callable[..., Any], todo: list[tuple[str, dict[str, Any]]], 
             try:
                 arrived(fut.result())
             except Exception as exc:  # KilledWorker, lost connection...: not stored, retried on restart
-                arrived(_lost(k, p, name, f"{type(exc).__name__} on the Dask cluster: {exc}; not stored"),
-                        store_it=False)
+                arrived(
+                    _lost(k, p, name, f"{type(exc).__name__} on the Dask cluster: {exc}; not stored"), store_it=False
+                )
     except BaseException:
         for fut in futures:
             fut.cancel()
@@ -346,26 +398,42 @@ class TaskSpec:
             if name in valid:
                 return
             close = [v for v in valid if v.endswith("." + name.rsplit(".", 1)[-1]) or v.startswith(name + ".")]
-            raise SweepError(f"task {self.name!r} has no parameter {name!r}; it takes any field of {cls} by its "
-                             f"dotted name" + (f", e.g. {', '.join(close[:8])}" if close else
-                                               f" ({', '.join(valid[:12])}, ...)"))
+            raise SweepError(
+                f"task {self.name!r} has no parameter {name!r}; it takes any field of {cls} by its "
+                f"dotted name" + (f", e.g. {', '.join(close[:8])}" if close else f" ({', '.join(valid[:12])}, ...)")
+            )
         raise SweepError(f"task {self.name!r} has no parameter {name!r}; its parameters: {', '.join(self.parameters)}")
 
 
 TASKS: dict[str, TaskSpec] = {}
 
 
-def register_task(name: str, func: Callable[..., Any], *, description: str = "",
-                  defaults: dict[str, list[Any]] | None = None, seeded: bool | None = None,
-                  columns: tuple[str, ...] = (), config: str = "", replace: bool = False) -> TaskSpec:
+def register_task(
+    name: str,
+    func: Callable[..., Any],
+    *,
+    description: str = "",
+    defaults: dict[str, list[Any]] | None = None,
+    seeded: bool | None = None,
+    columns: tuple[str, ...] = (),
+    config: str = "",
+    replace: bool = False,
+) -> TaskSpec:
     """Register ``func`` as the sweep task ``name`` (``replace=True`` to redefine one); ``config`` as in
     :class:`TaskSpec`."""
     if name in TASKS and not replace:
         raise SweepError(f"a sweep task named {name!r} is registered already (pass replace=True)")
     if seeded is None:
         seeded = "seed" in inspect.signature(func).parameters
-    spec = TaskSpec(name=name, func=func, description=description, defaults=dict(defaults or {}),
-                    seeded=seeded, columns=tuple(columns), config=config)
+    spec = TaskSpec(
+        name=name,
+        func=func,
+        description=description,
+        defaults=dict(defaults or {}),
+        seeded=seeded,
+        columns=tuple(columns),
+        config=config,
+    )
     TASKS[name] = spec
     return spec
 
@@ -375,8 +443,9 @@ def get_task(name: str) -> TaskSpec:
     try:
         return TASKS[name]
     except KeyError:
-        raise SweepError(f"no sweep task named {name!r}; registered tasks: {', '.join(sorted(TASKS)) or '(none)'}"
-                         ) from None
+        raise SweepError(
+            f"no sweep task named {name!r}; registered tasks: {', '.join(sorted(TASKS)) or '(none)'}"
+        ) from None
 
 
 # ---------------------------------------------------------------------------------------------------- built-in tasks
@@ -409,9 +478,14 @@ def model_com_task(seed: int, n_samples: int = 200) -> dict[str, float]:
             i = robot.q_index(j)
             q[i] = rng.uniform(lo[i], hi[i])
         coms[k] = robot.com(q, data)
-    return {"seed": int(seed), "n_samples": int(n_samples),
-            "com_x_mean_m": float(coms[:, 0].mean()), "com_z_mean_m": float(coms[:, 2].mean()),
-            "com_x_std_m": float(coms[:, 0].std()), "com_z_std_m": float(coms[:, 2].std())}
+    return {
+        "seed": int(seed),
+        "n_samples": int(n_samples),
+        "com_x_mean_m": float(coms[:, 0].mean()),
+        "com_z_mean_m": float(coms[:, 2].mean()),
+        "com_x_std_m": float(coms[:, 0].std()),
+        "com_z_std_m": float(coms[:, 2].std()),
+    }
 
 
 def rslip_stride_task(speed_m_per_s: float, alpha_deg: float, beta_deg: float) -> dict[str, Any]:
@@ -438,8 +512,14 @@ def database_condition_task(speed_m_per_s: float, alpha_deg: float, beta_deg: fl
 
         rp = RobotParams()
         _DB_CONTEXT.update(robot=load_robot(params=rp), rslip=rp.rslip(), settings=db.BuildSettings())
-    rec = db.build_condition(float(speed_m_per_s), math.radians(alpha_deg), math.radians(beta_deg),
-                             _DB_CONTEXT["robot"], _DB_CONTEXT["rslip"], _DB_CONTEXT["settings"])
+    rec = db.build_condition(
+        float(speed_m_per_s),
+        math.radians(alpha_deg),
+        math.radians(beta_deg),
+        _DB_CONTEXT["robot"],
+        _DB_CONTEXT["rslip"],
+        _DB_CONTEXT["settings"],
+    )
     out = jsonable(rec)
     out["status_name"] = db.Status.NAMES.get(int(rec["status"]), str(rec["status"]))
     return out
@@ -455,8 +535,20 @@ def experiment_run_task(**fields: Any) -> dict[str, Any]:
     from kangaroo_pin.experiment import ExperimentConfig, run_experiment
 
     s = run_experiment(apply_overrides(ExperimentConfig(), fields), None, progress=False).summary()
-    return {k: s[k] for k in ("controller", "seed", "strides_completed", "completed", "failure_cause", "pitch_rms_deg",
-                              "pitch_max_deg", "forward_speed_m_per_s", "forward_speed_error_percent")}
+    return {
+        k: s[k]
+        for k in (
+            "controller",
+            "seed",
+            "strides_completed",
+            "completed",
+            "failure_cause",
+            "pitch_rms_deg",
+            "pitch_max_deg",
+            "forward_speed_m_per_s",
+            "forward_speed_error_percent",
+        )
+    }
 
 
 def _module_exists(name: str) -> bool:
@@ -468,25 +560,42 @@ def _module_exists(name: str) -> bool:
         return False
 
 
-register_task("check", check_task, description="trivial x -> x**2 (fail=True raises): check an executor/cluster",
-              defaults={"x": [0.0, 1.0, 2.0, 3.0]}, columns=("x_squared",))
-register_task("model.com", model_com_task,
-              description="Monte Carlo: robot COM over random joint configurations (one item per seed)",
-              defaults={"n_samples": [200]}, columns=("com_x_mean_m", "com_z_mean_m", "com_z_std_m"))
+register_task(
+    "check",
+    check_task,
+    description="trivial x -> x**2 (fail=True raises): check an executor/cluster",
+    defaults={"x": [0.0, 1.0, 2.0, 3.0]},
+    columns=("x_squared",),
+)
+register_task(
+    "model.com",
+    model_com_task,
+    description="Monte Carlo: robot COM over random joint configurations (one item per seed)",
+    defaults={"n_samples": [200]},
+    columns=("com_x_mean_m", "com_z_mean_m", "com_z_std_m"),
+)
 if _module_exists("kangaroo_pin.rslip.stride"):  # the R-SLIP template may not be installed yet
-    register_task("rslip.stride", rslip_stride_task,
-                  description="R-SLIP strides over touchdown speed, alpha and beta (degrees)",
-                  defaults={"speed_m_per_s": [1.0, 1.5], "alpha_deg": [20.0, 25.0, 30.0],
-                            "beta_deg": [55.0, 60.0, 65.0]},
-                  columns=("ok", "failure_cause", "stance_time_s", "flight_time_s", "next_alpha_deg"))
+    register_task(
+        "rslip.stride",
+        rslip_stride_task,
+        description="R-SLIP strides over touchdown speed, alpha and beta (degrees)",
+        defaults={"speed_m_per_s": [1.0, 1.5], "alpha_deg": [20.0, 25.0, 30.0], "beta_deg": [55.0, 60.0, 65.0]},
+        columns=("ok", "failure_cause", "stance_time_s", "flight_time_s", "next_alpha_deg"),
+    )
 if _module_exists("kangaroo_pin.control.database"):
-    register_task("database.condition", database_condition_task,
-                  description="gait-database conditions (leg/tail quintics, status) over speed, alpha, beta (deg)",
-                  defaults={"speed_m_per_s": [1.5], "alpha_deg": [40.0, 44.0, 48.0], "beta_deg": [54.0, 58.0]},
-                  columns=("status_name", "stance_time_s", "flight_time_s", "tail_max_rad"))
-register_task("run", experiment_run_task,
-              description="one scripted experiment (kangaroo run) per seed / set of ExperimentConfig fields (dotted)",
-              defaults={"controller.mode": ["closed-loop"], "strides": [20]}, seeded=True,
-              config="kangaroo_pin.experiment.config:ExperimentConfig",
-              columns=("controller", "seed", "strides_completed", "failure_cause", "pitch_rms_deg",
-                       "forward_speed_m_per_s"))
+    register_task(
+        "database.condition",
+        database_condition_task,
+        description="gait-database conditions (leg/tail quintics, status) over speed, alpha, beta (deg)",
+        defaults={"speed_m_per_s": [1.5], "alpha_deg": [40.0, 44.0, 48.0], "beta_deg": [54.0, 58.0]},
+        columns=("status_name", "stance_time_s", "flight_time_s", "tail_max_rad"),
+    )
+register_task(
+    "run",
+    experiment_run_task,
+    description="one scripted experiment (kangaroo run) per seed / set of ExperimentConfig fields (dotted)",
+    defaults={"controller.mode": ["closed-loop"], "strides": [20]},
+    seeded=True,
+    config="kangaroo_pin.experiment.config:ExperimentConfig",
+    columns=("controller", "seed", "strides_completed", "failure_cause", "pitch_rms_deg", "forward_speed_m_per_s"),
+)

@@ -53,16 +53,24 @@ class MassProperties:
     inertia: np.ndarray
 
 
-def _arc_points(psi_start: float, psi_end: float, centre_xz: tuple[float, float], radius: float,
-                n: int = 720) -> np.ndarray:
+def _arc_points(
+    psi_start: float, psi_end: float, centre_xz: tuple[float, float], radius: float, n: int = 720
+) -> np.ndarray:
     """Midpoints of n equal pieces of a rim arc, as (n, 3) xyz points in the hip frame (y = 0)."""
     psi = psi_start + (np.arange(n) + 0.5) * (psi_end - psi_start) / n
     return np.stack([centre_xz[0] + radius * np.cos(psi), np.zeros(n), centre_xz[1] + radius * np.sin(psi)], axis=1)
 
 
-def strip_arc_mass_properties(mass: float, psi_start: float, psi_end: float, centre_xz: tuple[float, float],
-                              radius: float, width: float, thickness: float,
-                              origin_xz: tuple[float, float] = (0.0, 0.0)) -> MassProperties:
+def strip_arc_mass_properties(
+    mass: float,
+    psi_start: float,
+    psi_end: float,
+    centre_xz: tuple[float, float],
+    radius: float,
+    width: float,
+    thickness: float,
+    origin_xz: tuple[float, float] = (0.0, 0.0),
+) -> MassProperties:
     """Mass properties of a uniform strip bent along a rim arc, in a frame with origin ``origin_xz``.
 
     The strip is ``width`` wide along y and ``thickness`` thick radially; each of its pieces contributes
@@ -78,8 +86,9 @@ def strip_arc_mass_properties(mass: float, psi_start: float, psi_end: float, cen
     piece_len = abs(psi_end - psi_start) * radius / len(pts)
     # each piece: a box (piece_len along the tangent, width along y, thickness radially); tangent-averaged
     # terms are small, the width term (about x and z) is the one that matters laterally
-    inertia += dm * np.diag([(width**2 + thickness**2) / 12.0, (piece_len**2 + thickness**2) / 12.0,
-                             (width**2 + piece_len**2) / 12.0])
+    inertia += dm * np.diag(
+        [(width**2 + thickness**2) / 12.0, (piece_len**2 + thickness**2) / 12.0, (width**2 + piece_len**2) / 12.0]
+    )
     return MassProperties(mass, com, 0.5 * (inertia + inertia.T))
 
 
@@ -112,13 +121,23 @@ def leg_link_mass_properties(params: RobotParams) -> tuple[MassProperties, MassP
     m_rim = m_leg - m_hub
     w, t = params.leg_strip_width_m, params.leg_strip_thickness_m
     hub_r = 0.02
-    hub = MassProperties(m_hub, np.zeros(3),
-                         m_hub * np.diag([hub_r**2 / 4 + w**2 / 12, hub_r**2 / 2, hub_r**2 / 4 + w**2 / 12]))
-    upper = strip_arc_mass_properties(m_rim * params.zeta_rad / math.pi, geo.psi_hip_rad, geo.psi_spring_rad,
-                                      geo.rim_centre_in_hip, r, w, t)
+    hub = MassProperties(
+        m_hub, np.zeros(3), m_hub * np.diag([hub_r**2 / 4 + w**2 / 12, hub_r**2 / 2, hub_r**2 / 4 + w**2 / 12])
+    )
+    upper = strip_arc_mass_properties(
+        m_rim * params.zeta_rad / math.pi, geo.psi_hip_rad, geo.psi_spring_rad, geo.rim_centre_in_hip, r, w, t
+    )
     rod = combine([hub, upper])
-    arc = strip_arc_mass_properties(m_rim * params.arc_span_rad / math.pi, geo.psi_spring_rad, geo.psi_tip_rad,
-                                    geo.rim_centre_in_hip, r, w, t, origin_xz=geo.spring_in_hip)
+    arc = strip_arc_mass_properties(
+        m_rim * params.arc_span_rad / math.pi,
+        geo.psi_spring_rad,
+        geo.psi_tip_rad,
+        geo.rim_centre_in_hip,
+        r,
+        w,
+        t,
+        origin_xz=geo.spring_in_hip,
+    )
     return rod, arc
 
 
@@ -131,8 +150,9 @@ def tail_mass_properties(params: RobotParams) -> MassProperties:
 
 def body_mass_properties(params: RobotParams) -> MassProperties:
     size = (params.body_length_m, params.body_width_m, params.body_height_m)
-    return MassProperties(params.body_mass_kg, np.array([params.r_b_m, 0.0, 0.0]),
-                          box_inertia(params.body_mass_kg, size))
+    return MassProperties(
+        params.body_mass_kg, np.array([params.r_b_m, 0.0, 0.0]), box_inertia(params.body_mass_kg, size)
+    )
 
 
 def tail_pivot_in_body(params: RobotParams) -> np.ndarray:
@@ -163,8 +183,11 @@ def ir_sensor_positions_in_body(params: RobotParams) -> dict[str, np.ndarray]:
 
 
 # ---------------------------------------------------------------- URDF assembly (yourdfpy)
-def _tf(xyz: np.ndarray | tuple[float, float, float] = (0.0, 0.0, 0.0),
-        pitch: float = 0.0, yaw_roll: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+def _tf(
+    xyz: np.ndarray | tuple[float, float, float] = (0.0, 0.0, 0.0),
+    pitch: float = 0.0,
+    yaw_roll: tuple[float, float] = (0.0, 0.0),
+) -> np.ndarray:
     T = np.eye(4)
     c, s = math.cos(pitch), math.sin(pitch)
     T[:3, :3] = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
@@ -208,13 +231,18 @@ def _body_parts(params: RobotParams) -> Parts:
     body = body_mass_properties(params)
     body_size = np.array([params.body_length_m, params.body_width_m, params.body_height_m])
     body_geom = y.Geometry(box=y.Box(size=_round(body_size)))
-    link = y.Link(name="base_link", inertial=_inertial(body), visuals=[_visual("body", body_geom, _tf(body.com), "body")],
-                  collisions=[y.Collision(name="body", origin=_tf(body.com), geometry=body_geom)])
+    link = y.Link(
+        name="base_link",
+        inertial=_inertial(body),
+        visuals=[_visual("body", body_geom, _tf(body.com), "body")],
+        collisions=[y.Collision(name="body", origin=_tf(body.com), geometry=body_geom)],
+    )
     return [link], []
 
 
-def _arc_visuals(params: RobotParams, geo: LegGeometry, prefix: str, psi0: float, psi1: float,
-                 origin_xz: tuple[float, float], n: int) -> list[y.Visual]:
+def _arc_visuals(
+    params: RobotParams, geo: LegGeometry, prefix: str, psi0: float, psi1: float, origin_xz: tuple[float, float], n: int
+) -> list[y.Visual]:
     """``n`` boxes along the rim from angle ``psi0`` to ``psi1`` [rad] about the rim centre, in the link frame whose
     origin is ``origin_xz`` in the hip frame [m]."""
     out = []
@@ -229,8 +257,14 @@ def _arc_visuals(params: RobotParams, geo: LegGeometry, prefix: str, psi0: float
         # box long axis along the rim tangent (-sin psi, cos psi) in (x, z); rotation about +y by a maps
         # x-axis to (cos a, -sin a): a = -(psi + pi/2)
         a = -(psi + 0.5 * math.pi)
-        out.append(_visual(f"{prefix}_{i}", y.Geometry(box=y.Box(size=_round(np.array([seg_len, w, t])))),
-                           _round(_tf((px, 0.0, pz), pitch=a)), "leg"))
+        out.append(
+            _visual(
+                f"{prefix}_{i}",
+                y.Geometry(box=y.Box(size=_round(np.array([seg_len, w, t])))),
+                _round(_tf((px, 0.0, pz), pitch=a)),
+                "leg",
+            )
+        )
     return out
 
 
@@ -241,31 +275,67 @@ def _leg_parts(params: RobotParams, geo: LegGeometry, side: str, sign: float) ->
     w = params.leg_strip_width_m
     yoff = sign * params.leg_lateral_offset_m
     links = [
-        y.Link(name=f"rod_{side}", inertial=_inertial(rod_mp),
-               visuals=_arc_visuals(params, geo, f"rod_{side}", geo.psi_hip_rad, geo.psi_spring_rad, (0.0, 0.0), 8)
-               + [_visual(f"hub_{side}", y.Geometry(cylinder=y.Cylinder(radius=0.02, length=w)),
-                          _round(_tf_axis_y()), "leg")]),
-        y.Link(name=f"arc_{side}", inertial=_inertial(arc_mp),
-               visuals=_arc_visuals(params, geo, f"arc_{side}", geo.psi_spring_rad, geo.psi_tip_rad, (sx, sz), 12)),
+        y.Link(
+            name=f"rod_{side}",
+            inertial=_inertial(rod_mp),
+            visuals=_arc_visuals(params, geo, f"rod_{side}", geo.psi_hip_rad, geo.psi_spring_rad, (0.0, 0.0), 8)
+            + [
+                _visual(
+                    f"hub_{side}", y.Geometry(cylinder=y.Cylinder(radius=0.02, length=w)), _round(_tf_axis_y()), "leg"
+                )
+            ],
+        ),
+        y.Link(
+            name=f"arc_{side}",
+            inertial=_inertial(arc_mp),
+            visuals=_arc_visuals(params, geo, f"arc_{side}", geo.psi_spring_rad, geo.psi_tip_rad, (sx, sz), 12),
+        ),
     ]
     joints = [
-        y.Joint(name=f"hip_{side}", type="revolute", parent="base_link", child=f"rod_{side}",
-                origin=_tf((0.0, yoff, 0.0)), axis=np.array([0.0, 1.0, 0.0]),
-                limit=y.Limit(effort=params.hip_effort_limit_nm, velocity=params.hip_velocity_limit_rad_per_s,
-                              lower=params.hip_lower_limit_rad, upper=params.hip_upper_limit_rad),
-                dynamics=y.Dynamics(damping=0.0, friction=0.0)),
-        y.Joint(name=f"spring_{side}", type="revolute", parent=f"rod_{side}", child=f"arc_{side}",
-                origin=_round(_tf((sx, 0.0, sz))), axis=np.array([0.0, 1.0, 0.0]),
-                limit=y.Limit(effort=1000.0, velocity=1000.0, lower=-params.spring_deflection_limit_rad,
-                              upper=params.spring_deflection_limit_rad),
-                dynamics=y.Dynamics(damping=params.spring_damping_nms_per_rad, friction=0.0)),
+        y.Joint(
+            name=f"hip_{side}",
+            type="revolute",
+            parent="base_link",
+            child=f"rod_{side}",
+            origin=_tf((0.0, yoff, 0.0)),
+            axis=np.array([0.0, 1.0, 0.0]),
+            limit=y.Limit(
+                effort=params.hip_effort_limit_nm,
+                velocity=params.hip_velocity_limit_rad_per_s,
+                lower=params.hip_lower_limit_rad,
+                upper=params.hip_upper_limit_rad,
+            ),
+            dynamics=y.Dynamics(damping=0.0, friction=0.0),
+        ),
+        y.Joint(
+            name=f"spring_{side}",
+            type="revolute",
+            parent=f"rod_{side}",
+            child=f"arc_{side}",
+            origin=_round(_tf((sx, 0.0, sz))),
+            axis=np.array([0.0, 1.0, 0.0]),
+            limit=y.Limit(
+                effort=1000.0,
+                velocity=1000.0,
+                lower=-params.spring_deflection_limit_rad,
+                upper=params.spring_deflection_limit_rad,
+            ),
+            dynamics=y.Dynamics(damping=params.spring_damping_nms_per_rad, friction=0.0),
+        ),
     ]
     cx, cz = geo.rim_centre_in_hip
     tx, tz = geo.tip_in_hip
     for frame, (fx, fz) in ((f"arc_centre_{side}", (cx - sx, cz - sz)), (f"arc_tip_{side}", (tx - sx, tz - sz))):
         links.append(y.Link(name=frame))
-        joints.append(y.Joint(name=f"{frame}_joint", type="fixed", parent=f"arc_{side}", child=frame,
-                              origin=_round(_tf((fx, 0.0, fz)))))
+        joints.append(
+            y.Joint(
+                name=f"{frame}_joint",
+                type="fixed",
+                parent=f"arc_{side}",
+                child=frame,
+                origin=_round(_tf((fx, 0.0, fz))),
+            )
+        )
     return links, joints
 
 
@@ -275,30 +345,61 @@ def _tail_parts(params: RobotParams) -> Parts:
     L = params.tail_length_m
     tail_geom = y.Geometry(cylinder=y.Cylinder(radius=params.tail_radius_m, length=L))
     tail_origin = _round(_tf((-0.5 * L, 0.0, 0.0), pitch=0.5 * math.pi))  # cylinder axis z -> x
-    links = [y.Link(name="tail_link", inertial=_inertial(tail), visuals=[_visual("tail", tail_geom, tail_origin, "tail")],
-                    collisions=[y.Collision(name="tail", origin=tail_origin, geometry=tail_geom)]),
-             y.Link(name="tail_tip")]
-    joints = [y.Joint(name="tail", type="revolute", parent="base_link", child="tail_link",
-                      origin=_tf(tail_pivot_in_body(params)), axis=np.array([0.0, 1.0, 0.0]),
-                      limit=y.Limit(effort=params.tail_effort_limit_nm, velocity=params.tail_velocity_limit_rad_per_s,
-                                    lower=params.tail_lower_limit_rad, upper=params.tail_upper_limit_rad),
-                      dynamics=y.Dynamics(damping=0.0, friction=0.0)),
-              y.Joint(name="tail_tip_joint", type="fixed", parent="tail_link", child="tail_tip",
-                      origin=_tf((-L, 0.0, 0.0)))]
+    links = [
+        y.Link(
+            name="tail_link",
+            inertial=_inertial(tail),
+            visuals=[_visual("tail", tail_geom, tail_origin, "tail")],
+            collisions=[y.Collision(name="tail", origin=tail_origin, geometry=tail_geom)],
+        ),
+        y.Link(name="tail_tip"),
+    ]
+    joints = [
+        y.Joint(
+            name="tail",
+            type="revolute",
+            parent="base_link",
+            child="tail_link",
+            origin=_tf(tail_pivot_in_body(params)),
+            axis=np.array([0.0, 1.0, 0.0]),
+            limit=y.Limit(
+                effort=params.tail_effort_limit_nm,
+                velocity=params.tail_velocity_limit_rad_per_s,
+                lower=params.tail_lower_limit_rad,
+                upper=params.tail_upper_limit_rad,
+            ),
+            dynamics=y.Dynamics(damping=0.0, friction=0.0),
+        ),
+        y.Joint(name="tail_tip_joint", type="fixed", parent="tail_link", child="tail_tip", origin=_tf((-L, 0.0, 0.0))),
+    ]
     return links, joints
 
 
 def _sensor_parts(params: RobotParams) -> Parts:
     """The IMU frame (at the nominal COM) and the two IR sensors, their beams along the frames' +x axes."""
     links = [y.Link(name="imu")]
-    joints = [y.Joint(name="imu_joint", type="fixed", parent="base_link", child="imu",
-                      origin=_tf(_round(nominal_com_in_body(params))))]
+    joints = [
+        y.Joint(
+            name="imu_joint",
+            type="fixed",
+            parent="base_link",
+            child="imu",
+            origin=_tf(_round(nominal_com_in_body(params))),
+        )
+    ]
     sensor_geom = y.Geometry(box=y.Box(size=np.array([0.012, 0.03, 0.02])))
     for name, pos in ir_sensor_positions_in_body(params).items():
         # the range is measured along the frame's +x axis (as sensor_msgs/Range); pitch pi/2 turns it down
         links.append(y.Link(name=name, visuals=[_visual(name, sensor_geom, _tf(), "sensor")]))
-        joints.append(y.Joint(name=f"{name}_joint", type="fixed", parent="base_link", child=name,
-                              origin=_round(_tf(pos, pitch=0.5 * math.pi))))
+        joints.append(
+            y.Joint(
+                name=f"{name}_joint",
+                type="fixed",
+                parent="base_link",
+                child=name,
+                origin=_round(_tf(pos, pitch=0.5 * math.pi)),
+            )
+        )
     return links, joints
 
 
@@ -318,11 +419,13 @@ def urdf_text(params: RobotParams | None = None) -> str:
     header = (
         "<!-- Generated by kangaroo_pin.urdf_gen from kangaroo_pin.params.RobotParams; do not edit by hand:\n"
         "     regenerate with the command `kangaroo model urdf` (writes urdf/kangaroo.urdf).\n"
-        f"     spring_left, spring_right: passive torsional springs, each {params.spring_stiffness_nm_per_rad} N*m/rad\n"
+        "     spring_left, spring_right: passive torsional springs, each "
+        f"{params.spring_stiffness_nm_per_rad} N*m/rad\n"
         f"     (K_t of Table I, measured on one fibreglass leg) with damping {params.spring_damping_nms_per_rad}"
         " N*m*s/rad;\n"
         "     URDF has no spring element: the stiffness lives in RobotParams and the simulation applies it.\n"
-        f"     The R-SLIP virtual leg is both springs in parallel: {2 * params.spring_stiffness_nm_per_rad} N*m/rad. -->\n"
+        "     The R-SLIP virtual leg is both springs in parallel: "
+        f"{2 * params.spring_stiffness_nm_per_rad} N*m/rad. -->\n"
     )
     lines = xml.splitlines(keepends=True)
     if lines and lines[0].startswith("<?xml"):

@@ -23,8 +23,20 @@ from kangaroo_pin.errors import ModelError
 
 REQUIRED_JOINTS: tuple[str, ...] = ("hip_left", "spring_left", "hip_right", "spring_right", "tail")
 ACTUATED_JOINTS: tuple[str, ...] = ("hip_left", "hip_right", "tail")
-REQUIRED_FRAMES: tuple[str, ...] = ("base_link", "imu", "ir_front", "ir_rear", "arc_centre_left", "arc_centre_right",
-                                    "arc_tip_left", "arc_tip_right", "tail_tip", "arc_left", "arc_right", "tail_link")
+REQUIRED_FRAMES: tuple[str, ...] = (
+    "base_link",
+    "imu",
+    "ir_front",
+    "ir_rear",
+    "arc_centre_left",
+    "arc_centre_right",
+    "arc_tip_left",
+    "arc_tip_right",
+    "tail_tip",
+    "arc_left",
+    "arc_right",
+    "tail_link",
+)
 MASSIVE_LINKS: tuple[str, ...] = ("base_link", "rod_left", "arc_left", "rod_right", "arc_right", "tail_link")
 
 _GEOMETRY_ATTRS = {"box": ("size",), "cylinder": ("radius", "length"), "sphere": ("radius",), "mesh": ("filename",)}
@@ -37,8 +49,9 @@ def _floats(text: str | None, n: int, *, path: str, element: str, attr: str) -> 
     try:
         values = [float(p) for p in parts]
     except ValueError:
-        raise ModelError(f"{attr}={text!r} is not numeric; expected {n} number(s)", path=path,
-                         element=element) from None
+        raise ModelError(
+            f"{attr}={text!r} is not numeric; expected {n} number(s)", path=path, element=element
+        ) from None
     if len(values) != n or not all(math.isfinite(v) for v in values):
         raise ModelError(f"{attr}={text!r} must be {n} finite number(s)", path=path, element=element)
     return values
@@ -58,17 +71,30 @@ def _check_inertial(inertial: ET.Element, link: str, path: str) -> None:
     vals = {}
     for key in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
         (vals[key],) = _floats(inertia_el.get(key), 1, path=path, element=f"{el}/inertia", attr=key)
-    inertia = np.array([[vals["ixx"], vals["ixy"], vals["ixz"]], [vals["ixy"], vals["iyy"], vals["iyz"]],
-                        [vals["ixz"], vals["iyz"], vals["izz"]]])
+    inertia = np.array(
+        [
+            [vals["ixx"], vals["ixy"], vals["ixz"]],
+            [vals["ixy"], vals["iyy"], vals["iyz"]],
+            [vals["ixz"], vals["iyz"], vals["izz"]],
+        ]
+    )
     eig = np.linalg.eigvalsh(inertia)
     if eig[0] <= 0:
-        raise ModelError(f"inertia is not positive definite (principal moments {eig.tolist()} kg m^2); "
-                         "all principal moments must be > 0", path=path, element=f"{el}/inertia")
+        raise ModelError(
+            f"inertia is not positive definite (principal moments {eig.tolist()} kg m^2); "
+            "all principal moments must be > 0",
+            path=path,
+            element=f"{el}/inertia",
+        )
     tol = 1e-12 + 1e-9 * eig.sum()
     a, b, c = eig
     if a + b < c - tol:
-        raise ModelError(f"principal moments {eig.tolist()} kg m^2 break the triangle inequality "
-                         "(each must be <= the sum of the other two)", path=path, element=f"{el}/inertia")
+        raise ModelError(
+            f"principal moments {eig.tolist()} kg m^2 break the triangle inequality "
+            "(each must be <= the sum of the other two)",
+            path=path,
+            element=f"{el}/inertia",
+        )
 
 
 def _check_geometry(parent: ET.Element, where: str, path: str) -> None:
@@ -77,12 +103,12 @@ def _check_geometry(parent: ET.Element, where: str, path: str) -> None:
         raise ModelError("<geometry> is missing", path=path, element=where)
     shapes = list(geom)
     if len(shapes) != 1:
-        raise ModelError(f"<geometry> must hold exactly one shape of {sorted(_GEOMETRY_ATTRS)}", path=path,
-                         element=where)
+        raise ModelError(
+            f"<geometry> must hold exactly one shape of {sorted(_GEOMETRY_ATTRS)}", path=path, element=where
+        )
     shape = shapes[0]
     if shape.tag not in _GEOMETRY_ATTRS:
-        raise ModelError(f"unknown geometry <{shape.tag}>; valid: {sorted(_GEOMETRY_ATTRS)}", path=path,
-                         element=where)
+        raise ModelError(f"unknown geometry <{shape.tag}>; valid: {sorted(_GEOMETRY_ATTRS)}", path=path, element=where)
     for attr in _GEOMETRY_ATTRS[shape.tag]:
         if attr == "filename":
             if not shape.get(attr):
@@ -91,8 +117,9 @@ def _check_geometry(parent: ET.Element, where: str, path: str) -> None:
         n = 3 if attr == "size" else 1
         values = _floats(shape.get(attr), n, path=path, element=f"{where}/geometry/{shape.tag}", attr=attr)
         if any(v <= 0 for v in values):
-            raise ModelError(f"{attr}={shape.get(attr)!r} must be positive [m]", path=path,
-                             element=f"{where}/geometry/{shape.tag}")
+            raise ModelError(
+                f"{attr}={shape.get(attr)!r} must be positive [m]", path=path, element=f"{where}/geometry/{shape.tag}"
+            )
 
 
 def _check_joint(joint: ET.Element, path: str, actuated: Iterable[str]) -> None:
@@ -120,8 +147,11 @@ def _check_joint(joint: ET.Element, path: str, actuated: Iterable[str]) -> None:
     if jtype in ("revolute", "prismatic") or name in actuated:
         limit = joint.find("limit")
         if limit is None:
-            raise ModelError("<limit> is missing; an actuated or revolute joint needs lower, upper, effort and "
-                             "velocity limits", path=path, element=el)
+            raise ModelError(
+                "<limit> is missing; an actuated or revolute joint needs lower, upper, effort and velocity limits",
+                path=path,
+                element=el,
+            )
         for attr in ("lower", "upper", "effort", "velocity"):
             _floats(limit.get(attr), 1, path=path, element=f"{el}/limit", attr=attr)
         lower, upper = float(limit.get("lower")), float(limit.get("upper"))
@@ -132,10 +162,15 @@ def _check_joint(joint: ET.Element, path: str, actuated: Iterable[str]) -> None:
                 raise ModelError(f"{attr}={limit.get(attr)} must be positive", path=path, element=f"{el}/limit")
 
 
-def validate_urdf_text(text: str, path: str = "<string>", *, required_joints: Iterable[str] = REQUIRED_JOINTS,
-                       actuated_joints: Iterable[str] = ACTUATED_JOINTS,
-                       required_frames: Iterable[str] = REQUIRED_FRAMES,
-                       massive_links: Iterable[str] = MASSIVE_LINKS) -> ET.Element:
+def validate_urdf_text(
+    text: str,
+    path: str = "<string>",
+    *,
+    required_joints: Iterable[str] = REQUIRED_JOINTS,
+    actuated_joints: Iterable[str] = ACTUATED_JOINTS,
+    required_frames: Iterable[str] = REQUIRED_FRAMES,
+    massive_links: Iterable[str] = MASSIVE_LINKS,
+) -> ET.Element:
     """Validate URDF XML text; return the parsed ``<robot>`` element or raise ModelError."""
     try:
         root = ET.fromstring(text)
@@ -160,8 +195,9 @@ def validate_urdf_text(text: str, path: str = "<string>", *, required_joints: It
                 _check_geometry(v, f"link[@name='{name}']/{kind}[{i}]", path)
     for name in massive_links:
         if name in links and links[name].find("inertial") is None:
-            raise ModelError("<inertial> is missing; this link carries mass in the robot", path=path,
-                             element=f"link[@name='{name}']")
+            raise ModelError(
+                "<inertial> is missing; this link carries mass in the robot", path=path, element=f"link[@name='{name}']"
+            )
     joints = {}
     for joint in root.findall("joint"):
         _check_joint(joint, path, actuated)
@@ -169,16 +205,21 @@ def validate_urdf_text(text: str, path: str = "<string>", *, required_joints: It
         for tag in ("parent", "child"):
             ref = joint.find(tag).get("link")
             if ref not in links:
-                raise ModelError(f"<{tag} link={ref!r}> names no link of this file", path=path,
-                                 element=f"joint[@name='{joint.get('name')}']")
+                raise ModelError(
+                    f"<{tag} link={ref!r}> names no link of this file",
+                    path=path,
+                    element=f"joint[@name='{joint.get('name')}']",
+                )
     missing_j = [j for j in required_joints if j not in joints]
     if missing_j:
-        raise ModelError(f"required joint(s) {missing_j} missing; the framework needs {list(required_joints)}",
-                         path=path)
+        raise ModelError(
+            f"required joint(s) {missing_j} missing; the framework needs {list(required_joints)}", path=path
+        )
     missing_f = [f for f in required_frames if f not in links]
     if missing_f:
-        raise ModelError(f"required frame link(s) {missing_f} missing; the framework needs {list(required_frames)}",
-                         path=path)
+        raise ModelError(
+            f"required frame link(s) {missing_f} missing; the framework needs {list(required_frames)}", path=path
+        )
     return root
 
 

@@ -26,13 +26,24 @@ from kangaroo_pin.experiment import ExperimentConfig
 
 
 def _non_default() -> ExperimentConfig:
-    return apply_overrides(ExperimentConfig(), {
-        "strides": 7, "seed": 3, "max_time_s": 4.5, "controller.mode": "open-loop",
-        "controller.alpha_rad": math.radians(43.0), "controller.qp.w_tail": 0.25,
-        "controller.phase.confirm_samples": 3, "controller.gait.alpha_range_rad": (0.5, 0.9),
-        "controller.gait.speed_integral_limit_rad": 0.1, "controller.servo.tail_gains.kp_nm_per_rad": 35.0,
-        "plant.body_mass_scale": 1.1,
-        "disturbances.pushes": True, "disturbances.push_impulse_ns": 0.75})
+    return apply_overrides(
+        ExperimentConfig(),
+        {
+            "strides": 7,
+            "seed": 3,
+            "max_time_s": 4.5,
+            "controller.mode": "open-loop",
+            "controller.alpha_rad": math.radians(43.0),
+            "controller.qp.w_tail": 0.25,
+            "controller.phase.confirm_samples": 3,
+            "controller.gait.alpha_range_rad": (0.5, 0.9),
+            "controller.gait.speed_integral_limit_rad": 0.1,
+            "controller.servo.tail_gains.kp_nm_per_rad": 35.0,
+            "plant.body_mass_scale": 1.1,
+            "disturbances.pushes": True,
+            "disturbances.push_impulse_ns": 0.75,
+        },
+    )
 
 
 @pytest.mark.parametrize("make", [ExperimentConfig, _non_default], ids=["default", "non-default"])
@@ -69,15 +80,24 @@ def test_ints_and_floats_of_the_same_value_are_alike():
 
 
 def test_dotted_overrides_from_strings():
-    cfg = apply_overrides(ExperimentConfig(), ["controller.qp.w_tail=2", "controller.mode=open-loop", "seed=4",
-                                               "disturbances.sensor_faults=true", "max_time_s=none",
-                                               "controller.gait.alpha_range_rad=[0.6, 0.8]"])
+    cfg = apply_overrides(
+        ExperimentConfig(),
+        [
+            "controller.qp.w_tail=2",
+            "controller.mode=open-loop",
+            "seed=4",
+            "disturbances.sensor_faults=true",
+            "max_time_s=none",
+            "controller.gait.alpha_range_rad=[0.6, 0.8]",
+        ],
+    )
     assert cfg.controller.qp.w_tail == 2.0 and cfg.controller.mode == "open-loop" and cfg.seed == 4
     assert cfg.disturbances.sensor_faults is True and cfg.max_time_s is None
     assert cfg.controller.gait.alpha_range_rad == (0.6, 0.8)
     assert parse_override(' controller.mode = "closed-loop" ') == ("controller.mode", "closed-loop")
     assert "controller.qp.w_tail" in field_paths(ExperimentConfig) and "plant.body_mass_scale" in field_paths(
-        ExperimentConfig)
+        ExperimentConfig
+    )
 
 
 def test_unknown_keys_are_refused_with_the_valid_ones():
@@ -134,7 +154,7 @@ def test_load_config_reads_toml_and_json_files(tmp_path):
 # ---------------------------------------------------------------- generic: any typed frozen dataclass
 @dataclass(frozen=True)
 class _Item:
-    name: str = "a \"quoted\" name\twith a tab"
+    name: str = 'a "quoted" name\twith a tab'
     weight: float = math.inf
 
 

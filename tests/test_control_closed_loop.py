@@ -119,8 +119,13 @@ def test_stance_pitch_model_agrees_with_the_plant():
         for i in belief.spring_v_indices:
             tau[i] = -K * q0[i]
         J, drift = belief.stance_contact_model(q0, v0.copy())
-        args = dict(ip=belief.pitch_index, it=belief.tail_v_index, ih=belief.hip_v_indices, contact_jacobian=J,
-                    contact_drift=drift)
+        args = dict(
+            ip=belief.pitch_index,
+            it=belief.tail_v_index,
+            ih=belief.hip_v_indices,
+            contact_jacobian=J,
+            contact_drift=drift,
+        )
         errs.append(pitch_model(belief.model, belief.model.createData(), q0, v0, tau, **args).g0 - acc)
         errs_bare.append(pitch_model(bare, bare.createData(), q0, v0, tau, **args).g0 - acc)
         truth.append(acc)

@@ -72,6 +72,7 @@ def test_the_fallback_acts_on_an_unsolved_qp(monkeypatch):
         backend = SimBackend(SimConfig(keep_truth_log=False))
         s = backend.reset(3)
         if failing:
+
             def unsolved(problem):
                 return QpResult(False, "forced failure", np.full(2, np.nan), 0.0, math.nan, math.nan, (), 0.0)
 
@@ -99,8 +100,7 @@ def test_a_short_closed_loop_run_is_judged_and_logged(tmp_path):
     from kangaroo_pin.experiment import ExperimentConfig, run_experiment
     from kangaroo_pin.runlog import read_run_log
 
-    res = run_experiment(ExperimentConfig(strides=2, seed=1), tmp_path / "run",
-                         progress=False)
+    res = run_experiment(ExperimentConfig(strides=2, seed=1), tmp_path / "run", progress=False)
     assert res.strides_completed >= 1, res.summary()
     assert res.ok or res.failure_cause  # either it completed or it says why not
     assert res.estimate_rms_error_deg < 1.0
@@ -120,8 +120,9 @@ def test_a_short_closed_loop_run_completes(seed):
     res = run_experiment(ExperimentConfig(strides=6, seed=seed), progress=False)
     assert res.ok, res.summary()
     assert res.pitch_max_deg < 20.0
-    ol = run_experiment(ExperimentConfig(strides=6, seed=seed, controller=ControllerConfig(mode="tail-feedforward")),
-                        progress=False)
+    ol = run_experiment(
+        ExperimentConfig(strides=6, seed=seed, controller=ControllerConfig(mode="tail-feedforward")), progress=False
+    )
     assert not ol.ok and ol.strides_completed < res.strides_completed
 
 
@@ -140,7 +141,7 @@ def test_gait_stabilizer_law():
         # the chosen landing angle brings the next touchdown angle back to the commanded one (to first order)
         assert next_alpha(1.5, alpha, beta) == pytest.approx(D(44), abs=D(0.3))
     # ballistic prediction of the touchdown angle from height and vertical velocity
-    speed, a = st.predicted_touchdown(0.2, 0.0, 0.2 - 1.5 ** 2 * math.sin(D(44)) ** 2 / (2 * 9.81), 9.81)
+    speed, a = st.predicted_touchdown(0.2, 0.0, 0.2 - 1.5**2 * math.sin(D(44)) ** 2 / (2 * 9.81), 9.81)
     assert a == pytest.approx(D(44), abs=1e-9) and speed == 1.5
 
 
@@ -148,8 +149,9 @@ def test_experiment_refuses_an_unplayable_condition_before_writing_anything(tmp_
     from kangaroo_pin.experiment import ExperimentConfig, run_experiment
 
     with pytest.raises(ControlError):
-        run_experiment(ExperimentConfig(controller=ControllerConfig(speed_m_per_s=0.5)), tmp_path / "bad",
-                       progress=False)
+        run_experiment(
+            ExperimentConfig(controller=ControllerConfig(speed_m_per_s=0.5)), tmp_path / "bad", progress=False
+        )
     assert not (tmp_path / "bad").exists()
 
 
@@ -179,8 +181,11 @@ def test_controller_config_is_nested_plain_typed_fields():
     """Every field is a plain value or a nested frozen dataclass of them, so a config file can reach each one by
     its dotted name; the defaults are the paper's condition."""
     cfg = ControllerConfig()
-    assert (cfg.speed_m_per_s, cfg.alpha_rad, cfg.beta_rad) == (PAPER_TOUCHDOWN.speed_m_per_s,
-                                                               PAPER_TOUCHDOWN.alpha_rad, PAPER_TOUCHDOWN.beta_rad)
+    assert (cfg.speed_m_per_s, cfg.alpha_rad, cfg.beta_rad) == (
+        PAPER_TOUCHDOWN.speed_m_per_s,
+        PAPER_TOUCHDOWN.alpha_rad,
+        PAPER_TOUCHDOWN.beta_rad,
+    )
     assert isinstance(cfg.ekf, PitchEkfConfig)
 
     def leaves(obj, prefix=""):
@@ -192,13 +197,21 @@ def test_controller_config_is_nested_plain_typed_fields():
                 yield f"{prefix}{f.name}", value
 
     found = dict(leaves(cfg))
-    assert {"servo.hip_gains.kp_nm_per_rad", "stance.stiff_fraction", "qp.kp_per_s2", "gait.enabled",
-            "phase.confirm_samples", "hip_motor.gear_ratio", "mode"} <= set(found)
+    assert {
+        "servo.hip_gains.kp_nm_per_rad",
+        "stance.stiff_fraction",
+        "qp.kp_per_s2",
+        "gait.enabled",
+        "phase.confirm_samples",
+        "hip_motor.gear_ratio",
+        "mode",
+    } <= set(found)
     for name, value in found.items():
         if name.startswith("ekf."):
             continue  # the estimator's config (its own module's contract)
         ok = isinstance(value, (bool, int, float, str)) or (
-            isinstance(value, tuple) and all(isinstance(v, (int, float)) for v in value))
+            isinstance(value, tuple) and all(isinstance(v, (int, float)) for v in value)
+        )
         assert ok, f"{name} = {value!r} is not a plain typed value"
     with pytest.raises(dataclasses.FrozenInstanceError):
         cfg.stance.stiff_fraction = 0.5  # type: ignore[misc]

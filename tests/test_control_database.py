@@ -7,6 +7,7 @@ import zipfile
 
 import numpy as np
 import pytest
+
 from kangaroo_pin.control.database import (
     ARRAY_FIELDS,
     FORMAT_VERSION,
@@ -20,7 +21,6 @@ from kangaroo_pin.control.database import (
     load_default_database,
     save_database,
 )
-
 from kangaroo_pin.errors import DatabaseError
 from kangaroo_pin.model import load_robot
 from kangaroo_pin.params import RobotParams
@@ -93,7 +93,10 @@ def test_tail_out_of_range_is_marked_not_clipped(db):
     idx = tuple(bad[0])
     p = db.robot_params
     lo, hi = db.arrays["tail_min_rad"][idx], db.arrays["tail_max_rad"][idx]
-    assert lo < p.tail_lower_limit_rad + db.settings.tail_margin_rad or hi > p.tail_upper_limit_rad - db.settings.tail_margin_rad
+    assert (
+        lo < p.tail_lower_limit_rad + db.settings.tail_margin_rad
+        or hi > p.tail_upper_limit_rad - db.settings.tail_margin_rad
+    )
     with pytest.raises(DatabaseError, match="tail leaves its stops"):
         db.lookup(db.grid.speed_m_per_s[idx[0]], db.grid.alpha_rad[idx[1]], db.grid.beta_rad[idx[2]], "exact")
     # every playable condition stays inside the stops
@@ -209,7 +212,7 @@ def test_loading_rejects_other_parameters_newer_formats_and_corruption(tmp_path,
     with pytest.raises(DatabaseError, match="checksum mismatch"):
         load_database(tampered)
     raw = bytearray(path.read_bytes())
-    raw[len(raw) // 2: len(raw) // 2 + 64] = b"\x00" * 64
+    raw[len(raw) // 2 : len(raw) // 2 + 64] = b"\x00" * 64
     (tmp_path / "broken.npz").write_bytes(bytes(raw))
     with pytest.raises(DatabaseError, match="corrupted"):
         load_database(tmp_path / "broken.npz")

@@ -37,8 +37,9 @@ def test_flight_model_conserves_centroidal_angular_momentum(robot):
     ip, it, ih = _indices(robot)
     rng = np.random.default_rng(0)
     for _ in range(5):
-        q = robot.nominal_configuration(z=0.4, pitch=rng.uniform(-0.3, 0.3), hip=rng.uniform(-0.6, 0.4),
-                                        tail=rng.uniform(0.1, 1.4))
+        q = robot.nominal_configuration(
+            z=0.4, pitch=rng.uniform(-0.3, 0.3), hip=rng.uniform(-0.6, 0.4), tail=rng.uniform(0.1, 1.4)
+        )
         v = rng.normal(size=robot.nv)
         tau = np.zeros(robot.nv)
         tau[[ih[0], ih[1], it]] = rng.uniform(-3, 3, 3)
@@ -78,25 +79,63 @@ def test_stance_model_keeps_the_contact_points_still(robot):
     assert model.g_t != 0.0 and model.g_h != 0.0
 
 
-states = st.fixed_dictionaries({
-    "g0": st.floats(-50, 50), "g_t": st.floats(-40, 40), "g_h": st.floats(-40, 40), "a0": st.floats(-300, 300),
-    "k_tt": st.floats(5, 200), "k_th": st.floats(-50, 50), "pitch": st.floats(-0.6, 0.6),
-    "pitch_rate": st.floats(-5, 5), "tail": st.floats(0.0, 0.5 * math.pi), "tail_rate": st.floats(-20, 20),
-    "tau_lo": st.floats(-6, 0), "tau_hi": st.floats(0, 6), "hip": st.floats(0, 4), "stance": st.booleans()})
+states = st.fixed_dictionaries(
+    {
+        "g0": st.floats(-50, 50),
+        "g_t": st.floats(-40, 40),
+        "g_h": st.floats(-40, 40),
+        "a0": st.floats(-300, 300),
+        "k_tt": st.floats(5, 200),
+        "k_th": st.floats(-50, 50),
+        "pitch": st.floats(-0.6, 0.6),
+        "pitch_rate": st.floats(-5, 5),
+        "tail": st.floats(0.0, 0.5 * math.pi),
+        "tail_rate": st.floats(-20, 20),
+        "tau_lo": st.floats(-6, 0),
+        "tau_hi": st.floats(0, 6),
+        "hip": st.floats(0, 4),
+        "stance": st.booleans(),
+    }
+)
 
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(states)
-@example({"g0": 1.0, "g_t": 0.0, "g_h": 1.0, "a0": 0.0, "k_tt": 5.0, "k_th": 2.0, "pitch": 0.0, "pitch_rate": 0.0,
-          "tail": 1.0, "tail_rate": 0.0, "tau_lo": 0.0, "tau_hi": 1e-05, "hip": 6.103515625e-05, "stance": False})
+@example(
+    {
+        "g0": 1.0,
+        "g_t": 0.0,
+        "g_h": 1.0,
+        "a0": 0.0,
+        "k_tt": 5.0,
+        "k_th": 2.0,
+        "pitch": 0.0,
+        "pitch_rate": 0.0,
+        "tail": 1.0,
+        "tail_rate": 0.0,
+        "tau_lo": 0.0,
+        "tau_hi": 1e-05,
+        "hip": 6.103515625e-05,
+        "stance": False,
+    }
+)
 def test_qp_never_violates_the_tail_limits(s):
     qp = PitchQp(PitchQpConfig())
     c = qp.config
     model = PitchModel(s["g0"], s["g_t"], s["g_h"], s["a0"], s["k_tt"], s["k_th"])
-    res = qp.solve(model, pitch_rad=s["pitch"], pitch_rate_rad_per_s=s["pitch_rate"], target_rad=0.0,
-                   tail_rad=s["tail"], tail_rate_rad_per_s=s["tail_rate"], tail_limits_rad=TAIL_LIMITS,
-                   tail_torque_bounds_nm=(s["tau_lo"], s["tau_hi"]), hip_torque_bounds_nm=(-s["hip"], s["hip"]),
-                   control_period_s=0.002, stance=s["stance"])
+    res = qp.solve(
+        model,
+        pitch_rad=s["pitch"],
+        pitch_rate_rad_per_s=s["pitch_rate"],
+        target_rad=0.0,
+        tail_rad=s["tail"],
+        tail_rate_rad_per_s=s["tail_rate"],
+        tail_limits_rad=TAIL_LIMITS,
+        tail_torque_bounds_nm=(s["tau_lo"], s["tau_hi"]),
+        hip_torque_bounds_nm=(-s["hip"], s["hip"]),
+        control_period_s=0.002,
+        stance=s["stance"],
+    )
     assert res.solved, res.status
     dt_t, dt_h = res.x
     tol = 1e-4
@@ -107,8 +146,9 @@ def test_qp_never_violates_the_tail_limits(s):
     pos = s["tail"] + s["tail_rate"] * Th + 0.5 * Th * Th * acc
     lo, hi = TAIL_LIMITS[0] + c.stop_margin_rad, TAIL_LIMITS[1] - c.stop_margin_rad
     # the tail accelerations any admissible correction could give
-    ends = [s["a0"] + s["k_tt"] * t + s["k_th"] * hh
-            for t in (s["tau_lo"], s["tau_hi"]) for hh in (-s["hip"], s["hip"])]
+    ends = [
+        s["a0"] + s["k_tt"] * t + s["k_th"] * hh for t in (s["tau_lo"], s["tau_hi"]) for hh in (-s["hip"], s["hip"])
+    ]
     y_lo, y_hi = min(ends), max(ends)
     reach = [s["tail"] + s["tail_rate"] * Th + 0.5 * Th * Th * a for a in (y_lo, y_hi)]
     if reach[1] >= lo and reach[0] <= hi:  # the stop margin can be kept: it is
@@ -131,9 +171,18 @@ def test_qp_never_violates_the_tail_limits(s):
 def test_qp_tracks_the_pitch_target_when_nothing_binds():
     qp = PitchQp(PitchQpConfig(w_tail=1e-9))
     model = PitchModel(0.0, -10.0, 0.0, 0.0, 50.0, 0.0)
-    res = qp.solve(model, pitch_rad=0.02, pitch_rate_rad_per_s=0.0, target_rad=0.0, tail_rad=0.8,
-                   tail_rate_rad_per_s=0.0, tail_limits_rad=TAIL_LIMITS, tail_torque_bounds_nm=(-6, 6),
-                   hip_torque_bounds_nm=(0, 0), control_period_s=0.002)
+    res = qp.solve(
+        model,
+        pitch_rad=0.02,
+        pitch_rate_rad_per_s=0.0,
+        target_rad=0.0,
+        tail_rad=0.8,
+        tail_rate_rad_per_s=0.0,
+        tail_limits_rad=TAIL_LIMITS,
+        tail_torque_bounds_nm=(-6, 6),
+        hip_torque_bounds_nm=(0, 0),
+        control_period_s=0.002,
+    )
     assert res.solved and res.active == ("hip_torque",)
     assert res.pitch_acc_predicted_rad_per_s2 == pytest.approx(res.pitch_acc_target_rad_per_s2, rel=1e-3)
     assert res.pitch_acc_target_rad_per_s2 == pytest.approx(-150.0 * 0.02)
@@ -142,22 +191,49 @@ def test_qp_tracks_the_pitch_target_when_nothing_binds():
 def test_qp_reports_bad_inputs_as_unsolved_and_counts_them():
     qp = PitchQp()
     model = PitchModel(float("nan"), -10.0, 0.0, 0.0, 50.0, 0.0)
-    res = qp.solve(model, pitch_rad=0.0, pitch_rate_rad_per_s=0.0, target_rad=0.0, tail_rad=0.8,
-                   tail_rate_rad_per_s=0.0, tail_limits_rad=TAIL_LIMITS, tail_torque_bounds_nm=(-6, 6),
-                   hip_torque_bounds_nm=(0, 0), control_period_s=0.002)
+    res = qp.solve(
+        model,
+        pitch_rad=0.0,
+        pitch_rate_rad_per_s=0.0,
+        target_rad=0.0,
+        tail_rad=0.8,
+        tail_rate_rad_per_s=0.0,
+        tail_limits_rad=TAIL_LIMITS,
+        tail_torque_bounds_nm=(-6, 6),
+        hip_torque_bounds_nm=(0, 0),
+        control_period_s=0.002,
+    )
     assert not res.solved and "non-finite" in res.status and np.all(np.isnan(res.x))
-    res = qp.solve(PitchModel(0.0, -10.0, 0.0, 0.0, 50.0, 0.0), pitch_rad=0.0, pitch_rate_rad_per_s=0.0,
-                   target_rad=0.0, tail_rad=0.8, tail_rate_rad_per_s=0.0, tail_limits_rad=TAIL_LIMITS,
-                   tail_torque_bounds_nm=(2.0, -2.0), hip_torque_bounds_nm=(0, 0), control_period_s=0.002)
+    res = qp.solve(
+        PitchModel(0.0, -10.0, 0.0, 0.0, 50.0, 0.0),
+        pitch_rad=0.0,
+        pitch_rate_rad_per_s=0.0,
+        target_rad=0.0,
+        tail_rad=0.8,
+        tail_rate_rad_per_s=0.0,
+        tail_limits_rad=TAIL_LIMITS,
+        tail_torque_bounds_nm=(2.0, -2.0),
+        hip_torque_bounds_nm=(0, 0),
+        control_period_s=0.002,
+    )
     assert not res.solved and "tail_torque" in res.status
     assert qp.failures == 2 and qp.solves == 2
 
 
 # ---------------------------------------------------------------- building the problem apart from solving it
 def _state(**over):
-    s = dict(pitch_rad=0.02, pitch_rate_rad_per_s=0.1, target_rad=0.0, tail_rad=0.8, tail_rate_rad_per_s=0.0,
-             tail_limits_rad=TAIL_LIMITS, tail_torque_bounds_nm=(-5.0, 4.0), hip_torque_bounds_nm=(-2.0, 3.0),
-             control_period_s=0.002, stance=False)
+    s = dict(
+        pitch_rad=0.02,
+        pitch_rate_rad_per_s=0.1,
+        target_rad=0.0,
+        tail_rad=0.8,
+        tail_rate_rad_per_s=0.0,
+        tail_limits_rad=TAIL_LIMITS,
+        tail_torque_bounds_nm=(-5.0, 4.0),
+        hip_torque_bounds_nm=(-2.0, 3.0),
+        control_period_s=0.002,
+        stance=False,
+    )
     s.update(over)
     return s
 
@@ -171,8 +247,12 @@ def test_built_problem_is_the_cost_and_rows_of_the_pitch_model():
     target = -(cfg.kp_per_s2 * 0.02 + cfg.kd_per_s * 0.1)
     assert p.pitch_acc_target_rad_per_s2 == pytest.approx(target)
     wp = cfg.w_pitch
-    P = np.array([[2 * (wp * m.g_t ** 2 + cfg.w_tail), 2 * wp * m.g_t * m.g_h],
-                  [2 * wp * m.g_t * m.g_h, 2 * (wp * m.g_h ** 2 + cfg.w_hip)]])
+    P = np.array(
+        [
+            [2 * (wp * m.g_t**2 + cfg.w_tail), 2 * wp * m.g_t * m.g_h],
+            [2 * wp * m.g_t * m.g_h, 2 * (wp * m.g_h**2 + cfg.w_hip)],
+        ]
+    )
     qv = 2 * wp * (m.g0 - target) * np.array([m.g_t, m.g_h])
     assert np.allclose(p.P_upper, (P[0, 0], P[0, 1], P[1, 1]), rtol=1e-12)
     assert np.allclose(p.q, qv, rtol=1e-12)
@@ -188,7 +268,7 @@ def test_built_problem_is_the_cost_and_rows_of_the_pitch_model():
     assert p.lower[0] <= p.upper[0] and p.braking_x is None and not p.error
     # stance: the tail's weight is the stance one
     ps = build_problem(cfg, m, **_state(stance=True))
-    assert ps.P_upper[0] == pytest.approx(2 * (wp * m.g_t ** 2 + cfg.w_tail_stance))
+    assert ps.P_upper[0] == pytest.approx(2 * (wp * m.g_t**2 + cfg.w_tail_stance))
 
 
 def test_built_acceleration_row_keeps_the_tail_off_its_stops():

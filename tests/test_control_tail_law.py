@@ -24,8 +24,9 @@ def default_leg():
     p = RobotParams()
     res = stride(1.5, math.radians(44), math.radians(58), p.rslip(), history=True)
     q, _ = fit_quintic(res.t_s, hip_angle_from_rod_angle(res.theta_rad, p.zeta_rad))
-    return LegFlightProfile(q.position(q.duration_s), q.velocity(q.duration_s), q.position(0), q.velocity(0),
-                            res.flight_time_s)
+    return LegFlightProfile(
+        q.position(q.duration_s), q.velocity(q.duration_s), q.position(0), q.velocity(0), res.flight_time_s
+    )
 
 
 @pytest.fixture(scope="module")
@@ -46,8 +47,9 @@ def test_pinocchio_and_planar_tail_laws_agree_within_1_percent(robot, default_le
 
 
 def test_the_tail_trajectory_conserves_centroidal_angular_momentum(robot, default_leg):
-    sol = tail_flight_trajectory(robot, default_leg, tail_start_rad=math.radians(45), pitch_lo_rad=0.05,
-                                 pitch_rate_lo_rad_per_s=-0.3)
+    sol = tail_flight_trajectory(
+        robot, default_leg, tail_start_rad=math.radians(45), pitch_lo_rad=0.05, pitch_rate_lo_rad_per_s=-0.3
+    )
     q = robot.nominal_configuration(z=1.0)
     ks = []
     for i, t in enumerate(sol.t_s):

@@ -21,8 +21,9 @@ TICK = 0.002
 
 def static(theta, t, gyro_y=0.0):
     f = np.array([-math.sin(theta) * G, 0.0, math.cos(theta) * G])
-    return SensorSample(t_s=t, imu=ImuSample(t, np.array([0.0, gyro_y, 0.0]), f), ir_front=None, ir_rear=None,
-                        encoders=None)
+    return SensorSample(
+        t_s=t, imu=ImuSample(t, np.array([0.0, gyro_y, 0.0]), f), ir_front=None, ir_rear=None, encoders=None
+    )
 
 
 @pytest.mark.parametrize("make", [lambda: ComplementaryFilter(), lambda: MadgwickFilter()])
@@ -42,8 +43,13 @@ def test_madgwick_quaternion_convention():
     assert MadgwickFilter.pitch_from_quaternion(q) == pytest.approx(th)
 
 
-@pytest.mark.parametrize("make", [lambda: ComplementaryFilter(ComplementaryConfig(calibration_s=0.0)),
-                                  lambda: MadgwickFilter(MadgwickConfig(calibration_s=0.0))])
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: ComplementaryFilter(ComplementaryConfig(calibration_s=0.0)),
+        lambda: MadgwickFilter(MadgwickConfig(calibration_s=0.0)),
+    ],
+)
 def test_gyro_integration_follows_a_rotation(make):
     """Pitching at 0.5 rad/s for 0.2 s: both follow the gyro (the accelerometer only corrects slowly)."""
     est = make()

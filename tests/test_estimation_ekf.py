@@ -119,8 +119,12 @@ def test_joseph_update_equals_filterpy(geometry):
         xa, Pa = f._apply(x, P, ("ir", 0, z, R))
         ref = ExtendedKalmanFilter(dim_x=5, dim_z=1)
         ref.x, ref.P = x.copy(), P.copy()
-        ref.update(np.array([z]), HJacobian=lambda s: f._ir_model(s, 0)[1].reshape(1, 5),
-                   Hx=lambda s: np.array([f._ir_model(s, 0)[0]]), R=np.array([[R]]))
+        ref.update(
+            np.array([z]),
+            HJacobian=lambda s: f._ir_model(s, 0)[1].reshape(1, 5),
+            Hx=lambda s: np.array([f._ir_model(s, 0)[0]]),
+            R=np.array([[R]]),
+        )
         assert xa == pytest.approx(ref.x, rel=1e-10, abs=1e-14)
         assert Pa == pytest.approx(ref.P, rel=1e-8, abs=1e-16)
         # and the textbook Joseph form, written out independently
@@ -163,8 +167,9 @@ def test_delayed_ir_replay_equals_applying_it_in_time(geometry):
     """Replaying from the history is exact: same state and covariance as a filter that got each reading at the
     time it was measured (fault heuristics, which act at arrival time, are switched off here)."""
     lat = 0.020
-    cfg = PitchEkfConfig(bias_fault_probability=1 - 1e-15, reacquire_after_rejections=10_000,
-                         static_accel_tolerance_m_per_s2=0.0)  # no gravity updates: their z uses the estimate
+    cfg = PitchEkfConfig(
+        bias_fault_probability=1 - 1e-15, reacquire_after_rejections=10_000, static_accel_tolerance_m_per_s2=0.0
+    )  # no gravity updates: their z uses the estimate
     delayed = PitchEkf(cfg, model=geometry)
     _feed_motion(delayed, 300, lat, geometry=geometry)
     ir0 = dataclasses.replace(cfg.sensors.ir, latency_s=0.0)
@@ -192,8 +197,12 @@ def test_ignoring_the_latency_costs_accuracy(geometry):
     cfg = PitchEkfConfig(static_accel_tolerance_m_per_s2=0.0)
     good = PitchEkf(cfg, model=geometry)
     est_good = _feed_motion(good, 500, lat, rate=0.1, geometry=geometry)
-    wrong = PitchEkf(dataclasses.replace(cfg, sensors=dataclasses.replace(
-        cfg.sensors, ir=dataclasses.replace(cfg.sensors.ir, latency_s=0.0))), model=geometry)
+    wrong = PitchEkf(
+        dataclasses.replace(
+            cfg, sensors=dataclasses.replace(cfg.sensors, ir=dataclasses.replace(cfg.sensors.ir, latency_s=0.0))
+        ),
+        model=geometry,
+    )
     est_wrong = _feed_motion(wrong, 500, lat, rate=0.1, geometry=geometry)
     true_pitch = _pitch(499 * TICK, 0.1)
     assert abs(est_good.pitch_rad - true_pitch) < 0.1 * DEG
@@ -232,8 +241,9 @@ def test_no_gravity_update_in_free_fall_or_at_impact(geometry):
 def _warm(geometry, n=100):
     f = PitchEkf(PitchEkfConfig(), model=geometry)
     for k in range(n):
-        f.update(sample(k * TICK, imu(k * TICK), IrSample(k * TICK, ir_code(0.1073), "ir_front")
-                        if k % 8 == 0 else None))
+        f.update(
+            sample(k * TICK, imu(k * TICK), IrSample(k * TICK, ir_code(0.1073), "ir_front") if k % 8 == 0 else None)
+        )
     return f, n * TICK
 
 
@@ -264,14 +274,17 @@ def test_nan_imu_is_rejected_and_never_enters_the_state(geometry):
     assert f.update(sample(t + TICK, bad_shape)).rejections[0].reason == ekf_mod.IMU_BAD_SHAPE
 
 
-@pytest.mark.parametrize("code, reason", [
-    (5000, ekf_mod.IR_CODE_OUT_OF_ADC_RANGE),
-    (-1, ekf_mod.IR_CODE_OUT_OF_ADC_RANGE),
-    (1000.5, ekf_mod.IR_CODE_NOT_INTEGER),
-    (None, ekf_mod.IR_CODE_NOT_INTEGER),
-    (4095, ekf_mod.IR_OUT_OF_SENSOR_RANGE),   # 5 V: more than the sensor can output (closer than 4 cm)
-    (10, ekf_mod.IR_OUT_OF_SENSOR_RANGE),     # 12 mV: no ground within 30 cm
-])
+@pytest.mark.parametrize(
+    "code, reason",
+    [
+        (5000, ekf_mod.IR_CODE_OUT_OF_ADC_RANGE),
+        (-1, ekf_mod.IR_CODE_OUT_OF_ADC_RANGE),
+        (1000.5, ekf_mod.IR_CODE_NOT_INTEGER),
+        (None, ekf_mod.IR_CODE_NOT_INTEGER),
+        (4095, ekf_mod.IR_OUT_OF_SENSOR_RANGE),  # 5 V: more than the sensor can output (closer than 4 cm)
+        (10, ekf_mod.IR_OUT_OF_SENSOR_RANGE),  # 12 mV: no ground within 30 cm
+    ],
+)
 def test_bad_ir_codes_are_rejected_with_a_reason(geometry, code, reason):
     f, t = _warm(geometry)
     ref, _ = _warm(geometry)
@@ -308,12 +321,13 @@ def test_config_is_frozen_and_validated():
     with pytest.raises(dataclasses.FrozenInstanceError):
         cfg.gate_probability = 0.5  # type: ignore[misc]
     with pytest.raises(ParameterError):
-        PitchEkfConfig(history_s=0.005)            # shorter than the IR latency
+        PitchEkfConfig(history_s=0.005)  # shorter than the IR latency
     with pytest.raises(ParameterError):
         PitchEkfConfig(gate_probability=1.0)
     with pytest.raises(ParameterError):
-        PitchEkfConfig(sensors="adis")             # type: ignore[arg-type]
+        PitchEkfConfig(sensors="adis")  # type: ignore[arg-type]
     with pytest.raises(EstimationError):
-        PitchEkf("config")                         # type: ignore[arg-type]
-    assert PitchEkfConfig.matched_to(SensorSuiteConfig(), gate_probability=0.99).gate_nis == pytest.approx(6.635,
-                                                                                                           abs=1e-3)
+        PitchEkf("config")  # type: ignore[arg-type]
+    assert PitchEkfConfig.matched_to(SensorSuiteConfig(), gate_probability=0.99).gate_nis == pytest.approx(
+        6.635, abs=1e-3
+    )

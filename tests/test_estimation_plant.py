@@ -34,8 +34,11 @@ def test_ekf_tracks_pitch_on_plant_running_and_beats_the_baselines(seed):
     samples, truth, robot = _record(seed)
     assert np.ptp(truth) > math.radians(5)  # the body really pitches: there is something to estimate
     errors = {}
-    for name, est in (("ekf", PitchEkf(model=robot)), ("complementary", ComplementaryFilter()),
-                      ("madgwick", MadgwickFilter())):
+    for name, est in (
+        ("ekf", PitchEkf(model=robot)),
+        ("complementary", ComplementaryFilter()),
+        ("madgwick", MadgwickFilter()),
+    ):
         e = np.array([est.update(s).pitch_rad for s in samples]) - truth
         errors[name] = float(np.sqrt(np.mean(e[100:] ** 2)))  # after 0.2 s
     ekf = errors["ekf"]

@@ -26,18 +26,19 @@ accel = st.floats(-IMU.accel_range_m_per_s2, IMU.accel_range_m_per_s2, **finite)
 code = st.integers(*CODES)
 maybe_ir = st.one_of(st.none(), code)
 step = st.tuples(
-    st.floats(0.0, 0.01, **finite),             # dt [s] (0 allowed: two samples at the same time)
-    st.booleans(),                              # IMU reading present
+    st.floats(0.0, 0.01, **finite),  # dt [s] (0 allowed: two samples at the same time)
+    st.booleans(),  # IMU reading present
     st.tuples(gyro, gyro, gyro),
     st.tuples(accel, accel, accel),
-    maybe_ir, maybe_ir,
+    maybe_ir,
+    maybe_ir,
 )
 
 
 def assert_spd(P: np.ndarray) -> None:
     assert np.all(np.isfinite(P))
     assert np.allclose(P, P.T, rtol=0, atol=1e-12 * max(1.0, np.max(np.abs(P))))
-    np.linalg.cholesky(P)                        # raises if not positive definite
+    np.linalg.cholesky(P)  # raises if not positive definite
     assert np.min(np.linalg.eigvalsh(P)) > 0.0
 
 
@@ -70,10 +71,15 @@ def test_covariance_stays_spd_for_any_valid_inputs(steps):
 def _junk(t):
     nan_imu = ImuSample(t, np.array([math.nan, 0.0, 0.0]), np.array([0.0, 0.0, 9.8]))
     return [
-        SensorSample(t_s=t - 1.0, imu=None, ir_front=None, ir_rear=None, encoders=None),   # time backwards
+        SensorSample(t_s=t - 1.0, imu=None, ir_front=None, ir_rear=None, encoders=None),  # time backwards
         SensorSample(t_s=math.inf, imu=None, ir_front=None, ir_rear=None, encoders=None),
-        SensorSample(t_s=t, imu=nan_imu, ir_front=IrSample(t, 99999, "ir_front"),
-                     ir_rear=IrSample(t, -5, "ir_rear"), encoders=None),
+        SensorSample(
+            t_s=t,
+            imu=nan_imu,
+            ir_front=IrSample(t, 99999, "ir_front"),
+            ir_rear=IrSample(t, -5, "ir_rear"),
+            encoders=None,
+        ),
     ]
 
 

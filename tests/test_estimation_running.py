@@ -77,8 +77,14 @@ def test_hopping_truth_is_consistent(hop):
 
 
 def test_a_plant_log_can_be_fed_in(hop, geometry):
-    log = TruthTrajectory.from_arrays(hop.t_s, hop.pitch_rad, hop.pitch_rate_rad_per_s, hop.height_m,
-                                      hop.vertical_velocity_m_per_s, hop.specific_force_body_m_per_s2)
+    log = TruthTrajectory.from_arrays(
+        hop.t_s,
+        hop.pitch_rad,
+        hop.pitch_rate_rad_per_s,
+        hop.height_m,
+        hop.vertical_velocity_m_per_s,
+        hop.specific_force_body_m_per_s2,
+    )
     run = simulate_sensors(log.slice(0, 200), rng=np.random.default_rng(0), geometry=geometry)
     assert len(run.samples) == 200 and run.truth_states().shape == (200, 5)
 
@@ -94,7 +100,7 @@ def test_running_pitch_rmse_and_baselines(hop, geometry, running_mask, seed):
         assert b["rmse_deg"] >= 3.0 * e["rmse_deg"], type(baseline).__name__
     # height is estimated too (IMU origin above the ground)
     h_err = log.states[running_mask, 2] - hop.height_m[running_mask]
-    assert np.sqrt(np.mean(h_err ** 2)) < 0.003
+    assert np.sqrt(np.mean(h_err**2)) < 0.003
 
 
 def test_phase_flag_follows_flight(hop, geometry, running_mask):
@@ -103,8 +109,8 @@ def test_phase_flag_follows_flight(hop, geometry, running_mask):
     agree = np.mean(flight_flag[running_mask] == hop.in_flight[running_mask])
     assert agree > 0.95
     used = [e.used for e in log.estimates]
-    assert not any("accel_gravity" in u for u, m in zip(used, running_mask) if m)   # never while hopping
-    assert any("accel_gravity" in u for u in used[:400])                             # but while standing
+    assert not any("accel_gravity" in u for u, m in zip(used, running_mask) if m)  # never while hopping
+    assert any("accel_gravity" in u for u in used[:400])  # but while standing
 
 
 # ---------------------------------------------------------------------------------------------- consistency
@@ -135,10 +141,15 @@ def _nees_with_mismatch(traj, geometry, filter_sensors, true_sensors, runs=10):
         sub = traj.slice(100 + 37 * r, 400 + 37 * r)
         run = simulate_sensors(sub, true_sensors, rng=np.random.default_rng(r), geometry=geometry)
         x0 = run.truth_states()[0]
-        cfg = dataclasses.replace(PitchEkfConfig(), sensors=filter_sensors, ir_sigma_floor_m=0.0,
-                                  initial_pitch_rad=float(x0[0]), initial_height_m=float(x0[2]),
-                                  initial_vertical_velocity_m_per_s=float(x0[3]),
-                                  initial_gyro_bias_rad_per_s=float(x0[1]))
+        cfg = dataclasses.replace(
+            PitchEkfConfig(),
+            sensors=filter_sensors,
+            ir_sigma_floor_m=0.0,
+            initial_pitch_rad=float(x0[0]),
+            initial_height_m=float(x0[2]),
+            initial_vertical_velocity_m_per_s=float(x0[3]),
+            initial_gyro_bias_rad_per_s=float(x0[1]),
+        )
         log = run_estimator(PitchEkf(cfg, model=geometry), run.samples)
         vals.append(np.mean(nees(log.states[50:], log.covariances[50:], run.truth_states()[50:])))
     return float(np.mean(vals))
@@ -155,7 +166,7 @@ def test_200ms_ir_dropout_is_survived(hop, geometry, running_mask):
     assert not any(e.used for e, m in zip(log.estimates, during) if m and e.used and "ir" in e.used[0])
     assert np.max(err[running_mask]) < 1.0 * DEG
     sd = np.sqrt(log.covariances[:, 0, 0])
-    assert sd[np.flatnonzero(during)[-1]] > sd[np.flatnonzero(during)[0]]     # uncertainty grows without IR
+    assert sd[np.flatnonzero(during)[-1]] > sd[np.flatnonzero(during)[0]]  # uncertainty grows without IR
     after = t >= t0 + 0.4
     assert np.sqrt(np.mean(err[after] ** 2)) < 0.5 * DEG
     h_err = np.abs(log.states[:, 2] - hop.height_m)
@@ -163,10 +174,12 @@ def test_200ms_ir_dropout_is_survived(hop, geometry, running_mask):
 
 
 def test_outlier_spikes_are_gated(hop, geometry, running_mask):
-    faults = (FaultConfig("ir_front", "spike", 1.5, magnitude=0.4, probability=0.1),
-              FaultConfig("ir_rear", "spike", 1.5, magnitude=0.4, probability=0.1),
-              FaultConfig("gyro", "spike", 1.5, magnitude=2.0, axis=1, probability=0.01),
-              FaultConfig("accel", "spike", 1.5, magnitude=30.0, probability=0.02))
+    faults = (
+        FaultConfig("ir_front", "spike", 1.5, magnitude=0.4, probability=0.1),
+        FaultConfig("ir_rear", "spike", 1.5, magnitude=0.4, probability=0.1),
+        FaultConfig("gyro", "spike", 1.5, magnitude=2.0, axis=1, probability=0.01),
+        FaultConfig("accel", "spike", 1.5, magnitude=30.0, probability=0.02),
+    )
     run, ekf, log = run_ekf(hop, geometry, SensorSuiteConfig(faults=faults), seed=4)
     e = pitch_errors(log, hop.pitch_rad, running_mask)
     assert e["rmse_deg"] <= 0.5 and e["max_deg"] < 1.5
@@ -181,8 +194,8 @@ def test_gyro_bias_step_is_tracked_within_a_second(hop, geometry, running_mask):
         truth = run.truth_states()
         t = hop.t_s
         b_err = log.states[:, 1] - truth[:, 1]
-        assert abs(np.mean(b_err[(t >= t0 - 0.5) & (t < t0)])) < 0.25 * step          # tracked before
-        assert abs(np.mean(b_err[(t >= t0 + 1.0) & (t < t0 + 1.5)])) < 0.25 * step     # and again within 1 s
+        assert abs(np.mean(b_err[(t >= t0 - 0.5) & (t < t0)])) < 0.25 * step  # tracked before
+        assert abs(np.mean(b_err[(t >= t0 + 1.0) & (t < t0 + 1.5)])) < 0.25 * step  # and again within 1 s
         err = np.abs(log.pitch_rad - hop.pitch_rad)
-        assert np.max(err[t >= t0]) < 1.5 * DEG                                         # no divergence
+        assert np.max(err[t >= t0]) < 1.5 * DEG  # no divergence
         assert np.sqrt(np.mean(err[t >= t0 + 1.0] ** 2)) < 0.5 * DEG

@@ -20,10 +20,16 @@ DEFAULT_ARGS = ["--duration", "0.2"]
 # script -> (arguments, modules it needs, output files relative to --out / cwd it must write)
 EXAMPLES: dict[str, tuple[list[str], tuple[str, ...], tuple[str, ...]]] = {
     "load_model.py": (["--samples", "5"], ("kangaroo_pin.model",), ()),
-    "rslip_stride.py": (["--speed", "1.5", "--alpha-deg", "30", "--beta-deg", "60", "--plot", "{out}/stride.png"],
-                        ("kangaroo_pin.rslip.stride",), ("stride.png",)),
-    "replay.py": (["--duration", "0.4", "--fps", "20", "--out", "{out}"], ("kangaroo_pin.viz",),
-                  ("log.h5", "replay.html", "figures/pitch.png")),
+    "rslip_stride.py": (
+        ["--speed", "1.5", "--alpha-deg", "30", "--beta-deg", "60", "--plot", "{out}/stride.png"],
+        ("kangaroo_pin.rslip.stride",),
+        ("stride.png",),
+    ),
+    "replay.py": (
+        ["--duration", "0.4", "--fps", "20", "--out", "{out}"],
+        ("kangaroo_pin.viz",),
+        ("log.h5", "replay.html", "figures/pitch.png"),
+    ),
     "closed_loop_run.py": (DEFAULT_ARGS, ("kangaroo_pin.control",), ()),
 }
 
@@ -51,8 +57,14 @@ def test_example_runs(script: str, tmp_path: Path) -> None:
         if not _importable(mod):
             pytest.skip(f"{script} needs {mod}, which is not importable yet")
     argv = [a.replace("{out}", str(tmp_path)) for a in args]
-    res = subprocess.run([sys.executable, str(EXAMPLES_DIR / script), *argv], cwd=tmp_path, capture_output=True,
-                         text=True, timeout=120, env={**__import__("os").environ, "MPLBACKEND": "Agg"})
+    res = subprocess.run(
+        [sys.executable, str(EXAMPLES_DIR / script), *argv],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**__import__("os").environ, "MPLBACKEND": "Agg"},
+    )
     assert res.returncode == 0, f"{script} failed:\n{res.stdout[-2000:]}\n{res.stderr[-4000:]}"
     for rel in outputs:
         assert (tmp_path / rel).is_file(), f"{script} did not write {rel}"

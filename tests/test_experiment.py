@@ -49,8 +49,9 @@ def test_the_runner_never_touches_the_plant(tmp_path):
     assert isinstance(made[0], TruthBackend) and len(made[0].impulses) == 1
     plain = run_experiment(PUSHED, None, progress=False)
     drop = ("wall_time_s", "real_time_factor", "out_dir")
-    assert {k: v for k, v in hidden.summary().items() if k not in drop} == \
-        {k: v for k, v in plain.summary().items() if k not in drop}
+    assert {k: v for k, v in hidden.summary().items() if k not in drop} == {
+        k: v for k, v in plain.summary().items() if k not in drop
+    }
     assert hidden.failure_cause == "time limit reached before the requested strides"
     assert hidden.sim_time_s == pytest.approx(1.2, abs=0.002) and hidden.strides_completed >= 2
     log = read_run_log(tmp_path / "hidden")
@@ -61,14 +62,35 @@ def test_the_runner_never_touches_the_plant(tmp_path):
 
 def test_run_with_a_config_file_stores_it_and_config_show_prints_it_back(tmp_path, capsys):
     cfg_file = tmp_path / "exp.toml"
-    cfg_file.write_text("seed = 1\nlog_every_ticks = 5\n[controller.qp]\nw_tail = 0.2\n[plant]\n"
-                        "body_mass_scale = 1.05\n")
+    cfg_file.write_text(
+        "seed = 1\nlog_every_ticks = 5\n[controller.qp]\nw_tail = 0.2\n[plant]\nbody_mass_scale = 1.05\n"
+    )
     out = tmp_path / "run"
-    assert main(["run", "--config", str(cfg_file), "--strides", "2", "--beta", "57", "--set",
-                 "controller.qp.w_hip=0.12", "--out", str(out), "--no-plots", "--json"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "--config",
+                str(cfg_file),
+                "--strides",
+                "2",
+                "--beta",
+                "57",
+                "--set",
+                "controller.qp.w_hip=0.12",
+                "--out",
+                str(out),
+                "--no-plots",
+                "--json",
+            ]
+        )
+        == 0
+    )
     summary = json.loads(capsys.readouterr().out)
-    expected = apply_overrides(load_config(ExperimentConfig, str(cfg_file)),
-                               {"strides": 2, "controller.beta_rad": math.radians(57.0), "controller.qp.w_hip": 0.12})
+    expected = apply_overrides(
+        load_config(ExperimentConfig, str(cfg_file)),
+        {"strides": 2, "controller.beta_rad": math.radians(57.0), "controller.qp.w_hip": 0.12},
+    )
     assert summary["strides_requested"] == 2 and summary["seed"] == 1
     run = read_run_log(out, channels=False)
     assert run.format_version == 2 and run.channels == {}
@@ -84,10 +106,23 @@ def test_run_with_a_config_file_stores_it_and_config_show_prints_it_back(tmp_pat
 
 
 def test_config_show_reads_a_format_1_log(tmp_path, capsys):
-    flat = {"controller": "tail-feedforward", "strides": 9, "seed": 4, "speed_m_per_s": 1.5, "alpha_rad": 0.75,
-            "beta_rad": 1.0, "body_mass_scale": 0.9, "leg_stiffness_scale": 1.0, "terrain_amplitude_m": 0.0,
-            "pushes": True, "push_impulse_ns": 0.5, "sensor_faults": False, "max_time_s": None,
-            "log_every_ticks": 1, "controller_config": "ControllerConfig(mode='tail-feedforward', ...)"}
+    flat = {
+        "controller": "tail-feedforward",
+        "strides": 9,
+        "seed": 4,
+        "speed_m_per_s": 1.5,
+        "alpha_rad": 0.75,
+        "beta_rad": 1.0,
+        "body_mass_scale": 0.9,
+        "leg_stiffness_scale": 1.0,
+        "terrain_amplitude_m": 0.0,
+        "pushes": True,
+        "push_impulse_ns": 0.5,
+        "sensor_faults": False,
+        "max_time_s": None,
+        "log_every_ticks": 1,
+        "controller_config": "ControllerConfig(mode='tail-feedforward', ...)",
+    }
     path = tmp_path / "old.h5"
     with RunLogWriter(path, flat):
         pass
@@ -113,15 +148,21 @@ def test_config_errors_exit_2_with_the_message(tmp_path, capsys):
 # ---------------------------------------------------------------- the judge on synthetic truth
 def _state(t, x=0.0, z=0.3, pitch=0.0, vx=1.0, contacts=()):
     active = np.array([n in contacts for n in CANDIDATE_NAMES])
-    return TruthState(t_s=t, x_m=x, z_m=z, pitch_rad=pitch, vx_m_per_s=vx, q=np.zeros(9), v=np.zeros(8),
-                      contact_active=active)
+    return TruthState(
+        t_s=t, x_m=x, z_m=z, pitch_rad=pitch, vx_m_per_s=vx, q=np.zeros(9), v=np.zeros(8), contact_active=active
+    )
 
 
 def test_judge_counts_strides_from_touchdown_to_touchdown():
     judge = Judge(CANDIDATE_NAMES, stride_period_s=0.4)
     legs = ("arc_left",)
-    seq = [_state(0.0), _state(0.1, x=0.1, contacts=legs), _state(0.2, x=0.2, z=0.2, contacts=legs),
-           _state(0.3, x=0.3, z=0.35), _state(0.5, x=0.5, pitch=0.02, contacts=("arc_right",))]
+    seq = [
+        _state(0.0),
+        _state(0.1, x=0.1, contacts=legs),
+        _state(0.2, x=0.2, z=0.2, contacts=legs),
+        _state(0.3, x=0.3, z=0.35),
+        _state(0.5, x=0.5, pitch=0.02, contacts=("arc_right",)),
+    ]
     flags = [judge.observe(s, pitch_estimate_rad=0.01) for s in seq]
     assert flags == [(False, False), (True, False), (False, False), (False, True), (True, False)]
     assert judge.strides == 1
@@ -136,8 +177,10 @@ def test_judge_failure_rules():
     judge = Judge(CANDIDATE_NAMES, stride_period_s=0.4)
     assert judge.failure(_state(0.0)) is None
     assert judge.failure(_state(0.0, pitch=math.radians(46))) == "body pitch beyond 45 deg (46.0 deg)"
-    assert judge.failure(_state(0.0, contacts=("arc_left", "tail_tip", "body_rear_bottom"))) == \
-        "body_rear_bottom, tail_tip hit the ground"
+    assert (
+        judge.failure(_state(0.0, contacts=("arc_left", "tail_tip", "body_rear_bottom")))
+        == "body_rear_bottom, tail_tip hit the ground"
+    )
     assert judge.failure(_state(0.0, vx=-0.21)) == "the robot moves backwards"
     judge.observe(_state(1.0, contacts=("arc_left",)), 0.0)
     assert judge.failure(_state(2.7)) is None  # 3 x 0.4 s + 0.5 s = 1.7 s after the touchdown at 1.0 s

@@ -11,12 +11,14 @@ import pytest
 
 def _loaded_after_import(*packages: str) -> list[str]:
     """Modules loaded in a fresh interpreter after importing ``packages`` and every module inside them."""
-    code = ("import importlib, json, pkgutil, sys\n"
-            f"for name in {list(packages)!r}:\n"
-            "    pkg = importlib.import_module(name)\n"
-            "    for info in pkgutil.walk_packages(pkg.__path__, name + '.'):\n"
-            "        importlib.import_module(info.name)\n"
-            "print(json.dumps(sorted(sys.modules)))")
+    code = (
+        "import importlib, json, pkgutil, sys\n"
+        f"for name in {list(packages)!r}:\n"
+        "    pkg = importlib.import_module(name)\n"
+        "    for info in pkgutil.walk_packages(pkg.__path__, name + '.'):\n"
+        "        importlib.import_module(info.name)\n"
+        "print(json.dumps(sorted(sys.modules)))"
+    )
     out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True).stdout
     return json.loads(out)
 
@@ -31,6 +33,8 @@ def test_onboard_stack_imports_no_simulator():
 @pytest.mark.parametrize("package", ["kangaroo_pin.robot"])
 def test_contract_imports_neither_side(package):
     loaded = _loaded_after_import(package)
-    leaked = [m for m in loaded if m.startswith(("kangaroo_pin.sim", "kangaroo_pin.control", "kangaroo_pin.estimation"))]
+    leaked = [
+        m for m in loaded if m.startswith(("kangaroo_pin.sim", "kangaroo_pin.control", "kangaroo_pin.estimation"))
+    ]
     assert leaked == []
     assert "pinocchio" not in loaded  # the contract is plain data: no rigid-body library needed to read a sample

@@ -100,12 +100,9 @@ def _flight(robot, q0, v0, T=0.5):
     def rhs(t, y):
         q, v = y[:nq], y[nq:]
         a = pin.aba(model, data, q, v, np.zeros(model.nv))
-        # qdot from v: for the free flyer use the exponential map through integrate's derivative
-        qdot = pin.difference(model, q, pin.integrate(model, q, v * 1e-7)) / 1e-7 if False else None
         return np.concatenate([_qdot(model, q, v), a])
 
-    sol = solve_ivp(rhs, [0, T], np.concatenate([q0, v0]), method="DOP853", rtol=1e-11, atol=1e-12,
-                    dense_output=True)
+    sol = solve_ivp(rhs, [0, T], np.concatenate([q0, v0]), method="DOP853", rtol=1e-11, atol=1e-12, dense_output=True)
     return sol
 
 
@@ -117,8 +114,9 @@ def _qdot(model, q, v):
         qd[:3] = R @ v[:3]
         x, y, z, w = q[3:7]
         wx, wy, wz = v[3:6]
-        qd[3:7] = 0.5 * np.array([w * wx + y * wz - z * wy, w * wy + z * wx - x * wz, w * wz + x * wy - y * wx,
-                                  -x * wx - y * wy - z * wz])
+        qd[3:7] = 0.5 * np.array(
+            [w * wx + y * wz - z * wy, w * wy + z * wx - x * wz, w * wz + x * wy - y * wx, -x * wx - y * wy - z * wz]
+        )
         qd[7:] = v[6:]
         return qd
     return v.copy()
@@ -177,8 +175,10 @@ def test_finite_difference_of_hg_matches_ag_a_plus_dag_v(root):
         assert np.allclose(robot.centroidal_map(q, d) @ a + dag @ v, hdot_fd, atol=1e-6 * scale)
         assert np.allclose(robot.centroidal_momentum_bias(q, v, d), dag @ v, atol=1e-6 * scale)
         # and dA_G v is the derivative of A_G along v
-        fd = (robot.centroidal_map(pin.integrate(model, q, v * eps), d)
-              - robot.centroidal_map(pin.integrate(model, q, -v * eps), d)) / (2 * eps)
+        fd = (
+            robot.centroidal_map(pin.integrate(model, q, v * eps), d)
+            - robot.centroidal_map(pin.integrate(model, q, -v * eps), d)
+        ) / (2 * eps)
         assert np.allclose(fd @ v, dag @ v, atol=1e-6 * scale)
 
 

@@ -36,7 +36,7 @@ def test_reference_robot_momentum(name):
         a = rng.normal(size=model.nv)
         eps = 1e-6
 
-        def h_at(t):
+        def h_at(t, q=q, v=v, a=a):
             return centroidal_momentum(model, data, pin.integrate(model, q, v * t + 0.5 * a * t * t), v + a * t)
 
         hdot = (h_at(eps) - h_at(-eps)) / (2 * eps)

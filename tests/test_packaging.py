@@ -34,18 +34,22 @@ print("wheel ok", robot.urdf_path)
 @pytest.mark.skipif(os.environ.get("KANGAROO_SKIP_WHEEL_TEST") == "1", reason="KANGAROO_SKIP_WHEEL_TEST=1")
 def test_wheel_installs_into_a_fresh_venv(tmp_path):
     dist = tmp_path / "dist"
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(dist), str(ROOT)],
-                   check=True)
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(dist), str(ROOT)], check=True)
     wheels = list(dist.glob("kangaroo_pin-*.whl"))
     assert len(wheels) == 1, wheels
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
     py = venv / "bin" / "python"
-    subprocess.run([str(py), "-m", "pip", "install", "-q", "--disable-pip-version-check", str(wheels[0])],
-                   check=True)
+    subprocess.run([str(py), "-m", "pip", "install", "-q", "--disable-pip-version-check", str(wheels[0])], check=True)
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH",)}
     out = subprocess.run([str(py), "-c", CHECK], check=True, capture_output=True, text=True, cwd=tmp_path, env=env)
     assert "wheel ok" in out.stdout
-    cli = subprocess.run([str(venv / "bin" / "kangaroo"), "model", "--json"], check=True, capture_output=True,
-                         text=True, cwd=tmp_path, env=env)
+    cli = subprocess.run(
+        [str(venv / "bin" / "kangaroo"), "model", "--json"],
+        check=True,
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env=env,
+    )
     assert '"total_mass_kg": 5.4' in cli.stdout

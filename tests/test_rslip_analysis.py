@@ -57,8 +57,9 @@ def test_stable_fixed_point_attracts_and_unstable_repels():
     basin = basin_of_attraction(2.5, D(45), starts, n_strides=200, target_alpha_rad=fp.alpha_rad, tol_rad=1e-7)
     assert basin.converged.all()
     ufp = find_fixed_points(1.5, D(58))[0]
-    away = basin_of_attraction(1.5, D(58), [ufp.alpha_rad + D(0.2), ufp.alpha_rad - D(0.2)], n_strides=30,
-                               target_alpha_rad=ufp.alpha_rad)
+    away = basin_of_attraction(
+        1.5, D(58), [ufp.alpha_rad + D(0.2), ufp.alpha_rad - D(0.2)], n_strides=30, target_alpha_rad=ufp.alpha_rad
+    )
     assert not away.converged.any()
     assert (np.abs(away.final_alpha_rad - ufp.alpha_rad) > D(0.2)).all()
 

@@ -15,36 +15,51 @@ from kangaroo_pin.rslip.stride import default_step_s, param_vector, touchdown_st
 sp = pytest.importorskip("sympy")
 
 P = RSlipParams()
-M_, R_, L_, K_, G_, PHI0_ = (P.mass_kg, P.rim_radius_m, P.l_bar_m, P.stiffness_nm_per_rad, P.gravity_m_per_s2,
-                             P.phi0_rad)
+M_, R_, L_, K_, G_, PHI0_ = (
+    P.mass_kg,
+    P.rim_radius_m,
+    P.l_bar_m,
+    P.stiffness_nm_per_rad,
+    P.gravity_m_per_s2,
+    P.phi0_rad,
+)
 
 
 @pytest.fixture(scope="module")
 def symbolic():
     """Eq. (1) and T, V, Lagrange's equations by sympy (velocity symbols shared by T and the derivatives)."""
-    th, ph, thd, phd, m, r, l, k, g, phi0, th0 = sp.symbols("theta phi thetadot phidot m r l K g phi0 theta0",
-                                                              real=True)
+    th, ph, thd, phd, m, r, l, k, g, phi0, th0 = sp.symbols(
+        "theta phi thetadot phidot m r l K g phi0 theta0", real=True
+    )
     x = r * (ph - phi0 - th + th0) - r * sp.cos(ph - th) + l * sp.cos(th)
     y = r + r * sp.sin(ph - th) + l * sp.sin(th)
     q = [th, ph]
     qd = [thd, phd]
     xd = sum(sp.diff(x, qi) * qdi for qi, qdi in zip(q, qd))
     yd = sum(sp.diff(y, qi) * qdi for qi, qdi in zip(q, qd))
-    T = sp.Rational(1, 2) * m * (xd ** 2 + yd ** 2)
+    T = sp.Rational(1, 2) * m * (xd**2 + yd**2)
     V = sp.Rational(1, 2) * k * (phi0 - ph) ** 2 + m * g * y
     L = T - V
     # d/dt dL/dqd_i = sum_j d2L/dqd_i dqd_j qdd_j + sum_j d2L/dqd_i dq_j qd_j
     Mq = sp.Matrix(2, 2, lambda i, j: sp.diff(L, qd[i], qd[j]))
     c = sp.Matrix([sp.diff(L, q[i]) - sum(sp.diff(L, qd[i], q[j]) * qd[j] for j in range(2)) for i in range(2)])
     args = (th, ph, thd, phd, m, r, l, k, g, phi0)
-    return {"sym": (th, ph, thd, phd, m, r, l, k, g, phi0, th0), "T": T, "V": V,
-            "M": sp.lambdify(args, Mq, "numpy"), "c": sp.lambdify(args, c, "numpy")}
+    return {
+        "sym": (th, ph, thd, phd, m, r, l, k, g, phi0, th0),
+        "T": T,
+        "V": V,
+        "M": sp.lambdify(args, Mq, "numpy"),
+        "c": sp.lambdify(args, c, "numpy"),
+    }
 
 
 def test_kinetic_energy_matches_printed_eq2(symbolic):
     th, ph, thd, phd, m, r, l, *_ = symbolic["sym"]
-    t_paper = m * (r ** 2 * (1 + sp.sin(ph - th)) * (phd - thd) ** 2
-                   + r * l * (sp.cos(ph) - sp.sin(th)) * (phd * thd - thd ** 2) + sp.Rational(1, 2) * l ** 2 * thd ** 2)
+    t_paper = m * (
+        r**2 * (1 + sp.sin(ph - th)) * (phd - thd) ** 2
+        + r * l * (sp.cos(ph) - sp.sin(th)) * (phd * thd - thd**2)
+        + sp.Rational(1, 2) * l**2 * thd**2
+    )
     assert sp.simplify(sp.expand_trig(sp.expand(symbolic["T"] - t_paper))) == 0
     # and the check can fail: a typo (sin instead of cos) is caught
     t_typo = t_paper.subs(sp.cos(ph), sp.sin(ph))
@@ -53,8 +68,9 @@ def test_kinetic_energy_matches_printed_eq2(symbolic):
 
 def _random_states(n=20, seed=3):
     rng = np.random.default_rng(seed)
-    return np.column_stack([rng.uniform(0.6, 2.0, n), rng.uniform(0.3, 1.2, n), rng.uniform(-20, 20, n),
-                            rng.uniform(-30, 30, n)])
+    return np.column_stack(
+        [rng.uniform(0.6, 2.0, n), rng.uniform(0.3, 1.2, n), rng.uniform(-20, 20, n), rng.uniform(-30, 30, n)]
+    )
 
 
 def test_mass_matrix_and_rhs_match_sympy_lagrange(symbolic):
@@ -63,8 +79,9 @@ def test_mass_matrix_and_rhs_match_sympy_lagrange(symbolic):
         m_ref = np.array(symbolic["M"](*a), dtype=float)
         c_ref = np.array(symbolic["c"](*a), dtype=float).ravel()
         np.testing.assert_allclose(dyn.mass_matrix(th, ph, M_, R_, L_), m_ref, rtol=1e-12, atol=1e-14)
-        np.testing.assert_allclose(dyn.generalised_rhs(th, ph, thd, phd, M_, R_, L_, K_, G_, PHI0_), c_ref,
-                                   rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(
+            dyn.generalised_rhs(th, ph, thd, phd, M_, R_, L_, K_, G_, PHI0_), c_ref, rtol=1e-10, atol=1e-10
+        )
         qdd = np.array(dyn.accelerations(th, ph, thd, phd, M_, R_, L_, K_, G_, PHI0_))
         np.testing.assert_allclose(m_ref @ qdd, c_ref, rtol=1e-9, atol=1e-9)
 
@@ -78,8 +95,12 @@ def test_mass_matrix_is_m_jt_j_of_a_finite_difference_jacobian():
 
     for th, ph, _, _ in _random_states(8):
         eps = 1e-6
-        jfd = np.column_stack([(pos([th + eps, ph]) - pos([th - eps, ph])) / (2 * eps),
-                               (pos([th, ph + eps]) - pos([th, ph - eps])) / (2 * eps)])
+        jfd = np.column_stack(
+            [
+                (pos([th + eps, ph]) - pos([th - eps, ph])) / (2 * eps),
+                (pos([th, ph + eps]) - pos([th, ph - eps])) / (2 * eps),
+            ]
+        )
         np.testing.assert_allclose(dyn.jacobian(th, ph, R_, L_), jfd, rtol=1e-8, atol=1e-10)
         np.testing.assert_allclose(dyn.mass_matrix(th, ph, M_, R_, L_), M_ * jfd.T @ jfd, rtol=1e-7, atol=1e-9)
         assert dyn.jacobian_det(th, ph, R_, L_) == pytest.approx(np.linalg.det(jfd), rel=1e-7)
@@ -112,8 +133,9 @@ def test_energy_conserved_over_a_stance(alpha_deg, beta_deg):
     e = np.array([dyn.energy(*s, M_, R_, L_, K_, G_, PHI0_) for s in hist])
     assert np.max(np.abs(e - e0)) / e0 < 1e-8
     # the located lift-off state itself (end of the compiled stance)
-    e_lo = dyn.energy(out[integ.OUT_THETA], out[integ.OUT_PHI], out[integ.OUT_THD], out[integ.OUT_PHD],
-                      M_, R_, L_, K_, G_, PHI0_)
+    e_lo = dyn.energy(
+        out[integ.OUT_THETA], out[integ.OUT_PHI], out[integ.OUT_THD], out[integ.OUT_PHD], M_, R_, L_, K_, G_, PHI0_
+    )
     assert abs(e_lo - e0) / e0 < 1e-8
     # the spring really was loaded: energy moved into it and back
     assert np.min(hist[:, 1]) < PHI0_ - 0.1

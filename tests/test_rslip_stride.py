@@ -29,7 +29,7 @@ def reference_rhs():
     q, qd = [th, ph], [thd, phd]
     xd = sum(sp.diff(x, a) * b for a, b in zip(q, qd))
     yd = sum(sp.diff(y, a) * b for a, b in zip(q, qd))
-    lag = sp.Rational(1, 2) * m * (xd ** 2 + yd ** 2) - sp.Rational(1, 2) * k * (phi0 - ph) ** 2 - m * g * y
+    lag = sp.Rational(1, 2) * m * (xd**2 + yd**2) - sp.Rational(1, 2) * k * (phi0 - ph) ** 2 - m * g * y
     mm = sp.Matrix(2, 2, lambda i, j: sp.diff(lag, qd[i], qd[j]))
     cc = sp.Matrix([sp.diff(lag, q[i]) - sum(sp.diff(lag, qd[i], q[j]) * qd[j] for j in range(2)) for i in range(2)])
     fm = sp.lambdify((th, ph, thd, phd), mm.tolist(), "math")
@@ -60,10 +60,16 @@ def _reference_stride(rhs, v, alpha, beta, rtol=1e-13):
     z = r + r * math.sin(ph - th) + l * math.sin(th)
     # velocity by a numerical derivative of Eq. (1) along the solution direction
     eps = 1e-7
-    xp = r * (ph + eps * phd - phi0 - th - eps * thd + th0) - r * math.cos(ph - th + eps * (phd - thd)) \
+    xp = (
+        r * (ph + eps * phd - phi0 - th - eps * thd + th0)
+        - r * math.cos(ph - th + eps * (phd - thd))
         + l * math.cos(th + eps * thd)
-    xm = r * (ph - eps * phd - phi0 - th + eps * thd + th0) - r * math.cos(ph - th - eps * (phd - thd)) \
+    )
+    xm = (
+        r * (ph - eps * phd - phi0 - th + eps * thd + th0)
+        - r * math.cos(ph - th - eps * (phd - thd))
         + l * math.cos(th - eps * thd)
+    )
     zp = r + r * math.sin(ph - th + eps * (phd - thd)) + l * math.sin(th + eps * thd)
     zm = r + r * math.sin(ph - th - eps * (phd - thd)) + l * math.sin(th - eps * thd)
     vx, vz = (xp - xm) / (2 * eps), (zp - zm) / (2 * eps)
@@ -133,19 +139,28 @@ def test_histories_are_consistent():
     assert lean.stance_time_s == res.stance_time_s
 
 
-@pytest.mark.parametrize("kwargs,cause", [
-    ({"v": 2.0, "a": 85.0, "b": 65.0, "params": RSlipParams(stiffness_nm_per_rad=2.0)},
-     FailureCause.MASS_HITS_GROUND),  # a very soft spring, steep and fast: the hip is driven into the ground
-    ({"v": 0.5, "a": 80.0, "b": 58.0}, FailureCause.MOTION_REVERSED),  # slow, steep: falls back
-    ({"v": 1.5, "a": 44.0, "b": 58.0, "max_stance_time_s": 0.05}, FailureCause.NO_LIFTOFF),
-    ({"v": 1.5, "a": 44.0, "b": 58.0, "params": RSlipParams(stiffness_nm_per_rad=16.2)},
-     FailureCause.NEXT_TOUCHDOWN_NOT_REACHED),  # one leg's stiffness: too weak a rebound
-    ({"v": 0.5, "a": 5.0, "b": 75.0}, FailureCause.NEXT_TOUCHDOWN_NOT_REACHED),  # high hip, flat: never back up
-    ({"v": 1.5, "a": 25.0, "b": 5.0}, FailureCause.LEG_SINGULAR),  # low hip: contact, joint and hip line up
-    ({"v": 1.0, "a": 44.0, "b": 58.0, "params": RSlipParams(stiffness_nm_per_rad=2.0)},
-     FailureCause.LEG_SINGULAR),  # a very soft spring collapses into the dead point
-    ({"v": 1.5, "a": 44.0, "b": 58.0, "step_s": 5e-7}, FailureCause.INTEGRATION_INACCURATE),  # step budget spent
-])
+@pytest.mark.parametrize(
+    "kwargs,cause",
+    [
+        (
+            {"v": 2.0, "a": 85.0, "b": 65.0, "params": RSlipParams(stiffness_nm_per_rad=2.0)},
+            FailureCause.MASS_HITS_GROUND,
+        ),  # a very soft spring, steep and fast: the hip is driven into the ground
+        ({"v": 0.5, "a": 80.0, "b": 58.0}, FailureCause.MOTION_REVERSED),  # slow, steep: falls back
+        ({"v": 1.5, "a": 44.0, "b": 58.0, "max_stance_time_s": 0.05}, FailureCause.NO_LIFTOFF),
+        (
+            {"v": 1.5, "a": 44.0, "b": 58.0, "params": RSlipParams(stiffness_nm_per_rad=16.2)},
+            FailureCause.NEXT_TOUCHDOWN_NOT_REACHED,
+        ),  # one leg's stiffness: too weak a rebound
+        ({"v": 0.5, "a": 5.0, "b": 75.0}, FailureCause.NEXT_TOUCHDOWN_NOT_REACHED),  # high hip, flat: never back up
+        ({"v": 1.5, "a": 25.0, "b": 5.0}, FailureCause.LEG_SINGULAR),  # low hip: contact, joint and hip line up
+        (
+            {"v": 1.0, "a": 44.0, "b": 58.0, "params": RSlipParams(stiffness_nm_per_rad=2.0)},
+            FailureCause.LEG_SINGULAR,
+        ),  # a very soft spring collapses into the dead point
+        ({"v": 1.5, "a": 44.0, "b": 58.0, "step_s": 5e-7}, FailureCause.INTEGRATION_INACCURATE),  # step budget spent
+    ],
+)
 def test_each_failure_cause(kwargs, cause):
     kw = dict(kwargs)
     v, a, b = kw.pop("v"), kw.pop("a"), kw.pop("b")
@@ -171,17 +186,20 @@ def test_ground_pull_detected_when_the_spring_extends():
     assert normal[integ.OUT_STATUS] == integ.OK and normal[integ.OUT_MIN_FZ] >= 0.0
 
 
-@pytest.mark.parametrize("v,a,b,needle", [
-    (0.0, 44.0, 58.0, "(0.0, 100.0] m/s"),
-    (-1.0, 44.0, 58.0, "(0.0, 100.0] m/s"),
-    (1.5, 0.0, 58.0, "(0, 90) deg"),
-    (1.5, 90.0, 58.0, "(0, 90) deg"),
-    (1.5, -5.0, 58.0, "(0, 90) deg"),
-    (1.5, 44.0, 90.0, "arc cannot touch down"),
-    (1.5, 44.0, 120.0, "(0, 90) deg"),
-    (1.5, 44.0, 0.0, "(0, 90) deg"),
-    (float("nan"), 44.0, 58.0, "valid range"),
-])
+@pytest.mark.parametrize(
+    "v,a,b,needle",
+    [
+        (0.0, 44.0, 58.0, "(0.0, 100.0] m/s"),
+        (-1.0, 44.0, 58.0, "(0.0, 100.0] m/s"),
+        (1.5, 0.0, 58.0, "(0, 90) deg"),
+        (1.5, 90.0, 58.0, "(0, 90) deg"),
+        (1.5, -5.0, 58.0, "(0, 90) deg"),
+        (1.5, 44.0, 90.0, "arc cannot touch down"),
+        (1.5, 44.0, 120.0, "(0, 90) deg"),
+        (1.5, 44.0, 0.0, "(0, 90) deg"),
+        (float("nan"), 44.0, 58.0, "valid range"),
+    ],
+)
 def test_invalid_inputs_raise_with_the_valid_range(v, a, b, needle):
     with pytest.raises(ParameterError) as info:
         stride(v, D(a), D(b))

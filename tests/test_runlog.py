@@ -38,8 +38,7 @@ def test_round_trip(tmp_path: Path) -> None:
     with RunLogWriter(path, CONFIG, flush_every=7) as log:
         for i in range(100):
             t = i * 0.002
-            log.append("truth", {"t_s": t, "q": _q(t), "pitch_rad": 0.1 * t, "in_stance": i % 20 < 10,
-                                 "phase": i % 4})
+            log.append("truth", {"t_s": t, "q": _q(t), "pitch_rad": 0.1 * t, "in_stance": i % 20 < 10, "phase": i % 4})
             if i % 2 == 0:
                 log.append("estimate", {"t_s": t, "pitch_rad": 0.1 * t + 0.01})
         log.event(0.05, "touchdown", "both")

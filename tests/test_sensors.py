@@ -29,10 +29,13 @@ TICK = 0.002
 
 
 def truth(t: float, pitch_rate: float = 0.0, f=(0.0, 0.0, 9.80665), ranges=(0.12, 0.12), joints=None) -> SensorTruth:
-    return SensorTruth(t_s=t, gyro_true_rad_per_s=np.array([0.0, pitch_rate, 0.0]),
-                       specific_force_true_m_per_s2=np.array(f, dtype=float),
-                       ir_range_true_m={"ir_front": ranges[0], "ir_rear": ranges[1]},
-                       joint_angles_rad=joints or {"hip_left": 0.3, "hip_right": -0.2, "tail": 0.7})
+    return SensorTruth(
+        t_s=t,
+        gyro_true_rad_per_s=np.array([0.0, pitch_rate, 0.0]),
+        specific_force_true_m_per_s2=np.array(f, dtype=float),
+        ir_range_true_m={"ir_front": ranges[0], "ir_rear": ranges[1]},
+        joint_angles_rad=joints or {"hip_left": 0.3, "hip_right": -0.2, "tail": 0.7},
+    )
 
 
 def run_suite(cfg: SensorSuiteConfig, n: int, seed: int = 0, truth_fn=None):
@@ -63,7 +66,7 @@ def test_ir_inverse_through_the_adc_round_trips_within_a_quantisation_step():
     for d in np.linspace(0.045, 0.295, 40):
         code = adc_code_from_voltage(ir_voltage_from_distance(d, cfg), adc)
         back = ir_distance_from_code(code, cfg, adc)
-        slope = cfg.curve_a_v_m / d ** 2  # |dV/dd|
+        slope = cfg.curve_a_v_m / d**2  # |dV/dd|
         assert abs(back - d) <= 0.5 * adc.lsb_v / slope * 1.01 + 1e-12
 
 
@@ -92,7 +95,7 @@ def test_adc_quantisation_and_clipping():
     v = rng.uniform(0.01, 4.99, 20000)
     err = np.array([voltage_from_adc_code(adc_code_from_voltage(x, adc), adc) for x in v]) - v
     assert np.max(np.abs(err)) <= 0.5 * adc.lsb_v + 1e-12
-    assert np.var(err) == pytest.approx(adc.lsb_v ** 2 / 12, rel=0.05)   # uniform quantisation noise
+    assert np.var(err) == pytest.approx(adc.lsb_v**2 / 12, rel=0.05)  # uniform quantisation noise
 
 
 def test_ir_range_sigma_grows_with_distance():
@@ -108,20 +111,21 @@ def test_imu_noise_density_gives_the_per_reading_variance():
     suite, out = run_suite(SensorSuiteConfig(imu=imu), 20000, seed=1)
     g = np.array([s.imu.gyro_rad_per_s for s in out])
     a = np.array([s.imu.accel_m_per_s2 for s in out])
-    exp_g = imu.gyro_noise_density_rad_per_s_rthz ** 2 * imu.bandwidth_hz + imu.gyro_lsb_rad_per_s ** 2 / 12
-    exp_a = imu.accel_noise_density_m_per_s2_rthz ** 2 * imu.bandwidth_hz + imu.accel_lsb_m_per_s2 ** 2 / 12
+    exp_g = imu.gyro_noise_density_rad_per_s_rthz**2 * imu.bandwidth_hz + imu.gyro_lsb_rad_per_s**2 / 12
+    exp_a = imu.accel_noise_density_m_per_s2_rthz**2 * imu.bandwidth_hz + imu.accel_lsb_m_per_s2**2 / 12
     # 20000 samples: the sample variance is within ~3 % (4 sigma) of its expectation
     assert np.var(g, axis=0) == pytest.approx(np.full(3, exp_g), rel=0.04)
     assert np.var(a, axis=0) == pytest.approx(np.full(3, exp_a), rel=0.04)
     # the mean is the turn-on bias
     assert np.mean(g, axis=0) == pytest.approx(suite.gyro_bias_rad_per_s, abs=4 * math.sqrt(exp_g / 20000) + 1e-4)
-    assert imu.gyro_sigma_rad_per_s == pytest.approx(math.radians(0.8), rel=0.01)   # datasheet "output noise"
+    assert imu.gyro_sigma_rad_per_s == pytest.approx(math.radians(0.8), rel=0.01)  # datasheet "output noise"
 
 
 def test_imu_turn_on_bias_spread_and_random_walk():
     imu = ImuConfig()
-    b = np.array([SensorSuite(SensorSuiteConfig(), np.random.default_rng(s)).gyro_bias_rad_per_s[1]
-                  for s in range(400)])
+    b = np.array(
+        [SensorSuite(SensorSuiteConfig(), np.random.default_rng(s)).gyro_bias_rad_per_s[1] for s in range(400)]
+    )
     assert np.std(b) == pytest.approx(imu.gyro_initial_bias_std_rad_per_s, rel=0.15)
     # random walk: bias change over T seconds has std q sqrt(T)
     big = dataclasses.replace(imu, gyro_bias_random_walk_rad_per_s_rts=0.01)
@@ -165,7 +169,7 @@ def test_ir_update_period_and_latency():
                 continue
             d = ir_distance_from_code(r.adc_code, ir, AdcConfig())
             d_true = 0.10 + 0.1 * (r.t_s - ir.latency_s)
-            half_step = 0.5 * AdcConfig().lsb_v * d_true ** 2 / ir.curve_a_v_m  # quantisation, in metres
+            half_step = 0.5 * AdcConfig().lsb_v * d_true**2 / ir.curve_a_v_m  # quantisation, in metres
             assert d == pytest.approx(d_true, abs=1.05 * half_step + 1e-9)
 
 
@@ -214,7 +218,7 @@ def test_faults_act_on_schedule():
         if 0.1 <= t < 0.2:
             assert abs(s.imu.accel_m_per_s2[2] - 9.80665) > 25.0
         else:
-            assert abs(s.imu.accel_m_per_s2[2] - 9.80665) < 1.0   # bias + noise, no spike
+            assert abs(s.imu.accel_m_per_s2[2] - 9.80665) < 1.0  # bias + noise, no spike
         (after if t >= 0.2 else before).append(s.imu.gyro_rad_per_s[1])
     sigma = imu.gyro_sigma_rad_per_s
     assert np.mean(before) == pytest.approx(b0, abs=4 * sigma / math.sqrt(len(before)))
@@ -225,7 +229,7 @@ def test_faults_act_on_schedule():
     assert len(stuck) == 1 and len(moving_codes) > 5
     enc = [s.encoders.tail_rad for s in out if 0.1 <= s.t_s < 0.2]
     assert len(set(enc)) == 1
-    assert suite.gyro_bias_rad_per_s[1] == pytest.approx(b0 + 0.05, abs=1e-12)   # truth includes the step
+    assert suite.gyro_bias_rad_per_s[1] == pytest.approx(b0 + 0.05, abs=1e-12)  # truth includes the step
 
 
 def test_ir_spikes_are_outliers_at_the_adc():
@@ -247,16 +251,19 @@ def test_seed_reproduces_the_readings():
 
 
 # ---------------------------------------------------------------------------------------------- validation
-@pytest.mark.parametrize("make", [
-    lambda: IrConfig(range_min_m=0.5, range_max_m=0.3),
-    lambda: ImuConfig(bandwidth_hz=-1.0),
-    lambda: AdcConfig(vref_v=9.0),
-    lambda: FaultConfig("lidar", "dropout", 0.0),
-    lambda: FaultConfig("gyro", "dropout", 0.0),
-    lambda: FaultConfig("gyro", "melt", 0.0),
-    lambda: FaultConfig("gyro", "spike", 1.0, 0.5),
-    lambda: SensorSuiteConfig(faults=("not a fault",)),
-])
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: IrConfig(range_min_m=0.5, range_max_m=0.3),
+        lambda: ImuConfig(bandwidth_hz=-1.0),
+        lambda: AdcConfig(vref_v=9.0),
+        lambda: FaultConfig("lidar", "dropout", 0.0),
+        lambda: FaultConfig("gyro", "dropout", 0.0),
+        lambda: FaultConfig("gyro", "melt", 0.0),
+        lambda: FaultConfig("gyro", "spike", 1.0, 0.5),
+        lambda: SensorSuiteConfig(faults=("not a fault",)),
+    ],
+)
 def test_invalid_configs_raise_parameter_error(make):
     with pytest.raises(ParameterError):
         make()

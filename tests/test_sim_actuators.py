@@ -23,7 +23,7 @@ M = HIP_MOTOR
 def test_datasheet_derived_figures():
     assert M.no_load_speed_rad_per_s == pytest.approx(24.0 / (25.9e-3 * 33.0))  # 28.1 rad/s at the joint
     assert M.peak_torque_nm == pytest.approx(0.70 * 33 * 25.9e-3 * 10.0)  # 5.98 N m
-    assert M.reflected_inertia_kg_m2 == pytest.approx(33.5e-7 * 33 ** 2)
+    assert M.reflected_inertia_kg_m2 == pytest.approx(33.5e-7 * 33**2)
     assert M.electrical_time_constant_s < 0.5e-3  # shorter than the physics step: neglected
     with pytest.raises(ParameterError):
         MotorParams(gear_efficiency=1.5)
@@ -43,8 +43,11 @@ def test_torque_speed_line_saturation_and_limits():
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.floats(-40, 40), st.floats(-60, 60), st.sampled_from([HIP_MOTOR, MotorParams(supply_voltage_v=12.0,
-                                                                                        current_limit_a=4.0)]))
+@given(
+    st.floats(-40, 40),
+    st.floats(-60, 60),
+    st.sampled_from([HIP_MOTOR, MotorParams(supply_voltage_v=12.0, current_limit_a=4.0)]),
+)
 def test_kernel_matches_reference(volts, rate, motor):
     """The compiled drive model equals MotorParams.torque_nm over voltages past the supply and rates past no-load."""
     drives = drive_table([motor], True, 0.0, 0.0)
@@ -57,13 +60,16 @@ def test_kernel_matches_reference(volts, rate, motor):
     assert out[0, 0] == pytest.approx(ref_i, rel=1e-14, abs=1e-14)
 
 
-@pytest.mark.parametrize(("volts", "rate", "saturates"), [
-    (40.0, 0.0, "current"),  # stall past the supply: both limits, the current's binds
-    (-40.0, 0.0, "current"),
-    (30.0, 28.0, "supply"),  # near no-load speed: the supply clips, the current stays below its limit
-    (-30.0, -28.0, "supply"),
-    (0.0, 200.0, "current"),  # back-driven fast at 0 V: braking current at its limit
-])
+@pytest.mark.parametrize(
+    ("volts", "rate", "saturates"),
+    [
+        (40.0, 0.0, "current"),  # stall past the supply: both limits, the current's binds
+        (-40.0, 0.0, "current"),
+        (30.0, 28.0, "supply"),  # near no-load speed: the supply clips, the current stays below its limit
+        (-30.0, -28.0, "supply"),
+        (0.0, 200.0, "current"),  # back-driven fast at 0 V: braking current at its limit
+    ],
+)
 def test_kernel_matches_reference_at_both_saturations(volts, rate, saturates):
     drives = drive_table([M, M, TAIL_MOTOR], True, 2.0, 0.1)
     idx = np.array([[0, 1, 2, 3], [0, 1, 2, 3]], dtype=np.int64)
@@ -81,8 +87,9 @@ def test_kernel_matches_reference_at_both_saturations(volts, rate, saturates):
     else:
         assert abs(volts) > M.supply_voltage_v and current < M.current_limit_a
         clipped = math.copysign(M.supply_voltage_v, volts)
-        assert current == pytest.approx(abs(clipped - M.torque_constant_nm_per_a * M.gear_ratio * rate)
-                                        / M.terminal_resistance_ohm)
+        assert current == pytest.approx(
+            abs(clipped - M.torque_constant_nm_per_a * M.gear_ratio * rate) / M.terminal_resistance_ohm
+        )
     # with the drivers disabled: no current, no torque, the springs still act
     off = drive_table([M, M, TAIL_MOTOR], False, 2.0, 0.1)
     generalized_torques(q, v, u, off, idx, tau, out)

@@ -115,8 +115,9 @@ def test_ir_range_at_pitch_and_out_of_range(robot):
     tr = backend._suite.truths[0]
     P = backend.plant.frame_placement("ir_rear")
     assert tr.ir_range_true_m["ir_rear"] == pytest.approx(P.translation[2] / math.cos(pitch), rel=1e-9)
-    high = SimBackend(SimConfig(initial=DropCondition(height_m=3.0)), robot=robot,
-                      sensor_suite_factory=RecordingSensors)
+    high = SimBackend(
+        SimConfig(initial=DropCondition(height_m=3.0)), robot=robot, sensor_suite_factory=RecordingSensors
+    )
     high.reset(seed=0)
     assert math.isinf(high._suite.truths[0].ir_range_true_m["ir_front"])
 
@@ -140,8 +141,15 @@ def test_truth_state_is_the_plants_state(robot):
     assert s.t_s == plant.t and np.array_equal(s.q, plant.q) and np.array_equal(s.v, plant.v)
     assert (s.x_m, s.z_m, s.pitch_rad, s.vx_m_per_s) == (plant.q[0], plant.q[1], plant.q[2], plant.v[0])
     assert np.array_equal(s.contact_active, plant.contact_active) and s.contact_active[:2].any()
-    assert backend.contact_names == ("arc_left", "arc_right", "body_front_bottom", "body_rear_bottom",
-                                     "body_front_top", "body_rear_top", "tail_tip")
+    assert backend.contact_names == (
+        "arc_left",
+        "arc_right",
+        "body_front_bottom",
+        "body_rear_bottom",
+        "body_front_top",
+        "body_rear_top",
+        "tail_tip",
+    )
     s.q[0] += 1.0  # a copy: the plant is not changed through it
     assert plant.q[0] != s.q[0]
     d = backend.truth_detail()

@@ -58,8 +58,20 @@ def _stance_trace(robot, cfg, t_end=0.125, terrain=None):
         if lam[0] > 0:
             ut = float(plant._rows[1][0] @ plant.v)  # material contact point's tangential speed after the step
             theta = float(plant.q[2] + plant.q[iq[0]] + plant.q[iq[1]])
-            rows.append((plant.t, float(plant.points[0, 0]), theta, lam[0], lam[1], ut, float(plant.rim_psi[0]),
-                         plant.energy_j(), plant.stop_torque_nm, float(plant.gaps[0])))
+            rows.append(
+                (
+                    plant.t,
+                    float(plant.points[0, 0]),
+                    theta,
+                    lam[0],
+                    lam[1],
+                    ut,
+                    float(plant.rim_psi[0]),
+                    plant.energy_j(),
+                    plant.stop_torque_nm,
+                    float(plant.gaps[0]),
+                )
+            )
     return plant, np.array(rows)
 
 
@@ -208,8 +220,15 @@ def test_uneven_ground(undamped):
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.floats(0.05, 5.0), st.floats(0.05, 5.0), st.floats(-0.95, 0.95), st.floats(-3, 3), st.floats(-3, 3),
-       st.floats(-1, 1), st.floats(0.0, 2.0))
+@given(
+    st.floats(0.05, 5.0),
+    st.floats(0.05, 5.0),
+    st.floats(-0.95, 0.95),
+    st.floats(-3, 3),
+    st.floats(-3, 3),
+    st.floats(-1, 1),
+    st.floats(0.0, 2.0),
+)
 def test_local_coulomb_solve_satisfies_the_contact_conditions(a, b, rho, bn, bt, target, mu):
     """Per-contact solve: lambda_n >= 0, u_n >= target with complementarity, |lambda_t| <= mu lambda_n, stick
     (u_t = 0) inside the cone and sliding against the friction impulse on it."""
@@ -292,17 +311,25 @@ def test_step_scalars_pack_and_unpack_agree(robot):
     P = rec.pack()
     assert P.shape == (contact_kernels.N_STEP_SCALARS,)
     assert StepScalars.unpack(P) == rec
-    index = {"rim_radius_m": contact_kernels.RIM_RADIUS_M, "psi_lo_rad": contact_kernels.PSI_LO_RAD,
-             "psi_hi_rad": contact_kernels.PSI_HI_RAD, "dt_s": contact_kernels.DT_S,
-             "contact_margin_m": contact_kernels.CONTACT_MARGIN_M, "tail_lower_rad": contact_kernels.TAIL_LOWER_RAD,
-             "tail_upper_rad": contact_kernels.TAIL_UPPER_RAD, "stop_margin_rad": contact_kernels.STOP_MARGIN_RAD,
-             "tail_q_index": contact_kernels.TAIL_Q_INDEX, "tail_v_index": contact_kernels.TAIL_V_INDEX,
-             "erp": contact_kernels.ERP, "penetration_slop_m": contact_kernels.PENETRATION_SLOP_M,
-             "friction_coefficient": contact_kernels.FRICTION_COEFFICIENT,
-             "max_solver_sweeps": contact_kernels.MAX_SOLVER_SWEEPS,
-             "solver_tolerance": contact_kernels.SOLVER_TOLERANCE,
-             "clearance_accel_bound_m_per_s2": contact_kernels.CLEARANCE_ACCEL_BOUND,
-             "clearance_tail_accel_bound_rad_per_s2": contact_kernels.CLEARANCE_TAIL_ACCEL_BOUND}
+    index = {
+        "rim_radius_m": contact_kernels.RIM_RADIUS_M,
+        "psi_lo_rad": contact_kernels.PSI_LO_RAD,
+        "psi_hi_rad": contact_kernels.PSI_HI_RAD,
+        "dt_s": contact_kernels.DT_S,
+        "contact_margin_m": contact_kernels.CONTACT_MARGIN_M,
+        "tail_lower_rad": contact_kernels.TAIL_LOWER_RAD,
+        "tail_upper_rad": contact_kernels.TAIL_UPPER_RAD,
+        "stop_margin_rad": contact_kernels.STOP_MARGIN_RAD,
+        "tail_q_index": contact_kernels.TAIL_Q_INDEX,
+        "tail_v_index": contact_kernels.TAIL_V_INDEX,
+        "erp": contact_kernels.ERP,
+        "penetration_slop_m": contact_kernels.PENETRATION_SLOP_M,
+        "friction_coefficient": contact_kernels.FRICTION_COEFFICIENT,
+        "max_solver_sweeps": contact_kernels.MAX_SOLVER_SWEEPS,
+        "solver_tolerance": contact_kernels.SOLVER_TOLERANCE,
+        "clearance_accel_bound_m_per_s2": contact_kernels.CLEARANCE_ACCEL_BOUND,
+        "clearance_tail_accel_bound_rad_per_s2": contact_kernels.CLEARANCE_TAIL_ACCEL_BOUND,
+    }
     assert sorted(index.values()) == list(range(len(fields(StepScalars))))
     for f in fields(StepScalars):
         assert P[index[f.name]] == getattr(rec, f.name), f.name
@@ -329,8 +356,9 @@ def _compare_contact_steps(plant: Plant, n_steps: int) -> tuple[int, int]:
     contacts = stops = 0
     for _ in range(n_steps):
         q, v = plant.q.copy(), plant.v.copy()
-        ref = reference_contact_step(model, data, q, v, _reference_torques(plant), plant.candidates,
-                                     plant.step_scalars, plant.terrain)
+        ref = reference_contact_step(
+            model, data, q, v, _reference_torques(plant), plant.candidates, plant.step_scalars, plant.terrain
+        )
         plant.step()
         if not (plant.last_step_contact or plant.stop_torque_nm != 0.0):
             continue

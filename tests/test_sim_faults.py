@@ -73,8 +73,12 @@ def test_non_finite_terrain_is_named(robot):
 def test_backend_keeps_the_log_and_refuses_to_continue(robot):
     stiff = replace(robot, params=replace(robot.params, spring_stiffness_nm_per_rad=5e3))
     seen = []
-    backend = SimBackend(SimConfig(plant=PlantConfig(dt_s=1e-3)), robot=stiff, sensor_suite_factory=IdealSensors,
-                         truth_callback=seen.append)
+    backend = SimBackend(
+        SimConfig(plant=PlantConfig(dt_s=1e-3)),
+        robot=stiff,
+        sensor_suite_factory=IdealSensors,
+        truth_callback=seen.append,
+    )
     backend.reset(seed=3)
     with pytest.raises(SimulationError) as info:
         for _ in range(500):

@@ -55,8 +55,7 @@ def _reference(plant, q0, v0, T):
         h = pin.rnea(m, d, q, v, np.zeros(m.nv))
         return np.concatenate([v, np.linalg.solve(M, tau - h)])
 
-    return solve_ivp(f, (0.0, T), np.concatenate([q0, v0]), method="DOP853", rtol=1e-12, atol=1e-12,
-                     dense_output=True)
+    return solve_ivp(f, (0.0, T), np.concatenate([q0, v0]), method="DOP853", rtol=1e-12, atol=1e-12, dense_output=True)
 
 
 def _run(robot, dt, T=T_FLIGHT):
@@ -67,8 +66,8 @@ def _run(robot, dt, T=T_FLIGHT):
     q_err = 0.0
     while plant.t < T - 1e-12:
         plant.step()
-        q_err = max(q_err, float(np.abs(plant.q - ref.sol(plant.t)[:robot.nq]).max()))
-    v_err = float(np.abs(plant.v - ref.sol(plant.t)[robot.nq:]).max())
+        q_err = max(q_err, float(np.abs(plant.q - ref.sol(plant.t)[: robot.nq]).max()))
+    v_err = float(np.abs(plant.v - ref.sol(plant.t)[robot.nq :]).max())
     assert plant.smooth_steps == plant.steps  # no contact, no stop: a pure flight
     return q_err, v_err
 

@@ -61,8 +61,9 @@ def test_restart_skips_done_items_and_can_retry_failed(tmp_path: Path) -> None:
     run_sweep(check_task, [{"x": 5, "fail": True}], store=tmp_path, workers=0, progress=False)
     again = run_sweep(check_task, [{"x": 5, "fail": True}], store=tmp_path, workers=0, progress=False)
     assert again[0]["cached"] and again[0]["status"] == "failed"
-    retried = run_sweep(check_task, [{"x": 5, "fail": True}], store=tmp_path, workers=0, progress=False,
-                        retry_failed=True)
+    retried = run_sweep(
+        check_task, [{"x": 5, "fail": True}], store=tmp_path, workers=0, progress=False, retry_failed=True
+    )
     assert not retried[0]["cached"]
 
 
@@ -109,16 +110,18 @@ def test_torn_last_line_is_ignored(tmp_path: Path) -> None:
 
 def test_dask_local_cluster(tmp_path: Path) -> None:
     distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
-                                  silence_logs=40) as cluster:
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=40
+    ) as cluster:
         params = grid(x=[0.5, 1.5, 2.5]) + [{"x": 7.0, "fail": True}]
         recs = run_sweep(check_task, params, store=tmp_path, scheduler=cluster.scheduler_address, progress=False)
         assert [r["status"] for r in recs] == ["ok", "ok", "ok", "failed"]
         assert [r["result"]["x_squared"] for r in recs[:3]] == [0.25, 2.25, 6.25]
         assert "asked to fail" in recs[3]["error"]
         assert len(_lines(tmp_path)) == 4
-        again = run_sweep(check_task, params + [{"x": 4.0}], store=tmp_path, scheduler=cluster.scheduler_address,
-                          progress=False)
+        again = run_sweep(
+            check_task, params + [{"x": 4.0}], store=tmp_path, scheduler=cluster.scheduler_address, progress=False
+        )
         assert [r["cached"] for r in again] == [True] * 4 + [False]
         assert again[-1]["result"]["x_squared"] == 16.0
 
@@ -140,8 +143,19 @@ def test_sweep_cli(tmp_path: Path, capsys) -> None:
     from kangaroo_pin.cli import main
 
     store = tmp_path / "s"
-    args = ["sweep", "check", "--param", "x=1:3:3", "--param", "fail=false,true", "--store", str(store),
-            "--workers", "0", "--no-progress"]
+    args = [
+        "sweep",
+        "check",
+        "--param",
+        "x=1:3:3",
+        "--param",
+        "fail=false,true",
+        "--store",
+        str(store),
+        "--workers",
+        "0",
+        "--no-progress",
+    ]
     assert main(args + ["--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     s = out["summary"]
@@ -150,8 +164,25 @@ def test_sweep_cli(tmp_path: Path, capsys) -> None:
     assert main(args) == 0  # rerun: all stored, the table says so
     text = capsys.readouterr().out
     assert "ok (stored)" in text and "skipped_cached" in text and "asked to fail" in text
-    assert main(["sweep", "model.com", "--seeds", "2", "--param", "n_samples=20", "--store", str(tmp_path / "m"),
-                 "--workers", "0", "--no-progress", "--json"]) == 0
+    assert (
+        main(
+            [
+                "sweep",
+                "model.com",
+                "--seeds",
+                "2",
+                "--param",
+                "n_samples=20",
+                "--store",
+                str(tmp_path / "m"),
+                "--workers",
+                "0",
+                "--no-progress",
+                "--json",
+            ]
+        )
+        == 0
+    )
     res = json.loads(capsys.readouterr().out)["results"]
     assert [r["params"]["seed"] for r in res] == [0, 1] and res[0]["result"] != res[1]["result"]
     assert main(["sweep", "check", "--param", "nope=1", "--store", str(store)]) == 2
@@ -165,9 +196,16 @@ def test_sweep_cli(tmp_path: Path, capsys) -> None:
 def test_rslip_stride_task_if_available(tmp_path: Path) -> None:
     pytest.importorskip("kangaroo_pin.rslip.stride", reason="the R-SLIP template is not built yet")
     spec = get_task("rslip.stride")
-    recs = run_sweep(spec.func, [{"speed_m_per_s": 1.5, "alpha_deg": 30.0, "beta_deg": 60.0},
-                                 {"speed_m_per_s": 1.5, "alpha_deg": 30.0, "beta_deg": 120.0}],
-                     store=tmp_path, workers=0, progress=False)
+    recs = run_sweep(
+        spec.func,
+        [
+            {"speed_m_per_s": 1.5, "alpha_deg": 30.0, "beta_deg": 60.0},
+            {"speed_m_per_s": 1.5, "alpha_deg": 30.0, "beta_deg": 120.0},
+        ],
+        store=tmp_path,
+        workers=0,
+        progress=False,
+    )
     assert recs[0]["status"] == "ok" and recs[0]["result"]["ok"] is True
     assert recs[0]["result"]["stance_time_s"] > 0.05
     assert recs[1]["status"] == "failed" and "beta" in recs[1]["error"]  # invalid condition: recorded
@@ -176,8 +214,13 @@ def test_rslip_stride_task_if_available(tmp_path: Path) -> None:
 def test_database_condition_task_if_available(tmp_path: Path) -> None:
     pytest.importorskip("kangaroo_pin.control.database", reason="the gait database is not built yet")
     spec = get_task("database.condition")
-    recs = run_sweep(spec.func, [{"speed_m_per_s": 1.5, "alpha_deg": 44.0, "beta_deg": 58.0}], store=tmp_path,
-                     workers=0, progress=False)
+    recs = run_sweep(
+        spec.func,
+        [{"speed_m_per_s": 1.5, "alpha_deg": 44.0, "beta_deg": 58.0}],
+        store=tmp_path,
+        workers=0,
+        progress=False,
+    )
     res = recs[0]["result"]
     assert recs[0]["status"] == "ok" and res["status_name"] == "ok"
     assert len(res["leg_coeffs"]) == 6 and res["stance_time_s"] > 0.05
@@ -185,8 +228,10 @@ def test_database_condition_task_if_available(tmp_path: Path) -> None:
 
 def test_run_task_is_registered_by_the_sweep_module_itself() -> None:
     """The experiment's sweep task is there without importing the experiment runner (no import side effect)."""
-    code = ("import sys\nfrom kangaroo_pin.sweep import TASKS\n"
-            "print('run' in TASKS, 'kangaroo_pin.experiment' in sys.modules)")
+    code = (
+        "import sys\nfrom kangaroo_pin.sweep import TASKS\n"
+        "print('run' in TASKS, 'kangaroo_pin.experiment' in sys.modules)"
+    )
     out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True).stdout.split()
     assert out == ["True", "False"]
 
@@ -199,8 +244,25 @@ def test_run_task_takes_any_experiment_field_by_its_dotted_name(tmp_path: Path, 
         spec.check_parameter("qp.w_tail")
     from kangaroo_pin.cli import main
 
-    assert main(["sweep", "run", "--param", "strides=1", "--param", "controller.qp.w_tail=0.1,0.2", "--store",
-                 str(tmp_path), "--workers", "0", "--no-progress", "--json"]) == 0
+    assert (
+        main(
+            [
+                "sweep",
+                "run",
+                "--param",
+                "strides=1",
+                "--param",
+                "controller.qp.w_tail=0.1,0.2",
+                "--store",
+                str(tmp_path),
+                "--workers",
+                "0",
+                "--no-progress",
+                "--json",
+            ]
+        )
+        == 0
+    )
     res = json.loads(capsys.readouterr().out)["results"]
     assert [r["params"]["controller.qp.w_tail"] for r in res] == [0.1, 0.2]
     assert all(r["status"] == "ok" and r["result"]["strides_completed"] == 1 for r in res), res

@@ -17,7 +17,8 @@ from kangaroo_pin.urdf_gen import (
 
 def test_shipped_urdf_is_current():
     assert default_urdf_path().read_text() == urdf_text(), (
-        "urdf/kangaroo.urdf is out of date with kangaroo_pin.params; run `kangaroo model urdf`")
+        "urdf/kangaroo.urdf is out of date with kangaroo_pin.params; run `kangaroo model urdf`"
+    )
 
 
 def test_changed_parameters_change_the_file(tmp_path):

@@ -27,33 +27,75 @@ def _tail_inertial(text, new):
 
 CASES = {
     "malformed XML": (lambda t: t.replace("</robot>", ""), r"malformed XML"),
-    "missing mass": (lambda t: _tail_inertial(t, '<inertial><inertia ixx="1e-3" ixy="0" ixz="0" iyy="1e-3" iyz="0" '
-                                                'izz="1e-3"/></inertial>'), r"tail_link.*<mass> is missing"),
-    "non-numeric mass": (lambda t: _tail_inertial(t, '<inertial><mass value="five"/><inertia ixx="1e-3" ixy="0" '
-                                                     'ixz="0" iyy="1e-3" iyz="0" izz="1e-3"/></inertial>'),
-                         r"tail_link.*mass.*'five' is not numeric"),
-    "zero mass": (lambda t: _tail_inertial(t, '<inertial><mass value="0"/><inertia ixx="1e-3" ixy="0" ixz="0" '
-                                              'iyy="1e-3" iyz="0" izz="1e-3"/></inertial>'), r"must be positive"),
-    "negative mass": (lambda t: _tail_inertial(t, '<inertial><mass value="-0.3"/><inertia ixx="1e-3" ixy="0" '
-                                                  'ixz="0" iyy="1e-3" iyz="0" izz="1e-3"/></inertial>'),
-                      r"must be positive"),
+    "missing mass": (
+        lambda t: _tail_inertial(
+            t, '<inertial><inertia ixx="1e-3" ixy="0" ixz="0" iyy="1e-3" iyz="0" izz="1e-3"/></inertial>'
+        ),
+        r"tail_link.*<mass> is missing",
+    ),
+    "non-numeric mass": (
+        lambda t: _tail_inertial(
+            t,
+            '<inertial><mass value="five"/><inertia ixx="1e-3" ixy="0" '
+            'ixz="0" iyy="1e-3" iyz="0" izz="1e-3"/></inertial>',
+        ),
+        r"tail_link.*mass.*'five' is not numeric",
+    ),
+    "zero mass": (
+        lambda t: _tail_inertial(
+            t,
+            '<inertial><mass value="0"/><inertia ixx="1e-3" ixy="0" ixz="0" iyy="1e-3" iyz="0" izz="1e-3"/></inertial>',
+        ),
+        r"must be positive",
+    ),
+    "negative mass": (
+        lambda t: _tail_inertial(
+            t,
+            '<inertial><mass value="-0.3"/><inertia ixx="1e-3" ixy="0" '
+            'ixz="0" iyy="1e-3" iyz="0" izz="1e-3"/></inertial>',
+        ),
+        r"must be positive",
+    ),
     "inertia not positive definite": (
-        lambda t: _tail_inertial(t, '<inertial><mass value="0.371"/><inertia ixx="1e-3" ixy="2e-3" ixz="0" '
-                                    'iyy="1e-3" iyz="0" izz="1e-3"/></inertial>'), r"not positive definite"),
+        lambda t: _tail_inertial(
+            t,
+            '<inertial><mass value="0.371"/><inertia ixx="1e-3" ixy="2e-3" ixz="0" '
+            'iyy="1e-3" iyz="0" izz="1e-3"/></inertial>',
+        ),
+        r"not positive definite",
+    ),
     "triangle inequality": (
-        lambda t: _tail_inertial(t, '<inertial><mass value="0.371"/><inertia ixx="1e-4" ixy="0" ixz="0" '
-                                    'iyy="1e-4" iyz="0" izz="1e-2"/></inertial>'), r"triangle inequality"),
-    "box without size": (lambda t: t.replace('<box size="0.46 0.205 0.08"/>', "<box/>", 1),
-                         r"base_link.*box.*size.*missing"),
-    "missing joint": (lambda t: t.replace('name="tail" type="revolute"', 'name="tail_renamed" type="revolute"'),
-                      r"required joint.*'tail'"),
-    "missing frame": (lambda t: t.replace('<link name="imu"/>', '<link name="imu_moved"/>').replace(
-        'child link="imu"', 'child link="imu_moved"'), r"required frame.*'imu'"),
+        lambda t: _tail_inertial(
+            t,
+            '<inertial><mass value="0.371"/><inertia ixx="1e-4" ixy="0" ixz="0" '
+            'iyy="1e-4" iyz="0" izz="1e-2"/></inertial>',
+        ),
+        r"triangle inequality",
+    ),
+    "box without size": (
+        lambda t: t.replace('<box size="0.46 0.205 0.08"/>', "<box/>", 1),
+        r"base_link.*box.*size.*missing",
+    ),
+    "missing joint": (
+        lambda t: t.replace('name="tail" type="revolute"', 'name="tail_renamed" type="revolute"'),
+        r"required joint.*'tail'",
+    ),
+    "missing frame": (
+        lambda t: t.replace('<link name="imu"/>', '<link name="imu_moved"/>').replace(
+            'child link="imu"', 'child link="imu_moved"'
+        ),
+        r"required frame.*'imu'",
+    ),
     "actuated joint without limits": (
-        lambda t: re.sub(r'(<joint name="hip_left" type=)"revolute"(.*?)<limit[^>]*/>', r'\1"continuous"\2', t,
-                         count=1, flags=re.S), r"hip_left.*<limit> is missing"),
-    "limits reversed": (lambda t: t.replace('lower="0.0" upper="1.5707963267948966"',
-                                            'lower="1.5707963267948966" upper="0.0"'), r"tail.*lower=.*below upper"),
+        lambda t: re.sub(
+            r'(<joint name="hip_left" type=)"revolute"(.*?)<limit[^>]*/>', r'\1"continuous"\2', t, count=1, flags=re.S
+        ),
+        r"hip_left.*<limit> is missing",
+    ),
+    "limits reversed": (
+        lambda t: t.replace('lower="0.0" upper="1.5707963267948966"', 'lower="1.5707963267948966" upper="0.0"'),
+        r"tail.*lower=.*below upper",
+    ),
 }
 
 

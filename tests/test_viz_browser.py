@@ -26,10 +26,24 @@ TIMES_S = (0.1, 0.8)
 def _screenshot(page: Path, t_s: float, out: Path, profile: Path) -> np.ndarray:
     from PIL import Image
 
-    cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--disable-quic",
-           "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync",
-           "--hide-scrollbars", f"--user-data-dir={profile}", f"--screenshot={out}",
-           f"--window-size={WIDTH},{HEIGHT}", "--virtual-time-budget=5000", f"{page.resolve().as_uri()}#t={t_s}"]
+    cmd = [
+        CHROMIUM,
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--enable-unsafe-swiftshader",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        "--hide-scrollbars",
+        f"--user-data-dir={profile}",
+        f"--screenshot={out}",
+        f"--window-size={WIDTH},{HEIGHT}",
+        "--virtual-time-budget=5000",
+        f"{page.resolve().as_uri()}#t={t_s}",
+    ]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert out.is_file(), f"chromium wrote no screenshot (code {res.returncode}): {res.stderr[-2000:]}"
     return np.asarray(Image.open(out).convert("RGB"), dtype=float) / 255.0
@@ -53,8 +67,10 @@ def _project(page, x_m: float, z_m: float) -> tuple[float, float]:
     """Pixel (u right, v down) of world point (x, 0, z) for the page's fixed side camera."""
     f_px = (HEIGHT / 2.0) / np.tan(np.radians(page.fov_deg) / 2.0)
     cx, cz = page.view_centre_m
-    return (WIDTH / 2.0 + (x_m - cx) * f_px / page.camera_distance_m,
-            HEIGHT / 2.0 - (z_m - cz) * f_px / page.camera_distance_m)
+    return (
+        WIDTH / 2.0 + (x_m - cx) * f_px / page.camera_distance_m,
+        HEIGHT / 2.0 - (z_m - cz) * f_px / page.camera_distance_m,
+    )
 
 
 @pytest.mark.skipif(CHROMIUM is None, reason="headless Chromium not installed (Debian: apt-get install chromium)")
@@ -79,15 +95,17 @@ def test_replay_renders_robot_at_two_times(tmp_path: Path) -> None:
         img = _screenshot(page.path, t, tmp_path / f"shot_{t}.png", tmp_path / "profile")
         m = _masks(img)
         counts = {k: int(v.sum()) for k, v in m.items()}
-        assert counts["body"] > 3000 and counts["legs"] > 300 and counts["tail"] > 300, \
+        assert counts["body"] > 3000 and counts["legs"] > 300 and counts["tail"] > 300, (
             f"robot colours missing at t={t}: pixel counts {counts} (screenshot {tmp_path / f'shot_{t}.png'})"
+        )
         k = int(np.searchsorted(truth["t_s"], page.start_time_s + t, side="right") - 1)
         pin.forwardKinematics(robot.model, data, truth["q"][k])
         body = pin.updateFramePlacement(robot.model, data, body_frame).act(np.array([0.017, 0.0, 0.0]))
         u_exp, v_exp = _project(page, body[0], body[2])
         u, v = _centroid(m["body"])
-        assert abs(u - u_exp) < 0.05 * WIDTH and abs(v - v_exp) < 0.08 * HEIGHT, \
+        assert abs(u - u_exp) < 0.05 * WIDTH and abs(v - v_exp) < 0.08 * HEIGHT, (
             f"t={t}: body seen at ({u:.0f}, {v:.0f}) px, expected near ({u_exp:.0f}, {v_exp:.0f})"
+        )
         ut, vt = _centroid(m["tail"])
         ul, vl = _centroid(m["legs"])
         assert ut < u and vt < v, f"t={t}: the tail must be behind (left of) and above the body"

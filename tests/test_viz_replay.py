@@ -41,14 +41,13 @@ def test_replay_page_is_self_contained(run_dir: Path, tmp_path: Path, robot) -> 
     assert "MeshCat.Viewer" in html and "window.kangarooReplay" in html
     # meshcat's data: fetch()es were made synchronous and ordered; one command per scene element at least
     assert 'fetch("data:' not in html
-    n_cmds = html.count("_kpB64(\"")
+    n_cmds = html.count('_kpB64("')
     assert n_cmds > 60  # 46 robot geometries + ground + ticks + contacts + camera + animation
     assert "kangaroo-pin replay" in html
 
 
 def test_replay_follow_camera_and_errors(tmp_path: Path, robot) -> None:
-    log = write_synthetic_log(tmp_path / "long.h5", robot=robot, duration_s=0.5, rate_hz=100.0,
-                              speed_m_per_s=4.0)
+    log = write_synthetic_log(tmp_path / "long.h5", robot=robot, duration_s=0.5, rate_hz=100.0, speed_m_per_s=4.0)
     page = write_replay_html(log, tmp_path / "long.html", robot=robot, fps=10)
     assert page.camera == "follow"  # 2 m of travel > FOLLOW_SPAN_M
     with RunLogWriter(tmp_path / "empty.h5", {}) as w:

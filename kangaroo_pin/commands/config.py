@@ -27,26 +27,38 @@ def _show(args: argparse.Namespace) -> int:
     if args.json:
         print(to_json(cfg))
     else:
-        print(to_toml(cfg, header=f"{HEADER}\nfrom {run.path} (kangaroo-pin {run.software_version}, "
-                                  f"log format {run.format_version})"), end="")
+        print(
+            to_toml(
+                cfg,
+                header=f"{HEADER}\nfrom {run.path} (kangaroo-pin {run.software_version}, "
+                f"log format {run.format_version})",
+            ),
+            end="",
+        )
     return 0
 
 
 def _defaults(args: argparse.Namespace) -> int:
     from kangaroo_pin.experiment import ExperimentConfig  # see _show
 
-    print(to_json(ExperimentConfig()) if args.json else to_toml(ExperimentConfig(), header=HEADER), end="\n" if
-          args.json else "")
+    print(
+        to_json(ExperimentConfig()) if args.json else to_toml(ExperimentConfig(), header=HEADER),
+        end="\n" if args.json else "",
+    )
     return 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("config", help="experiment configs: a run's config, or the defaults, as TOML or JSON",
-                       description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter,
-                       epilog="examples:\n"
-                              "  kangaroo config show runs/closed-loop-20260101-120000\n"
-                              "  kangaroo config show runs/demo/log.h5 --json\n"
-                              "  kangaroo config defaults > exp.toml\n")
+    p = sub.add_parser(
+        "config",
+        help="experiment configs: a run's config, or the defaults, as TOML or JSON",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="examples:\n"
+        "  kangaroo config show runs/closed-loop-20260101-120000\n"
+        "  kangaroo config show runs/demo/log.h5 --json\n"
+        "  kangaroo config defaults > exp.toml\n",
+    )
     verbs = p.add_subparsers(dest="verb", metavar="<verb>", required=True)
     show = verbs.add_parser("show", help="print the config a run was made with")
     show.add_argument("run", help="a run directory (holding log.h5) or the .h5 log")

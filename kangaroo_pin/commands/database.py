@@ -20,18 +20,38 @@ def register(sub: argparse._SubParsersAction) -> None:
         DEFAULT_SPEEDS,
     )
 
-    b.add_argument("--speeds", nargs=3, type=float, metavar=("START", "STOP", "STEP"), default=DEFAULT_SPEEDS,
-                   help="touchdown speed range [m/s] (default %(default)s)")
-    b.add_argument("--alphas", nargs=3, type=float, metavar=("START", "STOP", "STEP"), default=DEFAULT_ALPHAS_DEG,
-                   help="touchdown velocity angle range [deg] (default %(default)s)")
-    b.add_argument("--betas", nargs=3, type=float, metavar=("START", "STOP", "STEP"), default=DEFAULT_BETAS_DEG,
-                   help="landing angle range [deg] (default %(default)s)")
+    b.add_argument(
+        "--speeds",
+        nargs=3,
+        type=float,
+        metavar=("START", "STOP", "STEP"),
+        default=DEFAULT_SPEEDS,
+        help="touchdown speed range [m/s] (default %(default)s)",
+    )
+    b.add_argument(
+        "--alphas",
+        nargs=3,
+        type=float,
+        metavar=("START", "STOP", "STEP"),
+        default=DEFAULT_ALPHAS_DEG,
+        help="touchdown velocity angle range [deg] (default %(default)s)",
+    )
+    b.add_argument(
+        "--betas",
+        nargs=3,
+        type=float,
+        metavar=("START", "STOP", "STEP"),
+        default=DEFAULT_BETAS_DEG,
+        help="landing angle range [deg] (default %(default)s)",
+    )
     b.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     b.add_argument("--out", default=None, help="output file (default: the package's shipped default database)")
     add_json_flag(b)
     b.set_defaults(func=_build)
-    for name, helptext in (("show", "print the entry for a touchdown condition"),
-                           ("plot", "draw Fig. 4 (leg) and Fig. 6 (tail) for a touchdown condition")):
+    for name, helptext in (
+        ("show", "print the entry for a touchdown condition"),
+        ("plot", "draw Fig. 4 (leg) and Fig. 6 (tail) for a touchdown condition"),
+    ):
         s = verbs.add_parser(name, help=helptext)
         s.add_argument("--speed", type=float, default=1.5, help="touchdown speed [m/s]")
         s.add_argument("--alpha", type=float, default=44.0, help="touchdown velocity angle [deg]")
@@ -60,6 +80,7 @@ def _build(args: argparse.Namespace) -> int:
         default_database_path,
         save_database,
     )
+
     grid = Grid.from_ranges(tuple(args.speeds), tuple(args.alphas), tuple(args.betas))
     out = args.out or str(default_database_path())
     from tqdm import tqdm
@@ -69,9 +90,14 @@ def _build(args: argparse.Namespace) -> int:
         db = build_database(grid, workers=args.workers, progress=bar.update)
     elapsed = time.perf_counter() - t0
     save_database(db, out)
-    summary = {"out": out, "conditions": grid.size, "build_time_s": elapsed,
-               "conditions_per_s": grid.size / elapsed, "status_counts": db.status_counts(),
-               "coverage": db.coverage()}
+    summary = {
+        "out": out,
+        "conditions": grid.size,
+        "build_time_s": elapsed,
+        "conditions_per_s": grid.size / elapsed,
+        "status_counts": db.status_counts(),
+        "coverage": db.coverage(),
+    }
     if args.json:
         print_json(summary)
     else:
@@ -83,12 +109,19 @@ def _build(args: argparse.Namespace) -> int:
 
 def entry_figures(e) -> dict:
     return {
-        "speed_m_per_s": e.speed_m_per_s, "alpha_deg": math.degrees(e.alpha_rad), "beta_deg": math.degrees(e.beta_rad),
-        "stance_time_s": e.stance_time_s, "flight_time_s": e.flight_time_s, "period_s": e.period_s,
-        "liftoff_angle_deg": math.degrees(e.liftoff_angle_rad), "landing_angle_deg": math.degrees(e.landing_angle_rad),
-        "next_alpha_deg": math.degrees(e.next_alpha_rad), "mean_forward_speed_m_per_s": e.mean_forward_speed_m_per_s,
+        "speed_m_per_s": e.speed_m_per_s,
+        "alpha_deg": math.degrees(e.alpha_rad),
+        "beta_deg": math.degrees(e.beta_rad),
+        "stance_time_s": e.stance_time_s,
+        "flight_time_s": e.flight_time_s,
+        "period_s": e.period_s,
+        "liftoff_angle_deg": math.degrees(e.liftoff_angle_rad),
+        "landing_angle_deg": math.degrees(e.landing_angle_rad),
+        "next_alpha_deg": math.degrees(e.next_alpha_rad),
+        "mean_forward_speed_m_per_s": e.mean_forward_speed_m_per_s,
         "apex_height_m": e.apex_height_m,
-        "leg_coeffs_rad_per_s_k": list(e.leg_stance.coeffs), "tail_coeffs_rad_per_s_k": list(e.tail_flight.coeffs),
+        "leg_coeffs_rad_per_s_k": list(e.leg_stance.coeffs),
+        "tail_coeffs_rad_per_s_k": list(e.tail_flight.coeffs),
     }
 
 
@@ -100,10 +133,20 @@ def _show(args: argparse.Namespace) -> int:
     if args.json:
         print_json(fig)
         return 0
-    print(f"touchdown condition V = {fig['speed_m_per_s']:.3f} m/s, alpha = {fig['alpha_deg']:.2f} deg, "
-          f"beta = {fig['beta_deg']:.2f} deg ({args.mode})")
-    for k in ("stance_time_s", "flight_time_s", "period_s", "liftoff_angle_deg", "landing_angle_deg",
-              "next_alpha_deg", "mean_forward_speed_m_per_s", "apex_height_m"):
+    print(
+        f"touchdown condition V = {fig['speed_m_per_s']:.3f} m/s, alpha = {fig['alpha_deg']:.2f} deg, "
+        f"beta = {fig['beta_deg']:.2f} deg ({args.mode})"
+    )
+    for k in (
+        "stance_time_s",
+        "flight_time_s",
+        "period_s",
+        "liftoff_angle_deg",
+        "landing_angle_deg",
+        "next_alpha_deg",
+        "mean_forward_speed_m_per_s",
+        "apex_height_m",
+    ):
         print(f"  {k:28s} {fig[k]:.5g}")
     print("  leg stance quintic a0..a5  " + " ".join(f"{c:+.5e}" for c in fig["leg_coeffs_rad_per_s_k"]))
     print("  tail flight quintic b0..b5 " + " ".join(f"{c:+.5e}" for c in fig["tail_coeffs_rad_per_s_k"]))
@@ -121,12 +164,19 @@ def _plot(args: argparse.Namespace) -> int:
     db = _load(args)
     e = db.lookup(args.speed, math.radians(args.alpha), math.radians(args.beta), args.mode, clamp=args.clamp)
     res = stride(e.speed_m_per_s, e.alpha_rad, e.beta_rad, db.rslip_params, history=True)
-    law = tail_flight_trajectory(load_robot(params=db.robot_params), e.leg_flight(),
-                                 tail_start_rad=db.settings.tail_start_rad)
+    law = tail_flight_trajectory(
+        load_robot(params=db.robot_params), e.leg_flight(), tail_start_rad=db.settings.tail_start_rad
+    )
     out = Path(args.out_dir)
-    a = plot_leg_stride(e, out / "fig4_leg.png", rslip_theta=(res.t_s, res.theta_rad), zeta_rad=db.rslip_params.zeta_rad)
-    b = plot_tail_flight(e, out / "fig6_tail.png", law_samples=(law.t_s, law.tail_rad),
-                         stops_rad=(db.robot_params.tail_lower_limit_rad, db.robot_params.tail_upper_limit_rad))
+    a = plot_leg_stride(
+        e, out / "fig4_leg.png", rslip_theta=(res.t_s, res.theta_rad), zeta_rad=db.rslip_params.zeta_rad
+    )
+    b = plot_tail_flight(
+        e,
+        out / "fig6_tail.png",
+        law_samples=(law.t_s, law.tail_rad),
+        stops_rad=(db.robot_params.tail_lower_limit_rad, db.robot_params.tail_upper_limit_rad),
+    )
     print(a)
     print(b)
     return 0

@@ -36,11 +36,22 @@ def _summary(args: argparse.Namespace) -> int:
         return 0
     print(f"kangaroo robot from {s['urdf']}")
     print(f"root: {s['root']}   nq = {s['nq']}   nv = {s['nv']}")
-    print_table([{"joint": j["name"], "q": j["idx_q"], "v": j["idx_v"],
-                  "lower_deg": math.degrees(j["lower_rad"]), "upper_deg": math.degrees(j["upper_rad"]),
-                  "vel_limit_deg_s": math.degrees(j["velocity_limit_rad_per_s"]),
-                  "effort_Nm": j["effort_limit_nm"], "actuated": "yes" if j["actuated"] else "passive"}
-                 for j in s["joints"]], floatfmt=".1f")
+    print_table(
+        [
+            {
+                "joint": j["name"],
+                "q": j["idx_q"],
+                "v": j["idx_v"],
+                "lower_deg": math.degrees(j["lower_rad"]),
+                "upper_deg": math.degrees(j["upper_rad"]),
+                "vel_limit_deg_s": math.degrees(j["velocity_limit_rad_per_s"]),
+                "effort_Nm": j["effort_limit_nm"],
+                "actuated": "yes" if j["actuated"] else "passive",
+            }
+            for j in s["joints"]
+        ],
+        floatfmt=".1f",
+    )
     print()
     print_table([{"body (of joint)": k, "mass_kg": v} for k, v in s["link_masses_kg"].items()], floatfmt=".4f")
     c = s["com_in_world_m"]

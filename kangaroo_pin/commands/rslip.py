@@ -18,8 +18,12 @@ from kangaroo_pin.params import RSlipParams
 
 def _add_params(p: argparse.ArgumentParser) -> None:
     d = RSlipParams()
-    p.add_argument("--stiffness", type=float, default=d.stiffness_nm_per_rad,
-                   help="virtual-leg stiffness [N·m/rad] (default 2 x 16.2: both legs in parallel)")
+    p.add_argument(
+        "--stiffness",
+        type=float,
+        default=d.stiffness_nm_per_rad,
+        help="virtual-leg stiffness [N·m/rad] (default 2 x 16.2: both legs in parallel)",
+    )
     p.add_argument("--mass", type=float, default=d.mass_kg, help="point mass [kg]")
 
 
@@ -40,8 +44,16 @@ def _stride(args: argparse.Namespace) -> int:
 
 
 def _fp_rows(points) -> list[dict]:
-    return [{"speed_m_per_s": p.speed_m_per_s, "beta_deg": deg(p.beta_rad), "alpha_star_deg": deg(p.alpha_rad),
-             "eigenvalue": p.eigenvalue, "stable": p.stable} for p in points]
+    return [
+        {
+            "speed_m_per_s": p.speed_m_per_s,
+            "beta_deg": deg(p.beta_rad),
+            "alpha_star_deg": deg(p.alpha_rad),
+            "eigenvalue": p.eigenvalue,
+            "stable": p.stable,
+        }
+        for p in points
+    ]
 
 
 def _fixed_points(args: argparse.Namespace) -> int:
@@ -72,12 +84,18 @@ def _map(args: argparse.Namespace) -> int:
 
     betas = np.radians(np.linspace(args.beta_min, args.beta_max, args.n_betas))
     t0 = time.perf_counter()
-    pts = fixed_point_map(args.speeds, betas, _params(args),
-                          progress=lambda jobs: progress(jobs, total=len(jobs), desc="Fig. 3 map"))
+    pts = fixed_point_map(
+        args.speeds, betas, _params(args), progress=lambda jobs: progress(jobs, total=len(jobs), desc="Fig. 3 map")
+    )
     elapsed = time.perf_counter() - t0
     out = plot_fixed_point_map(pts, args.out)
-    summary = {"out_path": str(out), "elapsed_s": elapsed, "n_points": len(pts),
-               "n_stable": sum(p.stable for p in pts), "speeds_m_per_s": list(args.speeds)}
+    summary = {
+        "out_path": str(out),
+        "elapsed_s": elapsed,
+        "n_points": len(pts),
+        "n_stable": sum(p.stable for p in pts),
+        "speeds_m_per_s": list(args.speeds),
+    }
     if args.json:
         summary["fixed_points"] = _fp_rows(pts)
         print_json(summary)

@@ -24,16 +24,30 @@ MODES: tuple[str, ...] = ("open-loop", "tail-feedforward", "closed-loop")  # Con
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("run", help="run a scripted experiment against the simulated robot (default: closed loop)",
-                       description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter,
-                       epilog="examples:\n"
-                              "  kangaroo run --strides 30 --seed 2\n"
-                              "  kangaroo config defaults > exp.toml   # edit, then\n"
-                              "  kangaroo run --config exp.toml --set controller.qp.w_tail=2 --pushes\n")
-    p.add_argument("--config", default=None, metavar="FILE",
-                   help="experiment config (.toml or .json; any field of the experiment and the controller)")
-    p.add_argument("--set", action="append", default=[], metavar="DOTTED.NAME=VALUE", dest="overrides",
-                   help="set one field, e.g. controller.qp.w_tail=2 (repeatable; after --config)")
+    p = sub.add_parser(
+        "run",
+        help="run a scripted experiment against the simulated robot (default: closed loop)",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="examples:\n"
+        "  kangaroo run --strides 30 --seed 2\n"
+        "  kangaroo config defaults > exp.toml   # edit, then\n"
+        "  kangaroo run --config exp.toml --set controller.qp.w_tail=2 --pushes\n",
+    )
+    p.add_argument(
+        "--config",
+        default=None,
+        metavar="FILE",
+        help="experiment config (.toml or .json; any field of the experiment and the controller)",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="DOTTED.NAME=VALUE",
+        dest="overrides",
+        help="set one field, e.g. controller.qp.w_tail=2 (repeatable; after --config)",
+    )
     p.add_argument("--controller", choices=list(MODES), default=None, help="controller mode (default closed-loop)")
     p.add_argument("--strides", type=int, default=None, help="strides to run (default 20)")
     p.add_argument("--seed", type=int, default=None)
@@ -44,8 +58,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--leg-stiffness-scale", type=float, default=None, help="plant leg stiffness / controller's")
     p.add_argument("--terrain-amplitude", type=float, default=None, help="uneven ground amplitude [m]")
     p.add_argument("--pushes", action="store_const", const=True, default=None, help="random pushes on the body")
-    p.add_argument("--sensor-faults", action="store_const", const=True, default=None,
-                   help="IR dropout, IR spikes, gyro bias step")
+    p.add_argument(
+        "--sensor-faults", action="store_const", const=True, default=None, help="IR dropout, IR spikes, gyro bias step"
+    )
     p.add_argument("--out", default=None, help="run directory (default runs/<controller>-<time>)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing log in --out")
     p.add_argument("--no-plots", action="store_true")
@@ -57,11 +72,16 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 # flag -> (dotted field, conversion from the flag's unit)
 _FLAGS: dict[str, tuple[str, Callable[[Any], Any]]] = {
-    "controller": ("controller.mode", str), "strides": ("strides", int), "seed": ("seed", int),
-    "speed": ("controller.speed_m_per_s", float), "alpha": ("controller.alpha_rad", math.radians),
-    "beta": ("controller.beta_rad", math.radians), "body_mass_scale": ("plant.body_mass_scale", float),
+    "controller": ("controller.mode", str),
+    "strides": ("strides", int),
+    "seed": ("seed", int),
+    "speed": ("controller.speed_m_per_s", float),
+    "alpha": ("controller.alpha_rad", math.radians),
+    "beta": ("controller.beta_rad", math.radians),
+    "body_mass_scale": ("plant.body_mass_scale", float),
     "leg_stiffness_scale": ("plant.leg_stiffness_scale", float),
-    "terrain_amplitude": ("plant.terrain_amplitude_m", float), "pushes": ("disturbances.pushes", bool),
+    "terrain_amplitude": ("plant.terrain_amplitude_m", float),
+    "pushes": ("disturbances.pushes", bool),
     "sensor_faults": ("disturbances.sensor_faults", bool),
 }
 
@@ -76,8 +96,9 @@ def experiment_config_from_args(args: argparse.Namespace) -> ExperimentConfig:
 
     cfg = load_config(ExperimentConfig, args.config) if args.config else ExperimentConfig()
     cfg = apply_overrides(cfg, args.overrides)
-    flags = {name: conv(getattr(args, attr)) for attr, (name, conv) in _FLAGS.items()
-             if getattr(args, attr) is not None}
+    flags = {
+        name: conv(getattr(args, attr)) for attr, (name, conv) in _FLAGS.items() if getattr(args, attr) is not None
+    }
     return apply_overrides(cfg, flags)
 
 
@@ -110,17 +131,37 @@ def _run(args: argparse.Namespace) -> int:
     if args.json:
         print_json(s)
         return 1 if (args.strict and result.failure_cause is not None) else 0
-    print(f"{mode} run, seed {cfg.seed}: {result.strides_completed} of {cfg.strides} strides"
-          + ("" if result.failure_cause is None
-             else f"; failed at t = {result.failure_time_s:.3f} s: {result.failure_cause}"))
+    print(
+        f"{mode} run, seed {cfg.seed}: {result.strides_completed} of {cfg.strides} strides"
+        + (
+            ""
+            if result.failure_cause is None
+            else f"; failed at t = {result.failure_time_s:.3f} s: {result.failure_cause}"
+        )
+    )
     if result.rows:
-        print_table([{"stride": r.index, "touchdown_s": r.touchdown_s, "stance_s": r.stance_time_s,
-                      "flight_s": r.flight_time_s, "pitch_td_deg": r.pitch_at_touchdown_deg,
-                      "apex_m": r.apex_height_m, "speed_m_s": r.forward_speed_m_per_s} for r in result.rows[-20:]])
-    print(f"pitch RMS {s['pitch_rms_deg']:.2f} deg, max {s['pitch_max_deg']:.2f} deg; estimate RMS error "
-          f"{s['estimate_rms_error_deg']:.2f} deg")
-    print(f"forward speed {s['forward_speed_m_per_s']:.3f} m/s (R-SLIP {s['rslip_forward_speed_m_per_s']:.3f} m/s); "
-          f"real-time factor {s['real_time_factor']:.1f}x; QP failures {s['qp_failures']} of {s['qp_solves']}")
+        print_table(
+            [
+                {
+                    "stride": r.index,
+                    "touchdown_s": r.touchdown_s,
+                    "stance_s": r.stance_time_s,
+                    "flight_s": r.flight_time_s,
+                    "pitch_td_deg": r.pitch_at_touchdown_deg,
+                    "apex_m": r.apex_height_m,
+                    "speed_m_s": r.forward_speed_m_per_s,
+                }
+                for r in result.rows[-20:]
+            ]
+        )
+    print(
+        f"pitch RMS {s['pitch_rms_deg']:.2f} deg, max {s['pitch_max_deg']:.2f} deg; estimate RMS error "
+        f"{s['estimate_rms_error_deg']:.2f} deg"
+    )
+    print(
+        f"forward speed {s['forward_speed_m_per_s']:.3f} m/s (R-SLIP {s['rslip_forward_speed_m_per_s']:.3f} m/s); "
+        f"real-time factor {s['real_time_factor']:.1f}x; QP failures {s['qp_failures']} of {s['qp_solves']}"
+    )
     print(f"log: {s['log']}")
     for p in plots:
         print(f"plot: {p}")

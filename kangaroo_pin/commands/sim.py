@@ -79,7 +79,10 @@ def _stance(args: argparse.Namespace) -> int:
     plant.set_state(q, v)
     res = run_stance(plant, touchdown_time_s=t0)
     fig = {
-        "speed_m_per_s": args.speed, "alpha_deg": args.alpha, "beta_deg": args.beta, "dt_ms": args.dt_ms,
+        "speed_m_per_s": args.speed,
+        "alpha_deg": args.alpha,
+        "beta_deg": args.beta,
+        "dt_ms": args.dt_ms,
         "stance_time_s": res.stance_time_s,
         "liftoff_angle_deg": deg(res.liftoff_angle_rad),
         "liftoff_velocity_x_m_per_s": float(res.liftoff_v[0]),
@@ -96,8 +99,12 @@ def _stance(args: argparse.Namespace) -> int:
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--dt-ms", type=float, default=0.5, help="physics step [ms] (default 0.5)")
     p.add_argument("--mu", type=float, default=0.8, help="Coulomb friction coefficient (default 0.8)")
-    p.add_argument("--motors", choices=("off", "short"), default="off",
-                   help="drivers disabled (windings open, default) or holding 0 V (windings shorted: braking)")
+    p.add_argument(
+        "--motors",
+        choices=("off", "short"),
+        default="off",
+        help="drivers disabled (windings open, default) or holding 0 V (windings shorted: braking)",
+    )
     add_json_flag(p)
 
 

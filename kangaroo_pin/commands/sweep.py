@@ -71,9 +71,16 @@ def _build_grid(spec: Any, params: list[str], seeds: int | None) -> list[dict[st
 def _list_tasks() -> int:
     from kangaroo_pin.sweep import TASKS
 
-    print_table([{"task": s.name, "parameters": ", ".join(s.parameters) or
-                  f"any {s.config.rpartition(':')[2]} field (dotted)", "description": s.description}
-                 for s in TASKS.values()])
+    print_table(
+        [
+            {
+                "task": s.name,
+                "parameters": ", ".join(s.parameters) or f"any {s.config.rpartition(':')[2]} field (dotted)",
+                "description": s.description,
+            }
+            for s in TASKS.values()
+        ]
+    )
     return 0
 
 
@@ -88,16 +95,34 @@ def _sweep(args: argparse.Namespace) -> int:
     params_list = _build_grid(spec, args.param, args.seeds)
     store = args.store or f"sweeps/{spec.name}"
     t0 = time.perf_counter()
-    records = run_sweep(spec.func, params_list, store=store, scheduler=args.scheduler, workers=args.workers,
-                        progress=not args.no_progress, retry_failed=args.retry_failed, task_name=spec.name)
+    records = run_sweep(
+        spec.func,
+        params_list,
+        store=store,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        progress=not args.no_progress,
+        retry_failed=args.retry_failed,
+        task_name=spec.name,
+    )
     wall = time.perf_counter() - t0
-    summary = {"task": spec.name, "store": store, "executor": args.scheduler or
-               ("in-process" if args.workers == 0 else f"local processes ({args.workers or 'all CPUs'})"),
-               **summarize(records), "wall_time_s": wall}
+    summary = {
+        "task": spec.name,
+        "store": store,
+        "executor": args.scheduler
+        or ("in-process" if args.workers == 0 else f"local processes ({args.workers or 'all CPUs'})"),
+        **summarize(records),
+        "wall_time_s": wall,
+    }
     if args.json:
-        print_json({"summary": summary,
-                    "results": [{k: r.get(k) for k in ("key", "params", "status", "result", "error", "cached")}
-                                for r in records]})
+        print_json(
+            {
+                "summary": summary,
+                "results": [
+                    {k: r.get(k) for k in ("key", "params", "status", "result", "error", "cached")} for r in records
+                ],
+            }
+        )
         return 0
     axes = [k for k in params_list[0]] if params_list else []
     rows = []
@@ -122,23 +147,38 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("sweep", help="Monte Carlo / parameter sweeps on local processes or a Dask cluster",
-                       description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter,
-                       epilog="examples:\n"
-                              "  kangaroo sweep --list\n"
-                              "  kangaroo sweep rslip.stride --param speed_m_per_s=1:2:3 --param alpha_deg=20,30\n"
-                              "  kangaroo sweep model.com --seeds 20 --scheduler tcp://10.0.0.5:8786\n"
-                              "  kangaroo sweep run --seeds 5 --param strides=30 --param controller.qp.w_tail=1,2\n")
+    p = sub.add_parser(
+        "sweep",
+        help="Monte Carlo / parameter sweeps on local processes or a Dask cluster",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="examples:\n"
+        "  kangaroo sweep --list\n"
+        "  kangaroo sweep rslip.stride --param speed_m_per_s=1:2:3 --param alpha_deg=20,30\n"
+        "  kangaroo sweep model.com --seeds 20 --scheduler tcp://10.0.0.5:8786\n"
+        "  kangaroo sweep run --seeds 5 --param strides=30 --param controller.qp.w_tail=1,2\n",
+    )
     p.add_argument("task", nargs="?", default=None, help="registered task name (see --list)")
-    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUES",
-                   help="values of one parameter: V1,V2,... or START:STOP:NUM (repeatable)")
+    p.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUES",
+        help="values of one parameter: V1,V2,... or START:STOP:NUM (repeatable)",
+    )
     p.add_argument("--seeds", type=int, default=None, help="Monte Carlo: run seeds 0..N-1 for every grid point")
-    p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
-                   help="run on this Dask distributed scheduler (default: local processes)")
-    p.add_argument("--workers", type=int, default=None, help="local worker processes (default: CPU count; 0: "
-                                                             "in this process)")
-    p.add_argument("--store", default=None, help="results directory (default: sweeps/TASK); reruns skip what "
-                                                  "is stored there")
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="tcp://HOST:PORT",
+        help="run on this Dask distributed scheduler (default: local processes)",
+    )
+    p.add_argument(
+        "--workers", type=int, default=None, help="local worker processes (default: CPU count; 0: in this process)"
+    )
+    p.add_argument(
+        "--store", default=None, help="results directory (default: sweeps/TASK); reruns skip what is stored there"
+    )
     p.add_argument("--retry-failed", action="store_true", help="rerun items stored as failed")
     p.add_argument("--rows", type=int, default=20, help="rows of the results table to print (default 20)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

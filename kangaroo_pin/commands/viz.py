@@ -33,9 +33,15 @@ def _replay(args: argparse.Namespace) -> int:
         raise ReplayError("give a run to replay (runs/NAME or a .h5 log), or --demo for a synthetic one")
     out = Path(args.html) if args.html else _default_html(args.run)
     page = write_replay_html(args.run, out, fps=args.fps, camera=args.camera, autoplay=not args.no_autoplay)
-    fig = {"html": str(page.path), "size_bytes": page.path.stat().st_size, "frames": page.n_frames,
-           "fps": page.fps, "duration_s": page.duration_s, "camera": page.camera,
-           "camera_distance_m": page.camera_distance_m}
+    fig = {
+        "html": str(page.path),
+        "size_bytes": page.path.stat().st_size,
+        "frames": page.n_frames,
+        "fps": page.fps,
+        "duration_s": page.duration_s,
+        "camera": page.camera,
+        "camera_distance_m": page.camera_distance_m,
+    }
     if args.json:
         print_json(fig)
     else:
@@ -49,8 +55,11 @@ def _plot(args: argparse.Namespace) -> int:
     from kangaroo_pin.runlog import resolve_log_path
 
     log = resolve_log_path(args.run)
-    out = Path(args.out) if args.out else (log.parent / "figures" if log.name == "log.h5"
-                                           else log.with_name(log.stem + "_figures"))
+    out = (
+        Path(args.out)
+        if args.out
+        else (log.parent / "figures" if log.name == "log.h5" else log.with_name(log.stem + "_figures"))
+    )
     notes: list[str] = []
     paths = plot_run(log, out, notes=notes, dpi=args.dpi)
     if args.json:
@@ -63,24 +72,37 @@ def _plot(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    r = sub.add_parser("replay", help="write a saved run's replay as a self-contained HTML page (plays offline)",
-                       description="Replay a saved run (runs/NAME or a .h5 log) in meshcat, written as one HTML "
-                                   "page with everything inlined: side-on camera, ground, contact points.")
+    r = sub.add_parser(
+        "replay",
+        help="write a saved run's replay as a self-contained HTML page (plays offline)",
+        description="Replay a saved run (runs/NAME or a .h5 log) in meshcat, written as one HTML "
+        "page with everything inlined: side-on camera, ground, contact points.",
+    )
     r.add_argument("run", nargs="?", default=None, help="run directory (holding log.h5) or .h5 run log")
     r.add_argument("--html", default=None, help="page to write (default: RUN/replay.html)")
     r.add_argument("--fps", type=float, default=50.0, help="animation frame rate [1/s] (default 50)")
-    r.add_argument("--camera", choices=("auto", "fixed", "follow"), default="auto",
-                   help="fixed: whole run in view; follow: track the base; auto: follow long runs (default)")
+    r.add_argument(
+        "--camera",
+        choices=("auto", "fixed", "follow"),
+        default="auto",
+        help="fixed: whole run in view; follow: track the base; auto: follow long runs (default)",
+    )
     r.add_argument("--no-autoplay", action="store_true", help="do not start playing when the page opens")
-    r.add_argument("--demo", action="store_true",
-                   help="first write a synthetic hopping run (kinematic, no physics) to RUN (default runs/demo)")
+    r.add_argument(
+        "--demo",
+        action="store_true",
+        help="first write a synthetic hopping run (kinematic, no physics) to RUN (default runs/demo)",
+    )
     r.add_argument("--demo-duration", type=float, default=2.0, help="length of the --demo run [s]")
     add_json_flag(r)
     r.set_defaults(func=_replay)
 
-    p = sub.add_parser("plot", help="draw a saved run's standard figures to PNG",
-                       description="Pitch true vs. estimated, tail and leg angles, COM path (Fig. 10), with stance "
-                                   "phases shaded. Figures whose channels are missing are skipped with a note.")
+    p = sub.add_parser(
+        "plot",
+        help="draw a saved run's standard figures to PNG",
+        description="Pitch true vs. estimated, tail and leg angles, COM path (Fig. 10), with stance "
+        "phases shaded. Figures whose channels are missing are skipped with a note.",
+    )
     p.add_argument("run", help="run directory (holding log.h5) or .h5 run log")
     p.add_argument("--out", default=None, help="output directory (default: RUN/figures)")
     p.add_argument("--dpi", type=int, default=120, help="resolution (default 120)")

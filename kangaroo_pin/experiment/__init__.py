@@ -40,5 +40,15 @@ from kangaroo_pin.experiment.result import ExperimentResult
 from kangaroo_pin.experiment.runner import run, run_experiment
 from kangaroo_pin.experiment.setup import Experiment, build_experiment
 
-__all__ = ["ExperimentConfig", "PlantSetup", "Disturbances", "ExperimentResult", "StrideRow", "Judge", "Experiment",
-           "build_experiment", "run", "run_experiment"]
+__all__ = [
+    "ExperimentConfig",
+    "PlantSetup",
+    "Disturbances",
+    "ExperimentResult",
+    "StrideRow",
+    "Judge",
+    "Experiment",
+    "build_experiment",
+    "run",
+    "run_experiment",
+]

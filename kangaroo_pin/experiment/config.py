@@ -88,12 +88,18 @@ class ExperimentConfig:
             check_range("max_time_s", self.max_time_s, 0.0, math.inf, "s", low_open=True, high_open=True)
 
 
-_V1_GROUPS = {"controller": ("controller", "mode"), "speed_m_per_s": ("controller", "speed_m_per_s"),
-              "alpha_rad": ("controller", "alpha_rad"), "beta_rad": ("controller", "beta_rad"),
-              "body_mass_scale": ("plant", "body_mass_scale"), "leg_stiffness_scale": ("plant", "leg_stiffness_scale"),
-              "terrain_amplitude_m": ("plant", "terrain_amplitude_m"), "pushes": ("disturbances", "pushes"),
-              "push_impulse_ns": ("disturbances", "push_impulse_ns"),
-              "sensor_faults": ("disturbances", "sensor_faults")}
+_V1_GROUPS = {
+    "controller": ("controller", "mode"),
+    "speed_m_per_s": ("controller", "speed_m_per_s"),
+    "alpha_rad": ("controller", "alpha_rad"),
+    "beta_rad": ("controller", "beta_rad"),
+    "body_mass_scale": ("plant", "body_mass_scale"),
+    "leg_stiffness_scale": ("plant", "leg_stiffness_scale"),
+    "terrain_amplitude_m": ("plant", "terrain_amplitude_m"),
+    "pushes": ("disturbances", "pushes"),
+    "push_impulse_ns": ("disturbances", "push_impulse_ns"),
+    "sensor_faults": ("disturbances", "sensor_faults"),
+}
 
 
 def experiment_config_from_log_dict(config: dict[str, Any], format_version: int) -> tuple[ExperimentConfig, str]:
@@ -112,6 +118,12 @@ def experiment_config_from_log_dict(config: dict[str, Any], format_version: int)
             nested[group][name] = value
         elif key != "controller_config":
             nested[key] = value
-    note = ("read from a format-1 log: the controller's settings other than its mode and commanded condition were "
-            "stored as a Python repr and are shown at this version's defaults") if "controller_config" in config else ""
+    note = (
+        (
+            "read from a format-1 log: the controller's settings other than its mode and commanded condition were "
+            "stored as a Python repr and are shown at this version's defaults"
+        )
+        if "controller_config" in config
+        else ""
+    )
     return from_dict(ExperimentConfig, nested), note

@@ -78,9 +78,17 @@ class Judge:
         if touchdown:
             if self._last_td is not None and self._last_lo is not None:
                 self.strides += 1
-                self.rows.append(StrideRow(self.strides, self._last_td, self._last_lo - self._last_td,
-                                           t - self._last_lo, math.degrees(pitch), self._apex,
-                                           (state.x_m - self._stride_x0) / (t - self._last_td)))
+                self.rows.append(
+                    StrideRow(
+                        self.strides,
+                        self._last_td,
+                        self._last_lo - self._last_td,
+                        t - self._last_lo,
+                        math.degrees(pitch),
+                        self._apex,
+                        (state.x_m - self._stride_x0) / (t - self._last_td),
+                    )
+                )
             self._last_td, self._stride_x0, self._apex = t, state.x_m, 0.0
         if liftoff:
             self._last_lo = t

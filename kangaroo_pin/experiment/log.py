@@ -40,32 +40,70 @@ class RunLogger:
             self._events_seen += 1
             self._writer.event(t_s, f"detected_{kind}", f"controller; estimated at {te:.4f} s")
 
-    def tick(self, state: TruthState, detail: TruthDetail, in_stance: bool, estimate: PitchEstimate,
-             record: TickRecord) -> None:
+    def tick(
+        self, state: TruthState, detail: TruthDetail, in_stance: bool, estimate: PitchEstimate, record: TickRecord
+    ) -> None:
         """One tick's rows: the truth, the controller's pitch estimate and its tick record."""
         w = self._writer
-        w.append("truth", {"t_s": state.t_s, "q": state.q, "v": state.v, "pitch_rad": state.pitch_rad,
-                           "com_m": detail.com_m, "contact_active": state.contact_active,
-                           "contact_points_m": detail.contact_points_m, "in_stance": in_stance,
-                           "energy_j": detail.energy_j})
+        w.append(
+            "truth",
+            {
+                "t_s": state.t_s,
+                "q": state.q,
+                "v": state.v,
+                "pitch_rad": state.pitch_rad,
+                "com_m": detail.com_m,
+                "contact_active": state.contact_active,
+                "contact_points_m": detail.contact_points_m,
+                "in_stance": in_stance,
+                "energy_j": detail.energy_j,
+            },
+        )
         t = state.t_s
         e = estimate
-        w.append("estimate", {"t_s": t, "pitch_rad": e.pitch_rad, "pitch_rate_rad_per_s": e.pitch_rate_rad_per_s,
-                              "height_m": e.height_m, "vertical_velocity_m_per_s": e.vertical_velocity_m_per_s,
-                              "pitch_std_rad": e.pitch_std_rad})
+        w.append(
+            "estimate",
+            {
+                "t_s": t,
+                "pitch_rad": e.pitch_rad,
+                "pitch_rate_rad_per_s": e.pitch_rate_rad_per_s,
+                "height_m": e.height_m,
+                "vertical_velocity_m_per_s": e.vertical_velocity_m_per_s,
+                "pitch_std_rad": e.pitch_std_rad,
+            },
+        )
         rec = record
-        w.append("command", {"t_s": t, "volts": rec.volts, "hip_ref_rad": rec.hip_ref_rad,
-                             "tail_ref_rad": rec.tail_ref_rad, "hip_torque_nm": rec.hip_torque_nm,
-                             "tail_torque_nm": rec.tail_torque_nm, "stance": rec.phase == "stance"})
+        w.append(
+            "command",
+            {
+                "t_s": t,
+                "volts": rec.volts,
+                "hip_ref_rad": rec.hip_ref_rad,
+                "tail_ref_rad": rec.tail_ref_rad,
+                "hip_torque_nm": rec.hip_torque_nm,
+                "tail_torque_nm": rec.tail_torque_nm,
+                "stance": rec.phase == "stance",
+            },
+        )
         if rec.qp is not None:
             qp = rec.qp
-            w.append("qp", {"t_s": t, "solved": qp.solved, "tail_acc_rad_per_s2": qp.x[0],
-                            "hip_correction_nm": qp.x[1], "solve_time_s": qp.solve_time_s,
-                            "primal_residual": qp.primal_residual, "active": ",".join(qp.active),
-                            "status": qp.status})
+            w.append(
+                "qp",
+                {
+                    "t_s": t,
+                    "solved": qp.solved,
+                    "tail_acc_rad_per_s2": qp.x[0],
+                    "hip_correction_nm": qp.x[1],
+                    "solve_time_s": qp.solve_time_s,
+                    "primal_residual": qp.primal_residual,
+                    "active": ",".join(qp.active),
+                    "status": qp.status,
+                },
+            )
 
-    def finish(self, summary: dict[str, Any], rows: list[StrideRow], failure: str | None,
-               failure_t: float | None) -> None:
+    def finish(
+        self, summary: dict[str, Any], rows: list[StrideRow], failure: str | None, failure_t: float | None
+    ) -> None:
         """The failure event (if any), the summary with its per-stride rows, and status ``complete``."""
         if failure:
             self._writer.event(failure_t or 0.0, "failure", failure)

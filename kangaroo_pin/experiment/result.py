@@ -42,42 +42,77 @@ class ExperimentResult:
     def summary(self) -> dict[str, Any]:
         """The run's figures as a flat dict (plus ``condition`` and ``disturbances`` groups), as logged."""
         c, ctl, plant, dist = self.config, self.config.controller, self.config.plant, self.config.disturbances
-        speed_err = (100.0 * (self.forward_speed_m_per_s - self.rslip_forward_speed_m_per_s)
-                     / self.rslip_forward_speed_m_per_s) if math.isfinite(self.forward_speed_m_per_s) else math.nan
+        speed_err = (
+            (100.0 * (self.forward_speed_m_per_s - self.rslip_forward_speed_m_per_s) / self.rslip_forward_speed_m_per_s)
+            if math.isfinite(self.forward_speed_m_per_s)
+            else math.nan
+        )
         return {
-            "controller": ctl.mode, "seed": c.seed, "strides_requested": c.strides,
-            "strides_completed": self.strides_completed, "completed": self.ok,
-            "failure_cause": self.failure_cause, "failure_time_s": self.failure_time_s,
-            "pitch_rms_deg": self.pitch_rms_deg, "pitch_max_deg": self.pitch_max_deg,
+            "controller": ctl.mode,
+            "seed": c.seed,
+            "strides_requested": c.strides,
+            "strides_completed": self.strides_completed,
+            "completed": self.ok,
+            "failure_cause": self.failure_cause,
+            "failure_time_s": self.failure_time_s,
+            "pitch_rms_deg": self.pitch_rms_deg,
+            "pitch_max_deg": self.pitch_max_deg,
             "estimate_rms_error_deg": self.estimate_rms_error_deg,
             "forward_speed_m_per_s": self.forward_speed_m_per_s,
             "rslip_forward_speed_m_per_s": self.rslip_forward_speed_m_per_s,
             "forward_speed_error_percent": speed_err,
-            "qp_failures": self.qp_failures, "qp_solves": self.qp_solves,
-            "sim_time_s": self.sim_time_s, "wall_time_s": self.wall_time_s,
+            "qp_failures": self.qp_failures,
+            "qp_solves": self.qp_solves,
+            "sim_time_s": self.sim_time_s,
+            "wall_time_s": self.wall_time_s,
             "real_time_factor": self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else math.nan,
-            "condition": {"speed_m_per_s": ctl.speed_m_per_s, "alpha_deg": math.degrees(ctl.alpha_rad),
-                          "beta_deg": math.degrees(ctl.beta_rad)},
-            "disturbances": {"body_mass_scale": plant.body_mass_scale, "leg_stiffness_scale": plant.leg_stiffness_scale,
-                             "terrain_amplitude_m": plant.terrain_amplitude_m, "pushes": dist.pushes,
-                             "sensor_faults": dist.sensor_faults},
+            "condition": {
+                "speed_m_per_s": ctl.speed_m_per_s,
+                "alpha_deg": math.degrees(ctl.alpha_rad),
+                "beta_deg": math.degrees(ctl.beta_rad),
+            },
+            "disturbances": {
+                "body_mass_scale": plant.body_mass_scale,
+                "leg_stiffness_scale": plant.leg_stiffness_scale,
+                "terrain_amplitude_m": plant.terrain_amplitude_m,
+                "pushes": dist.pushes,
+                "sensor_faults": dist.sensor_faults,
+            },
             "out_dir": self.out_dir,
         }
 
 
-def result_from_judge(config: ExperimentConfig, judge: Judge, *, failure: str | None, failure_t: float | None,
-                      sim_time_s: float, wall_time_s: float, rslip_speed_m_per_s: float, qp_failures: int,
-                      qp_solves: int, out_dir: str | None) -> ExperimentResult:
+def result_from_judge(
+    config: ExperimentConfig,
+    judge: Judge,
+    *,
+    failure: str | None,
+    failure_t: float | None,
+    sim_time_s: float,
+    wall_time_s: float,
+    rslip_speed_m_per_s: float,
+    qp_failures: int,
+    qp_solves: int,
+    out_dir: str | None,
+) -> ExperimentResult:
     """The result of a judged run: pitch and estimate-error RMS over every tick, mean stride speed."""
     p = np.array(judge.pitches_rad) if judge.pitches_rad else np.zeros(1)
     est_err = judge.estimate_errors_rad
     speeds = [r.forward_speed_m_per_s for r in judge.rows]
     return ExperimentResult(
-        config=config, strides_completed=judge.strides, failure_cause=failure, failure_time_s=failure_t,
-        sim_time_s=sim_time_s, wall_time_s=wall_time_s,
+        config=config,
+        strides_completed=judge.strides,
+        failure_cause=failure,
+        failure_time_s=failure_t,
+        sim_time_s=sim_time_s,
+        wall_time_s=wall_time_s,
         pitch_rms_deg=math.degrees(float(np.sqrt(np.mean(p * p)))),
         pitch_max_deg=math.degrees(float(np.max(np.abs(p)))),
         estimate_rms_error_deg=math.degrees(float(np.sqrt(np.mean(np.square(est_err))))) if est_err else math.nan,
         forward_speed_m_per_s=float(np.mean(speeds)) if speeds else math.nan,
-        rslip_forward_speed_m_per_s=rslip_speed_m_per_s, qp_failures=qp_failures, qp_solves=qp_solves,
-        rows=judge.rows, out_dir=out_dir)
+        rslip_forward_speed_m_per_s=rslip_speed_m_per_s,
+        qp_failures=qp_failures,
+        qp_solves=qp_solves,
+        rows=judge.rows,
+        out_dir=out_dir,
+    )

@@ -58,9 +58,15 @@ class _Outcome:
     failure_t: float | None
 
 
-def run_experiment(config: ExperimentConfig | None = None, out_dir: str | Path | None = None, *,
-                   progress: bool = True, overwrite: bool = False, viewer: Any = None,
-                   backend_factory: BackendFactory | None = None) -> ExperimentResult:
+def run_experiment(
+    config: ExperimentConfig | None = None,
+    out_dir: str | Path | None = None,
+    *,
+    progress: bool = True,
+    overwrite: bool = False,
+    viewer: Any = None,
+    backend_factory: BackendFactory | None = None,
+) -> ExperimentResult:
     """Run one experiment; log it to ``out_dir/log.h5`` (if given) and return what it measured.
 
     Args:
@@ -74,18 +80,34 @@ def run_experiment(config: ExperimentConfig | None = None, out_dir: str | Path |
         ControlError: before anything runs or is written, if the commanded condition is not in the database.
     """
     config = config or ExperimentConfig()
-    return run(build_experiment(config, backend_factory), out_dir, progress=progress, overwrite=overwrite,
-               viewer=viewer)
+    return run(
+        build_experiment(config, backend_factory), out_dir, progress=progress, overwrite=overwrite, viewer=viewer
+    )
 
 
-def run(exp: Experiment, out_dir: str | Path | None = None, *, progress: bool = True, overwrite: bool = False,
-        viewer: Any = None) -> ExperimentResult:
+def run(
+    exp: Experiment,
+    out_dir: str | Path | None = None,
+    *,
+    progress: bool = True,
+    overwrite: bool = False,
+    viewer: Any = None,
+) -> ExperimentResult:
     """Run an experiment that :func:`build_experiment` built (the arguments as for :func:`run_experiment`)."""
     logger = RunLogger(Path(out_dir) / LOG_FILE_NAME, exp.config, overwrite=overwrite) if out_dir is not None else None
     ctl, backend = exp.controller, exp.backend
     judge = Judge(backend.contact_names, ctl.nominal_entry.period_s)
-    bar = tqdm(total=exp.config.strides, desc=f"{exp.config.controller.mode} strides", file=sys.stderr,
-               leave=False, dynamic_ncols=True) if progress else None
+    bar = (
+        tqdm(
+            total=exp.config.strides,
+            desc=f"{exp.config.controller.mode} strides",
+            file=sys.stderr,
+            leave=False,
+            dynamic_ncols=True,
+        )
+        if progress
+        else None
+    )
     t_wall = time.perf_counter()
     try:
         outcome = _loop(exp, judge, logger, viewer, bar)
@@ -98,10 +120,17 @@ def run(exp: Experiment, out_dir: str | Path | None = None, *, progress: bool = 
             bar.close()
     wall = time.perf_counter() - t_wall
     result = result_from_judge(
-        exp.config, judge, failure=outcome.failure, failure_t=outcome.failure_t,
-        sim_time_s=(outcome.ticks + 1) * backend.control_period_s, wall_time_s=wall,
-        rslip_speed_m_per_s=ctl.nominal_entry.mean_forward_speed_m_per_s, qp_failures=ctl.qp_failures,
-        qp_solves=ctl.qp_solves, out_dir=str(out_dir) if out_dir is not None else None)
+        exp.config,
+        judge,
+        failure=outcome.failure,
+        failure_t=outcome.failure_t,
+        sim_time_s=(outcome.ticks + 1) * backend.control_period_s,
+        wall_time_s=wall,
+        rslip_speed_m_per_s=ctl.nominal_entry.mean_forward_speed_m_per_s,
+        qp_failures=ctl.qp_failures,
+        qp_solves=ctl.qp_solves,
+        out_dir=str(out_dir) if out_dir is not None else None,
+    )
     if logger:
         logger.finish(result.summary(), result.rows, outcome.failure, outcome.failure_t)
     backend.close()
@@ -154,8 +183,9 @@ def _push_if_due(exp: Experiment, t_s: float, logger: RunLogger | None) -> None:
         logger.event(t_s, "push", f"{exp.config.disturbances.push_impulse_ns} N s at {math.degrees(ang):.0f} deg")
 
 
-def _log_tick(logger: RunLogger, exp: Experiment, judge: Judge, state: TruthState, touchdown: bool, liftoff: bool,
-              channels: bool) -> None:
+def _log_tick(
+    logger: RunLogger, exp: Experiment, judge: Judge, state: TruthState, touchdown: bool, liftoff: bool, channels: bool
+) -> None:
     """One tick's events (truth touchdown / lift-off, the controller's detections) and, if ``channels``, rows."""
     t = state.t_s
     if touchdown:
@@ -165,5 +195,6 @@ def _log_tick(logger: RunLogger, exp: Experiment, judge: Judge, state: TruthStat
     ctl = exp.controller
     logger.controller_events(t, ctl.events)
     if channels:
-        logger.tick(state, exp.backend.truth_detail(), judge.in_stance, controller_estimate(ctl),
-                    controller_record(ctl))
+        logger.tick(
+            state, exp.backend.truth_detail(), judge.in_stance, controller_estimate(ctl), controller_record(ctl)
+        )

@@ -26,8 +26,16 @@ from kangaroo_pin.sim.terrain import FlatGround, SumOfSinesGround, Terrain
 from kangaroo_pin.sim.truth import TruthBackend
 from kangaroo_pin.urdf_gen import write_urdf
 
-__all__ = ["Experiment", "PushSchedule", "build_experiment", "plant_robot", "terrain", "sensor_config",
-           "BackendFactory", "TERRAIN_WAVELENGTHS_M"]
+__all__ = [
+    "Experiment",
+    "PushSchedule",
+    "build_experiment",
+    "plant_robot",
+    "terrain",
+    "sensor_config",
+    "BackendFactory",
+    "TERRAIN_WAVELENGTHS_M",
+]
 
 TERRAIN_WAVELENGTHS_M: tuple[float, float, float] = (0.37, 0.61, 1.13)
 """Wavelengths of the uneven ground's three sines [m]."""
@@ -41,8 +49,10 @@ def plant_robot(plant: PlantSetup) -> KangarooModel:
     if plant.body_mass_scale == 1.0 and plant.leg_stiffness_scale == 1.0:
         return load_robot()
     base = RobotParams()
-    p = RobotParams(body_mass_kg=base.body_mass_kg * plant.body_mass_scale,
-                    spring_stiffness_nm_per_rad=base.spring_stiffness_nm_per_rad * plant.leg_stiffness_scale)
+    p = RobotParams(
+        body_mass_kg=base.body_mass_kg * plant.body_mass_scale,
+        spring_stiffness_nm_per_rad=base.spring_stiffness_nm_per_rad * plant.leg_stiffness_scale,
+    )
     path = Path(tempfile.mkdtemp(prefix="kangaroo_plant_")) / "plant.urdf"
     return load_robot(urdf_path=write_urdf(path, p), params=p)
 
@@ -56,8 +66,13 @@ def terrain(plant: PlantSetup, seed: int) -> Terrain:
     rng = np.random.default_rng(seed + 1000)
     k = 2 * np.pi / np.array(TERRAIN_WAVELENGTHS_M)  # wavenumbers [rad/m]
     ph = rng.uniform(0, 2 * np.pi, 3)
-    return SumOfSinesGround(plant.terrain_amplitude_m / 3.0, tuple(float(x) for x in k),
-                            tuple(float(x) for x in ph), ramp_start_m=-0.2, ramp_length_m=1.0)
+    return SumOfSinesGround(
+        plant.terrain_amplitude_m / 3.0,
+        tuple(float(x) for x in k),
+        tuple(float(x) for x in ph),
+        ramp_start_m=-0.2,
+        ramp_length_m=1.0,
+    )
 
 
 def sensor_config(disturbances: Disturbances) -> SensorSuiteConfig:
@@ -65,10 +80,13 @@ def sensor_config(disturbances: Disturbances) -> SensorSuiteConfig:
     base = default_sensor_config()
     if not disturbances.sensor_faults:
         return base
-    faults = (FaultConfig("ir_front", "dropout", 1.0, 1.2), FaultConfig("ir_rear", "dropout", 1.0, 1.2),
-              FaultConfig("ir_front", "spike", 0.0, math.inf, magnitude=0.5, probability=0.02),
-              FaultConfig("ir_rear", "spike", 0.0, math.inf, magnitude=0.5, probability=0.02),
-              FaultConfig("gyro", "bias_step", 2.0, math.inf, magnitude=math.radians(2.0), axis=1))
+    faults = (
+        FaultConfig("ir_front", "dropout", 1.0, 1.2),
+        FaultConfig("ir_rear", "dropout", 1.0, 1.2),
+        FaultConfig("ir_front", "spike", 0.0, math.inf, magnitude=0.5, probability=0.02),
+        FaultConfig("ir_rear", "spike", 0.0, math.inf, magnitude=0.5, probability=0.02),
+        FaultConfig("gyro", "bias_step", 2.0, math.inf, magnitude=math.radians(2.0), axis=1),
+    )
     return replace(base, faults=faults)
 
 
@@ -119,14 +137,17 @@ def build_experiment(config: ExperimentConfig, backend_factory: BackendFactory |
     """
     c = config.controller
     ctl = Controller(c)
-    sim_cfg = SimConfig(sensors=sensor_config(config.disturbances), keep_truth_log=False,
-                        initial=TouchdownCondition(speed_m_per_s=c.speed_m_per_s, alpha_rad=c.alpha_rad,
-                                                   beta_rad=c.beta_rad))
+    sim_cfg = SimConfig(
+        sensors=sensor_config(config.disturbances),
+        keep_truth_log=False,
+        initial=TouchdownCondition(speed_m_per_s=c.speed_m_per_s, alpha_rad=c.alpha_rad, beta_rad=c.beta_rad),
+    )
     factory = backend_factory or SimBackend
     backend = factory(sim_cfg, robot=plant_robot(config.plant), terrain=terrain(config.plant, config.seed))
     max_time = config.max_time_s or (config.strides * ctl.nominal_entry.period_s * 2.5 + 1.0)
     n_ticks = int(math.ceil(max_time / backend.control_period_s))
     d = config.disturbances
     pushes = PushSchedule(d.push_impulse_ns, max_time, config.seed) if d.pushes else None
-    return Experiment(config=config, controller=ctl, backend=backend, max_time_s=max_time, n_ticks=n_ticks,
-                      pushes=pushes)
+    return Experiment(
+        config=config, controller=ctl, backend=backend, max_time_s=max_time, n_ticks=n_ticks, pushes=pushes
+    )

@@ -76,7 +76,7 @@ class MotorParams:
     @property
     def reflected_inertia_kg_m2(self) -> float:
         """Rotor inertia seen at the joint, N^2 J_rotor [kg m^2]."""
-        return self.gear_ratio ** 2 * self.rotor_inertia_kg_m2
+        return self.gear_ratio**2 * self.rotor_inertia_kg_m2
 
     @property
     def no_load_speed_rad_per_s(self) -> float:
@@ -96,7 +96,7 @@ class MotorParams:
     def short_circuit_damping_nms_per_rad(self) -> float:
         """Joint damping when the driver holds 0 V (windings shorted), eta N^2 k_t^2 / R [N m s/rad]."""
         kt = self.torque_constant_nm_per_a
-        return self.gear_efficiency * self.gear_ratio ** 2 * kt * kt / self.terminal_resistance_ohm
+        return self.gear_efficiency * self.gear_ratio**2 * kt * kt / self.terminal_resistance_ohm
 
     def torque_nm(self, volts: float, joint_rate_rad_per_s: float) -> tuple[float, float]:
         """(joint torque [N m], current [A]) for a terminal voltage command [V] and joint speed [rad/s].
@@ -132,4 +132,3 @@ def leg_rim_speed_at_half_no_load_m_per_s(motor: MotorParams, rim_radius_m: floa
 
 
 __all__ = ["MotorParams", "HIP_MOTOR", "TAIL_MOTOR", "rotor_armature", "leg_rim_speed_at_half_no_load_m_per_s"]
-

@@ -155,6 +155,5 @@ def ir_valid_code_range(cfg: IrConfig, adc: AdcConfig) -> tuple[int, int]:
 def ir_range_sigma_m(distance_m: float, cfg: IrConfig, adc: AdcConfig) -> float:
     """Standard deviation of one reading in distance [m] at ``distance_m``: output noise and ADC quantisation
     (LSB^2 / 12) mapped through the local slope of the characteristic."""
-    var_v = cfg.noise_v ** 2 + adc.lsb_v ** 2 / 12.0
+    var_v = cfg.noise_v**2 + adc.lsb_v**2 / 12.0
     return math.sqrt(var_v) / abs(ir_slope_v_per_m(distance_m, cfg))
-

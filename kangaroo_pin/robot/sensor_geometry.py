@@ -72,13 +72,23 @@ def sensor_geometry_from_model(model=None) -> SensorGeometry:
     if base is not None:
         rot_body = np.asarray(base.rotation)
         if not np.allclose(rot_body.T @ rot_imu, np.eye(3), atol=1e-9):
-            raise EstimationError("the URDF's imu frame is rotated relative to the body; the pitch filter assumes "
-                                  "IMU axes = body axes (gyro y = pitch rate)")
+            raise EstimationError(
+                "the URDF's imu frame is rotated relative to the body; the pitch filter assumes "
+                "IMU axes = body axes (gyro y = pitch rate)"
+            )
     lx, lz, bx, bz = [], [], [], []
     for name in IR_SENSORS:
         pl = model.frame_placement(q, name)
         r = rot_imu.T @ (np.asarray(pl.translation) - np.asarray(imu.translation))
         u = rot_imu.T @ np.asarray(pl.rotation)[:, 0]
-        lx.append(r[0]); lz.append(r[2]); bx.append(u[0]); bz.append(u[2])
-    return SensorGeometry(names=IR_SENSORS, lever_arm_x_m=np.array(lx), lever_arm_z_m=np.array(lz),
-                          beam_x=np.array(bx), beam_z=np.array(bz))
+        lx.append(r[0])
+        lz.append(r[2])
+        bx.append(u[0])
+        bz.append(u[2])
+    return SensorGeometry(
+        names=IR_SENSORS,
+        lever_arm_x_m=np.array(lx),
+        lever_arm_z_m=np.array(lz),
+        beam_x=np.array(bx),
+        beam_z=np.array(bz),
+    )

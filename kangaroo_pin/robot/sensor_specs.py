@@ -66,10 +66,16 @@ class ImuConfig:
         check_range("ImuConfig.bandwidth_hz", self.bandwidth_hz, 0.0, 1e5, "Hz", low_open=True)
         for name in ("gyro_range_rad_per_s", "accel_range_m_per_s2"):
             check_range(f"ImuConfig.{name}", getattr(self, name), 0.0, 1e4, low_open=True)
-        for name in ("gyro_noise_density_rad_per_s_rthz", "gyro_lsb_rad_per_s", "gyro_initial_bias_std_rad_per_s",
-                     "gyro_bias_random_walk_rad_per_s_rts", "accel_noise_density_m_per_s2_rthz",
-                     "accel_lsb_m_per_s2", "accel_initial_bias_std_m_per_s2",
-                     "accel_bias_random_walk_m_per_s2_rts"):
+        for name in (
+            "gyro_noise_density_rad_per_s_rthz",
+            "gyro_lsb_rad_per_s",
+            "gyro_initial_bias_std_rad_per_s",
+            "gyro_bias_random_walk_rad_per_s_rts",
+            "accel_noise_density_m_per_s2_rthz",
+            "accel_lsb_m_per_s2",
+            "accel_initial_bias_std_m_per_s2",
+            "accel_bias_random_walk_m_per_s2_rts",
+        ):
             check_range(f"ImuConfig.{name}", getattr(self, name), 0.0, 100.0)
 
     @property

@@ -30,9 +30,25 @@ from kangaroo_pin.rslip.stride import (
     validate_touchdown,
 )
 
-__all__ = ["stride", "StrideResult", "FailureCause", "touchdown_state", "validate_touchdown", "beta_range_rad",
-           "default_step_s", "next_alpha", "find_fixed_points", "FixedPoint", "MapPoint", "return_map_eigenvalue",
-           "eigenvalue_step_study", "basin_of_attraction", "BasinResult", "fixed_point_map", "plot_fixed_point_map"]
+__all__ = [
+    "stride",
+    "StrideResult",
+    "FailureCause",
+    "touchdown_state",
+    "validate_touchdown",
+    "beta_range_rad",
+    "default_step_s",
+    "next_alpha",
+    "find_fixed_points",
+    "FixedPoint",
+    "MapPoint",
+    "return_map_eigenvalue",
+    "eigenvalue_step_study",
+    "basin_of_attraction",
+    "BasinResult",
+    "fixed_point_map",
+    "plot_fixed_point_map",
+]
 
 
 def __getattr__(name: str):  # lazy: matplotlib only when plotting

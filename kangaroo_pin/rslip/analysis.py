@@ -29,8 +29,18 @@ from kangaroo_pin.rslip.stride import (
     validate_touchdown,
 )
 
-__all__ = ["FixedPoint", "MapPoint", "BasinResult", "next_alpha", "find_fixed_points", "return_map_eigenvalue",
-           "eigenvalue_step_study", "basin_of_attraction", "fixed_point_map", "DEFAULT_ALPHA_GRID_RAD"]
+__all__ = [
+    "FixedPoint",
+    "MapPoint",
+    "BasinResult",
+    "next_alpha",
+    "find_fixed_points",
+    "return_map_eigenvalue",
+    "eigenvalue_step_study",
+    "basin_of_attraction",
+    "fixed_point_map",
+    "DEFAULT_ALPHA_GRID_RAD",
+]
 
 DEFAULT_ALPHA_GRID_RAD: np.ndarray = np.radians(np.arange(0.25, 90.0, 0.5))
 """Coarse alpha grid for bracketing fixed points (0.5 deg spacing) [rad]."""
@@ -81,8 +91,9 @@ class BasinResult:
 class _Map:
     """alpha -> alpha_next at fixed (speed, beta), compiled kernels underneath."""
 
-    def __init__(self, speed: float, beta: float, params: RSlipParams, step_s: float | None,
-                 max_stance_time_s: float) -> None:
+    def __init__(
+        self, speed: float, beta: float, params: RSlipParams, step_s: float | None, max_stance_time_s: float
+    ) -> None:
         self.speed = float(speed)
         self.beta = float(beta)
         self.p = param_vector(params, beta)
@@ -96,34 +107,51 @@ class _Map:
         return float(res[1]) if res[0] == 0 else math.nan
 
     def scan(self, alphas: np.ndarray) -> np.ndarray:
-        return _int.alpha_scan(self.speed, np.ascontiguousarray(alphas, dtype=float), self.beta, self.p, self.h,
-                               self.tmax)
+        return _int.alpha_scan(
+            self.speed, np.ascontiguousarray(alphas, dtype=float), self.beta, self.p, self.h, self.tmax
+        )
 
 
-def next_alpha(speed_m_per_s: float, alpha_rad: float, beta_rad: float, params: RSlipParams | None = None, *,
-               step_s: float | None = None) -> float:
+def next_alpha(
+    speed_m_per_s: float,
+    alpha_rad: float,
+    beta_rad: float,
+    params: RSlipParams | None = None,
+    *,
+    step_s: float | None = None,
+) -> float:
     """alpha_next of one stride [rad] (NaN if the stride fails)."""
     params = params if params is not None else DEFAULT_PARAMS
     validate_touchdown(speed_m_per_s, alpha_rad, beta_rad, params)
     return _Map(speed_m_per_s, beta_rad, params, step_s, DEFAULT_MAX_STANCE_TIME_S)(alpha_rad)
 
 
-def return_map_eigenvalue(speed_m_per_s: float, alpha_rad: float, beta_rad: float,
-                          params: RSlipParams | None = None, *, step_rad: float = DEFAULT_EIGEN_STEP_RAD,
-                          step_s: float | None = None) -> float:
+def return_map_eigenvalue(
+    speed_m_per_s: float,
+    alpha_rad: float,
+    beta_rad: float,
+    params: RSlipParams | None = None,
+    *,
+    step_rad: float = DEFAULT_EIGEN_STEP_RAD,
+    step_s: float | None = None,
+) -> float:
     """d alpha_next / d alpha at alpha by central difference with half step step_rad [-] (NaN if a stride fails)."""
     params = params if params is not None else DEFAULT_PARAMS
     f = _Map(speed_m_per_s, beta_rad, params, step_s, DEFAULT_MAX_STANCE_TIME_S)
     return (f(alpha_rad + step_rad) - f(alpha_rad - step_rad)) / (2.0 * step_rad)
 
 
-def eigenvalue_step_study(speed_m_per_s: float, alpha_rad: float, beta_rad: float,
-                          params: RSlipParams | None = None,
-                          steps_rad: Sequence[float] = (1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 3e-5, 1e-5, 3e-6, 1e-6, 1e-7),
-                          ) -> list[tuple[float, float]]:
+def eigenvalue_step_study(
+    speed_m_per_s: float,
+    alpha_rad: float,
+    beta_rad: float,
+    params: RSlipParams | None = None,
+    steps_rad: Sequence[float] = (1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 3e-5, 1e-5, 3e-6, 1e-6, 1e-7),
+) -> list[tuple[float, float]]:
     """(step, eigenvalue) for a range of finite-difference steps: shows where the eigenvalue has converged."""
-    return [(float(s), return_map_eigenvalue(speed_m_per_s, alpha_rad, beta_rad, params, step_rad=s))
-            for s in steps_rad]
+    return [
+        (float(s), return_map_eigenvalue(speed_m_per_s, alpha_rad, beta_rad, params, step_rad=s)) for s in steps_rad
+    ]
 
 
 def _fixed_points(f: _Map, params: RSlipParams, alpha_grid: np.ndarray, xtol: float) -> list[FixedPoint]:
@@ -138,8 +166,13 @@ def _fixed_points(f: _Map, params: RSlipParams, alpha_grid: np.ndarray, xtol: fl
             continue  # counted already
         lo, hi = float(alpha_grid[i]), float(alpha_grid[i + 1])
         try:
-            root = lo if d0 == 0.0 else hi if d1 == 0.0 else brentq(lambda a: f(a) - a, lo, hi, xtol=xtol,
-                                                                          rtol=1e-15, maxiter=200)
+            root = (
+                lo
+                if d0 == 0.0
+                else hi
+                if d1 == 0.0
+                else brentq(lambda a: f(a) - a, lo, hi, xtol=xtol, rtol=1e-15, maxiter=200)
+            )
         except ValueError:  # a failure (NaN) inside the bracket
             continue
         resid = f(root) - root
@@ -147,14 +180,28 @@ def _fixed_points(f: _Map, params: RSlipParams, alpha_grid: np.ndarray, xtol: fl
             continue  # a jump, not a root
         h = DEFAULT_EIGEN_STEP_RAD
         lam = (f(root + h) - f(root - h)) / (2.0 * h)
-        out.append(FixedPoint(speed_m_per_s=f.speed, beta_rad=f.beta, alpha_rad=root, eigenvalue=lam,
-                              stable=bool(abs(lam) < 1.0), residual_rad=resid))
+        out.append(
+            FixedPoint(
+                speed_m_per_s=f.speed,
+                beta_rad=f.beta,
+                alpha_rad=root,
+                eigenvalue=lam,
+                stable=bool(abs(lam) < 1.0),
+                residual_rad=resid,
+            )
+        )
     return out
 
 
-def find_fixed_points(speed_m_per_s: float, beta_rad: float, params: RSlipParams | None = None, *,
-                      alpha_grid_rad: np.ndarray | None = None, xtol_rad: float = 1e-13,
-                      step_s: float | None = None) -> list[FixedPoint]:
+def find_fixed_points(
+    speed_m_per_s: float,
+    beta_rad: float,
+    params: RSlipParams | None = None,
+    *,
+    alpha_grid_rad: np.ndarray | None = None,
+    xtol_rad: float = 1e-13,
+    step_s: float | None = None,
+) -> list[FixedPoint]:
     """All fixed points alpha* of the return map at (V_amp, beta) on alpha in (0, pi/2), with their stability.
 
     Args:
@@ -170,9 +217,16 @@ def find_fixed_points(speed_m_per_s: float, beta_rad: float, params: RSlipParams
     return _fixed_points(f, params, grid, xtol_rad)
 
 
-def basin_of_attraction(speed_m_per_s: float, beta_rad: float, alpha0_rad: Iterable[float],
-                        params: RSlipParams | None = None, *, n_strides: int = 50,
-                        target_alpha_rad: float = math.nan, tol_rad: float = 1e-6) -> BasinResult:
+def basin_of_attraction(
+    speed_m_per_s: float,
+    beta_rad: float,
+    alpha0_rad: Iterable[float],
+    params: RSlipParams | None = None,
+    *,
+    n_strides: int = 50,
+    target_alpha_rad: float = math.nan,
+    tol_rad: float = 1e-6,
+) -> BasinResult:
     """Iterate up to n_strides strides from each initial alpha and report where they end.
 
     A start is in the basin of the target fixed point if every stride succeeds and the last alpha is within
@@ -195,13 +249,22 @@ def basin_of_attraction(speed_m_per_s: float, beta_rad: float, alpha0_rad: Itera
             survived[i] += 1
         final[i] = cur
     converged = (survived == n_strides) & (np.abs(final - target_alpha_rad) < tol_rad)
-    return BasinResult(alpha0_rad=a0, final_alpha_rad=final, strides_survived=survived, converged=converged,
-                       target_alpha_rad=float(target_alpha_rad))
+    return BasinResult(
+        alpha0_rad=a0,
+        final_alpha_rad=final,
+        strides_survived=survived,
+        converged=converged,
+        target_alpha_rad=float(target_alpha_rad),
+    )
 
 
-def fixed_point_map(speeds_m_per_s: Sequence[float], betas_rad: Sequence[float] | None = None,
-                    params: RSlipParams | None = None, *,
-                    progress: Callable[[Iterable], Iterable] | None = None) -> list[FixedPoint]:
+def fixed_point_map(
+    speeds_m_per_s: Sequence[float],
+    betas_rad: Sequence[float] | None = None,
+    params: RSlipParams | None = None,
+    *,
+    progress: Callable[[Iterable], Iterable] | None = None,
+) -> list[FixedPoint]:
     """Fig. 3: fixed points over (alpha, beta) for each touchdown speed.
 
     Args:

@@ -28,8 +28,17 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["jacobian", "mass_matrix", "generalised_rhs", "accelerations", "leg_force", "com_position",
-           "com_velocity", "energy", "jacobian_det"]
+__all__ = [
+    "jacobian",
+    "mass_matrix",
+    "generalised_rhs",
+    "accelerations",
+    "leg_force",
+    "com_position",
+    "com_velocity",
+    "energy",
+    "jacobian_det",
+]
 
 
 @njit(cache=True)
@@ -78,8 +87,9 @@ def _jdot_qdot(theta: float, phi: float, thd: float, phd: float, r: float, l_bar
 
 
 @njit(cache=True)
-def generalised_rhs(theta: float, phi: float, thd: float, phd: float, m: float, r: float, l_bar: float,
-                    k: float, g: float, phi0: float) -> np.ndarray:
+def generalised_rhs(
+    theta: float, phi: float, thd: float, phd: float, m: float, r: float, l_bar: float, k: float, g: float, phi0: float
+) -> np.ndarray:
     """c(q, qdot) of Eq. (4): -m J^T Jdot qdot - dV/dq [N m]."""
     j = jacobian(theta, phi, r, l_bar)
     ax, az = _jdot_qdot(theta, phi, thd, phd, r, l_bar)
@@ -104,8 +114,9 @@ def leg_force(theta: float, phi: float, r: float, l_bar: float, k: float, phi0: 
 
 
 @njit(cache=True)
-def accelerations(theta: float, phi: float, thd: float, phd: float, m: float, r: float, l_bar: float,
-                  k: float, g: float, phi0: float) -> tuple:
+def accelerations(
+    theta: float, phi: float, thd: float, phd: float, m: float, r: float, l_bar: float, k: float, g: float, phi0: float
+) -> tuple:
     """(theta_ddot, phi_ddot) [rad/s^2] of the stance phase."""
     s = math.sin(phi - theta)
     c = math.cos(phi - theta)
@@ -144,8 +155,9 @@ def com_velocity(theta: float, phi: float, thd: float, phd: float, r: float, l_b
 
 
 @njit(cache=True)
-def energy(theta: float, phi: float, thd: float, phd: float, m: float, r: float, l_bar: float, k: float,
-           g: float, phi0: float) -> float:
+def energy(
+    theta: float, phi: float, thd: float, phd: float, m: float, r: float, l_bar: float, k: float, g: float, phi0: float
+) -> float:
     """Total energy T + V of the stance phase [J]."""
     vx, vz = com_velocity(theta, phi, thd, phd, r, l_bar)
     z = r + r * math.sin(phi - theta) + l_bar * math.sin(theta)

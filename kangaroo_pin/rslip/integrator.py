@@ -59,8 +59,19 @@ MAX_STEPS = 200000
 
 
 # indices of the stance kernel's output vector
-(OUT_STATUS, OUT_T, OUT_THETA, OUT_PHI, OUT_THD, OUT_PHD, OUT_MIN_FZ, OUT_MAX_FZ, OUT_MIN_Z, OUT_NSTEPS,
- OUT_MIN_DET) = range(11)
+(
+    OUT_STATUS,
+    OUT_T,
+    OUT_THETA,
+    OUT_PHI,
+    OUT_THD,
+    OUT_PHD,
+    OUT_MIN_FZ,
+    OUT_MAX_FZ,
+    OUT_MIN_Z,
+    OUT_NSTEPS,
+    OUT_MIN_DET,
+) = range(11)
 N_OUT = 11
 
 
@@ -77,7 +88,7 @@ def _step(y: np.ndarray, h: float, p: np.ndarray, work: np.ndarray) -> np.ndarra
 
 # Dormand-Prince 8(5,3) tableau (the 12-stage 8th-order solution of DOP853), taken from scipy so the numbers are
 # not retyped. Used as a fixed-step 8th-order Runge-Kutta method; the embedded error estimates are not needed.
-RK8_A = np.ascontiguousarray(_dop.A[:_dop.N_STAGES, :_dop.N_STAGES], dtype=np.float64)
+RK8_A = np.ascontiguousarray(_dop.A[: _dop.N_STAGES, : _dop.N_STAGES], dtype=np.float64)
 RK8_B = np.ascontiguousarray(_dop.B, dtype=np.float64)
 N_STAGES = int(_dop.N_STAGES)
 
@@ -124,8 +135,9 @@ def _rk8(t0: float, f0: float, w0: float, g0: float, h: float, p: np.ndarray, wo
 
 
 @njit(cache=True)
-def _locate(y: np.ndarray, h: float, p: np.ndarray, sgn: float, work: np.ndarray, phi_end: float,
-            phid_end: float) -> tuple:
+def _locate(
+    y: np.ndarray, h: float, p: np.ndarray, sgn: float, work: np.ndarray, phi_end: float, phid_end: float
+) -> tuple:
     """Step length hs in (0, h] from state y at which sgn * (phi - phi0) = 0, and the state there.
 
     The root is that of the integrator's own solution (one step of length hs from y): a cubic Hermite guess from
@@ -191,8 +203,19 @@ def _leg_kinematics(theta: float, phi: float, r: float, l_bar: float) -> tuple:
 
 
 @njit(cache=True)
-def _accepted_step_status(stats: np.ndarray, z: float, det: float, det0: float, vx: float, j00: float, k: float,
-                          phi_rest_offset: float, r: float, l_bar: float, fz_tol: float) -> int:
+def _accepted_step_status(
+    stats: np.ndarray,
+    z: float,
+    det: float,
+    det0: float,
+    vx: float,
+    j00: float,
+    k: float,
+    phi_rest_offset: float,
+    r: float,
+    l_bar: float,
+    fz_tol: float,
+) -> int:
     """The failure checks at an accepted step: a status code, or -1 to go on.
 
     stats (4,) is updated in place, in the order of the checks: min vertical ground force [N], max vertical
@@ -219,8 +242,9 @@ def _accepted_step_status(stats: np.ndarray, z: float, det: float, det0: float, 
 
 
 @njit(cache=True)
-def _stance_output(status: int, t: float, y: tuple, stats: np.ndarray, n_steps: int, r: float,
-                   l_bar: float) -> np.ndarray:
+def _stance_output(
+    status: int, t: float, y: tuple, stats: np.ndarray, n_steps: int, r: float, l_bar: float
+) -> np.ndarray:
     """The stance kernel's output vector (see the OUT_* indices)."""
     out = np.zeros(N_OUT)
     out[OUT_STATUS] = status

@@ -28,10 +28,23 @@ def plot_fixed_point_map(points: Sequence[FixedPoint], out_path: str | Path, *, 
         pts = [p for p in points if p.speed_m_per_s == v]
         st = [p for p in pts if p.stable]
         un = [p for p in pts if not p.stable]
-        ax.plot([math.degrees(p.alpha_rad) for p in st], [math.degrees(p.beta_rad) for p in st], "o", color=c,
-                markersize=4, label=f"{v:g} m/s stable")
-        ax.plot([math.degrees(p.alpha_rad) for p in un], [math.degrees(p.beta_rad) for p in un], "o", color=c,
-                markerfacecolor="none", markersize=4, label=f"{v:g} m/s unstable")
+        ax.plot(
+            [math.degrees(p.alpha_rad) for p in st],
+            [math.degrees(p.beta_rad) for p in st],
+            "o",
+            color=c,
+            markersize=4,
+            label=f"{v:g} m/s stable",
+        )
+        ax.plot(
+            [math.degrees(p.alpha_rad) for p in un],
+            [math.degrees(p.beta_rad) for p in un],
+            "o",
+            color=c,
+            markerfacecolor="none",
+            markersize=4,
+            label=f"{v:g} m/s unstable",
+        )
     ax.set_xlabel("touchdown velocity angle alpha [deg]")
     ax.set_ylabel("landing angle beta [deg]")
     ax.set_xlim(0, 90)

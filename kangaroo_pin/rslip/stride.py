@@ -28,8 +28,16 @@ from kangaroo_pin.params import RSlipParams
 from kangaroo_pin.robot.conventions import rslip_theta0_rad
 from kangaroo_pin.rslip import integrator as _int
 
-__all__ = ["FailureCause", "StrideResult", "stride", "touchdown_state", "default_step_s", "param_vector",
-           "beta_range_rad", "DEFAULT_PARAMS"]
+__all__ = [
+    "FailureCause",
+    "StrideResult",
+    "stride",
+    "touchdown_state",
+    "default_step_s",
+    "param_vector",
+    "beta_range_rad",
+    "DEFAULT_PARAMS",
+]
 
 DEFAULT_PARAMS: RSlipParams = RSlipParams()
 """Table I with the virtual leg of both legs in parallel (2 x 16.2 N·m/rad)."""
@@ -164,8 +172,15 @@ def validate_touchdown(speed_m_per_s: float, alpha_rad: float, beta_rad: float, 
     """Raise ParameterError (naming the valid range) for an impossible touchdown condition."""
     check_range("speed_m_per_s (V_amp)", speed_m_per_s, 0.0, 100.0, "m/s", low_open=True)
     try:
-        check_range("alpha_rad (touchdown velocity angle below the horizontal)", alpha_rad, 0.0, 0.5 * math.pi,
-                    "rad", low_open=True, high_open=True)
+        check_range(
+            "alpha_rad (touchdown velocity angle below the horizontal)",
+            alpha_rad,
+            0.0,
+            0.5 * math.pi,
+            "rad",
+            low_open=True,
+            high_open=True,
+        )
     except ParameterError as exc:
         raise ParameterError(f"{exc} (= (0, 90) deg; got {math.degrees(float(alpha_rad)):.4g} deg)") from None
     lo, hi = beta_range_rad(params)
@@ -182,31 +197,53 @@ def validate_touchdown(speed_m_per_s: float, alpha_rad: float, beta_rad: float, 
 def param_vector(params: RSlipParams, beta_rad: float) -> np.ndarray:
     """The compiled kernels' parameter vector (m, r, l_bar, K, g, phi0, theta0)."""
     theta0 = rslip_theta0_rad(beta_rad, params.zeta_rad)
-    return np.array([params.mass_kg, params.rim_radius_m, params.l_bar_m, params.stiffness_nm_per_rad,
-                     params.gravity_m_per_s2, params.phi0_rad, theta0])
+    return np.array(
+        [
+            params.mass_kg,
+            params.rim_radius_m,
+            params.l_bar_m,
+            params.stiffness_nm_per_rad,
+            params.gravity_m_per_s2,
+            params.phi0_rad,
+            theta0,
+        ]
+    )
 
 
 def default_step_s(params: RSlipParams) -> float:
     """The integration step used unless the caller gives one [s]."""
-    tau = min(math.sqrt(params.mass_kg * params.rim_radius_m ** 2 / params.stiffness_nm_per_rad),
-              math.sqrt(params.rim_radius_m / params.gravity_m_per_s2))
+    tau = min(
+        math.sqrt(params.mass_kg * params.rim_radius_m**2 / params.stiffness_nm_per_rad),
+        math.sqrt(params.rim_radius_m / params.gravity_m_per_s2),
+    )
     return tau / DEFAULT_STEPS_PER_TAU
 
 
-def touchdown_state(speed_m_per_s: float, alpha_rad: float, beta_rad: float,
-                    params: RSlipParams | None = None) -> np.ndarray:
+def touchdown_state(
+    speed_m_per_s: float, alpha_rad: float, beta_rad: float, params: RSlipParams | None = None
+) -> np.ndarray:
     """(theta, phi, theta_dot, phi_dot) at touchdown [rad, rad/s]; the spring is at rest."""
     params = params if params is not None else DEFAULT_PARAMS
     validate_touchdown(speed_m_per_s, alpha_rad, beta_rad, params)
     theta0 = rslip_theta0_rad(beta_rad, params.zeta_rad)
-    thd, phd = _int.touchdown_rates(speed_m_per_s, alpha_rad, theta0, params.phi0_rad, params.rim_radius_m,
-                                    params.l_bar_m)
+    thd, phd = _int.touchdown_rates(
+        speed_m_per_s, alpha_rad, theta0, params.phi0_rad, params.rim_radius_m, params.l_bar_m
+    )
     return np.array([theta0, params.phi0_rad, thd, phd])
 
 
-def stride(speed_m_per_s: float, alpha_rad: float, beta_rad: float, params: RSlipParams | None = None, *,
-           history: bool = True, history_points: int | None = None, step_s: float | None = None,
-           max_stance_time_s: float = DEFAULT_MAX_STANCE_TIME_S, raise_on_failure: bool = False) -> StrideResult:
+def stride(
+    speed_m_per_s: float,
+    alpha_rad: float,
+    beta_rad: float,
+    params: RSlipParams | None = None,
+    *,
+    history: bool = True,
+    history_points: int | None = None,
+    step_s: float | None = None,
+    max_stance_time_s: float = DEFAULT_MAX_STANCE_TIME_S,
+    raise_on_failure: bool = False,
+) -> StrideResult:
     """Simulate one stride from the touchdown condition (V_amp, alpha, beta).
 
     Args:
@@ -226,14 +263,16 @@ def stride(speed_m_per_s: float, alpha_rad: float, beta_rad: float, params: RSli
     h = default_step_s(params) if step_s is None else check_range("step_s", step_s, 0.0, 0.1, "s", low_open=True)
     p = param_vector(params, beta_rad)
     r = params.rim_radius_m
-    res = _int.next_touchdown_kernel(float(speed_m_per_s), float(alpha_rad), float(beta_rad), p, h,
-                                     float(max_stance_time_s))
+    res = _int.next_touchdown_kernel(
+        float(speed_m_per_s), float(alpha_rad), float(beta_rad), p, h, float(max_stance_time_s)
+    )
     cause = _STATUS_TO_CAUSE[int(res[0])]
     t_st = float(res[3])
     theta0 = p[6]
     theta_lo, phi_lo = float(res[11]), float(res[12])
     lifted = cause in (FailureCause.NONE, FailureCause.NEXT_TOUCHDOWN_NOT_REACHED) or (
-        cause is FailureCause.MOTION_REVERSED and math.isfinite(res[5]))
+        cause is FailureCause.MOTION_REVERSED and math.isfinite(res[5])
+    )
     nan = math.nan
     if lifted:
         x_lo, z_lo, vx, vz = (float(v) for v in res[5:9])
@@ -273,17 +312,32 @@ def stride(speed_m_per_s: float, alpha_rad: float, beta_rad: float, params: RSli
             hist["flight_com_x_m"] = x_lo + vx * tf
             hist["flight_com_z_m"] = z_lo + vz * tf - 0.5 * params.gravity_m_per_s2 * tf * tf
     result = StrideResult(
-        speed_m_per_s=float(speed_m_per_s), alpha_rad=float(alpha_rad), beta_rad=float(beta_rad), cause=cause,
-        stance_time_s=t_st, flight_time_s=t_f, liftoff_angle_rad=liftoff_angle, apex_height_m=apex,
-        period_s=period, stride_length_m=length, mean_forward_speed_m_per_s=mean_speed, next_speed_m_per_s=v_next,
-        next_alpha_rad=a_next, liftoff_velocity_m_per_s=(vx, vz), min_ground_force_n=float(res[9]),
-        max_ground_force_n=float(res[10]), rim_roll_rad=roll, arc_margin_rad=arc_margin, **hist)
+        speed_m_per_s=float(speed_m_per_s),
+        alpha_rad=float(alpha_rad),
+        beta_rad=float(beta_rad),
+        cause=cause,
+        stance_time_s=t_st,
+        flight_time_s=t_f,
+        liftoff_angle_rad=liftoff_angle,
+        apex_height_m=apex,
+        period_s=period,
+        stride_length_m=length,
+        mean_forward_speed_m_per_s=mean_speed,
+        next_speed_m_per_s=v_next,
+        next_alpha_rad=a_next,
+        liftoff_velocity_m_per_s=(vx, vz),
+        min_ground_force_n=float(res[9]),
+        max_ground_force_n=float(res[10]),
+        rim_roll_rad=roll,
+        arc_margin_rad=arc_margin,
+        **hist,
+    )
     if raise_on_failure and not result.ok:
         exc = StrideFailure(
             f"stride from V_amp = {speed_m_per_s} m/s, alpha = {math.degrees(alpha_rad):.4f} deg, beta = "
-            f"{math.degrees(beta_rad):.4f} deg failed: {cause.value} (after {t_st:.4g} s of stance)")
+            f"{math.degrees(beta_rad):.4f} deg failed: {cause.value} (after {t_st:.4g} s of stance)"
+        )
         exc.cause = cause  # type: ignore[attr-defined]
         exc.result = result  # type: ignore[attr-defined]
         raise exc
     return result
-

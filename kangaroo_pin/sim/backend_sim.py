@@ -93,8 +93,10 @@ class SimConfig:
         check_range("control_period_s", self.control_period_s, 0.0, 1.0, "s", low_open=True)
         n = self.control_period_s / self.plant.dt_s
         if abs(n - round(n)) > 1e-9 or round(n) < 1:
-            raise ParameterError(f"control_period_s = {self.control_period_s} s must be a whole multiple of the "
-                                 f"physics step dt_s = {self.plant.dt_s} s")
+            raise ParameterError(
+                f"control_period_s = {self.control_period_s} s must be a whole multiple of the "
+                f"physics step dt_s = {self.plant.dt_s} s"
+            )
 
 
 class SimBackend:
@@ -110,10 +112,14 @@ class SimBackend:
         truth_callback: called with each tick's TruthSample (e.g. a logger).
     """
 
-    def __init__(self, config: SimConfig | None = None, robot: KangarooModel | None = None,
-                 terrain: Terrain | None = None,
-                 sensor_suite_factory: SensorSuiteFactory | None = None,
-                 truth_callback: Callable[[TruthSample], None] | None = None) -> None:
+    def __init__(
+        self,
+        config: SimConfig | None = None,
+        robot: KangarooModel | None = None,
+        terrain: Terrain | None = None,
+        sensor_suite_factory: SensorSuiteFactory | None = None,
+        truth_callback: Callable[[TruthSample], None] | None = None,
+    ) -> None:
         self.config = config or SimConfig()
         self.robot = robot or load_robot()
         self.terrain = terrain or FlatGround()
@@ -207,11 +213,19 @@ class SimBackend:
         ranges = {}
         for name, fid in zip(IR_FRAMES, self._fid_ir):
             P = pin.updateFramePlacement(m, d, fid)
-            ranges[name] = float(self.terrain.ray_distance_m(np.array(P.translation), np.array(P.rotation[:, 0]),
-                                                             self.config.ir_max_range_m))
+            ranges[name] = float(
+                self.terrain.ray_distance_m(
+                    np.array(P.translation), np.array(P.rotation[:, 0]), self.config.ir_max_range_m
+                )
+            )
         angles = {j: float(plant.q[i]) for j, i in zip(ACTUATED_JOINTS, self._q_act)}
-        return SensorTruth(t_s=plant.t, gyro_true_rad_per_s=gyro, specific_force_true_m_per_s2=f_spec,
-                           ir_range_true_m=ranges, joint_angles_rad=angles)
+        return SensorTruth(
+            t_s=plant.t,
+            gyro_true_rad_per_s=gyro,
+            specific_force_true_m_per_s2=f_spec,
+            ir_range_true_m=ranges,
+            joint_angles_rad=angles,
+        )
 
     @property
     def truth(self) -> TruthSample | None:
@@ -237,8 +251,16 @@ class SimBackend:
         else:  # free-flyer root: position, and the pitch of the base's orientation (roll-pitch-yaw)
             x, z = float(q[0]), float(q[2])
             pitch = float(pin.rpy.matrixToRpy(pin.Quaternion(q[3:7]).toRotationMatrix())[1])
-        return TruthState(t_s=plant.t, x_m=x, z_m=z, pitch_rad=pitch, vx_m_per_s=float(plant.v[0]), q=q.copy(),
-                          v=plant.v.copy(), contact_active=plant.contact_active)
+        return TruthState(
+            t_s=plant.t,
+            x_m=x,
+            z_m=z,
+            pitch_rad=pitch,
+            vx_m_per_s=float(plant.v[0]),
+            q=q.copy(),
+            v=plant.v.copy(),
+            contact_active=plant.contact_active,
+        )
 
     def truth_detail(self) -> TruthDetail:
         """The plant's COM [m], contact candidates' points [m] (copies) and mechanical energy [J] now."""
@@ -274,4 +296,3 @@ class SimBackend:
 
 
 __all__ = ["SimBackend", "SimConfig", "default_sensor_config", "IR_FRAMES", "TruthState", "TruthDetail"]
-

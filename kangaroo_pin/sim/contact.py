@@ -32,7 +32,6 @@ reference agree; read this module to see what the kernels do. The reference cove
 row t2), which is the plant's default.
 """
 
-
 from __future__ import annotations
 
 import math
@@ -114,8 +113,9 @@ def _rim_angle(R: np.ndarray, n: np.ndarray, kind: int, psi_lo: float, psi_hi: f
     return min(max(psi, psi_lo), psi_hi) if kind == ARC else psi
 
 
-def candidate_geometry(model: pin.Model, data: pin.Data, candidates: ContactCandidates,
-                       terrain: Terrain) -> CandidateGeometry:
+def candidate_geometry(
+    model: pin.Model, data: pin.Data, candidates: ContactCandidates, terrain: Terrain
+) -> CandidateGeometry:
     """Points, normals, gaps and rows of every candidate; ``pin.computeJointJacobians(model, data, q)`` first."""
     n_c = len(candidates.names)
     points, normals = np.zeros((n_c, 3)), np.zeros((n_c, 3))
@@ -158,8 +158,16 @@ def planar_coulomb_impulse(W2: np.ndarray, b: np.ndarray, target_n: float, mu: f
     raise ParameterError("no Coulomb solution of a planar contact: the Delassus block is not positive definite")
 
 
-def solve_contact_impulses(W: np.ndarray, u_free: np.ndarray, n_contacts: int, target_n: np.ndarray,
-                           target_stop: np.ndarray, mu: float, max_sweeps: int, tol: float) -> np.ndarray:
+def solve_contact_impulses(
+    W: np.ndarray,
+    u_free: np.ndarray,
+    n_contacts: int,
+    target_n: np.ndarray,
+    target_stop: np.ndarray,
+    mu: float,
+    max_sweeps: int,
+    tol: float,
+) -> np.ndarray:
     """Impulses lambda (2 per contact (n, t), then 1 per one-sided stop) by projected Gauss-Seidel.
 
     Args:
@@ -183,9 +191,16 @@ def solve_contact_impulses(W: np.ndarray, u_free: np.ndarray, n_contacts: int, t
     return lam
 
 
-def reference_contact_step(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, tau: np.ndarray,
-                           candidates: ContactCandidates, scalars: StepScalars,
-                           terrain: Terrain) -> ContactStepResult:
+def reference_contact_step(
+    model: pin.Model,
+    data: pin.Data,
+    q: np.ndarray,
+    v: np.ndarray,
+    tau: np.ndarray,
+    candidates: ContactCandidates,
+    scalars: StepScalars,
+    terrain: Terrain,
+) -> ContactStepResult:
     """One semi-implicit contact step from (q, v) under generalised torques tau [N m], written plainly.
 
     v_free = v + dt ABA(q, v, tau); rows for the candidates within the margin (now or, at their current normal
@@ -215,12 +230,30 @@ def reference_contact_step(model: pin.Model, data: pin.Data, q: np.ndarray, v: n
         return ContactStepResult(q + dt * v_free, v_free, impulses, active)
     J = np.array(rows)
     Minv = pin.computeMinverse(model, data, q)
-    lam = solve_contact_impulses(J @ Minv @ J.T, J @ v_free, int(active.sum()), target_n, np.array(target_stop),
-                                 scalars.friction_coefficient, scalars.max_solver_sweeps, scalars.solver_tolerance)
+    lam = solve_contact_impulses(
+        J @ Minv @ J.T,
+        J @ v_free,
+        int(active.sum()),
+        target_n,
+        np.array(target_stop),
+        scalars.friction_coefficient,
+        scalars.max_solver_sweeps,
+        scalars.solver_tolerance,
+    )
     v_next = v_free + Minv @ J.T @ lam
-    impulses[active, :2] = lam[:2 * int(active.sum())].reshape(-1, 2)
+    impulses[active, :2] = lam[: 2 * int(active.sum())].reshape(-1, 2)
     return ContactStepResult(q + dt * v_next, v_next, impulses, active)
 
 
-__all__ = ["POINT", "ARC", "CIRCLE", "ContactCandidates", "CandidateGeometry", "ContactStepResult",
-           "candidate_geometry", "planar_coulomb_impulse", "solve_contact_impulses", "reference_contact_step"]
+__all__ = [
+    "POINT",
+    "ARC",
+    "CIRCLE",
+    "ContactCandidates",
+    "CandidateGeometry",
+    "ContactStepResult",
+    "candidate_geometry",
+    "planar_coulomb_impulse",
+    "solve_contact_impulses",
+    "reference_contact_step",
+]

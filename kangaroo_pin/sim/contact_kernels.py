@@ -83,8 +83,9 @@ class StepScalars:
     @classmethod
     def unpack(cls, P: np.ndarray) -> StepScalars:
         """The record of a packed array (integer fields converted back to int)."""
-        values: list[Any] = [int(x) if f.type in ("int", int) else float(x)
-                             for f, x in zip(fields(cls), P, strict=True)]
+        values: list[Any] = [
+            int(x) if f.type in ("int", int) else float(x) for f, x in zip(fields(cls), P, strict=True)
+        ]
         return cls(*values)
 
 
@@ -121,11 +122,27 @@ def anchor_abscissae(H: np.ndarray, cand_body: np.ndarray, cand_local: np.ndarra
 
 
 @numba.njit(cache=True)
-def contact_geometry(H: np.ndarray, J: np.ndarray, cand_body: np.ndarray, cand_kind: np.ndarray,
-                     cand_local: np.ndarray, mask: np.ndarray, rim_radius: float, psi_lo: float, psi_hi: float,
-                     x_anchor: np.ndarray, h: np.ndarray, s: np.ndarray, points: np.ndarray, normals: np.ndarray,
-                     gaps: np.ndarray, psi_out: np.ndarray, Jn: np.ndarray, Jt1: np.ndarray,
-                     Jt2: np.ndarray) -> None:
+def contact_geometry(
+    H: np.ndarray,
+    J: np.ndarray,
+    cand_body: np.ndarray,
+    cand_kind: np.ndarray,
+    cand_local: np.ndarray,
+    mask: np.ndarray,
+    rim_radius: float,
+    psi_lo: float,
+    psi_hi: float,
+    x_anchor: np.ndarray,
+    h: np.ndarray,
+    s: np.ndarray,
+    points: np.ndarray,
+    normals: np.ndarray,
+    gaps: np.ndarray,
+    psi_out: np.ndarray,
+    Jn: np.ndarray,
+    Jt1: np.ndarray,
+    Jt2: np.ndarray,
+) -> None:
     """Candidate points, normals, gaps and Jacobian rows (see the module docstring).
 
     Args:
@@ -198,8 +215,9 @@ def contact_geometry(H: np.ndarray, J: np.ndarray, cand_body: np.ndarray, cand_k
 
 
 @numba.njit(cache=True)
-def _local_2d(wnn: float, wnt: float, wtn: float, wtt: float, bn: float, bt: float, target: float,
-              mu: float) -> tuple[float, float]:
+def _local_2d(
+    wnn: float, wnt: float, wtn: float, wtt: float, bn: float, bt: float, target: float, mu: float
+) -> tuple[float, float]:
     """Exact (lambda_n, lambda_t) of one planar contact given the velocity (bn, bt) without its impulse."""
     if bn >= target:
         return 0.0, 0.0
@@ -231,8 +249,15 @@ def _local_2d(wnn: float, wnt: float, wtn: float, wtt: float, bn: float, bt: flo
 
 
 @numba.njit(cache=True)
-def _stacked_rows(act: np.ndarray, Jn: np.ndarray, Jt1: np.ndarray, Jt2: np.ndarray, lim_col: np.ndarray,
-                  lim_sign: np.ndarray, nv: int) -> np.ndarray:
+def _stacked_rows(
+    act: np.ndarray,
+    Jn: np.ndarray,
+    Jt1: np.ndarray,
+    Jt2: np.ndarray,
+    lim_col: np.ndarray,
+    lim_sign: np.ndarray,
+    nv: int,
+) -> np.ndarray:
     """The solver's rows: (n, t1, t2) of each active candidate, then the joint-stop rows sign * e_col."""
     nc = act.shape[0]
     nl = lim_col.shape[0]
@@ -249,15 +274,24 @@ def _stacked_rows(act: np.ndarray, Jn: np.ndarray, Jt1: np.ndarray, Jt2: np.ndar
 
 
 @numba.njit(cache=True)
-def _lateral_contact_impulse(W: np.ndarray, u: np.ndarray, lam: np.ndarray, a: int, bn: float, bt: float,
-                             target: float, mu: float) -> tuple[float, float, float]:
+def _lateral_contact_impulse(
+    W: np.ndarray, u: np.ndarray, lam: np.ndarray, a: int, bn: float, bt: float, target: float, mu: float
+) -> tuple[float, float, float]:
     """3-D contact (rows a, a + 1, a + 2 = n, t1, t2): the exact planar (n, t1) solve with t2's impulse held,
     alternated with t2's own row, the tangential pair projected onto the friction disc."""
     bs = u[a + 2] - W[a + 2, a] * lam[a] - W[a + 2, a + 1] * lam[a + 1] - W[a + 2, a + 2] * lam[a + 2]
     n0, n1, n2 = lam[a], lam[a + 1], lam[a + 2]
     for _ in range(6):
-        n0, n1 = _local_2d(W[a, a], W[a, a + 1], W[a + 1, a], W[a + 1, a + 1], bn + W[a, a + 2] * n2,
-                           bt + W[a + 1, a + 2] * n2, target, mu)
+        n0, n1 = _local_2d(
+            W[a, a],
+            W[a, a + 1],
+            W[a + 1, a],
+            W[a + 1, a + 1],
+            bn + W[a, a + 2] * n2,
+            bt + W[a + 1, a + 2] * n2,
+            target,
+            mu,
+        )
         n2 = -(bs + W[a + 2, a] * n0 + W[a + 2, a + 1] * n1) / W[a + 2, a + 2]
         norm = math.sqrt(n1 * n1 + n2 * n2)
         if norm > mu * n0:
@@ -268,8 +302,17 @@ def _lateral_contact_impulse(W: np.ndarray, u: np.ndarray, lam: np.ndarray, a: i
 
 
 @numba.njit(cache=True)
-def _stop_sweep(W: np.ndarray, u: np.ndarray, lam: np.ndarray, first: int, lim_target: np.ndarray,
-                lim_lo: np.ndarray, lim_hi: np.ndarray, dmax: float, lmax: float) -> tuple[float, float]:
+def _stop_sweep(
+    W: np.ndarray,
+    u: np.ndarray,
+    lam: np.ndarray,
+    first: int,
+    lim_target: np.ndarray,
+    lim_lo: np.ndarray,
+    lim_hi: np.ndarray,
+    dmax: float,
+    lmax: float,
+) -> tuple[float, float]:
     """Gauss-Seidel over the joint-stop rows (from row ``first``), updating lam and u in place; returns the
     sweep's (largest impulse change, largest impulse) including the contacts' ``dmax``, ``lmax``."""
     m = u.shape[0]
@@ -288,10 +331,26 @@ def _stop_sweep(W: np.ndarray, u: np.ndarray, lam: np.ndarray, first: int, lim_t
 
 
 @numba.njit(cache=True)
-def solve_impulses(Minv: np.ndarray, v_free: np.ndarray, act: np.ndarray, Jn: np.ndarray, Jt1: np.ndarray,
-                   Jt2: np.ndarray, target_n: np.ndarray, mu: float, lim_col: np.ndarray, lim_sign: np.ndarray,
-                   lim_target: np.ndarray, lim_lo: np.ndarray, lim_hi: np.ndarray, v_out: np.ndarray,
-                   lam_c: np.ndarray, lam_l: np.ndarray, max_iter: int, tol: float) -> int:
+def solve_impulses(
+    Minv: np.ndarray,
+    v_free: np.ndarray,
+    act: np.ndarray,
+    Jn: np.ndarray,
+    Jt1: np.ndarray,
+    Jt2: np.ndarray,
+    target_n: np.ndarray,
+    mu: float,
+    lim_col: np.ndarray,
+    lim_sign: np.ndarray,
+    lim_target: np.ndarray,
+    lim_lo: np.ndarray,
+    lim_hi: np.ndarray,
+    v_out: np.ndarray,
+    lam_c: np.ndarray,
+    lam_l: np.ndarray,
+    max_iter: int,
+    tol: float,
+) -> int:
     """Contact and stop impulses by projected Gauss-Seidel on the Delassus matrix; v_out = v_free + M^-1 J^T lambda.
 
     Args:
@@ -363,17 +422,47 @@ def solve_impulses(Minv: np.ndarray, v_free: np.ndarray, act: np.ndarray, Jn: np
 
 
 @numba.njit(cache=True)
-def step_geometry(H: np.ndarray, J: np.ndarray, q: np.ndarray, v: np.ndarray, cand_int: np.ndarray,
-                  cand_local: np.ndarray, mask: np.ndarray, P: np.ndarray, terrain: np.ndarray, geom: np.ndarray,
-                  rows: np.ndarray, act_out: np.ndarray, flags_out: np.ndarray) -> int:
+def step_geometry(
+    H: np.ndarray,
+    J: np.ndarray,
+    q: np.ndarray,
+    v: np.ndarray,
+    cand_int: np.ndarray,
+    cand_local: np.ndarray,
+    mask: np.ndarray,
+    P: np.ndarray,
+    terrain: np.ndarray,
+    geom: np.ndarray,
+    rows: np.ndarray,
+    act_out: np.ndarray,
+    flags_out: np.ndarray,
+) -> int:
     """Candidate geometry and rows, the active set and the tail-stop flags of one step; returns the active count.
 
     flags_out: [0], [1] the tail is near its lower / upper stop; [2] the number of following steps that certainly
     need no contact or stop row (the plant may skip this evaluation for them).
     """
-    contact_geometry(H, J, cand_int[:, 0], cand_int[:, 1], cand_local, mask, P[RIM_RADIUS_M], P[PSI_LO_RAD],
-                     P[PSI_HI_RAD], terrain[0], terrain[1], terrain[2], geom[:, 0:3], geom[:, 3:6], geom[:, 6],
-                     geom[:, 7], rows[0], rows[1], rows[2])
+    contact_geometry(
+        H,
+        J,
+        cand_int[:, 0],
+        cand_int[:, 1],
+        cand_local,
+        mask,
+        P[RIM_RADIUS_M],
+        P[PSI_LO_RAD],
+        P[PSI_HI_RAD],
+        terrain[0],
+        terrain[1],
+        terrain[2],
+        geom[:, 0:3],
+        geom[:, 3:6],
+        geom[:, 6],
+        geom[:, 7],
+        rows[0],
+        rows[1],
+        rows[2],
+    )
     dt = P[DT_S]
     n = select_active(geom[:, 6], rows[0], v, dt, P[CONTACT_MARGIN_M], act_out)
     iq = int(P[TAIL_Q_INDEX])
@@ -411,9 +500,22 @@ def _time_to_close(gap: float, speed: float, accel: float) -> float:
 
 
 @numba.njit(cache=True)
-def contact_step(Minv: np.ndarray, q: np.ndarray, v: np.ndarray, a: np.ndarray, geom: np.ndarray,
-                 rows: np.ndarray, act_all: np.ndarray, nact: int, flags: np.ndarray, P: np.ndarray,
-                 q_out: np.ndarray, v_out: np.ndarray, impulses_out: np.ndarray, info: np.ndarray) -> float:
+def contact_step(
+    Minv: np.ndarray,
+    q: np.ndarray,
+    v: np.ndarray,
+    a: np.ndarray,
+    geom: np.ndarray,
+    rows: np.ndarray,
+    act_all: np.ndarray,
+    nact: int,
+    flags: np.ndarray,
+    P: np.ndarray,
+    q_out: np.ndarray,
+    v_out: np.ndarray,
+    impulses_out: np.ndarray,
+    info: np.ndarray,
+) -> float:
     """Semi-implicit step with impulses: v_f = v + dt a; v+ = v_f + M^-1 J^T lambda; q+ = q + dt v+ (Euclidean q).
 
     impulses_out (ncand, 3): (n, t1, t2) impulses of every candidate [N s] (0 if not active).
@@ -464,9 +566,26 @@ def contact_step(Minv: np.ndarray, q: np.ndarray, v: np.ndarray, a: np.ndarray, 
             k += 1
         lam_c = np.zeros((nact, 3))
         lam_l = np.zeros(nl)
-        sweeps = solve_impulses(Minv, vf, act, rows[0], rows[1], rows[2], target, P[FRICTION_COEFFICIENT], lim_col,
-                                lim_sign, lim_target, lim_lo, lim_hi, v_out, lam_c, lam_l, int(P[MAX_SOLVER_SWEEPS]),
-                                P[SOLVER_TOLERANCE])
+        sweeps = solve_impulses(
+            Minv,
+            vf,
+            act,
+            rows[0],
+            rows[1],
+            rows[2],
+            target,
+            P[FRICTION_COEFFICIENT],
+            lim_col,
+            lim_sign,
+            lim_target,
+            lim_lo,
+            lim_hi,
+            v_out,
+            lam_c,
+            lam_l,
+            int(P[MAX_SOLVER_SWEEPS]),
+            P[SOLVER_TOLERANCE],
+        )
         for c in range(nact):
             i = act[c]
             impulses_out[i, 0] = lam_c[c, 0]
@@ -488,8 +607,9 @@ def contact_step(Minv: np.ndarray, q: np.ndarray, v: np.ndarray, a: np.ndarray, 
 
 
 @numba.njit(cache=True)
-def select_active(gaps: np.ndarray, Jn: np.ndarray, v: np.ndarray, dt: float, margin: float,
-                  act_out: np.ndarray) -> int:
+def select_active(
+    gaps: np.ndarray, Jn: np.ndarray, v: np.ndarray, dt: float, margin: float, act_out: np.ndarray
+) -> int:
     """Candidates whose gap is, or may become within two steps, smaller than ``margin``; returns their count."""
     n = 0
     for i in range(gaps.shape[0]):
@@ -504,8 +624,17 @@ def select_active(gaps: np.ndarray, Jn: np.ndarray, v: np.ndarray, dt: float, ma
 
 
 @numba.njit(cache=True)
-def pack_placements(R0: np.ndarray, t0: np.ndarray, R1: np.ndarray, t1: np.ndarray, R2: np.ndarray,
-                    t2: np.ndarray, R3: np.ndarray, t3: np.ndarray, H: np.ndarray) -> None:
+def pack_placements(
+    R0: np.ndarray,
+    t0: np.ndarray,
+    R1: np.ndarray,
+    t1: np.ndarray,
+    R2: np.ndarray,
+    t2: np.ndarray,
+    R3: np.ndarray,
+    t3: np.ndarray,
+    H: np.ndarray,
+) -> None:
     """Copy four (rotation, translation) pairs (views of Pinocchio's data.oMi) into H (4, 4, 4)."""
     for b in range(4):
         if b == 0:
@@ -522,5 +651,17 @@ def pack_placements(R0: np.ndarray, t0: np.ndarray, R1: np.ndarray, t1: np.ndarr
             H[b, i, 3] = t[i]
 
 
-__all__ = ["POINT", "ARC", "CIRCLE", "StepScalars", "N_STEP_SCALARS", "anchor_abscissae", "contact_geometry",
-           "solve_impulses", "select_active", "step_geometry", "contact_step", "pack_placements"]
+__all__ = [
+    "POINT",
+    "ARC",
+    "CIRCLE",
+    "StepScalars",
+    "N_STEP_SCALARS",
+    "anchor_abscissae",
+    "contact_geometry",
+    "solve_impulses",
+    "select_active",
+    "step_geometry",
+    "contact_step",
+    "pack_placements",
+]

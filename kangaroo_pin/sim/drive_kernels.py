@@ -21,13 +21,21 @@ import numpy as np
 
 from kangaroo_pin.robot.drives import MotorParams
 
-DRIVE_COLUMNS: tuple[str, ...] = ("terminal_resistance_ohm", "torque_constant_nm_per_a", "gear_ratio",
-                                  "gear_efficiency", "supply_voltage_v", "current_limit_a", "enabled")
+DRIVE_COLUMNS: tuple[str, ...] = (
+    "terminal_resistance_ohm",
+    "torque_constant_nm_per_a",
+    "gear_ratio",
+    "gear_efficiency",
+    "supply_voltage_v",
+    "current_limit_a",
+    "enabled",
+)
 """The columns of a drive's row in the ``drives`` table (the last one 1.0 if the driver is enabled)."""
 
 
-def drive_table(motors: Sequence[MotorParams], enabled: bool, spring_stiffness_nm_per_rad: float,
-                spring_damping_nms_per_rad: float) -> np.ndarray:
+def drive_table(
+    motors: Sequence[MotorParams], enabled: bool, spring_stiffness_nm_per_rad: float, spring_damping_nms_per_rad: float
+) -> np.ndarray:
     """The (len(motors) + 1, 7) ``drives`` table of :func:`generalized_torques`."""
     drives = np.zeros((len(motors) + 1, len(DRIVE_COLUMNS)))
     for k, motor in enumerate(motors):
@@ -38,15 +46,26 @@ def drive_table(motors: Sequence[MotorParams], enabled: bool, spring_stiffness_n
     return drives
 
 
-def joint_index_table(drive_v: Sequence[int] | np.ndarray, drive_q: Sequence[int] | np.ndarray,
-                      spring_v: Sequence[int] | np.ndarray, spring_q: Sequence[int] | np.ndarray) -> np.ndarray:
+def joint_index_table(
+    drive_v: Sequence[int] | np.ndarray,
+    drive_q: Sequence[int] | np.ndarray,
+    spring_v: Sequence[int] | np.ndarray,
+    spring_q: Sequence[int] | np.ndarray,
+) -> np.ndarray:
     """The (2, ndrive + nspring) int64 ``idx`` table: v indices (drives, then springs) over q indices."""
     return np.array([list(drive_v) + list(spring_v), list(drive_q) + list(spring_q)], dtype=np.int64)
 
 
 @numba.njit(cache=True)
-def generalized_torques(q: np.ndarray, v: np.ndarray, volts: np.ndarray, drives: np.ndarray, idx: np.ndarray,
-                        tau_out: np.ndarray, out: np.ndarray) -> None:
+def generalized_torques(
+    q: np.ndarray,
+    v: np.ndarray,
+    volts: np.ndarray,
+    drives: np.ndarray,
+    idx: np.ndarray,
+    tau_out: np.ndarray,
+    out: np.ndarray,
+) -> None:
     """tau = drive torques on the actuated joints + spring torques -K q - b qdot on the spring joints [N m].
 
     Args:

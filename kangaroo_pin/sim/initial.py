@@ -31,10 +31,20 @@ def hip_angle_for_landing_angle(beta_rad: float, pitch_rad: float = 0.0) -> floa
     return -(0.5 * math.pi - beta_rad) - pitch_rad
 
 
-def touchdown_state(robot: KangarooModel, speed_m_per_s: float, alpha_rad: float, beta_rad: float, *,
-                    pitch_rad: float = 0.0, tail_rad: float | None = None, x_rim_centre_m: float = 0.0,
-                    ground_height_m: float = 0.0, time_before_s: float = 0.0, pitch_rate_rad_per_s: float = 0.0,
-                    gravity_m_per_s2: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+def touchdown_state(
+    robot: KangarooModel,
+    speed_m_per_s: float,
+    alpha_rad: float,
+    beta_rad: float,
+    *,
+    pitch_rad: float = 0.0,
+    tail_rad: float | None = None,
+    x_rim_centre_m: float = 0.0,
+    ground_height_m: float = 0.0,
+    time_before_s: float = 0.0,
+    pitch_rate_rad_per_s: float = 0.0,
+    gravity_m_per_s2: float | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """(q, v) of the robot ``time_before_s`` [s] before touching down with (V, alpha, beta) on flat ground.
 
     Args:
@@ -58,9 +68,13 @@ def touchdown_state(robot: KangarooModel, speed_m_per_s: float, alpha_rad: float
     g = p.gravity_m_per_s2 if gravity_m_per_s2 is None else gravity_m_per_s2
     r = p.rim_radius_m
     hip = hip_angle_for_landing_angle(beta_rad, pitch_rad)
-    q = robot.nominal_configuration(x=x_rim_centre_m - r * math.cos(beta_rad),
-                                    z=ground_height_m + r * (1.0 + math.sin(beta_rad)),
-                                    pitch=pitch_rad, hip=hip, tail=tail_rad)
+    q = robot.nominal_configuration(
+        x=x_rim_centre_m - r * math.cos(beta_rad),
+        z=ground_height_m + r * (1.0 + math.sin(beta_rad)),
+        pitch=pitch_rad,
+        hip=hip,
+        tail=tail_rad,
+    )
     vx = speed_m_per_s * math.cos(alpha_rad)
     vz = -speed_m_per_s * math.sin(alpha_rad)
     v = np.zeros(robot.nv)
@@ -77,8 +91,14 @@ def touchdown_state(robot: KangarooModel, speed_m_per_s: float, alpha_rad: float
     return q, v
 
 
-def drop_state(robot: KangarooModel, height_m: float, *, pitch_rad: float = 0.0, hip_rad: float = 0.0,
-               tail_rad: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+def drop_state(
+    robot: KangarooModel,
+    height_m: float,
+    *,
+    pitch_rad: float = 0.0,
+    hip_rad: float = 0.0,
+    tail_rad: float | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """(q, v) at rest with the lowest point of the legs (the tips, at hip angle 0) ``height_m`` above z = 0."""
     check_range("height_m", height_m, 0.0, 10.0, "m")
     r = robot.params.rim_radius_m
@@ -105,8 +125,15 @@ class TouchdownCondition(InitialCondition):
     time_before_s: float = 0.05
 
     def state(self, robot: KangarooModel) -> tuple[np.ndarray, np.ndarray]:
-        return touchdown_state(robot, self.speed_m_per_s, self.alpha_rad, self.beta_rad, pitch_rad=self.pitch_rad,
-                               tail_rad=self.tail_rad, time_before_s=self.time_before_s)
+        return touchdown_state(
+            robot,
+            self.speed_m_per_s,
+            self.alpha_rad,
+            self.beta_rad,
+            pitch_rad=self.pitch_rad,
+            tail_rad=self.tail_rad,
+            time_before_s=self.time_before_s,
+        )
 
 
 @dataclass(frozen=True)
@@ -122,5 +149,11 @@ class DropCondition(InitialCondition):
         return drop_state(robot, self.height_m, pitch_rad=self.pitch_rad, hip_rad=self.hip_rad, tail_rad=self.tail_rad)
 
 
-__all__ = ["hip_angle_for_landing_angle", "touchdown_state", "drop_state", "InitialCondition", "TouchdownCondition",
-           "DropCondition"]
+__all__ = [
+    "hip_angle_for_landing_angle",
+    "touchdown_state",
+    "drop_state",
+    "InitialCondition",
+    "TouchdownCondition",
+    "DropCondition",
+]

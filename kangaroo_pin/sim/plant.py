@@ -40,8 +40,15 @@ from kangaroo_pin.sim.contact_kernels import ARC, CIRCLE, POINT, StepScalars
 from kangaroo_pin.sim.drive_kernels import drive_table, generalized_torques, joint_index_table
 from kangaroo_pin.sim.terrain import FlatGround, Terrain
 
-CANDIDATE_NAMES: tuple[str, ...] = ("arc_left", "arc_right", "body_front_bottom", "body_rear_bottom",
-                                    "body_front_top", "body_rear_top", "tail_tip")
+CANDIDATE_NAMES: tuple[str, ...] = (
+    "arc_left",
+    "arc_right",
+    "body_front_bottom",
+    "body_rear_bottom",
+    "body_front_top",
+    "body_rear_top",
+    "tail_tip",
+)
 """Names of the contact candidates, in the order of every per-contact array."""
 
 ACTUATED: tuple[str, str, str] = ACTUATED_JOINTS
@@ -155,8 +162,15 @@ class PlantDiverged(SimulationError):
         cause: the likely cause, in words.
     """
 
-    def __init__(self, t_s: float, q: np.ndarray, v: np.ndarray, cause: str, names: list[str],
-                 rate_names: list[str] | None = None) -> None:
+    def __init__(
+        self,
+        t_s: float,
+        q: np.ndarray,
+        v: np.ndarray,
+        cause: str,
+        names: list[str],
+        rate_names: list[str] | None = None,
+    ) -> None:
         self.t_s = t_s
         self.q = np.array(q)
         self.v = np.array(v)
@@ -164,8 +178,9 @@ class PlantDiverged(SimulationError):
         state = ", ".join(f"{n}={x:.6g}" for n, x in zip(names, self.q))
         rate_names = rate_names or [f"{n}_dot" for n in names]
         rates = ", ".join(f"{n}={x:.6g}" for n, x in zip(rate_names, self.v))
-        super().__init__(f"simulation diverged at t = {t_s:.6f} s: {cause}. Last good state: q = [{state}]; "
-                         f"v = [{rates}]")
+        super().__init__(
+            f"simulation diverged at t = {t_s:.6f} s: {cause}. Last good state: q = [{state}]; v = [{rates}]"
+        )
 
 
 class Plant:
@@ -200,7 +215,8 @@ class Plant:
             self._rate_names = [f"{n}_dot" for n in self._names]
         else:
             self._rate_names = ["vx_body", "vy_body", "vz_body", "wx_body", "wy_body", "wz_body"] + [
-                f"{n}_dot" for n in robot.joint_names]
+                f"{n}_dot" for n in robot.joint_names
+            ]
         self.steps = 0
         self.smooth_steps = 0
 
@@ -226,8 +242,7 @@ class Plant:
         self._spring_v = np.array([robot.v_index(j) for j in SPRING_JOINTS], dtype=np.int64)
         self._K = float(p.spring_stiffness_nm_per_rad)
         self._b = float(p.spring_damping_nms_per_rad)
-        self._drives = drive_table((cfg.hip_motor, cfg.hip_motor, cfg.tail_motor), cfg.motors_enabled, self._K,
-                                   self._b)
+        self._drives = drive_table((cfg.hip_motor, cfg.hip_motor, cfg.tail_motor), cfg.motors_enabled, self._K, self._b)
         self._idx = joint_index_table(self._act_v, self._act_q, self._spring_v, self._spring_q)
 
     @staticmethod
@@ -241,14 +256,29 @@ class Plant:
         def frame_point(name: str) -> np.ndarray:
             return np.array(m.frames[robot.frame_id(name)].placement.translation)
 
-        local = np.array([frame_point("arc_centre_left"), frame_point("arc_centre_right"), [xb + half, 0, -hb],
-                          [xb - half, 0, -hb], [xb + half, 0, hb], [xb - half, 0, hb], frame_point("tail_tip")],
-                         dtype=float)
+        local = np.array(
+            [
+                frame_point("arc_centre_left"),
+                frame_point("arc_centre_right"),
+                [xb + half, 0, -hb],
+                [xb - half, 0, -hb],
+                [xb + half, 0, hb],
+                [xb - half, 0, hb],
+                frame_point("tail_tip"),
+            ],
+            dtype=float,
+        )
         body, tail = ROOT_JOINT_ID, robot.joint_id(TAIL_JOINT)
         joint_ids = (robot.joint_id(SPRING_JOINTS[0]), robot.joint_id(SPRING_JOINTS[1]), body, body, body, body, tail)
-        return ContactCandidates(names=CANDIDATE_NAMES, joint_ids=joint_ids, kinds=(kind, kind) + (POINT,) * 5,
-                                 local_points_m=local, rim_radius_m=float(p.rim_radius_m),
-                                 psi_lo_rad=geo.psi_spring_rad, psi_hi_rad=geo.psi_tip_rad)
+        return ContactCandidates(
+            names=CANDIDATE_NAMES,
+            joint_ids=joint_ids,
+            kinds=(kind, kind) + (POINT,) * 5,
+            local_points_m=local,
+            rim_radius_m=float(p.rim_radius_m),
+            psi_lo_rad=geo.psi_spring_rad,
+            psi_hi_rad=geo.psi_tip_rad,
+        )
 
     def _init_candidate_tables(self, cands: ContactCandidates) -> None:
         """The kernels' candidate tables: bodies (one placement each), body index and kind, local points, and
@@ -256,8 +286,9 @@ class Plant:
         m = self.model
         self._bodies = np.array(list(dict.fromkeys(cands.joint_ids)), dtype=np.int64)
         body_index = {int(jid): b for b, jid in enumerate(self._bodies)}
-        self._cand_int = np.array([[body_index[jid], kind] for jid, kind in zip(cands.joint_ids, cands.kinds)],
-                                  dtype=np.int64)
+        self._cand_int = np.array(
+            [[body_index[jid], kind] for jid, kind in zip(cands.joint_ids, cands.kinds)], dtype=np.int64
+        )
         self._cand_local = np.array(cands.local_points_m, dtype=float)
         self._r = cands.rim_radius_m
         self._mask = np.zeros((len(self._bodies), m.nv))
@@ -266,19 +297,29 @@ class Plant:
                 if sj == 0:
                     continue
                 jm = m.joints[sj]
-                self._mask[bi, jm.idx_v:jm.idx_v + jm.nv] = 1.0
+                self._mask[bi, jm.idx_v : jm.idx_v + jm.nv] = 1.0
 
     def _step_scalars_of(self, cfg: PlantConfig) -> StepScalars:
         flat = self.terrain.is_flat  # the clearance skip is for flat ground only
         return StepScalars(
-            rim_radius_m=self._r, psi_lo_rad=self.candidates.psi_lo_rad, psi_hi_rad=self.candidates.psi_hi_rad,
-            dt_s=cfg.dt_s, contact_margin_m=cfg.contact_margin_m, tail_lower_rad=self._tail_lo,
-            tail_upper_rad=self._tail_hi, stop_margin_rad=cfg.stop_margin_rad, tail_q_index=self._tail_q,
-            tail_v_index=self._tail_v, erp=cfg.erp, penetration_slop_m=cfg.penetration_slop_m,
-            friction_coefficient=cfg.friction_coefficient, max_solver_sweeps=cfg.max_solver_sweeps,
+            rim_radius_m=self._r,
+            psi_lo_rad=self.candidates.psi_lo_rad,
+            psi_hi_rad=self.candidates.psi_hi_rad,
+            dt_s=cfg.dt_s,
+            contact_margin_m=cfg.contact_margin_m,
+            tail_lower_rad=self._tail_lo,
+            tail_upper_rad=self._tail_hi,
+            stop_margin_rad=cfg.stop_margin_rad,
+            tail_q_index=self._tail_q,
+            tail_v_index=self._tail_v,
+            erp=cfg.erp,
+            penetration_slop_m=cfg.penetration_slop_m,
+            friction_coefficient=cfg.friction_coefficient,
+            max_solver_sweeps=cfg.max_solver_sweeps,
             solver_tolerance=cfg.solver_tolerance,
             clearance_accel_bound_m_per_s2=cfg.clearance_accel_bound_m_per_s2 if flat else 0.0,
-            clearance_tail_accel_bound_rad_per_s2=cfg.clearance_tail_accel_bound_rad_per_s2 if flat else 0.0)
+            clearance_tail_accel_bound_rad_per_s2=cfg.clearance_tail_accel_bound_rad_per_s2 if flat else 0.0,
+        )
 
     def _init_state_and_buffers(self) -> None:
         """State (q, v, t, volts), the last step's outputs, the kernels' work arrays and views into pin.Data."""
@@ -311,7 +352,7 @@ class Plant:
         self._scratch_q = np.zeros(m.nq)
         self._shadow = np.full(2 * m.nv, np.nan)  # (q, v) after the last RK4 step: detects outside edits
         self._rk4 = self.config.smooth_integrator == "rk4"
-        self._speed2 = self.config.max_speed ** 2
+        self._speed2 = self.config.max_speed**2
         # persistent views into pin.Data (Pinocchio updates them in place)
         d = self.data
         self._Jview = d.J
@@ -426,11 +467,29 @@ class Plant:
             _c.anchor_abscissae(H, self._cand_int[:, 0], self._cand_local, ter[0])
             self.terrain.height_and_slope(ter[0], ter[1], ter[2])
             if not np.all(np.isfinite(ter[1:])):
-                raise PlantDiverged(self.t, self.q, self.v, "the terrain height profile returned non-finite "
-                                    f"heights or slopes at x = {ter[0].tolist()} m", self._names,
-                                    self._rate_names)
-        return _c.step_geometry(H, self._Jview, q, v, self._cand_int, self._cand_local, self._mask, self._P,
-                                self._terrain, self._geom, self._rows, self._act, self._flags)
+                raise PlantDiverged(
+                    self.t,
+                    self.q,
+                    self.v,
+                    f"the terrain height profile returned non-finite heights or slopes at x = {ter[0].tolist()} m",
+                    self._names,
+                    self._rate_names,
+                )
+        return _c.step_geometry(
+            H,
+            self._Jview,
+            q,
+            v,
+            self._cand_int,
+            self._cand_local,
+            self._mask,
+            self._P,
+            self._terrain,
+            self._geom,
+            self._rows,
+            self._act,
+            self._flags,
+        )
 
     def step(self) -> None:
         """Advance the state by one physics step dt."""
@@ -510,13 +569,41 @@ class Plant:
         if nact > 0 or self._flags[0] or self._flags[1]:
             pin.computeMinverse(m, d, q)
         if self._euclidean:
-            s = _c.contact_step(self._Minv_view, q, v, a, self._geom, self._rows, self._act, nact, self._flags,
-                                self._P, self._q_next, self._v_next, self.contact_impulses, self._info)
+            s = _c.contact_step(
+                self._Minv_view,
+                q,
+                v,
+                a,
+                self._geom,
+                self._rows,
+                self._act,
+                nact,
+                self._flags,
+                self._P,
+                self._q_next,
+                self._v_next,
+                self.contact_impulses,
+                self._info,
+            )
         else:
             # (the kernel's own q update is meaningless for a non-Euclidean q: it goes to scratch, pin.integrate
             # does it; the kernel still reads the tail angle from q for the stop rows)
-            s = _c.contact_step(self._Minv_view, q, v, a, self._geom, self._rows, self._act, nact, self._flags,
-                                self._P, self._scratch_q, self._v_next, self.contact_impulses, self._info)
+            s = _c.contact_step(
+                self._Minv_view,
+                q,
+                v,
+                a,
+                self._geom,
+                self._rows,
+                self._act,
+                nact,
+                self._flags,
+                self._P,
+                self._scratch_q,
+                self._v_next,
+                self.contact_impulses,
+                self._info,
+            )
             self._q_next[:] = pin.integrate(m, q, dt * self._v_next)
         self.last_step_contact = nact > 0
         if not s < self._speed2:
@@ -538,21 +625,27 @@ class Plant:
         if not np.all(np.isfinite(a)):
             return "ABA returned a non-finite acceleration (non-finite torque or singular inertia)"
         if not np.all(np.isfinite(vn)) or not np.all(np.isfinite(qn)):
-            return ("the contact solver produced a non-finite velocity (degenerate Delassus matrix; "
-                    f"{self.solver_sweeps} sweeps)")
+            return (
+                "the contact solver produced a non-finite velocity (degenerate Delassus matrix; "
+                f"{self.solver_sweeps} sweeps)"
+            )
         k = int(np.argmax(np.abs(vn)))
         i = int(np.argmin(self.gaps))
         if self.gaps[i] < -0.01:
-            return (f"runaway: |{self._rate_names[k]}| = {abs(float(vn[k])):.4g} with {CANDIDATE_NAMES[i]} "
-                    f"{-float(self.gaps[i]):.3g} m below the ground (a contact pushed through or missed: was the "
-                    "state edited from outside without set_state?)")
+            return (
+                f"runaway: |{self._rate_names[k]}| = {abs(float(vn[k])):.4g} with {CANDIDATE_NAMES[i]} "
+                f"{-float(self.gaps[i]):.3g} m below the ground (a contact pushed through or missed: was the "
+                "state edited from outside without set_state?)"
+            )
         # the stiffest mode the explicit step must resolve: a spring on the arc's inertia
         pin.computeMinverse(self.model, self.data, self.q)
         w = math.sqrt(self._K * max(float(self.data.Minv[self._spring_v[0], self._spring_v[0]]), 0.0))
-        return (f"runaway: |{self._rate_names[k]}| = {abs(float(vn[k])):.4g} exceeds max_speed = "
-                f"{self.config.max_speed}; the step dt = {self.config.dt_s:.3g} s may be too large for the "
-                f"spring (omega*dt = {w * self.config.dt_s:.3g} with omega = sqrt(K / I_arc) = {w:.4g} rad/s; "
-                f"explicit stepping needs omega*dt < 2)")
+        return (
+            f"runaway: |{self._rate_names[k]}| = {abs(float(vn[k])):.4g} exceeds max_speed = "
+            f"{self.config.max_speed}; the step dt = {self.config.dt_s:.3g} s may be too large for the "
+            f"spring (omega*dt = {w * self.config.dt_s:.3g} with omega = sqrt(K / I_arc) = {w:.4g} rad/s; "
+            f"explicit stepping needs omega*dt < 2)"
+        )
 
     # ------------------------------------------------------------------ truth
     def energy_j(self, q: np.ndarray | None = None, v: np.ndarray | None = None) -> float:
@@ -577,11 +670,22 @@ class Plant:
     def truth_sample(self) -> TruthSample:
         """The current true state (copies)."""
         cur, tau = self.drive_state()
-        return TruthSample(t_s=self.t, q=self.q.copy(), v=self.v.copy(), contact_active=self.contact_active.copy(),
-                           contact_points_m=self.points.copy(), contact_forces_n=self.contact_forces_world(),
-                           stop_torque_nm=self.stop_torque_nm, voltages_v=self.volts.copy(), motor_currents_a=cur,
-                           motor_torques_nm=tau, energy_j=self.energy_j(), work_drives_j=self.work_drives_j,
-                           work_damping_j=self.work_damping_j, com_m=self.com())
+        return TruthSample(
+            t_s=self.t,
+            q=self.q.copy(),
+            v=self.v.copy(),
+            contact_active=self.contact_active.copy(),
+            contact_points_m=self.points.copy(),
+            contact_forces_n=self.contact_forces_world(),
+            stop_torque_nm=self.stop_torque_nm,
+            voltages_v=self.volts.copy(),
+            motor_currents_a=cur,
+            motor_torques_nm=tau,
+            energy_j=self.energy_j(),
+            work_drives_j=self.work_drives_j,
+            work_damping_j=self.work_damping_j,
+            com_m=self.com(),
+        )
 
     def frame_velocity(self, frame: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(rotation frame->world, linear velocity in world axes [m/s], angular velocity in the frame [rad/s])."""

@@ -24,19 +24,34 @@ def light_params(mass_fraction: float = 0.01, base: RobotParams | None = None) -
     base = base or RobotParams()
     ml = base.legs_mass_total_kg * mass_fraction
     mt = base.tail_mass_kg * mass_fraction
-    return replace(base, legs_mass_total_kg=ml, tail_mass_kg=mt, body_mass_kg=base.total_mass_kg - ml - mt,
-                   spring_damping_nms_per_rad=0.0)
+    return replace(
+        base,
+        legs_mass_total_kg=ml,
+        tail_mass_kg=mt,
+        body_mass_kg=base.total_mass_kg - ml - mt,
+        spring_damping_nms_per_rad=0.0,
+    )
 
 
-def rslip_equivalent(mass_fraction: float = 0.01, dt_s: float = 2.5e-4, directory: str | Path | None = None,
-                     friction_coefficient: float = 10.0) -> tuple[KangarooModel, PlantConfig]:
+def rslip_equivalent(
+    mass_fraction: float = 0.01,
+    dt_s: float = 2.5e-4,
+    directory: str | Path | None = None,
+    friction_coefficient: float = 10.0,
+) -> tuple[KangarooModel, PlantConfig]:
     """(robot, plant config) of the R-SLIP-equivalent robot; its URDF is written to ``directory`` (default: tmp)."""
     params = light_params(mass_fraction)
     directory = Path(directory) if directory is not None else Path(tempfile.mkdtemp(prefix="kangaroo_light_"))
     path = write_urdf(directory / f"kangaroo_light_{mass_fraction:g}.urdf", params)
     robot = load_robot(urdf_path=path, params=params)
-    cfg = PlantConfig(dt_s=dt_s, rim="full-circle", lock_pitch=True, motors_enabled=False,
-                      reflect_rotor_inertia=False, friction_coefficient=friction_coefficient)
+    cfg = PlantConfig(
+        dt_s=dt_s,
+        rim="full-circle",
+        lock_pitch=True,
+        motors_enabled=False,
+        reflect_rotor_inertia=False,
+        friction_coefficient=friction_coefficient,
+    )
     return robot, cfg
 
 

@@ -12,8 +12,9 @@ import numpy as np
 
 
 @numba.njit(cache=True)
-def rk_stage(q0: np.ndarray, v0: np.ndarray, vk: np.ndarray, ak: np.ndarray, h: float, q_out: np.ndarray,
-             v_out: np.ndarray) -> None:
+def rk_stage(
+    q0: np.ndarray, v0: np.ndarray, vk: np.ndarray, ak: np.ndarray, h: float, q_out: np.ndarray, v_out: np.ndarray
+) -> None:
     """q_out = q0 + h vk, v_out = v0 + h ak (Euclidean configuration)."""
     for i in range(q0.shape[0]):
         q_out[i] = q0[i] + h * vk[i]
@@ -21,9 +22,19 @@ def rk_stage(q0: np.ndarray, v0: np.ndarray, vk: np.ndarray, ak: np.ndarray, h: 
 
 
 @numba.njit(cache=True)
-def rk4_combine(q0: np.ndarray, v0: np.ndarray, stages: np.ndarray, a1: np.ndarray, a2: np.ndarray,
-                a3: np.ndarray, a4: np.ndarray, dt: float, q_out: np.ndarray, v_out: np.ndarray,
-                shadow: np.ndarray) -> float:
+def rk4_combine(
+    q0: np.ndarray,
+    v0: np.ndarray,
+    stages: np.ndarray,
+    a1: np.ndarray,
+    a2: np.ndarray,
+    a3: np.ndarray,
+    a4: np.ndarray,
+    dt: float,
+    q_out: np.ndarray,
+    v_out: np.ndarray,
+    shadow: np.ndarray,
+) -> float:
     """The RK4 update (Euclidean q); stages rows 1, 3, 5 are v2, v3, v4. Returns |v_out|^2 (nan if not finite).
 
     ``shadow`` (2 n) gets a copy of (q_out, v_out), so the plant can tell whether someone edited its state.

@@ -46,7 +46,6 @@ from kangaroo_pin.sim.sensor_truth import SensorTruth
 __all__ = ["FaultConfig", "SensorSuiteConfig", "SensorSuite"]
 
 
-
 FaultTarget = Literal["imu", "gyro", "accel", "ir_front", "ir_rear", "encoders"]
 FaultKind = Literal["dropout", "stuck", "spike", "bias_step"]
 _FAULT_TARGETS = ("imu", "gyro", "accel", "ir_front", "ir_rear", "encoders")
@@ -83,11 +82,12 @@ class FaultConfig:
         if self.kind not in _FAULT_KINDS:
             raise ParameterError(f"FaultConfig.kind={self.kind!r}; valid kinds are {_FAULT_KINDS}")
         if self.kind == "dropout" and self.target in ("gyro", "accel"):
-            raise ParameterError("a dropout acts on the whole IMU reading: use target='imu', not "
-                                 f"{self.target!r}")
+            raise ParameterError(f"a dropout acts on the whole IMU reading: use target='imu', not {self.target!r}")
         if not (math.isfinite(self.t_start_s) and self.t_end_s > self.t_start_s):
-            raise ParameterError(f"FaultConfig window [{self.t_start_s}, {self.t_end_s}) s is empty or not finite "
-                                 "at its start; need finite t_start_s < t_end_s")
+            raise ParameterError(
+                f"FaultConfig window [{self.t_start_s}, {self.t_end_s}) s is empty or not finite "
+                "at its start; need finite t_start_s < t_end_s"
+            )
         if not math.isfinite(self.magnitude):
             raise ParameterError(f"FaultConfig.magnitude={self.magnitude!r} must be finite")
         if self.axis is not None and self.axis not in (0, 1, 2):
@@ -182,8 +182,10 @@ class SensorSuite:
         """Readings for one control tick at ``truth.t_s`` [s] (strictly increasing between calls)."""
         t = float(truth.t_s)
         if not math.isfinite(t) or (self._t_last is not None and t <= self._t_last):
-            raise ParameterError(f"SensorSuite.sample: truth.t_s = {truth.t_s!r} must be finite and later than the "
-                                 f"previous call ({self._t_last!r} s)")
+            raise ParameterError(
+                f"SensorSuite.sample: truth.t_s = {truth.t_s!r} must be finite and later than the "
+                f"previous call ({self._t_last!r} s)"
+            )
         dt = 0.0 if self._t_last is None else t - self._t_last
         self._t_last = t
         self._record_history(t, truth.ir_range_true_m)
@@ -211,10 +213,16 @@ class SensorSuite:
         due, self._imu_next = self._due(t, self._imu_next, cfg.sample_period_s)
         if not due:
             return None
-        gyro = (np.asarray(truth.gyro_true_rad_per_s, dtype=float) + self._gyro_bias
-                + rng.normal(0.0, cfg.gyro_sigma_rad_per_s, 3))
-        accel = (np.asarray(truth.specific_force_true_m_per_s2, dtype=float) + self._accel_bias
-                 + rng.normal(0.0, cfg.accel_sigma_m_per_s2, 3))
+        gyro = (
+            np.asarray(truth.gyro_true_rad_per_s, dtype=float)
+            + self._gyro_bias
+            + rng.normal(0.0, cfg.gyro_sigma_rad_per_s, 3)
+        )
+        accel = (
+            np.asarray(truth.specific_force_true_m_per_s2, dtype=float)
+            + self._accel_bias
+            + rng.normal(0.0, cfg.accel_sigma_m_per_s2, 3)
+        )
         if self._no_faults:
             gyro += 0.0
             accel += 0.0
@@ -224,10 +232,14 @@ class SensorSuite:
             gyro = gyro + self._gyro_fault_bias + self._fault_spikes("gyro", t, 3)
             accel = accel + self._accel_fault_bias + self._fault_spikes("accel", t, 3)
         # quantise to the LSB, saturate at the range (np.minimum/np.maximum: np.clip's values, less overhead)
-        gyro = np.minimum(np.maximum(np.round(gyro / cfg.gyro_lsb_rad_per_s) * cfg.gyro_lsb_rad_per_s,
-                                     -cfg.gyro_range_rad_per_s), cfg.gyro_range_rad_per_s)
-        accel = np.minimum(np.maximum(np.round(accel / cfg.accel_lsb_m_per_s2) * cfg.accel_lsb_m_per_s2,
-                                      -cfg.accel_range_m_per_s2), cfg.accel_range_m_per_s2)
+        gyro = np.minimum(
+            np.maximum(np.round(gyro / cfg.gyro_lsb_rad_per_s) * cfg.gyro_lsb_rad_per_s, -cfg.gyro_range_rad_per_s),
+            cfg.gyro_range_rad_per_s,
+        )
+        accel = np.minimum(
+            np.maximum(np.round(accel / cfg.accel_lsb_m_per_s2) * cfg.accel_lsb_m_per_s2, -cfg.accel_range_m_per_s2),
+            cfg.accel_range_m_per_s2,
+        )
         if not self._no_faults:
             gyro = self._fault_stuck("gyro", t, gyro)
             accel = self._fault_stuck("accel", t, accel)

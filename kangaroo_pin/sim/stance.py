@@ -50,8 +50,9 @@ class StanceResult:
     energy_liftoff_j: float
 
 
-def run_stance(plant: Plant, *, touchdown_time_s: float | None = None, max_time_s: float = 2.0,
-               spring_threshold_rad: float = 0.01) -> StanceResult:
+def run_stance(
+    plant: Plant, *, touchdown_time_s: float | None = None, max_time_s: float = 2.0, spring_threshold_rad: float = 0.01
+) -> StanceResult:
     """Step ``plant`` (from its current flight state) through the next stance until the spring is back at rest.
 
     Args:
@@ -113,8 +114,20 @@ def run_stance(plant: Plant, *, touchdown_time_s: float | None = None, max_time_
             c = pin.updateFramePlacement(m, d, robot.frame_id("arc_centre_left")).translation
             hip = pin.updateFramePlacement(m, d, robot.frame_id("rod_left")).translation
             angle = math.atan2(float(hip[2] - c[2]), float(hip[0] - c[0]))
-            return StanceResult(td, t_lo, t_lo - td, contact_end, angle, q_lo, v_lo, max_def, max_ratio, slips,
-                                e_td, plant.energy_j(q_lo, v_lo))
+            return StanceResult(
+                td,
+                t_lo,
+                t_lo - td,
+                contact_end,
+                angle,
+                q_lo,
+                v_lo,
+                max_def,
+                max_ratio,
+                slips,
+                e_td,
+                plant.energy_j(q_lo, v_lo),
+            )
     what = "touchdown" if td is None else "lift-off (spring back at rest)"
     raise SimulationError(f"no {what} within {max_time_s} s of simulated time (t = {plant.t:.4f} s)")
 

@@ -14,10 +14,15 @@ from kangaroo_pin.sim.stance import run_stance
 DEFAULT_STEPS_S: tuple[float, ...] = (2e-3, 1e-3, 5e-4, 2.5e-4, 1.25e-4)
 
 
-def step_study(robot: KangarooModel, steps_s: tuple[float, ...] = DEFAULT_STEPS_S, *,
-               speed_m_per_s: float = PAPER_TOUCHDOWN.speed_m_per_s, alpha_rad: float = PAPER_TOUCHDOWN.alpha_rad,
-               beta_rad: float = PAPER_TOUCHDOWN.beta_rad,
-               config: PlantConfig | None = None) -> list[dict]:
+def step_study(
+    robot: KangarooModel,
+    steps_s: tuple[float, ...] = DEFAULT_STEPS_S,
+    *,
+    speed_m_per_s: float = PAPER_TOUCHDOWN.speed_m_per_s,
+    alpha_rad: float = PAPER_TOUCHDOWN.alpha_rad,
+    beta_rad: float = PAPER_TOUCHDOWN.beta_rad,
+    config: PlantConfig | None = None,
+) -> list[dict]:
     """Rows (one per dt, finest last) of stance figures and their relative errors against the extrapolation.
 
     The stance is passive (drives disabled) from the touchdown condition (V, alpha, beta) at 10 ms before it.
@@ -31,11 +36,17 @@ def step_study(robot: KangarooModel, steps_s: tuple[float, ...] = DEFAULT_STEPS_
         q, v = touchdown_state(robot, speed_m_per_s, alpha_rad, beta_rad, time_before_s=0.01)
         plant.set_state(q, v)
         res = run_stance(plant, touchdown_time_s=0.01)
-        rows.append({"dt_ms": dt * 1e3, "stance_time_s": res.stance_time_s,
-                     "liftoff_angle_deg": math.degrees(res.liftoff_angle_rad),
-                     "liftoff_vx_m_per_s": float(res.liftoff_v[0]), "liftoff_vz_m_per_s": float(res.liftoff_v[1]),
-                     "liftoff_pitch_deg": math.degrees(float(res.liftoff_q[2])),
-                     "max_spring_deflection_deg": math.degrees(res.max_spring_deflection_rad)})
+        rows.append(
+            {
+                "dt_ms": dt * 1e3,
+                "stance_time_s": res.stance_time_s,
+                "liftoff_angle_deg": math.degrees(res.liftoff_angle_rad),
+                "liftoff_vx_m_per_s": float(res.liftoff_v[0]),
+                "liftoff_vz_m_per_s": float(res.liftoff_v[1]),
+                "liftoff_pitch_deg": math.degrees(float(res.liftoff_q[2])),
+                "max_spring_deflection_deg": math.degrees(res.max_spring_deflection_rad),
+            }
+        )
     if len(rows) >= 2:
         fine, coarse = rows[-1], rows[-2]
         ext = {k: 2.0 * fine[k] - coarse[k] for k in fine if k != "dt_ms"}
@@ -43,9 +54,15 @@ def step_study(robot: KangarooModel, steps_s: tuple[float, ...] = DEFAULT_STEPS_
         for r in rows:
             r["stance_time_rel_err"] = abs(r["stance_time_s"] - ext["stance_time_s"]) / ext["stance_time_s"]
             r["liftoff_angle_rel_err"] = abs(r["liftoff_angle_deg"] - ext["liftoff_angle_deg"]) / abs(
-                ext["liftoff_angle_deg"])
-            r["liftoff_velocity_rel_err"] = math.hypot(r["liftoff_vx_m_per_s"] - ext["liftoff_vx_m_per_s"],
-                                                       r["liftoff_vz_m_per_s"] - ext["liftoff_vz_m_per_s"]) / vnorm
+                ext["liftoff_angle_deg"]
+            )
+            r["liftoff_velocity_rel_err"] = (
+                math.hypot(
+                    r["liftoff_vx_m_per_s"] - ext["liftoff_vx_m_per_s"],
+                    r["liftoff_vz_m_per_s"] - ext["liftoff_vz_m_per_s"],
+                )
+                / vnorm
+            )
             r["liftoff_pitch_err_deg"] = abs(r["liftoff_pitch_deg"] - ext["liftoff_pitch_deg"])
     return rows
 

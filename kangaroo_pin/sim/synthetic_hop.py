@@ -56,25 +56,38 @@ class TruthTrajectory:
         n = len(self.t_s)
         for name in ("pitch_rad", "pitch_rate_rad_per_s", "height_m", "vertical_velocity_m_per_s", "in_flight"):
             if np.shape(getattr(self, name)) != (n,):
-                raise ParameterError(f"TruthTrajectory.{name} must have shape ({n},); got "
-                                     f"{np.shape(getattr(self, name))}")
+                raise ParameterError(
+                    f"TruthTrajectory.{name} must have shape ({n},); got {np.shape(getattr(self, name))}"
+                )
         if np.shape(self.specific_force_body_m_per_s2) != (n, 3):
             raise ParameterError(f"specific_force_body_m_per_s2 must have shape ({n}, 3)")
         if n < 2 or not np.all(np.diff(self.t_s) > 0):
             raise ParameterError("TruthTrajectory.t_s must hold at least two strictly increasing times")
 
     @classmethod
-    def from_arrays(cls, t_s, pitch_rad, pitch_rate_rad_per_s, height_m, vertical_velocity_m_per_s,
-                    specific_force_body_m_per_s2, in_flight=None, joint_angles_rad=None) -> TruthTrajectory:
+    def from_arrays(
+        cls,
+        t_s,
+        pitch_rad,
+        pitch_rate_rad_per_s,
+        height_m,
+        vertical_velocity_m_per_s,
+        specific_force_body_m_per_s2,
+        in_flight=None,
+        joint_angles_rad=None,
+    ) -> TruthTrajectory:
         """Build from a log (e.g. the plant's), converting to float arrays."""
         t = np.asarray(t_s, dtype=float)
-        return cls(t_s=t, pitch_rad=np.asarray(pitch_rad, float),
-                   pitch_rate_rad_per_s=np.asarray(pitch_rate_rad_per_s, float),
-                   height_m=np.asarray(height_m, float),
-                   vertical_velocity_m_per_s=np.asarray(vertical_velocity_m_per_s, float),
-                   specific_force_body_m_per_s2=np.asarray(specific_force_body_m_per_s2, float),
-                   in_flight=np.zeros(len(t), bool) if in_flight is None else np.asarray(in_flight, bool),
-                   joint_angles_rad={k: np.asarray(v, float) for k, v in (joint_angles_rad or {}).items()})
+        return cls(
+            t_s=t,
+            pitch_rad=np.asarray(pitch_rad, float),
+            pitch_rate_rad_per_s=np.asarray(pitch_rate_rad_per_s, float),
+            height_m=np.asarray(height_m, float),
+            vertical_velocity_m_per_s=np.asarray(vertical_velocity_m_per_s, float),
+            specific_force_body_m_per_s2=np.asarray(specific_force_body_m_per_s2, float),
+            in_flight=np.zeros(len(t), bool) if in_flight is None else np.asarray(in_flight, bool),
+            joint_angles_rad={k: np.asarray(v, float) for k, v in (joint_angles_rad or {}).items()},
+        )
 
     def __len__(self) -> int:
         return len(self.t_s)
@@ -82,12 +95,16 @@ class TruthTrajectory:
     def slice(self, start: int, stop: int) -> TruthTrajectory:
         """Ticks ``start:stop`` (times kept as they are)."""
         sl = np.s_[start:stop]
-        return TruthTrajectory(t_s=self.t_s[sl], pitch_rad=self.pitch_rad[sl],
-                               pitch_rate_rad_per_s=self.pitch_rate_rad_per_s[sl], height_m=self.height_m[sl],
-                               vertical_velocity_m_per_s=self.vertical_velocity_m_per_s[sl],
-                               specific_force_body_m_per_s2=self.specific_force_body_m_per_s2[sl],
-                               in_flight=self.in_flight[sl],
-                               joint_angles_rad={k: v[sl] for k, v in self.joint_angles_rad.items()})
+        return TruthTrajectory(
+            t_s=self.t_s[sl],
+            pitch_rad=self.pitch_rad[sl],
+            pitch_rate_rad_per_s=self.pitch_rate_rad_per_s[sl],
+            height_m=self.height_m[sl],
+            vertical_velocity_m_per_s=self.vertical_velocity_m_per_s[sl],
+            specific_force_body_m_per_s2=self.specific_force_body_m_per_s2[sl],
+            in_flight=self.in_flight[sl],
+            joint_angles_rad={k: v[sl] for k, v in self.joint_angles_rad.items()},
+        )
 
     def sensor_truth(self, k: int, geometry: SensorGeometry) -> SensorTruth:
         """What the sensors physically see at tick k."""
@@ -167,7 +184,7 @@ def hopping_trajectory(cfg: HoppingConfig | None = None) -> TruthTrajectory:
     t_total = cfg.stand_s + cfg.launch_s + cfg.run_s
     nf = int(round(t_total / dtf)) + 1
     tf = np.arange(nf) * dtf
-    fz_w = np.full(nf, g)       # world vertical specific force [m/s^2]
+    fz_w = np.full(nf, g)  # world vertical specific force [m/s^2]
     fx_w = np.zeros(nf)
     flight = np.zeros(nf, bool)
     v_lo = 0.5 * g * cfg.flight_s  # lift-off vertical speed of a symmetric flight [m/s]
@@ -176,11 +193,11 @@ def hopping_trajectory(cfg: HoppingConfig | None = None) -> TruthTrajectory:
     t0 = cfg.stand_s
     T = cfg.launch_s
     h0, h1 = cfg.stand_height_m, cfg.liftoff_height_m
-    M = np.array([[T ** 3, T ** 4, T ** 5], [3 * T ** 2, 4 * T ** 3, 5 * T ** 4], [6 * T, 12 * T ** 2, 20 * T ** 3]])
+    M = np.array([[T**3, T**4, T**5], [3 * T**2, 4 * T**3, 5 * T**4], [6 * T, 12 * T**2, 20 * T**3]])
     c3, c4, c5 = np.linalg.solve(M, [h1 - h0, v_lo, -g])
     m = (tf >= t0) & (tf < t0 + T)
     tau = tf[m] - t0
-    fz_w[m] = g + 6 * c3 * tau + 12 * c4 * tau ** 2 + 20 * c5 * tau ** 3
+    fz_w[m] = g + 6 * c3 * tau + 12 * c4 * tau**2 + 20 * c5 * tau**3
 
     # periodic strides: flight, then stance with impact; amplitudes solved so that each stance returns the body
     # to the lift-off height with the lift-off speed (periodic hopping)
@@ -190,8 +207,8 @@ def hopping_trajectory(cfg: HoppingConfig | None = None) -> TruthTrajectory:
     spike = _alpha_spike(taus, cfg.impact_peak_m_per_s2, cfg.impact_rise_s)
     s1 = np.sin(np.pi * taus / Ts)
     s2 = np.sin(2 * np.pi * taus / Ts)
-    w_int = np.full(ns, dtf)          # rectangle weights on the fine grid
-    w_pos = (Ts - taus) * dtf         # weights for the displacement integral
+    w_int = np.full(ns, dtf)  # rectangle weights on the fine grid
+    w_pos = (Ts - taus) * dtf  # weights for the displacement integral
     A = np.array([[w_int @ s1, w_int @ s2], [w_pos @ s1, w_pos @ s2]])
     rhs = np.array([2 * v_lo - w_int @ (spike - g), v_lo * Ts - w_pos @ (spike - g)])
     F, G = np.linalg.solve(A, rhs)
@@ -222,16 +239,23 @@ def hopping_trajectory(cfg: HoppingConfig | None = None) -> TruthTrajectory:
     w = 2 * np.pi / stride
     ramp = np.clip(tr / stride, 0.0, 1.0)
     ramp = ramp * ramp * (3 - 2 * ramp)
-    theta = cfg.pitch_mean_rad + ramp * (cfg.pitch_amplitude_rad * np.sin(w * tr)
-                                         + cfg.pitch_second_harmonic_rad * np.sin(2 * w * tr + 1.0))
+    theta = cfg.pitch_mean_rad + ramp * (
+        cfg.pitch_amplitude_rad * np.sin(w * tr) + cfg.pitch_second_harmonic_rad * np.sin(2 * w * tr + 1.0)
+    )
     theta_dot = np.gradient(theta, dtf)
 
     s, c = np.sin(theta), np.cos(theta)
     f_body = np.stack([c * fx_w - s * fz_w, np.zeros(nf), s * fx_w + c * fz_w], axis=1)
     idx = np.arange(0, nf, sub)
-    return TruthTrajectory(t_s=tf[idx], pitch_rad=theta[idx], pitch_rate_rad_per_s=theta_dot[idx],
-                           height_m=h[idx], vertical_velocity_m_per_s=v[idx],
-                           specific_force_body_m_per_s2=f_body[idx], in_flight=flight[idx])
+    return TruthTrajectory(
+        t_s=tf[idx],
+        pitch_rad=theta[idx],
+        pitch_rate_rad_per_s=theta_dot[idx],
+        height_m=h[idx],
+        vertical_velocity_m_per_s=v[idx],
+        specific_force_body_m_per_s2=f_body[idx],
+        in_flight=flight[idx],
+    )
 
 
 @dataclass
@@ -254,12 +278,24 @@ class SimulatedRun:
     def truth_states(self) -> np.ndarray:
         """(N, 5) true state in the EKF's order [pitch, gyro bias y, height, vertical velocity, accel bias z]."""
         tr = self.trajectory
-        return np.stack([tr.pitch_rad, self.gyro_bias_y_rad_per_s, tr.height_m, tr.vertical_velocity_m_per_s,
-                         self.accel_bias_z_m_per_s2], axis=1)
+        return np.stack(
+            [
+                tr.pitch_rad,
+                self.gyro_bias_y_rad_per_s,
+                tr.height_m,
+                tr.vertical_velocity_m_per_s,
+                self.accel_bias_z_m_per_s2,
+            ],
+            axis=1,
+        )
 
 
-def simulate_sensors(trajectory: TruthTrajectory, sensors: SensorSpecs | None = None,
-                     rng: np.random.Generator | None = None, geometry: SensorGeometry | None = None) -> SimulatedRun:
+def simulate_sensors(
+    trajectory: TruthTrajectory,
+    sensors: SensorSpecs | None = None,
+    rng: np.random.Generator | None = None,
+    geometry: SensorGeometry | None = None,
+) -> SimulatedRun:
     """Pass ``trajectory`` through a fresh :class:`SensorSuite` (one ``sample`` call per tick); plain
     :class:`SensorSpecs` are simulated without faults."""
     sensors = sensors or SensorSuiteConfig()
@@ -274,5 +310,6 @@ def simulate_sensors(trajectory: TruthTrajectory, sensors: SensorSpecs | None = 
         samples.append(suite.sample(trajectory.sensor_truth(k, geometry)))
         bg[k] = suite.gyro_bias_rad_per_s[1]
         ba[k] = suite.accel_bias_m_per_s2[2]
-    return SimulatedRun(trajectory=trajectory, samples=samples, gyro_bias_y_rad_per_s=bg,
-                        accel_bias_z_m_per_s2=ba, geometry=geometry)
+    return SimulatedRun(
+        trajectory=trajectory, samples=samples, gyro_bias_y_rad_per_s=bg, accel_bias_z_m_per_s2=ba, geometry=geometry
+    )

@@ -145,8 +145,11 @@ def sinusoidal_ground(amplitude_m: float, wavelength_m: float, phase_rad: float 
     if wavelength_m <= 0:
         raise ParameterError(f"wavelength_m = {wavelength_m} must be > 0")
     k = 2 * math.pi / wavelength_m
-    return HeightProfile(lambda x: amplitude_m * np.sin(k * x + phase_rad),
-                         lambda x: amplitude_m * k * np.cos(k * x + phase_rad), vectorised=True)
+    return HeightProfile(
+        lambda x: amplitude_m * np.sin(k * x + phase_rad),
+        lambda x: amplitude_m * k * np.cos(k * x + phase_rad),
+        vectorised=True,
+    )
 
 
 @dataclass(frozen=True)
@@ -173,8 +176,10 @@ class SumOfSinesGround(Terrain):
 
     def __post_init__(self) -> None:
         if len(self.wavenumbers_per_m) != len(self.phases_rad) or not self.wavenumbers_per_m:
-            raise ParameterError("SumOfSinesGround needs as many phases as wavenumbers (at least one): got "
-                                 f"{len(self.wavenumbers_per_m)} and {len(self.phases_rad)}")
+            raise ParameterError(
+                "SumOfSinesGround needs as many phases as wavenumbers (at least one): got "
+                f"{len(self.wavenumbers_per_m)} and {len(self.phases_rad)}"
+            )
         if self.ramp_length_m <= 0:
             raise ParameterError(f"ramp_length_m = {self.ramp_length_m} must be > 0")
 

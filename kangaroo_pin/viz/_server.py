@@ -24,7 +24,7 @@ from kangaroo_pin.errors import KangarooError
 
 __all__ = ["MeshcatServer", "ViewerError", "child_server_pids"]
 
-_LIVE: "weakref.WeakSet[MeshcatServer]" = weakref.WeakSet()
+_LIVE: weakref.WeakSet[MeshcatServer] = weakref.WeakSet()
 
 
 class ViewerError(KangarooError):
@@ -92,7 +92,8 @@ class MeshcatServer:
             kwargs["preexec_fn"] = _set_pdeathsig
         try:
             self.proc: subprocess.Popen | None = subprocess.Popen(
-                cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, **kwargs)
+                cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, **kwargs
+            )
         except OSError as exc:
             raise ViewerError(f"cannot start the meshcat server ({' '.join(cmd)}): {exc}") from exc
         _LIVE.add(self)
@@ -124,7 +125,7 @@ class MeshcatServer:
             raise
 
     @staticmethod
-    def _pump(stream: Any, lines: "queue.Queue[str | None]") -> None:
+    def _pump(stream: Any, lines: queue.Queue[str | None]) -> None:
         for raw in iter(stream.readline, b""):
             lines.put(raw.decode("utf-8", "replace").strip())
         lines.put(None)

@@ -35,8 +35,17 @@ class LiveViewer:
         n_contacts: most contact points shown at once.
     """
 
-    def __init__(self, robot: Any, *, open_browser: bool = False, max_rate_hz: float = 30.0, follow: bool = True,
-                 camera_distance_m: float = 1.6, view_height_m: float = 0.2, n_contacts: int = 4) -> None:
+    def __init__(
+        self,
+        robot: Any,
+        *,
+        open_browser: bool = False,
+        max_rate_hz: float = 30.0,
+        follow: bool = True,
+        camera_distance_m: float = 1.6,
+        view_height_m: float = 0.2,
+        n_contacts: int = 4,
+    ) -> None:
         if not max_rate_hz > 0:
             raise ViewerError(f"max_rate_hz must be positive, got {max_rate_hz!r}")
         self.robot = robot
@@ -47,8 +56,9 @@ class LiveViewer:
         self.frames_drawn = 0
         self._server: MeshcatServer | None = MeshcatServer()
         try:
-            self.scene = RobotScene(self._server.visualizer, robot, ground_x_range_m=(-2.0, 20.0),
-                                    n_contacts=n_contacts)
+            self.scene = RobotScene(
+                self._server.visualizer, robot, ground_x_range_m=(-2.0, 20.0), n_contacts=n_contacts
+            )
             self.scene.set_side_camera(camera_distance_m)
             self.scene.set_view_centre(0.0, self.view_height_m)
             self.scene.display(robot.nominal_configuration())

@@ -37,11 +37,14 @@ FOLLOW_SPAN_M: float = 1.5
 
 _FETCH_RE = re.compile(
     r'fetch\("data:application/octet-binary;base64,([A-Za-z0-9+/=]*)"\)\s*'
-    r'\.then\(res => res\.arrayBuffer\(\)\)\s*'
-    r'\.then\(buffer => viewer\.handle_command_bytearray\(new Uint8Array\(buffer\)\)\);')
+    r"\.then\(res => res\.arrayBuffer\(\)\)\s*"
+    r"\.then\(buffer => viewer\.handle_command_bytearray\(new Uint8Array\(buffer\)\)\);"
+)
 _VIEWER_INIT = "var viewer = new MeshCat.Viewer("
-_B64_FN = ("function _kpB64(s){var b=atob(s),n=b.length,u=new Uint8Array(n);"
-           "for(var i=0;i<n;i++){u[i]=b.charCodeAt(i);}return u;}\n")
+_B64_FN = (
+    "function _kpB64(s){var b=atob(s),n=b.length,u=new Uint8Array(n);"
+    "for(var i=0;i<n;i++){u[i]=b.charCodeAt(i);}return u;}\n"
+)
 
 
 class ReplayError(ViewerError):
@@ -116,12 +119,22 @@ def _pick_robot(run: Any, nq: int) -> Any:
         robot = load_robot(r)
         if robot.nq == nq:
             return robot
-    raise ReplayError(f"{run.path}: truth/q has {nq} columns, but the robot model has nq = "
-                      f"{load_robot(roots[0]).nq} ({roots[0]} root); was this log written for another model?")
+    raise ReplayError(
+        f"{run.path}: truth/q has {nq} columns, but the robot model has nq = "
+        f"{load_robot(roots[0]).nq} ({roots[0]} root); was this log written for another model?"
+    )
 
 
-def write_replay_html(log: Any, out_html: str | Path, *, robot: Any = None, fps: float = 50.0,
-                      camera: str = "auto", autoplay: bool = True, title: str | None = None) -> ReplayPage:
+def write_replay_html(
+    log: Any,
+    out_html: str | Path,
+    *,
+    robot: Any = None,
+    fps: float = 50.0,
+    camera: str = "auto",
+    autoplay: bool = True,
+    title: str | None = None,
+) -> ReplayPage:
     """Write the replay of a run as a self-contained HTML page; returns a ReplayPage (``.path``, framing).
 
     Args:
@@ -159,8 +172,9 @@ def write_replay_html(log: Any, out_html: str | Path, *, robot: Any = None, fps:
         base[i] = data.oMi[1].translation
     with MeshcatServer() as server:
         vis = server.visualizer
-        scene, follow, z_mid = _framed_scene(vis, robot, base, camera, n_contacts=2 if contacts is None else
-                                             contacts[0].shape[1])
+        scene, follow, z_mid = _framed_scene(
+            vis, robot, base, camera, n_contacts=2 if contacts is None else contacts[0].shape[1]
+        )
         points = [_frame_contact_points(robot, data, q_log[k], k, contacts, scene) for k in idx]
         anim = ma.Animation(default_framerate=fps)
         for i, k in enumerate(idx):
@@ -192,16 +206,25 @@ def write_replay_html(log: Any, out_html: str | Path, *, robot: Any = None, fps:
         out.write_text(page, encoding="utf-8")
     except OSError as exc:
         raise ReplayError(f"cannot write the replay page {out}: {exc}") from exc
-    return ReplayPage(path=out, n_frames=n_frames, fps=float(fps), duration_s=duration, start_time_s=t0,
-                      camera="follow" if follow else "fixed", view_centre_m=view_centre,
-                      camera_distance_m=scene.camera_distance_m, fov_deg=scene.style.fov_deg)
+    return ReplayPage(
+        path=out,
+        n_frames=n_frames,
+        fps=float(fps),
+        duration_s=duration,
+        start_time_s=t0,
+        camera="follow" if follow else "fixed",
+        view_centre_m=view_centre,
+        camera_distance_m=scene.camera_distance_m,
+        fov_deg=scene.style.fov_deg,
+    )
 
 
 def _replayable_truth(run: RunLog) -> tuple[np.ndarray, np.ndarray]:
     """(t [s], q) of the run's truth channel, cut before the first non-finite sample; ReplayError if unusable."""
     if not run.has("truth"):
-        raise ReplayError(f"{run.path}: no 'truth' channel to replay; channels present: "
-                          f"{', '.join(sorted(run.channels)) or '(none)'}")
+        raise ReplayError(
+            f"{run.path}: no 'truth' channel to replay; channels present: {', '.join(sorted(run.channels)) or '(none)'}"
+        )
     truth = run.channels["truth"]
     missing = [k for k in ("t_s", "q") if k not in truth]
     if missing:
@@ -227,13 +250,17 @@ def _logged_contacts(run: RunLog) -> tuple[np.ndarray, np.ndarray] | None:
     cp = np.asarray(truth["contact_points_m"], dtype=float)
     if cp.ndim != 3 or cp.shape[2] != 3:
         raise ReplayError(f"{run.path}: truth/contact_points_m must be (n, k, 3); got {cp.shape}")
-    active = (np.asarray(truth["contact_active"], dtype=bool) if "contact_active" in truth
-              else np.ones(cp.shape[:2], dtype=bool))
+    active = (
+        np.asarray(truth["contact_active"], dtype=bool)
+        if "contact_active" in truth
+        else np.ones(cp.shape[:2], dtype=bool)
+    )
     return cp, active
 
 
-def _framed_scene(vis: Any, robot: Any, base: np.ndarray, camera: str, n_contacts: int
-                  ) -> tuple[RobotScene, bool, float]:
+def _framed_scene(
+    vis: Any, robot: Any, base: np.ndarray, camera: str, n_contacts: int
+) -> tuple[RobotScene, bool, float]:
     """The scene with its camera framing the base's path: (scene, follow, view height [m])."""
     x_lo, x_hi = float(base[:, 0].min()), float(base[:, 0].max())
     z_mid = float(np.clip((base[:, 2].min() + base[:, 2].max()) / 2.0, 0.12, None))
@@ -249,8 +276,9 @@ def _framed_scene(vis: Any, robot: Any, base: np.ndarray, camera: str, n_contact
     return scene, follow, z_mid
 
 
-def _frame_contact_points(robot: Any, data: Any, q: np.ndarray, k: int,
-                          contacts: tuple[np.ndarray, np.ndarray] | None, scene: RobotScene) -> list:
+def _frame_contact_points(
+    robot: Any, data: Any, q: np.ndarray, k: int, contacts: tuple[np.ndarray, np.ndarray] | None, scene: RobotScene
+) -> list:
     """The contact markers of one frame: the logged active points, else the model's contacts at ``q``."""
     n = len(scene.contact_paths)
     if contacts is not None:

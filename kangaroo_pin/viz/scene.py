@@ -81,20 +81,33 @@ class RobotScene:
 
     STAGE = "stage"
 
-    def __init__(self, vis: Any, robot: Any, *, ground_x_range_m: tuple[float, float] = (-1.0, 3.0),
-                 n_contacts: int = 2, style: SceneStyle | None = None) -> None:
+    def __init__(
+        self,
+        vis: Any,
+        robot: Any,
+        *,
+        ground_x_range_m: tuple[float, float] = (-1.0, 3.0),
+        n_contacts: int = 2,
+        style: SceneStyle | None = None,
+    ) -> None:
         self.vis = vis
         self.robot = robot
         self.style = style or SceneStyle()
         self.visual_model = pin.buildGeomFromUrdf(robot.model, str(robot.urdf_path), pin.GeometryType.VISUAL)
         self.data = robot.model.createData()
         self.visual_data = pin.GeometryData(self.visual_model)
-        self._pin_viz = MeshcatVisualizer(robot.model, collision_model=None, visual_model=self.visual_model,
-                                          data=self.data, visual_data=self.visual_data)
+        self._pin_viz = MeshcatVisualizer(
+            robot.model,
+            collision_model=None,
+            visual_model=self.visual_model,
+            data=self.data,
+            visual_data=self.visual_data,
+        )
         self._pin_viz.initViewer(viewer=vis)
         self._pin_viz.loadViewerModel(rootNodeName=f"{self.STAGE}/kangaroo")
-        self.geometry_paths = [self._pin_viz.getViewerNodeName(g, pin.GeometryType.VISUAL)
-                               for g in self.visual_model.geometryObjects]
+        self.geometry_paths = [
+            self._pin_viz.getViewerNodeName(g, pin.GeometryType.VISUAL) for g in self.visual_model.geometryObjects
+        ]
         self._setup_environment(ground_x_range_m)
         self.contact_paths = [f"{self.STAGE}/contacts/{i}" for i in range(n_contacts)]
         self._contact_visible = [False] * n_contacts
@@ -112,8 +125,10 @@ class RobotScene:
         v["/Background"].set_property("bottom_color", list(s.background_rgb))
         x0, x1 = float(x_range[0]), float(x_range[1])
         ground = v[f"{self.STAGE}/ground"]
-        ground["slab"].set_object(mg.Box([x1 - x0, s.ground_depth_m, s.ground_thickness_m]),
-                                  mg.MeshLambertMaterial(color=_rgb_int(s.ground_rgb)))
+        ground["slab"].set_object(
+            mg.Box([x1 - x0, s.ground_depth_m, s.ground_thickness_m]),
+            mg.MeshLambertMaterial(color=_rgb_int(s.ground_rgb)),
+        )
         ground["slab"].set_transform(tf.translation_matrix([(x0 + x1) / 2, 0.0, -s.ground_thickness_m / 2]))
         # ticks on the front face (seen by the side camera): motion cues and a length scale
         n = int(np.floor((x1 - x0) / s.tick_spacing_m)) + 1
