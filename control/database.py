@@ -185,6 +185,8 @@ def build_condition(
         mean_forward_speed_m_per_s=res.mean_forward_speed_m_per_s,
         apex_height_m=res.apex_height_m,
     )
+    if res.t_s is None or res.theta_rad is None or res.theta_dot_rad_per_s is None:  # history=True gives them
+        raise DatabaseError(f"the R-SLIP stride at V = {speed} m/s returned no stance history to fit")
     q_hip = hip_angle_from_rod_angle(res.theta_rad, rslip.zeta_rad, settings.pitch_target_rad)
     qd_hip = -np.asarray(res.theta_dot_rad_per_s)
     # the quintic meets the R-SLIP's touchdown angle and rate exactly (the landing angle is beta); the flight
@@ -325,20 +327,18 @@ class GaitDatabase:
                 f"condition V = {v:.3f} m/s, alpha = {math.degrees(al):.2f} deg, beta = {math.degrees(be):.2f} deg "
                 f"is not playable: {Status.NAMES[status]} ({self.causes[flat]})"
             )
+        g = self.grid
         return self._make_entry(
-            *(self._axis_value(n, i) for n, i in zip(range(3), idx)), {k: a[k][idx] for k in ARRAY_FIELDS}
+            g.speed_m_per_s[idx[0]], g.alpha_rad[idx[1]], g.beta_rad[idx[2]], {k: a[k][idx] for k in ARRAY_FIELDS}
         )
-
-    def _axis_value(self, axis: int, i: int) -> float:
-        return (self.grid.speed_m_per_s, self.grid.alpha_rad, self.grid.beta_rad)[axis][i]
 
     def _make_entry(self, v: float, al: float, be: float, rec: dict) -> GaitEntry:
         return GaitEntry(
             v,
             al,
             be,
-            Quintic(tuple(float(c) for c in rec["leg_coeffs"]), float(rec["stance_time_s"])),
-            Quintic(tuple(float(c) for c in rec["tail_coeffs"]), float(rec["flight_time_s"])),
+            Quintic(_coeffs6(rec["leg_coeffs"]), float(rec["stance_time_s"])),
+            Quintic(_coeffs6(rec["tail_coeffs"]), float(rec["flight_time_s"])),
             float(rec["stance_time_s"]),
             float(rec["flight_time_s"]),
             float(rec["liftoff_angle_rad"]),
@@ -386,7 +386,7 @@ class GaitDatabase:
                         "(pass clamp=True to clamp)"
                     )
         if mode == "exact":
-            idx = []
+            exact: list[int] = []
             for d, axis in enumerate(axes):
                 i = int(np.argmin(np.abs(axis - x[d])))
                 if abs(axis[i] - x[d]) > 1e-9:
@@ -394,11 +394,11 @@ class GaitDatabase:
                         f"{names[d]} = {_fmt(d, x[d])} is not a grid point (nearest {_fmt(d, axis[i])});"
                         " use mode='nearest' or 'interpolate'"
                     )
-                idx.append(i)
-            return self._entry_at(tuple(idx))
+                exact.append(i)
+            return self._entry_at((exact[0], exact[1], exact[2]))
         if mode == "nearest":
-            idx = tuple(int(np.argmin(np.abs(axis - x[d]))) for d, axis in enumerate(axes))
-            return self._entry_at(idx)
+            near = [int(np.argmin(np.abs(axis - x[d]))) for d, axis in enumerate(axes)]
+            return self._entry_at((near[0], near[1], near[2]))
         if mode != "interpolate":
             raise DatabaseError(f"mode = {mode!r}; valid modes: 'exact', 'nearest', 'interpolate'")
         lo_idx, weights = [], []
@@ -534,19 +534,22 @@ def build_database(
                     records[i] = rec
                 if progress:
                     progress(len(out))
+    done = [r for r in records if r is not None]
+    if len(done) != len(records):
+        raise DatabaseError(f"{len(records) - len(done)} of {len(records)} conditions were not built")
     arrays: dict[str, np.ndarray] = {}
     for name in ARRAY_FIELDS:
-        vals = [r[name] for r in records]  # type: ignore[index]
+        vals = [r[name] for r in done]
         dtype = np.int8 if name == "status" else np.float64
         a = np.asarray(vals, dtype=dtype)
         arrays[name] = a.reshape(grid.shape + a.shape[1:])
     return GaitDatabase(
         grid,
         arrays,
-        tuple(r["cause"] for r in records),
+        tuple(r["cause"] for r in done),
         rslip,
         robot_params,
-        settings,  # type: ignore[index]
+        settings,
         __version__,
     )
 
@@ -613,13 +616,22 @@ def save_database(db: GaitDatabase, path: str | Path) -> Path:
     return path
 
 
+def _coeffs6(values: Sequence[float]) -> tuple[float, float, float, float, float, float]:
+    """A quintic's six coefficients as floats (DatabaseError if there are not six)."""
+    c = [float(x) for x in values]
+    if len(c) != 6:
+        raise DatabaseError(f"a quintic needs 6 coefficients; the database holds {len(c)}")
+    return (c[0], c[1], c[2], c[3], c[4], c[5])
+
+
 def _dataclass_from(cls, d: dict):
     kwargs = {}
     for f in dataclasses.fields(cls):
         if f.name in d:
             v = d[f.name]
-            if dataclasses.is_dataclass(f.default_factory() if f.default_factory is not dataclasses.MISSING else None):
-                v = _dataclass_from(type(f.default_factory()), v)
+            factory = f.default_factory
+            if factory is not dataclasses.MISSING and dataclasses.is_dataclass(default := factory()):
+                v = _dataclass_from(type(default), v)
             kwargs[f.name] = v
     return cls(**kwargs)
 

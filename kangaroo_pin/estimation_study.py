@@ -9,6 +9,7 @@ import math
 import numpy as np
 from scipy.stats import chi2
 
+from kangaroo_pin.errors import EstimationError
 from kangaroo_pin.estimation.config import N_STATES, PitchEkfConfig
 from kangaroo_pin.estimation.ekf import PitchEkf
 from kangaroo_pin.estimation.evaluation import NeesResult, nees, run_estimator
@@ -77,6 +78,8 @@ def nees_monte_carlo(
             initial_accel_bias_z_m_per_s2=float(x0[4]),
         )
         log = run_estimator(PitchEkf(cfg, model=geometry), run.samples)
+        if log.states is None or log.covariances is None:  # the EKF always reports both
+            raise EstimationError("the EKF returned no states or covariances to score")
         all_nees.append(nees(log.states, log.covariances, truth))
         d = log.covariances[:, range(N_STATES), range(N_STATES)]
         ratios.append(np.mean((log.states - truth) ** 2 / d, axis=0))

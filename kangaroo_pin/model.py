@@ -29,7 +29,7 @@ from kangaroo_pin.robot.conventions import HIP_JOINTS, TAIL_JOINT
 from kangaroo_pin.validation import validate_urdf
 
 RootKind = Literal["sagittal", "free-flyer"]
-ROOT_KINDS: tuple[str, ...] = ("sagittal", "free-flyer")
+ROOT_KINDS: tuple[RootKind, ...] = ("sagittal", "free-flyer")
 
 
 def default_urdf_path() -> Path:

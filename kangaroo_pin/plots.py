@@ -249,8 +249,8 @@ def _plot_com_path(r: _Run) -> Path | None:
             seg = np.where(in_st, com[:, 2], np.nan)
             ax.plot(com[:, 0], seg, color="tab:orange", lw=2.5, label="COM (stance)")
         for i, (a, b) in enumerate(r.stance):
-            ia = min(np.searchsorted(r.t_truth, a), len(r.t_truth) - 1)
-            ib = min(np.searchsorted(r.t_truth, b), len(r.t_truth) - 1)
+            ia = min(int(np.searchsorted(r.t_truth, a)), len(r.t_truth) - 1)
+            ib = min(int(np.searchsorted(r.t_truth, b)), len(r.t_truth) - 1)
             ax.plot(com[ia, 0], com[ia, 2], "v", color="tab:blue", ms=6, label="touchdown" if i == 0 else None)
             ax.plot(com[ib, 0], com[ib, 2], "^", color="tab:red", ms=6, label="lift-off" if i == 0 else None)
         ax.axhline(0.0, color="k", lw=0.8)

@@ -101,7 +101,7 @@ def box_inertia(mass: float, size: tuple[float, float, float]) -> np.ndarray:
 def combine(parts: list[MassProperties]) -> MassProperties:
     """Mass properties of rigidly joined parts (same frame)."""
     m = sum(p.mass for p in parts)
-    com = sum(p.mass * p.com for p in parts) / m
+    com = sum((p.mass * p.com for p in parts), np.zeros(3)) / m
     inertia = np.zeros((3, 3))
     for p in parts:
         d = p.com - com

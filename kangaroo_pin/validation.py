@@ -154,11 +154,11 @@ def _check_joint(joint: ET.Element, path: str, actuated: Iterable[str]) -> None:
             )
         for attr in ("lower", "upper", "effort", "velocity"):
             _floats(limit.get(attr), 1, path=path, element=f"{el}/limit", attr=attr)
-        lower, upper = float(limit.get("lower")), float(limit.get("upper"))
+        lower, upper = float(limit.attrib["lower"]), float(limit.attrib["upper"])
         if not lower < upper:
             raise ModelError(f"lower={lower} must be below upper={upper}", path=path, element=f"{el}/limit")
         for attr in ("effort", "velocity"):
-            if float(limit.get(attr)) <= 0:
+            if float(limit.attrib[attr]) <= 0:
                 raise ModelError(f"{attr}={limit.get(attr)} must be positive", path=path, element=f"{el}/limit")
 
 
@@ -203,7 +203,7 @@ def validate_urdf_text(
         _check_joint(joint, path, actuated)
         joints[joint.get("name")] = joint
         for tag in ("parent", "child"):
-            ref = joint.find(tag).get("link")
+            ref = joint.find(tag).get("link")  # type: ignore[union-attr]  # present: _check_joint
             if ref not in links:
                 raise ModelError(
                     f"<{tag} link={ref!r}> names no link of this file",

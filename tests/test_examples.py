@@ -53,9 +53,8 @@ def test_the_promised_examples_exist() -> None:
 @pytest.mark.parametrize("script", _scripts())
 def test_example_runs(script: str, tmp_path: Path) -> None:
     args, needs, outputs = EXAMPLES.get(script, (DEFAULT_ARGS, (), ()))
-    for mod in needs:
-        if not _importable(mod):
-            pytest.skip(f"{script} needs {mod}, which is not importable yet")
+    missing = [mod for mod in needs if not _importable(mod)]
+    assert not missing, f"{script} needs {missing}: install the test extra"
     argv = [a.replace("{out}", str(tmp_path)) for a in args]
     res = subprocess.run(
         [sys.executable, str(EXAMPLES_DIR / script), *argv],

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import example_robot_data as erd  # noqa: E402  (example-robot-data-loaders, the test extra)
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -13,8 +14,6 @@ from kangaroo_pin.momentum import (
     centroidal_momentum_bias,
     centroidal_momentum_from_bodies,
 )
-
-erd = pytest.importorskip("example_robot_data", reason="example-robot-data-loaders (the test extra) is needed")
 
 
 @pytest.mark.parametrize("name", ["solo12", "bolt"])

@@ -6,13 +6,12 @@ import math
 
 import numpy as np
 import pytest
+import sympy as sp  # noqa: E402
 
 from kangaroo_pin.params import RSlipParams
 from kangaroo_pin.rslip import dynamics as dyn
 from kangaroo_pin.rslip import integrator as integ
 from kangaroo_pin.rslip.stride import default_step_s, param_vector, touchdown_state
-
-sp = pytest.importorskip("sympy")
 
 P = RSlipParams()
 M_, R_, L_, K_, G_, PHI0_ = (

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+import sympy as sp  # noqa: E402
 from scipy.integrate import solve_ivp
 
 from kangaroo_pin.errors import KangarooError, ParameterError, StrideFailure
@@ -14,7 +15,6 @@ from kangaroo_pin.rslip import FailureCause, StrideResult, stride, touchdown_sta
 from kangaroo_pin.rslip import integrator as integ
 from kangaroo_pin.rslip.stride import param_vector
 
-sp = pytest.importorskip("sympy")
 D = math.radians
 P = RSlipParams()
 

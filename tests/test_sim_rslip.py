@@ -8,12 +8,11 @@ from dataclasses import replace
 
 import pytest
 
+import kangaroo_pin.rslip as rslip  # noqa: E402
 from kangaroo_pin.sim.initial import touchdown_state
 from kangaroo_pin.sim.plant import Plant
 from kangaroo_pin.sim.reference import rslip_equivalent
 from kangaroo_pin.sim.stance import run_stance
-
-rslip = pytest.importorskip("kangaroo_pin.rslip")
 
 CONDITIONS = [(1.5, 44.0, 58.0), (1.5, 30.0, 70.0), (2.0, 50.0, 62.0)]
 

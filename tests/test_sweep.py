@@ -109,7 +109,8 @@ def test_torn_last_line_is_ignored(tmp_path: Path) -> None:
 
 
 def test_dask_local_cluster(tmp_path: Path) -> None:
-    distributed = pytest.importorskip("distributed")
+    import distributed  # the sweep extra
+
     with distributed.LocalCluster(
         n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=40
     ) as cluster:
@@ -194,7 +195,6 @@ def test_sweep_cli(tmp_path: Path, capsys) -> None:
 
 
 def test_rslip_stride_task_if_available(tmp_path: Path) -> None:
-    pytest.importorskip("kangaroo_pin.rslip.stride", reason="the R-SLIP template is not built yet")
     spec = get_task("rslip.stride")
     recs = run_sweep(
         spec.func,
@@ -212,7 +212,6 @@ def test_rslip_stride_task_if_available(tmp_path: Path) -> None:
 
 
 def test_database_condition_task_if_available(tmp_path: Path) -> None:
-    pytest.importorskip("kangaroo_pin.control.database", reason="the gait database is not built yet")
     spec = get_task("database.condition")
     recs = run_sweep(
         spec.func,

@@ -8,6 +8,7 @@ import sys
 import time
 
 from kangaroo_pin.commands._common import add_json_flag, print_json
+from kangaroo_pin.errors import KangarooError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -167,6 +168,8 @@ def _plot(args: argparse.Namespace) -> int:
     law = tail_flight_trajectory(
         load_robot(params=db.robot_params), e.leg_flight(), tail_start_rad=db.settings.tail_start_rad
     )
+    if res.t_s is None or res.theta_rad is None:  # history=True gives them
+        raise KangarooError("the R-SLIP stride returned no stance history to plot")
     out = Path(args.out_dir)
     a = plot_leg_stride(
         e, out / "fig4_leg.png", rslip_theta=(res.t_s, res.theta_rad), zeta_rad=db.rslip_params.zeta_rad

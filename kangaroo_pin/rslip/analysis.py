@@ -260,10 +260,10 @@ def basin_of_attraction(
 
 def fixed_point_map(
     speeds_m_per_s: Sequence[float],
-    betas_rad: Sequence[float] | None = None,
+    betas_rad: Sequence[float] | np.ndarray | None = None,
     params: RSlipParams | None = None,
     *,
-    progress: Callable[[Iterable], Iterable] | None = None,
+    progress: Callable[[list[tuple[float, float]]], Iterable] | None = None,
 ) -> list[FixedPoint]:
     """Fig. 3: fixed points over (alpha, beta) for each touchdown speed.
 

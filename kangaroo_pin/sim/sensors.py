@@ -139,14 +139,14 @@ class SensorSuite:
     :attr:`gyro_bias_rad_per_s`, :attr:`accel_bias_m_per_s2` (including active bias-step faults).
     """
 
-    def __init__(self, config: SensorSuiteConfig, rng: np.random.Generator) -> None:
+    def __init__(self, config: SensorSpecs, rng: np.random.Generator) -> None:
         if isinstance(config, SensorSpecs) and not isinstance(config, SensorSuiteConfig):
             config = SensorSuiteConfig.from_specs(config)  # the specifications alone: simulated without faults
         if not isinstance(config, SensorSuiteConfig):
             raise ParameterError(f"SensorSuite needs a SensorSuiteConfig or SensorSpecs; got {type(config).__name__}")
         if not isinstance(rng, np.random.Generator):
             raise ParameterError(f"SensorSuite needs a numpy.random.Generator; got {type(rng).__name__}")
-        self.config = config
+        self.config: SensorSuiteConfig = config
         self._rng = rng
         imu = config.imu
         self._gyro_bias = rng.normal(0.0, imu.gyro_initial_bias_std_rad_per_s, 3)

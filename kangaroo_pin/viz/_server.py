@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import ctypes
 import io
 import os
 import queue
@@ -17,10 +18,18 @@ import signal
 import subprocess
 import sys
 import threading
+import warnings
 import weakref
+from pathlib import Path
 from typing import Any
 
+import zmq
+
 from kangaroo_pin.errors import KangarooError
+
+with warnings.catch_warnings():  # meshcat 0.3.2 imports pyzmq's deprecated zmq.eventloop.ioloop
+    warnings.simplefilter("ignore", DeprecationWarning)
+    import meshcat
 
 __all__ = ["MeshcatServer", "ViewerError", "child_server_pids"]
 
@@ -33,8 +42,6 @@ class ViewerError(KangarooError):
 
 def _set_pdeathsig() -> None:  # runs in the child between fork and exec
     try:
-        import ctypes
-
         libc = ctypes.CDLL("libc.so.6", use_errno=True)
         libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
     except Exception:  # pragma: no cover - not Linux
@@ -44,10 +51,8 @@ def _set_pdeathsig() -> None:  # runs in the child between fork and exec
 def child_server_pids(parent_pid: int | None = None) -> list[int]:
     """Live (not zombie) meshcat server processes whose parent is ``parent_pid`` (default: this process).
     Linux only (reads /proc); elsewhere returns []. For checking that nothing was left running."""
-    from pathlib import Path
-
     parent = os.getpid() if parent_pid is None else parent_pid
-    found = []
+    found: list[int] = []
     proc = Path("/proc")
     if not proc.is_dir():  # pragma: no cover
         return found
@@ -79,13 +84,6 @@ class MeshcatServer:
     """
 
     def __init__(self, *, timeout_s: float = 30.0, request_timeout_s: float = 30.0) -> None:
-        import warnings
-
-        with warnings.catch_warnings():  # meshcat 0.3.2 imports pyzmq's deprecated zmq.eventloop.ioloop
-            warnings.simplefilter("ignore", DeprecationWarning)
-            import meshcat
-        import zmq
-
         cmd = [sys.executable, "-u", "-m", "meshcat.servers.zmqserver"]
         kwargs: dict[str, Any] = {"start_new_session": True}
         if sys.platform.startswith("linux"):
@@ -155,8 +153,9 @@ class MeshcatServer:
                 os.killpg(proc.pid, sig)
             with contextlib.suppress(subprocess.TimeoutExpired):
                 proc.wait(timeout=wait_s)
-        with contextlib.suppress(Exception):
-            proc.stdout.close()
+        if proc.stdout is not None:
+            with contextlib.suppress(Exception):
+                proc.stdout.close()
 
     def __enter__(self) -> MeshcatServer:
         return self

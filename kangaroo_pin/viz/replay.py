@@ -25,7 +25,7 @@ import meshcat.transformations as tf
 import numpy as np
 import pinocchio as pin
 
-from kangaroo_pin.model import load_robot
+from kangaroo_pin.model import ROOT_KINDS, load_robot
 from kangaroo_pin.runlog import RunLog, read_run_log
 from kangaroo_pin.viz._server import MeshcatServer, ViewerError
 from kangaroo_pin.viz.scene import RobotScene, model_contact_points
@@ -114,7 +114,7 @@ def _postprocess(html: str, *, title: str, duration_s: float, t0_s: float) -> st
 
 def _pick_robot(run: Any, nq: int) -> Any:
     root = (run.config.get("robot") or {}).get("root") if isinstance(run.config.get("robot"), dict) else None
-    roots = [root] if root else ["sagittal", "free-flyer"]
+    roots = [root] if root in ROOT_KINDS else list(ROOT_KINDS)
     for r in roots:
         robot = load_robot(r)
         if robot.nq == nq:
