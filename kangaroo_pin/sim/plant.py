@@ -568,42 +568,26 @@ class Plant:
         self._account(dt)
         if nact > 0 or self._flags[0] or self._flags[1]:
             pin.computeMinverse(m, d, q)
-        if self._euclidean:
-            s = _c.contact_step(
-                self._Minv_view,
-                q,
-                v,
-                a,
-                self._geom,
-                self._rows,
-                self._act,
-                nact,
-                self._flags,
-                self._P,
-                self._q_next,
-                self._v_next,
-                self.contact_impulses,
-                self._info,
-            )
-        else:
-            # (the kernel's own q update is meaningless for a non-Euclidean q: it goes to scratch, pin.integrate
-            # does it; the kernel still reads the tail angle from q for the stop rows)
-            s = _c.contact_step(
-                self._Minv_view,
-                q,
-                v,
-                a,
-                self._geom,
-                self._rows,
-                self._act,
-                nact,
-                self._flags,
-                self._P,
-                self._scratch_q,
-                self._v_next,
-                self.contact_impulses,
-                self._info,
-            )
+        # for a non-Euclidean q (free flyer) the kernel's own q update is meaningless: it goes to scratch and
+        # pin.integrate does it; the kernel still reads the tail angle from q for the stop rows
+        q_out = self._q_next if self._euclidean else self._scratch_q
+        s = _c.contact_step(
+            self._Minv_view,
+            q,
+            v,
+            a,
+            self._geom,
+            self._rows,
+            self._act,
+            nact,
+            self._flags,
+            self._P,
+            q_out,
+            self._v_next,
+            self.contact_impulses,
+            self._info,
+        )
+        if not self._euclidean:
             self._q_next[:] = pin.integrate(m, q, dt * self._v_next)
         self.last_step_contact = nact > 0
         if not s < self._speed2:

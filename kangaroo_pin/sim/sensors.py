@@ -5,18 +5,9 @@ The plant builds one :class:`SensorSuite` per episode and calls :meth:`SensorSui
 tick with the true physical quantities (:class:`~kangaroo_pin.sim.sensor_truth.SensorTruth`); it returns the
 :class:`~kangaroo_pin.robot.samples.SensorSample` the controller gets (``None`` where a sensor has no new reading).
 
-Figures (all defaults; sources in the docstrings and in docs/estimation.md):
-
-* IMU, Analog Devices ADIS16364-like (ADIS1636x/1640x family): gyro +/-300 deg/s, 0.05 deg/s/LSB, rate noise
-  density 0.044 deg/s/sqrt(Hz) over a 330 Hz bandwidth (0.8 deg/s rms per reading), initial bias error 3 deg/s (1
-  sigma), in-run bias stability 0.007 deg/s; accelerometer +/-5 g, 1 mg/LSB, noise density 0.27 mg/sqrt(Hz)
-  (about 5 mg rms per reading), in-run bias stability 0.1 mg. The family figures for the gyro (0.05 deg/s/sqrt(Hz),
-  330 Hz, 3 deg/s, 0.007 deg/s) are quoted from the ADIS16405 datasheet in an Analog Devices EngineerZone thread
-  (ez.analog.com thread 13821); the ADIS16364 figures (0.044, +/-5 g, 0.27 mg/sqrt(Hz), 8 mg initial accel bias) are
-  from its datasheet as recalled, not re-checked against the document here. The robot reads it at 500 Hz.
-* IR: see :mod:`kangaroo_pin.robot.ir_sensor`.
-* Encoders: ``counts_per_rev`` at the joint (default 40 000: a 500-line quadrature encoder, x4, behind a 20:1
-  gearbox; keep it equal to the plant's motor and gearbox figures).
+The sensors' figures (ranges, resolution, noise densities, bias spreads, rates) are their specifications in
+:mod:`kangaroo_pin.robot.sensor_specs` (IMU, encoders) and :mod:`kangaroo_pin.robot.ir_sensor` (IR curve, ADC), with
+their sources there and in docs/estimation.md: the estimator reads the same figures.
 
 Modelled: white noise per reading (density times sqrt(bandwidth)), random-walk biases with a random turn-on value,
 quantisation to the LSB, saturation at the range, IR nonlinearity/latency/update period/fold-back, ADC quantisation.
