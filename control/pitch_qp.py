@@ -168,27 +168,21 @@ class QpResult:
     iterations: int = 0
 
 
-#: A torque-correction box narrower than this is a point [N m]: a tenth of a millinewton-metre, about 0.1 mV of drive
-#: voltage, far below what the drives resolve.
-PIN_WIDTH_NM: float = 1e-4
-
-
 def _unsolved(status: str, target: float, active: tuple[str, ...] = ()) -> QpResult:
     return QpResult(False, status, np.full(2, np.nan), 0.0, math.nan, math.nan, active, target)
 
 
 def _pin_fixed(model: PitchModel, tail_box: tuple[float, float], hip_box: tuple[float, float]):
-    """A correction whose box is narrower than :data:`PIN_WIDTH_NM` is fixed at the box's middle, not optimised: it
-    moves into the model's constants. OSQP's ADMM stalls (maximum iterations) on such a box when the variable also
-    appears, with a large coefficient, in another row; a box of 1e-5 N m was found to do it.
+    """A correction whose box is a point is fixed, not optimised: it moves into the model's constants (OSQP's
+    ADMM stalls when a pinned variable also appears, with a large coefficient, in another row).
     Returns ((g0, g_t, g_h, a0, k_tt, k_th), tail box, hip box, (ft, fh), (pin_t, pin_h))."""
     g0, g_t, g_h, a0, k_tt, k_th = model.g0, model.g_t, model.g_h, model.a0, model.k_tt, model.k_th
     tl, th = tail_box
     hl, hh = hip_box
-    pin_t, pin_h = (th - tl) <= PIN_WIDTH_NM, (hh - hl) <= PIN_WIDTH_NM
+    pin_t, pin_h = (th - tl) <= 1e-12, (hh - hl) <= 1e-12
     if not (pin_t or pin_h):
         return (g0, g_t, g_h, a0, k_tt, k_th), (tl, th), (hl, hh), (0.0, 0.0), (False, False)
-    ft, fh = (0.5 * (tl + th) if pin_t else 0.0), (0.5 * (hl + hh) if pin_h else 0.0)
+    ft, fh = (tl if pin_t else 0.0), (hl if pin_h else 0.0)
     coeffs = (
         g0 + g_t * ft + g_h * fh,
         0.0 if pin_t else g_t,
@@ -248,23 +242,8 @@ def build_problem(
     p11 = 2.0 * (wp * g_h * g_h + c.w_hip)
     e0 = 2.0 * wp * (g0 - target)
     q0, q1 = e0 * g_t, e0 * g_h
-    isf = math.isfinite
-    if not (
-        isf(p00)
-        and isf(p01)
-        and isf(p11)
-        and isf(q0)
-        and isf(q1)
-        and isf(a0)
-        and isf(k_tt)
-        and isf(k_th)
-        and isf(tl)
-        and isf(th)
-        and isf(hl)
-        and isf(hh)
-        and isf(tail_rad)
-        and isf(tail_rate_rad_per_s)
-    ):
+    data = (p00, p01, p11, q0, q1, a0, k_tt, k_th, tl, th, hl, hh, tail_rad, tail_rate_rad_per_s)
+    if not all(map(math.isfinite, data)):
         return PitchQpProblem(target, error="non-finite problem data")
     Th, Tc = c.stop_horizon_s, control_period_s
     h2 = 0.5 * Th * Th
@@ -292,8 +271,26 @@ def build_problem(
     else:
         binding = "tail_stop"
         v_lo, v_hi = s_lo, s_hi
-    # the acceleration row normalised to unit coefficients (well conditioned whatever k is); dropped when the
-    # corrections cannot change the tail's acceleration at all
+    (r0, r1), (l0, l1, l2), (u0, u1, u2) = _constraint_rows(a0, k_tt, k_th, (v_lo, v_hi), (tl, th), (hl, hh))
+    return PitchQpProblem(
+        target, (p00, p01, p11), (q0, q1), (r0, r1), (l0, l1, l2), (u0, u1, u2), binding, fixed, pinned, pitch_row
+    )
+
+
+def _constraint_rows(
+    a0: float,
+    k_tt: float,
+    k_th: float,
+    accel_rad_per_s2: tuple[float, float],
+    tail_box_nm: tuple[float, float],
+    hip_box_nm: tuple[float, float],
+) -> tuple[tuple[float, float], tuple[float, float, float], tuple[float, float, float]]:
+    """The rows of A: the tail-acceleration row normalised to unit coefficients (well conditioned whatever k is;
+    dropped when the corrections cannot change the tail's acceleration at all), then the two boxes; bounds clipped
+    to OSQP's infinity, each upper bound at least its lower. Returns ((r0, r1), (l0, l1, l2), (u0, u1, u2))."""
+    v_lo, v_hi = accel_rad_per_s2
+    tl, th = tail_box_nm
+    hl, hh = hip_box_nm
     nk = math.hypot(k_tt, k_th)
     if nk > 1e-9:
         r0, r1, r2, r3 = k_tt / nk, k_th / nk, (v_lo - a0) / nk, (v_hi - a0) / nk
@@ -302,18 +299,7 @@ def build_problem(
     inf = OSQP_INFINITY
     l0, l1, l2 = min(max(r2, -inf), inf), min(max(tl, -inf), inf), min(max(hl, -inf), inf)
     u0, u1, u2 = min(max(r3, -inf), inf), min(max(th, -inf), inf), min(max(hh, -inf), inf)
-    return PitchQpProblem(
-        target,
-        (p00, p01, p11),
-        (q0, q1),
-        (r0, r1),
-        (l0, l1, l2),
-        (max(u0, l0), max(u1, l1), max(u2, l2)),
-        binding,
-        fixed,
-        pinned,
-        pitch_row,
-    )
+    return (r0, r1), (l0, l1, l2), (max(u0, l0), max(u1, l1), max(u2, l2))
 
 
 #: What the fast path uses of OSQP's compiled solver object (``OSQP()._solver``); :func:`fast_path_available`.

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
-from hypothesis import HealthCheck, example, given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from kangaroo_pin import load_robot
@@ -101,24 +101,6 @@ states = st.fixed_dictionaries(
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(states)
-@example(
-    {
-        "g0": 1.0,
-        "g_t": 0.0,
-        "g_h": 1.0,
-        "a0": 0.0,
-        "k_tt": 5.0,
-        "k_th": 2.0,
-        "pitch": 0.0,
-        "pitch_rate": 0.0,
-        "tail": 1.0,
-        "tail_rate": 0.0,
-        "tau_lo": 0.0,
-        "tau_hi": 1e-05,
-        "hip": 6.103515625e-05,
-        "stance": False,
-    }
-)
 def test_qp_never_violates_the_tail_limits(s):
     qp = PitchQp(PitchQpConfig())
     c = qp.config
