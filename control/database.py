@@ -368,6 +368,29 @@ class GaitDatabase:
         Raises:
             DatabaseError: outside the covered range (naming it), not a grid point (exact), or not playable.
         """
+        x = self._covered_condition(speed_m_per_s, alpha_rad, beta_rad, clamp)
+        axes = [np.asarray(a) for a in (self.grid.speed_m_per_s, self.grid.alpha_rad, self.grid.beta_rad)]
+        names = ("speed", "alpha", "beta")
+        if mode == "exact":
+            exact: list[int] = []
+            for d, axis in enumerate(axes):
+                i = int(np.argmin(np.abs(axis - x[d])))
+                if abs(axis[i] - x[d]) > 1e-9:
+                    raise DatabaseError(
+                        f"{names[d]} = {_fmt(d, x[d])} is not a grid point (nearest {_fmt(d, axis[i])});"
+                        " use mode='nearest' or 'interpolate'"
+                    )
+                exact.append(i)
+            return self._entry_at((exact[0], exact[1], exact[2]))
+        if mode == "nearest":
+            near = [int(np.argmin(np.abs(axis - x[d]))) for d, axis in enumerate(axes)]
+            return self._entry_at((near[0], near[1], near[2]))
+        if mode != "interpolate":
+            raise DatabaseError(f"mode = {mode!r}; valid modes: 'exact', 'nearest', 'interpolate'")
+        return self._interpolated(x, axes)
+
+    def _covered_condition(self, speed_m_per_s: float, alpha_rad: float, beta_rad: float, clamp: bool) -> np.ndarray:
+        """(speed, alpha, beta) checked finite and inside the grid's coverage (clamped to it with ``clamp``)."""
         x = np.array([speed_m_per_s, alpha_rad, beta_rad], dtype=float)
         if not np.all(np.isfinite(x)):
             raise DatabaseError(f"condition {x.tolist()} must be finite")
@@ -385,22 +408,10 @@ class GaitDatabase:
                         f"{cov['alpha_deg'][1]:.1f} deg, beta {cov['beta_deg'][0]:.1f}..{cov['beta_deg'][1]:.1f} deg "
                         "(pass clamp=True to clamp)"
                     )
-        if mode == "exact":
-            exact: list[int] = []
-            for d, axis in enumerate(axes):
-                i = int(np.argmin(np.abs(axis - x[d])))
-                if abs(axis[i] - x[d]) > 1e-9:
-                    raise DatabaseError(
-                        f"{names[d]} = {_fmt(d, x[d])} is not a grid point (nearest {_fmt(d, axis[i])});"
-                        " use mode='nearest' or 'interpolate'"
-                    )
-                exact.append(i)
-            return self._entry_at((exact[0], exact[1], exact[2]))
-        if mode == "nearest":
-            near = [int(np.argmin(np.abs(axis - x[d]))) for d, axis in enumerate(axes)]
-            return self._entry_at((near[0], near[1], near[2]))
-        if mode != "interpolate":
-            raise DatabaseError(f"mode = {mode!r}; valid modes: 'exact', 'nearest', 'interpolate'")
+        return x
+
+    def _interpolated(self, x: np.ndarray, axes: list[np.ndarray]) -> GaitEntry:
+        """Trilinear blend of the (up to 8) playable grid points around ``x``; quintics in normalised time."""
         lo_idx, weights = [], []
         for d, axis in enumerate(axes):
             if len(axis) == 1:
