@@ -262,55 +262,17 @@ def stride(
     check_range("max_stance_time_s", max_stance_time_s, 0.0, 1e3, "s", low_open=True)
     h = default_step_s(params) if step_s is None else check_range("step_s", step_s, 0.0, 0.1, "s", low_open=True)
     p = param_vector(params, beta_rad)
-    r = params.rim_radius_m
     res = _int.next_touchdown_kernel(
         float(speed_m_per_s), float(alpha_rad), float(beta_rad), p, h, float(max_stance_time_s)
     )
     cause = _STATUS_TO_CAUSE[int(res[0])]
     t_st = float(res[3])
-    theta0 = p[6]
-    theta_lo, phi_lo = float(res[11]), float(res[12])
-    lifted = cause in (FailureCause.NONE, FailureCause.NEXT_TOUCHDOWN_NOT_REACHED) or (
-        cause is FailureCause.MOTION_REVERSED and math.isfinite(res[5])
-    )
-    nan = math.nan
-    if lifted:
-        x_lo, z_lo, vx, vz = (float(v) for v in res[5:9])
-        roll = (phi_lo - params.phi0_rad) - (theta_lo - theta0)
-        liftoff_angle = math.atan2(z_lo - r, x_lo - r * roll)
-        apex = z_lo + (vz * vz / (2.0 * params.gravity_m_per_s2) if vz > 0.0 else 0.0)
-        arc_margin = (0.5 * math.pi - beta_rad) - roll
-    else:
-        x_lo = z_lo = vx = vz = roll = liftoff_angle = apex = arc_margin = nan
-    if cause is FailureCause.NONE:
-        t_f = float(res[4])
-        period = t_st + t_f
-        x_td = -r * math.cos(beta_rad)
-        length = x_lo + vx * t_f - x_td
-        mean_speed = length / period
-        v_next, a_next = float(res[2]), float(res[1])
-    else:
-        t_f = period = length = mean_speed = v_next = a_next = nan
+    lo = _liftoff_figures(res, cause, params, p, beta_rad)
+    x_lo, z_lo, vx, vz, roll, liftoff_angle, apex, arc_margin, t_f, period, length, mean_speed, v_next, a_next = lo
     hist: dict[str, np.ndarray | None] = {}
     if history and math.isfinite(t_st) and t_st > 0.0:
-        n = history_points if history_points is not None else DEFAULT_HISTORY_POINTS
-        check_range("history_points", n, 1, 10**7)
-        y0 = touchdown_state(speed_m_per_s, alpha_rad, beta_rad, params)
-        states = _int.stance_history(y0, p, t_st, int(n))
-        th, ph = states[:, 0], states[:, 1]
-        hist["t_s"] = np.linspace(0.0, t_st, int(n) + 1)
-        hist["theta_rad"] = th
-        hist["phi_rad"] = ph
-        hist["theta_dot_rad_per_s"] = states[:, 2]
-        hist["phi_dot_rad_per_s"] = states[:, 3]
-        l_bar, phi0 = params.l_bar_m, params.phi0_rad
-        hist["com_x_m"] = r * (ph - phi0 - th + theta0) - r * np.cos(ph - th) + l_bar * np.cos(th)
-        hist["com_z_m"] = r + r * np.sin(ph - th) + l_bar * np.sin(th)
-        if cause is FailureCause.NONE:
-            tf = np.linspace(0.0, t_f, 101)
-            hist["flight_t_s"] = tf
-            hist["flight_com_x_m"] = x_lo + vx * tf
-            hist["flight_com_z_m"] = z_lo + vz * tf - 0.5 * params.gravity_m_per_s2 * tf * tf
+        flight = (t_f, x_lo, z_lo, vx, vz) if cause is FailureCause.NONE else None
+        hist = _histories(speed_m_per_s, alpha_rad, beta_rad, params, p, t_st, history_points, flight)
     result = StrideResult(
         speed_m_per_s=float(speed_m_per_s),
         alpha_rad=float(alpha_rad),
@@ -341,3 +303,74 @@ def stride(
         exc.result = result  # type: ignore[attr-defined]
         raise exc
     return result
+
+
+def _histories(
+    speed_m_per_s: float,
+    alpha_rad: float,
+    beta_rad: float,
+    params: RSlipParams,
+    p: np.ndarray,
+    t_st: float,
+    history_points: int | None,
+    flight: tuple[float, float, float, float, float] | None,
+) -> dict[str, np.ndarray | None]:
+    """The stance histories on a uniform grid of the stance time ``t_st`` [s] (angles, rates, COM by Eq. (1)) and,
+    given ``flight`` = (flight time [s], lift-off x, z [m], vx, vz [m/s]), the ballistic flight COM."""
+    hist: dict[str, np.ndarray | None] = {}
+    r = params.rim_radius_m
+    theta0 = p[6]
+    n = history_points if history_points is not None else DEFAULT_HISTORY_POINTS
+    check_range("history_points", n, 1, 10**7)
+    y0 = touchdown_state(speed_m_per_s, alpha_rad, beta_rad, params)
+    states = _int.stance_history(y0, p, t_st, int(n))
+    th, ph = states[:, 0], states[:, 1]
+    hist["t_s"] = np.linspace(0.0, t_st, int(n) + 1)
+    hist["theta_rad"] = th
+    hist["phi_rad"] = ph
+    hist["theta_dot_rad_per_s"] = states[:, 2]
+    hist["phi_dot_rad_per_s"] = states[:, 3]
+    l_bar, phi0 = params.l_bar_m, params.phi0_rad
+    hist["com_x_m"] = r * (ph - phi0 - th + theta0) - r * np.cos(ph - th) + l_bar * np.cos(th)
+    hist["com_z_m"] = r + r * np.sin(ph - th) + l_bar * np.sin(th)
+    if flight is not None:
+        t_f, x_lo, z_lo, vx, vz = flight
+        tf = np.linspace(0.0, t_f, 101)
+        hist["flight_t_s"] = tf
+        hist["flight_com_x_m"] = x_lo + vx * tf
+        hist["flight_com_z_m"] = z_lo + vz * tf - 0.5 * params.gravity_m_per_s2 * tf * tf
+    return hist
+
+
+def _liftoff_figures(
+    res: np.ndarray, cause: FailureCause, params: RSlipParams, p: np.ndarray, beta_rad: float
+) -> tuple[float, ...]:
+    """From the kernel's result: lift-off (x, z [m], vx, vz [m/s], rim roll [rad], lift-off angle [rad], apex [m],
+    arc margin [rad]) where the leg lifted off, then flight time, period [s], stride length [m], mean speed, next
+    speed [m/s] and next alpha [rad] where the stride completed; NaN where they do not apply."""
+    r = params.rim_radius_m
+    t_st = float(res[3])
+    theta0 = p[6]
+    theta_lo, phi_lo = float(res[11]), float(res[12])
+    lifted = cause in (FailureCause.NONE, FailureCause.NEXT_TOUCHDOWN_NOT_REACHED) or (
+        cause is FailureCause.MOTION_REVERSED and math.isfinite(res[5])
+    )
+    nan = math.nan
+    if lifted:
+        x_lo, z_lo, vx, vz = (float(v) for v in res[5:9])
+        roll = (phi_lo - params.phi0_rad) - (theta_lo - theta0)
+        liftoff_angle = math.atan2(z_lo - r, x_lo - r * roll)
+        apex = z_lo + (vz * vz / (2.0 * params.gravity_m_per_s2) if vz > 0.0 else 0.0)
+        arc_margin = (0.5 * math.pi - beta_rad) - roll
+    else:
+        x_lo = z_lo = vx = vz = roll = liftoff_angle = apex = arc_margin = nan
+    if cause is FailureCause.NONE:
+        t_f = float(res[4])
+        period = t_st + t_f
+        x_td = -r * math.cos(beta_rad)
+        length = x_lo + vx * t_f - x_td
+        mean_speed = length / period
+        v_next, a_next = float(res[2]), float(res[1])
+    else:
+        t_f = period = length = mean_speed = v_next = a_next = nan
+    return x_lo, z_lo, vx, vz, roll, liftoff_angle, apex, arc_margin, t_f, period, length, mean_speed, v_next, a_next
