@@ -176,18 +176,8 @@ def write_replay_html(
             vis, robot, base, camera, n_contacts=2 if contacts is None else contacts[0].shape[1]
         )
         points = [_frame_contact_points(robot, data, q_log[k], k, contacts, scene) for k in idx]
-        anim = ma.Animation(default_framerate=fps)
-        for i, k in enumerate(idx):
-            with anim.at_frame(vis, i) as frame:
-                for path, T in zip(scene.geometry_paths, scene.placements(q_log[k])):
-                    frame[path].set_transform(T)
-                for path, pt in zip(scene.contact_paths, points[i]):
-                    # three.js boolean tracks ("visible") do not play in meshcat 0.3.2: hide by scaling down
-                    frame[path].set_property("scale", "vector3", [1.0, 1.0, 1.0] if pt is not None else [1e-6] * 3)
-                    if pt is not None:
-                        frame[path].set_transform(tf.translation_matrix(pt))
-                if follow:
-                    frame[RobotScene.STAGE].set_transform(tf.translation_matrix([-base[i, 0], 0.0, -z_mid]))
+        stage_x = base[:, 0] if follow else None
+        anim = _animation(vis, scene, [q_log[k] for k in idx], points, fps, stage_x, z_mid)
         # the static scene shows frame 0 (what a page that does not autoplay displays)
         scene.display(q_log[idx[0]])
         for path, pt in zip(scene.contact_paths, points[0]):  # shown or hidden by the clip's scale track
@@ -217,6 +207,31 @@ def write_replay_html(
         camera_distance_m=scene.camera_distance_m,
         fov_deg=scene.style.fov_deg,
     )
+
+
+def _animation(
+    vis: Any,
+    scene: RobotScene,
+    frames_q: list[np.ndarray],
+    points: list[list],
+    fps: float,
+    stage_x_m: np.ndarray | None,
+    z_mid_m: float,
+) -> ma.Animation:
+    """The clip: per frame the bodies' placements, the contact markers (hidden by scaling: three.js boolean tracks,
+    "visible", do not play in meshcat 0.3.2) and, when following, the stage moved against the base's x [m]."""
+    anim = ma.Animation(default_framerate=fps)
+    for i, q in enumerate(frames_q):
+        with anim.at_frame(vis, i) as frame:
+            for path, T in zip(scene.geometry_paths, scene.placements(q)):
+                frame[path].set_transform(T)
+            for path, pt in zip(scene.contact_paths, points[i]):
+                frame[path].set_property("scale", "vector3", [1.0, 1.0, 1.0] if pt is not None else [1e-6] * 3)
+                if pt is not None:
+                    frame[path].set_transform(tf.translation_matrix(pt))
+            if stage_x_m is not None:
+                frame[RobotScene.STAGE].set_transform(tf.translation_matrix([-stage_x_m[i], 0.0, -z_mid_m]))
+    return anim
 
 
 def _replayable_truth(run: RunLog) -> tuple[np.ndarray, np.ndarray]:
