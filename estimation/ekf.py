@@ -585,6 +585,54 @@ class PitchEkf:
 
     # ------------------------------------------------------------------ IR readings
     def _ir_reading(self, ir: IrSample, t: float) -> str | Rejection:
+        """Apply one IR reading at its measurement time (latency back in the history) and replay the history after
+        it; the sensor's name, or the Rejection that says why the reading was not used."""
+        cfg = self.config
+        checked = self._checked_ir(ir, t)
+        if isinstance(checked, Rejection):
+            return checked
+        name, code, t_ir = checked
+        z = ir_distance_from_code(code, cfg.sensors.ir, cfg.sensors.adc)
+        t_meas = t_ir - cfg.sensors.ir.latency_s
+        hist = self._history
+        # index of the history entry nearest the measurement time
+        j = len(hist) - 1
+        while j > 0 and hist[j].t - t_meas > 0.5 * cfg.tick_s:
+            j -= 1
+        if t_meas < hist[0].t - 0.5 * cfg.tick_s:
+            return self._reject(
+                Rejection(name, IR_TOO_OLD, t, f"measured at {t_meas:.4f} s, history starts {hist[0].t:.4f} s")
+            )
+        i = self.geometry.index(name)
+        e = hist[j]
+        x, P = self._prior_at(j)
+        pred, H = self._ir_model(x, i)
+        r = max(ir_range_sigma_m(max(pred, 1e-3), cfg.sensors.ir, cfg.sensors.adc), cfg.ir_sigma_floor_m) ** 2
+        y = z - pred
+        S = float(H @ P @ H) + r
+        nis = y * y / S
+        if nis > self._gate:
+            self._bias_fault_check(H[0] / S, y, S)
+            self._gated_streak += 1
+            if self._gated_streak >= cfg.reacquire_after_rejections:
+                self._reacquire()
+            return self._reject(
+                Rejection(
+                    name, IR_GATED, t, f"NIS {nis:.1f} > {self._gate:.1f} (range {z:.4f} m, predicted {pred:.4f} m)"
+                )
+            )
+        self._gated_streak = 0
+        Hp0 = H[0]
+        x, P = self._joseph(x, P, H, y, r)
+        e.updates.append(("ir", i, z, r))
+        e.x, e.P = x, P
+        self._x, self._P = self._replay_after(j, x, P)
+        self._bias_fault_check(Hp0 / S, y, S)
+        self._count(self.update_counts, name)
+        return name
+
+    def _checked_ir(self, ir: IrSample, t: float) -> tuple[str, int, float] | Rejection:
+        """(sensor name, ADC code, time [s]) of a plausible IR sample, or its Rejection (already counted)."""
         cfg = self.config
         name = getattr(ir, "sensor", None)
         if name not in self.geometry.names:
@@ -611,52 +659,28 @@ class PitchEkf:
         t_ir = float(ir.t_s) if isinstance(ir.t_s, (int, float, np.floating, np.integer)) else math.nan
         if not math.isfinite(t_ir) or t_ir > t + 1e-9:
             return self._reject(Rejection(name, IR_TIME_INVALID, t, f"t_s={ir.t_s!r}, tick {t!r}"))
-        z = ir_distance_from_code(code, cfg.sensors.ir, cfg.sensors.adc)
-        t_meas = t_ir - cfg.sensors.ir.latency_s
+        return name, code, t_ir
+
+    def _prior_at(self, j: int) -> tuple[np.ndarray, np.ndarray]:
+        """The state and covariance before history entry ``j``'s IR updates: the posterior of ``j - 1`` predicted
+        with ``j``'s inputs, then ``j``'s earlier updates."""
         hist = self._history
-        # index of the history entry nearest the measurement time
-        j = len(hist) - 1
-        while j > 0 and hist[j].t - t_meas > 0.5 * cfg.tick_s:
-            j -= 1
-        if t_meas < hist[0].t - 0.5 * cfg.tick_s:
-            return self._reject(
-                Rejection(name, IR_TOO_OLD, t, f"measured at {t_meas:.4f} s, history starts {hist[0].t:.4f} s")
-            )
-        i = self.geometry.index(name)
-        # prior at entry j: the posterior of j-1 predicted with j's inputs, then j's earlier updates
         e = hist[j]
-        if j > 0:
-            p = hist[j - 1]
-            x, P = (
-                self._predict(p.x, p.P, e.dt, e.omega, e.fx, e.fz, e.gyro_var_extra, e.accel_var_extra)
-                if e.dt > 0.0
-                else (p.x, p.P)
-            )
-            for u in e.updates:
-                x, P = self._apply(x, P, u)
-        else:
-            x, P = e.x, e.P
-        pred, H = self._ir_model(x, i)
-        r = max(ir_range_sigma_m(max(pred, 1e-3), cfg.sensors.ir, cfg.sensors.adc), cfg.ir_sigma_floor_m) ** 2
-        y = z - pred
-        S = float(H @ P @ H) + r
-        nis = y * y / S
-        if nis > self._gate:
-            self._bias_fault_check(H[0] / S, y, S)
-            self._gated_streak += 1
-            if self._gated_streak >= cfg.reacquire_after_rejections:
-                self._reacquire()
-            return self._reject(
-                Rejection(
-                    name, IR_GATED, t, f"NIS {nis:.1f} > {self._gate:.1f} (range {z:.4f} m, predicted {pred:.4f} m)"
-                )
-            )
-        self._gated_streak = 0
-        Hp0 = H[0]
-        upd = ("ir", i, z, r)
-        x, P = self._joseph(x, P, H, y, r)
-        e.updates.append(upd)
-        e.x, e.P = x, P
+        if j == 0:
+            return e.x, e.P
+        p = hist[j - 1]
+        x, P = (
+            self._predict(p.x, p.P, e.dt, e.omega, e.fx, e.fz, e.gyro_var_extra, e.accel_var_extra)
+            if e.dt > 0.0
+            else (p.x, p.P)
+        )
+        for u in e.updates:
+            x, P = self._apply(x, P, u)
+        return x, P
+
+    def _replay_after(self, j: int, x: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Re-run the history after entry ``j`` from its new posterior (x, P); returns the newest posterior."""
+        hist = self._history
         for k in range(j + 1, len(hist)):
             ek = hist[k]
             if ek.dt > 0.0:
@@ -664,10 +688,7 @@ class PitchEkf:
             for u in ek.updates:
                 x, P = self._apply(x, P, u)
             ek.x, ek.P = x, P
-        self._x, self._P = x, P
-        self._bias_fault_check(Hp0 / S, y, S)
-        self._count(self.update_counts, name)
-        return name
+        return x, P
 
     def _bias_fault_check(self, a: float, y: float, S: float) -> None:
         """Bias-step detector on the pitch direction of the IR innovations.
