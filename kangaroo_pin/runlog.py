@@ -28,7 +28,9 @@ the controller's config as a Python ``repr`` string. This reader reads both (``R
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as _dt
+import enum
 import functools
 import json
 import math
@@ -38,8 +40,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import h5py
 import numpy as np
 
+from kangaroo_pin import __version__
 from kangaroo_pin.errors import KangarooError
 
 __all__ = [
@@ -87,9 +91,6 @@ def _json_default(obj: Any) -> Any:
         return obj.item()
     if isinstance(obj, Path):
         return str(obj)
-    import dataclasses
-    import enum
-
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
         return dataclasses.asdict(obj)
     if isinstance(obj, enum.Enum):
@@ -136,8 +137,6 @@ class _FieldSpec:
 
     @functools.cached_property
     def dtype(self) -> Any:  # read for every field of every record: built once
-        import h5py
-
         return {"float": np.float64, "int": np.int64, "bool": np.bool_, "str": h5py.string_dtype("utf-8")}[self.kind]
 
 
@@ -236,8 +235,6 @@ class _Channel:
     def write_pending(self) -> None:
         if not self.pending:
             return
-        import h5py
-
         n_new = len(self.pending)
         start, stop = self.n_written, self.n_written + n_new
         for k, spec in self.specs.items():
@@ -293,8 +290,6 @@ class RunLogWriter:
         flush_interval_s: float = 1.0,
         chunk_rows: int = 1024,
     ) -> None:
-        import h5py
-
         if not isinstance(config, dict):
             raise RunLogError(f"config must be a dict, got {type(config).__name__}")
         if flush_every < 1 or not (flush_interval_s > 0) or chunk_rows < 1:
@@ -303,7 +298,7 @@ class RunLogWriter:
                 f"flush_interval_s ({flush_interval_s}) > 0"
             )
         if software_version is None:
-            from kangaroo_pin import __version__ as software_version
+            software_version = __version__
         self.path = Path(path)
         if self.path.is_dir():
             raise RunLogError(
@@ -502,8 +497,6 @@ def read_run_log(path: str | Path, *, channels: bool = True) -> RunLog:
     its last flush, best effort. Raises RunLogError (naming the file) if it is missing, not HDF5 or not a run
     log.
     """
-    import h5py
-
     p = resolve_log_path(path)
     try:
         f = h5py.File(p, "r")
@@ -555,8 +548,6 @@ def read_run_log(path: str | Path, *, channels: bool = True) -> RunLog:
 
 def _read_channels(f: Any) -> dict[str, dict[str, np.ndarray]]:
     """Every channel's committed rows (``n_records``) of an open log file."""
-    import h5py
-
     channels: dict[str, dict[str, np.ndarray]] = {}
     for name, group in f.get("channels", {}).items():
         n = int(group.attrs.get("n_records", 0))

@@ -33,11 +33,14 @@ import sys
 import time
 import traceback
 from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 from kangaroo_pin.config_io import field_paths
 from kangaroo_pin.errors import KangarooError
@@ -216,8 +219,6 @@ def run_sweep(
             todo.append((k, p))
     bar = None
     if progress:
-        from tqdm import tqdm
-
         bar = tqdm(
             total=len(seen),
             initial=len(seen) - len(todo),
@@ -276,9 +277,6 @@ def _run_processes(
     workers: int | None,
     arrived: Callable[..., None],
 ) -> None:
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-    from concurrent.futures.process import BrokenProcessPool
-
     n = min(workers or os.cpu_count() or 1, len(todo))
     pool = ProcessPoolExecutor(max_workers=n)
     try:
@@ -310,7 +308,7 @@ def _run_dask(
     connect_timeout_s: float,
 ) -> None:
     try:
-        from distributed import Client, as_completed
+        from distributed import Client, as_completed  # the optional sweep extra
     except ImportError as exc:
         raise SweepError(
             "a Dask scheduler was given but dask.distributed is not installed (pip install 'kangaroo-pin[sweep]')"

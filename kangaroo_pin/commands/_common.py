@@ -9,6 +9,7 @@ from collections.abc import Iterable, Iterator
 from typing import Any, TypeVar
 
 import numpy as np
+from tqdm import tqdm
 
 from kangaroo_pin.jsonutil import jsonable
 
@@ -29,8 +30,6 @@ def progress(iterable: Iterable[T], *, total: int | None = None, desc: str = "",
     if not enabled:
         yield from iterable
         return
-    from tqdm import tqdm
-
     yield from tqdm(iterable, total=total, desc=desc, file=sys.stderr, dynamic_ncols=True, leave=False)
 
 

@@ -62,7 +62,7 @@ def sensor_geometry_from_model(model=None) -> SensorGeometry:
         EstimationError: the IMU frame is not aligned with the body (the filter assumes gyro y = pitch rate).
     """
     if model is None:
-        from kangaroo_pin.model import load_robot
+        from kangaroo_pin.model import load_robot  # here: the contract package must not load Pinocchio
 
         model = load_robot()
     q = model.nominal_configuration(x=0.0, z=0.5, pitch=0.0)

@@ -12,9 +12,11 @@ at interpreter exit and when this process dies.
 from __future__ import annotations
 
 import time
+import webbrowser
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from kangaroo_pin.viz._server import MeshcatServer, ViewerError
 from kangaroo_pin.viz.scene import RobotScene
@@ -63,8 +65,6 @@ class LiveViewer:
             self.scene.set_view_centre(0.0, self.view_height_m)
             self.scene.display(robot.nominal_configuration())
             if open_browser:
-                import webbrowser
-
                 webbrowser.open(self.url, new=2)
         except BaseException:
             self.close()
@@ -99,8 +99,6 @@ class LiveViewer:
             raise ViewerError(f"q must have shape ({self.robot.nq},), got {q.shape}")
         try:
             if self.follow:
-                import pinocchio as pin
-
                 pin.forwardKinematics(self.robot.model, self.scene.data, q)
                 self.scene.set_view_centre(float(self.scene.data.oMi[1].translation[0]), self.view_height_m)
             self.scene.display(q)
