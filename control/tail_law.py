@@ -29,16 +29,16 @@ import pinocchio as pin
 
 from kangaroo_pin.control.trajectories import LegFlightProfile, Quintic, fit_quintic
 from kangaroo_pin.errors import ParameterError
-from kangaroo_pin.model import KangarooModel
-from kangaroo_pin.params import LegGeometry, RobotParams
-from kangaroo_pin.robot.conventions import HIP_JOINTS, SPRING_JOINTS, TAIL_JOINT
-from kangaroo_pin.urdf_gen import (
+from kangaroo_pin.mass_properties import (
     MassProperties,
     body_mass_properties,
     combine,
     leg_link_mass_properties,
     tail_mass_properties,
 )
+from kangaroo_pin.model import KangarooModel
+from kangaroo_pin.params import LegGeometry, RobotParams
+from kangaroo_pin.robot.conventions import HIP_JOINTS, SPRING_JOINTS, TAIL_JOINT
 
 ANGULAR_Y_ROW: int = 4  # row of A_G holding the angular momentum about y (pitch axis)
 

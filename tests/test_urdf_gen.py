@@ -5,14 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from kangaroo_pin.mass_properties import box_inertia, strip_arc_mass_properties
 from kangaroo_pin.model import default_urdf_path
 from kangaroo_pin.params import RobotParams
-from kangaroo_pin.urdf_gen import (
-    box_inertia,
-    strip_arc_mass_properties,
-    urdf_text,
-    write_urdf,
-)
+from kangaroo_pin.urdf_gen import urdf_text, write_urdf
 
 
 def test_shipped_urdf_is_current():
