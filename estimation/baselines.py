@@ -22,6 +22,7 @@ import numpy as np
 
 from kangaroo_pin.errors import check_range
 from kangaroo_pin.estimation.ekf import PitchEstimate
+from kangaroo_pin.robot.conventions import GRAVITY_M_PER_S2
 from kangaroo_pin.robot.conventions import STANDARD_GRAVITY_M_PER_S2 as STANDARD_GRAVITY
 from kangaroo_pin.robot.samples import SensorSample
 
@@ -67,7 +68,7 @@ class ComplementaryConfig:
     time_constant_s: float = 1.0
     accel_gate_m_per_s2: float = 0.15 * STANDARD_GRAVITY
     calibration_s: float = 1.0
-    gravity_m_per_s2: float = STANDARD_GRAVITY
+    gravity_m_per_s2: float = GRAVITY_M_PER_S2
 
     def __post_init__(self) -> None:
         check_range("time_constant_s", self.time_constant_s, 0.0, 1e4, "s", low_open=True)

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from scipy.stats import chi2, norm
 
 from kangaroo_pin.errors import ParameterError, check_range
+from kangaroo_pin.robot.conventions import GRAVITY_M_PER_S2
 from kangaroo_pin.robot.conventions import STANDARD_GRAVITY_M_PER_S2 as STANDARD_GRAVITY
 from kangaroo_pin.robot.sensor_specs import SensorSpecs
 
@@ -35,6 +36,9 @@ class PitchEkfConfig:
     Sensor knowledge:
         sensors: the sensors' specifications the filter reads (datasheet figures: noise, ranges, IR curve, ADC,
             latency).
+        gravity_m_per_s2: the gravity the IMU lives in (default the project's world, 9.81, as the plant and the
+            R-SLIP template; set the local value on hardware). The datasheets' unit ``g`` (9.80665) is a different
+            constant: it only scales the IMU's ranges and noise.
 
     Initial estimate (mean and 1-sigma):
         initial_pitch_rad / initial_pitch_std_rad, initial_height_m / initial_height_std_m (IMU origin above the
@@ -66,20 +70,45 @@ class PitchEkfConfig:
     ``flight_min_samples`` readings in a row, contact otherwise; an axis within ``saturation_fraction`` of the
     range marks the reading saturated and adds ``saturation_accel_std_m_per_s2`` to the vertical channel's noise.
 
+    Plausibility (estimation/plausibility.py):
+        full_scale_margin: a reading more than this fraction beyond the IMU's datasheet range is impossible for the
+            part (it clips at its range) and is refused.
+        frozen_false_alarm_probability: a sensor whose exact repeats are less likely than this for a working one is
+            frozen (0 switches the detection off, e.g. for noise-free synthetic inputs).
+
     Faults:
-        missing_gyro_std_rad_per_s, missing_accel_std_m_per_s2: noise added while the IMU reading is missing or
-            invalid (the last good reading is held).
-        reacquire_after_rejections: after this many IR readings in a row fail the gate, the filter assumes it is
-            lost (not the sensors) and inflates its covariance by the ``reacquire_*`` figures.
+        missing_gyro_std_rad_per_s, missing_rate_correlation_s: while the IMU is missing (absent, refused, frozen) the
+            pitch rate is modelled as a Gauss-Markov process of this stationary std and correlation time started at
+            the last good reading: the rate input decays from it as exp(-t/tau) and the pitch variance grows as the
+            integrated process's, 2 sigma^2 tau (1 - exp(-t/tau))^2 per second (a dropout of one tick costs almost
+            nothing, a long one opens the pitch up honestly). The same figure is the extra gyro noise of a
+            saturated reading.
+        missing_accel_std_m_per_s2, missing_accel_correlation_s: the same model for the vertical acceleration
+            (decaying towards "no acceleration": the stride's mean).
+        reacquire_after_rejections: when both IR sensors' readings fail the gate this many times in a row each, the
+            filter (not both sensors) is wrong: it re-initialises pitch and height from the two sensors' latest
+            ranges with the ``reacquire_*`` standard deviations (or, without a recent pair, opens its covariance by
+            them).
+        ir_inconsistent_after / ir_consistent_after: one IR sensor failing the gate this many times in a row while
+            the other passes is marked inconsistent (not used), and used again after passing this many in a row.
+        ir_pair_max_age_s: the two sensors' readings used for a re-initialisation are at most this old [s].
         bias_fault_window: number of IR innovations in the bias-step detector's window: when the pitch-weighted
             sum of their normalised innovations leaves its two-sided ``bias_fault_probability`` bound (a bias step
             makes the pitch error ramp, so the innovations lean one way), the gyro bias and pitch variances get
             ``bias_fault_inflation_std_rad_per_s`` and ``bias_fault_pitch_inflation_std_rad`` squared added.
-        max_dt_s: a gap between samples longer than this is flagged ``time_gap`` (the prediction still runs).
+        max_dt_s: the longest step between sample stamps taken without suspicion (a few lost samples) [s]; a
+            longer one, a backward one or an equal one goes to the clock's arbitration (estimation/clock.py): a
+            duplicate is refused, a suspect stamp is used at the old clock's next tick until the next sample says
+            whether it was a glitch or a real gap.
+        clock_tolerance_fraction: how far from the period (as a fraction of it) a step may be and continue a clock.
+
+    Health (estimation/health.py):
+        degraded_pitch_std_rad / lost_pitch_std_rad: pitch standard deviation above which the estimate is degraded
+            / lost; health_hold_s: how long a reason stays active after its condition was last met [s].
     """
 
     sensors: SensorSpecs = field(default_factory=SensorSpecs)
-    gravity_m_per_s2: float = STANDARD_GRAVITY
+    gravity_m_per_s2: float = GRAVITY_M_PER_S2
 
     initial_pitch_rad: float = 0.0
     initial_pitch_std_rad: float = 10.0 * _DEG
@@ -110,9 +139,17 @@ class PitchEkfConfig:
     saturation_fraction: float = 0.98
     saturation_accel_std_m_per_s2: float = 3.0 * STANDARD_GRAVITY
 
+    full_scale_margin: float = 0.1
+    frozen_false_alarm_probability: float = 1e-9
+
     missing_gyro_std_rad_per_s: float = 1.0
+    missing_rate_correlation_s: float = 0.05
     missing_accel_std_m_per_s2: float = 2.0 * STANDARD_GRAVITY
-    reacquire_after_rejections: int = 12
+    missing_accel_correlation_s: float = 0.05
+    reacquire_after_rejections: int = 6
+    ir_inconsistent_after: int = 5
+    ir_consistent_after: int = 3
+    ir_pair_max_age_s: float = 0.04
     reacquire_pitch_std_rad: float = 3.0 * _DEG
     reacquire_height_std_m: float = 0.03
     reacquire_velocity_std_m_per_s: float = 0.3
@@ -121,6 +158,11 @@ class PitchEkfConfig:
     bias_fault_inflation_std_rad_per_s: float = 2.0 * _DEG
     bias_fault_pitch_inflation_std_rad: float = 0.5 * _DEG
     max_dt_s: float = 0.02
+    clock_tolerance_fraction: float = 0.25
+
+    degraded_pitch_std_rad: float = 2.0 * _DEG
+    lost_pitch_std_rad: float = 10.0 * _DEG
+    health_hold_s: float = 0.1
 
     def __post_init__(self) -> None:
         if not isinstance(self.sensors, SensorSpecs):
@@ -168,7 +210,17 @@ class PitchEkfConfig:
         check_range("saturation_fraction", self.saturation_fraction, 0.5, 1.0)
         check_range("reacquire_after_rejections", self.reacquire_after_rejections, 1, 10_000)
         check_range("bias_fault_window", self.bias_fault_window, 2, 10_000)
-        check_range("max_dt_s", self.max_dt_s, 0.0, 10.0, "s", low_open=True)
+        check_range("max_dt_s", self.max_dt_s, 2 * self.tick_s, 10.0, "s")
+        check_range("clock_tolerance_fraction", self.clock_tolerance_fraction, 0.0, 0.5, high_open=True)
+        check_range("full_scale_margin", self.full_scale_margin, 0.0, 10.0)
+        check_range("frozen_false_alarm_probability", self.frozen_false_alarm_probability, 0.0, 0.1)
+        for name in ("missing_rate_correlation_s", "missing_accel_correlation_s", "ir_pair_max_age_s"):
+            check_range(name, getattr(self, name), 0.0, 10.0, "s", low_open=True)
+        check_range("ir_inconsistent_after", self.ir_inconsistent_after, 1, 10_000)
+        check_range("ir_consistent_after", self.ir_consistent_after, 1, 10_000)
+        check_range("degraded_pitch_std_rad", self.degraded_pitch_std_rad, 0.0, 1.0, "rad", low_open=True)
+        check_range("lost_pitch_std_rad", self.lost_pitch_std_rad, self.degraded_pitch_std_rad, 3.0, "rad")
+        check_range("health_hold_s", self.health_hold_s, 0.0, 10.0, "s")
 
     # ------------------------------------------------------------------ derived figures
     @property

@@ -29,16 +29,32 @@ benchmarks/results/estimation.json for the cost of each).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import deque
 from dataclasses import dataclass, field
-from typing import NamedTuple
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
 from kangaroo_pin.errors import EstimationError
+from kangaroo_pin.estimation.clock import Clock, ClockDecision
 from kangaroo_pin.estimation.config import N_STATES, STATE_NAMES, PitchEkfConfig
+from kangaroo_pin.estimation.health import HEALTH_DEGRADED, Health, HealthMonitor
+from kangaroo_pin.estimation.imu_input import (
+    FLAG_ACCEL_SATURATED,
+    FLAG_GYRO_SATURATED,
+    FLAG_IMU_MISSING,
+    IMU_BAD_SHAPE,
+    IMU_BEYOND_FULL_SCALE,
+    IMU_FROZEN,
+    IMU_NOT_FINITE,
+    IMU_TIME_MISMATCH,
+    ImuInput,
+    ImuReading,
+)
+from kangaroo_pin.estimation.ir_pair import solve_pitch_height
+from kangaroo_pin.estimation.ir_supervisor import IrSupervisor
 from kangaroo_pin.estimation.kernels import propagate_covariance
 from kangaroo_pin.robot.ir_sensor import (
     ADC_MAX_CODE,
@@ -52,12 +68,28 @@ from kangaroo_pin.robot.sensor_geometry import (
     sensor_geometry_from_model,
 )
 
+__all__ = [
+    "PitchEkf",
+    "PitchEstimate",
+    "Rejection",
+    # reasons and flags defined with the IMU input, re-exported here with the filter's own
+    "IMU_BAD_SHAPE",
+    "IMU_BEYOND_FULL_SCALE",
+    "IMU_FROZEN",
+    "IMU_NOT_FINITE",
+    "IMU_TIME_MISMATCH",
+    "FLAG_ACCEL_SATURATED",
+    "FLAG_GYRO_SATURATED",
+    "FLAG_IMU_MISSING",
+]
+
 # Rejection reasons (stable strings; counted in PitchEkf.rejection_counts).
 TIME_NOT_FINITE = "time_not_finite"
-TIME_WENT_BACKWARDS = "time_went_backwards"
-IMU_NOT_FINITE = "imu_not_finite"
-IMU_BAD_SHAPE = "imu_bad_shape"
-IMU_TIME_MISMATCH = "imu_time_mismatch"
+DUPLICATE_SAMPLE = "duplicate_sample"
+TIME_GLITCH = "time_glitch"
+IR_FROZEN = "ir_frozen"
+IR_INCONSISTENT = "ir_inconsistent"
+NUMERICAL_FAILURE = "numerical_failure"
 IR_UNKNOWN_SENSOR = "ir_unknown_sensor"
 IR_CODE_NOT_INTEGER = "ir_code_not_integer"
 IR_CODE_OUT_OF_ADC_RANGE = "ir_code_out_of_adc_range"
@@ -68,14 +100,14 @@ IR_GATED = "ir_gated"
 ACCEL_GATED = "accel_gated"
 
 # Flags (conditions, not rejections).
-FLAG_IMU_MISSING = "imu_missing"
-FLAG_ACCEL_SATURATED = "accel_saturated"
-FLAG_GYRO_SATURATED = "gyro_saturated"
 FLAG_QUASI_STATIC = "quasi_static"
 FLAG_REACQUIRE = "reacquire"
 FLAG_BIAS_FAULT = "bias_fault_suspected"
 FLAG_TIME_GAP = "time_gap"
 FLAG_SAMPLE_REJECTED = "sample_rejected"
+FLAG_CLOCK_SUSPECT = "clock_suspect"
+FLAG_CLOCK_RESYNC = "clock_resync"
+FLAG_REINIT = "reinitialised"
 
 PHASE_FLIGHT = "flight"
 PHASE_CONTACT = "contact"
@@ -109,6 +141,8 @@ class PitchEstimate:
         used: measurements applied this tick (e.g. ``("ir_front", "accel_gravity")``).
         rejections: readings refused this tick, each with its reason.
         flags: conditions this tick (``imu_missing``, ``accel_saturated``, ``reacquire``, ...).
+        health: the estimator's health (:class:`~kangaroo_pin.estimation.health.Health`: ok / degraded / lost and
+            the active reasons).
     """
 
     t_s: float
@@ -123,6 +157,7 @@ class PitchEstimate:
     used: tuple[str, ...] = ()
     rejections: tuple[Rejection, ...] = ()
     flags: frozenset[str] = frozenset()
+    health: Health = field(default_factory=Health)
 
     @property
     def state(self) -> np.ndarray:
@@ -163,18 +198,6 @@ class _Entry:
     updates: list = field(default_factory=list)
 
 
-class _ImuReading(NamedTuple):
-    """One tick's IMU input: pitch rate [rad/s], specific force x, z [m/s^2], whether it was a good reading, and
-    the extra gyro [rad^2/s^2] and accelerometer [m^2/s^4] variances to add for it."""
-
-    omega: float
-    fx: float
-    fz: float
-    good: bool
-    gyro_var_extra: float
-    accel_var_extra: float
-
-
 class PitchEkf:
     """Pitch / height EKF for the kangaroo robot. One :meth:`update` call per control tick.
 
@@ -210,7 +233,7 @@ class PitchEkf:
         self._F = np.eye(N_STATES)
         propagate_covariance(self._F, self._F, self._F, np.empty((N_STATES, N_STATES)))  # load the compiled
         # kernel now (the first call in a process takes milliseconds), not on the first tick
-        x0 = np.array(
+        self._x0 = np.array(
             [
                 cfg.initial_pitch_rad,
                 cfg.initial_gyro_bias_rad_per_s,
@@ -219,7 +242,7 @@ class PitchEkf:
                 cfg.initial_accel_bias_z_m_per_s2,
             ]
         )
-        p0 = np.diag(
+        self._P0 = np.diag(
             np.square(
                 [
                     cfg.initial_pitch_std_rad,
@@ -230,14 +253,16 @@ class PitchEkf:
                 ]
             )
         )
-        self._x = x0
-        self._P = p0
+        self._x = self._x0.copy()
+        self._P = self._P0.copy()
         self._t: float | None = None
         n_hist = int(math.ceil(cfg.history_s / cfg.tick_s)) + 2
         self._history: deque[_Entry] = deque(maxlen=n_hist)
-        self._last_gyro = 0.0
-        self._last_f = (0.0, self._g)
-        self._have_imu = False
+        self._imu = ImuInput(cfg)
+        self._clock = Clock(cfg.tick_s, cfg.max_dt_s, cfg.clock_tolerance_fraction * cfg.tick_s)
+        self._ir = IrSupervisor(cfg, self.geometry.names)
+        self._health = HealthMonitor(cfg.health_hold_s)
+        self._converged = False
         self._static_n = max(2, int(round(cfg.static_window_s / cfg.tick_s)))
         # quasi-static window: (|f| within tolerance of g, gyro y, f_x, f_z) per reading, and how many are not
         self._window: deque[tuple[bool, float, float, float]] = deque(maxlen=self._static_n)
@@ -247,13 +272,14 @@ class PitchEkf:
         self._t_last_accel_update = -math.inf
         self._low_f_count = 0
         self._phase = PHASE_UNKNOWN
-        self._gated_streak = 0
         self._pitch_innov: deque[tuple[float, float]] = deque(maxlen=cfg.bias_fault_window)
         self._last_estimate: PitchEstimate | None = None
         self._pending_flags: set[str] = set()
+        self._conditions: set[str] = set()
         self.rejection_counts: dict[str, int] = {}
         self.flag_counts: dict[str, int] = {}
         self.update_counts: dict[str, int] = {}
+        self.reinit_times_s: list[float] = []
 
     # ------------------------------------------------------------------ public read-only state
     @property
@@ -268,7 +294,23 @@ class PitchEkf:
 
     @property
     def t_s(self) -> float | None:
+        """Internal time of the last accepted sample [s] (the stamps' time unless the clock was resynchronised)."""
         return self._t
+
+    @property
+    def health(self) -> Health:
+        """The health reported with the last estimate."""
+        return self._health.last
+
+    @property
+    def health_counts(self) -> dict[str, int]:
+        """Ticks on which each health reason was active."""
+        return dict(self._health.counts)
+
+    @property
+    def health_transitions(self) -> list[tuple[float, str]]:
+        """(t_s, level) of every change of health level."""
+        return list(self._health.transitions)
 
     state_names = STATE_NAMES
 
@@ -276,97 +318,139 @@ class PitchEkf:
     def update(self, sample: SensorSample) -> PitchEstimate:
         """Predict to ``sample.t_s`` with the gyro/accelerometer, then apply whatever measurements arrived.
 
-        Bad inputs never enter the state: a sample whose time is not finite or goes backwards is refused as a
-        whole (the previous estimate is returned, flagged ``sample_rejected``); a bad IMU reading is replaced by the
-        last good one with inflated noise; a bad IR reading is dropped. Every refusal is listed in the returned
-        estimate's ``rejections`` and counted in :attr:`rejection_counts`.
+        Bad inputs never enter the state, and nothing raises: a sample whose time is not finite, or that repeats the
+        last one's stamp (a duplicate), is refused as a whole (the previous estimate is returned, flagged
+        ``sample_rejected``); a stamp off the clock is arbitrated (:mod:`kangaroo_pin.estimation.clock`); a bad,
+        impossible or frozen IMU reading is replaced by the missing-IMU model; a bad, frozen or inconsistent IR
+        reading is dropped. Every refusal is listed in the returned estimate's ``rejections`` and counted in
+        :attr:`rejection_counts`; the estimate's ``health`` says what it is worth. Should the arithmetic still fail
+        (it should not), the filter restores its last good state, opens its covariance and reports
+        ``numerical_failure``.
         """
+        try:
+            return self._update(sample)
+        except Exception as exc:  # noqa: BLE001 - the 500 Hz loop must never see an exception from the filter
+            return self._numerical_failure(sample, f"{type(exc).__name__}: {exc}")
+
+    def _update(self, sample: SensorSample) -> PitchEstimate:
         rej: list[Rejection] = []
         flags: set[str] = set()
         used: list[str] = []
-        t = float(sample.t_s) if isinstance(sample.t_s, (int, float, np.floating, np.integer)) else math.nan
-        if not math.isfinite(t):
-            return self._refuse(Rejection("sample", TIME_NOT_FINITE, t, f"t_s={sample.t_s!r}"))
-        if self._t is not None and t < self._t:
-            return self._refuse(
-                Rejection("sample", TIME_WENT_BACKWARDS, t, f"t_s={t!r} s is before the last accepted {self._t!r} s")
-            )
-        reading = self._imu_reading(sample.imu, t, rej, flags)
+        self._conditions = cond = set()
+        stamp = _as_time(sample.t_s)
+        if not math.isfinite(stamp):
+            return self._refuse(Rejection("sample", TIME_NOT_FINITE, stamp, f"t_s={sample.t_s!r}"))
+        dec = self._clock.observe(stamp)
+        if dec.kind == "duplicate":
+            return self._refuse(Rejection("sample", DUPLICATE_SAMPLE, stamp, f"t_s={stamp!r} s was already used"))
+        t = self._clock_flags(dec, stamp, rej, flags)
+        if dec.kind == "resync_forward":
+            self._predict_gap(dec.dt_s - self.config.tick_s)
+        dt = t - self._t if self._t is not None else 0.0
+        reading, reason, imu_flags = self._imu.reading(sample.imu, stamp, dt, float(self._x[0]), float(self._x[4]))
+        flags |= imu_flags
+        if reason is not None:
+            rej.append(Rejection("imu", reason, stamp))
+            cond.add(reason if reason in (IMU_FROZEN, IMU_BEYOND_FULL_SCALE) else "imu_missing")
+        if not reading.good:
+            cond.add("imu_missing")
         entry = self._predict_to(t, reading, flags)
         if reading.good:
             self._accel_update(t, entry, rej, flags, used)
+        shift = t - stamp  # a reading's stamp on this sample's clock -> internal time
         for ir in (sample.ir_front, sample.ir_rear):
             if ir is None:
                 continue
-            out = self._ir_reading(ir, t)
+            out = self._ir_reading(ir, t, shift)
             if isinstance(out, Rejection):
                 rej.append(out)
             else:
                 used.append(out)
-        if FLAG_REACQUIRE in self._pending_flags:
-            flags.add(FLAG_REACQUIRE)
-        if FLAG_BIAS_FAULT in self._pending_flags:
-            flags.add(FLAG_BIAS_FAULT)
+        flags |= self._pending_flags
         self._pending_flags.clear()
+        if not (np.isfinite(self._x).all() and np.isfinite(self._P).all() and min(np.diag(self._P)) > 0.0):
+            return self._numerical_failure(sample, "state or covariance not finite / not positive")
         return self._finish(t, reading.omega, rej, flags, used)
 
     # ------------------------------------------------------------------ the tick's steps
-    def _imu_reading(self, imu, t: float, rej: list[Rejection], flags: set[str]) -> _ImuReading:
-        """The tick's IMU input: the validated reading, else the last good one with inflated noise."""
-        gyro_extra = 0.0
-        accel_extra = 0.0
-        omega, fx, fz = self._last_gyro, self._last_f[0], self._last_f[1]
-        good_imu = False
-        if imu is not None:
-            reason = self._check_imu(imu, t)
-            if reason is None:
-                g3 = imu.gyro_rad_per_s
-                a3 = imu.accel_m_per_s2
-                omega, fx, fz = float(g3[1]), float(a3[0]), float(a3[2])
-                good_imu = True
-                imu_cfg = self.config.sensors.imu
-                lim_a = self.config.saturation_fraction * imu_cfg.accel_range_m_per_s2
-                if abs(a3[0]) >= lim_a or abs(a3[1]) >= lim_a or abs(a3[2]) >= lim_a:
-                    flags.add(FLAG_ACCEL_SATURATED)
-                    accel_extra += self.config.saturation_accel_std_m_per_s2**2
-                if abs(omega) >= self.config.saturation_fraction * imu_cfg.gyro_range_rad_per_s:
-                    flags.add(FLAG_GYRO_SATURATED)
-                    gyro_extra += self.config.missing_gyro_std_rad_per_s**2
-            else:
-                rej.append(Rejection("imu", reason, t))
-        if not good_imu:
-            flags.add(FLAG_IMU_MISSING)
-            gyro_extra += self.config.missing_gyro_std_rad_per_s**2
-            accel_extra += self.config.missing_accel_std_m_per_s2**2
-        return _ImuReading(omega, fx, fz, good_imu, gyro_extra, accel_extra)
+    def _clock_flags(self, dec: ClockDecision, stamp: float, rej: list[Rejection], flags: set[str]) -> float:
+        """Record what the clock made of the stamp (flags, health conditions, a confirmed glitch); the internal
+        time of the sample [s]."""
+        if dec.glitch_confirmed:
+            rej.append(
+                Rejection("sample", TIME_GLITCH, stamp, "the previous sample's stamp was off the clock (used on it)")
+            )
+        if dec.kind == "suspect":
+            flags.add(FLAG_CLOCK_SUSPECT)
+            self._conditions.add("clock_suspect")
+        elif dec.kind in ("resync_forward", "resync_back"):
+            flags.add(FLAG_CLOCK_RESYNC)
+            self._conditions.add("clock_resync")
+        if dec.kind == "gap" or dec.kind == "resync_forward":
+            flags.add(FLAG_TIME_GAP)
+        return dec.t_internal_s
 
-    def _predict_to(self, t: float, reading: _ImuReading, flags: set[str]) -> _Entry:
-        """Predict the state to t with the trapezoidal IMU inputs; record the tick in the history."""
-        if self._t is None:
-            dt = 0.0
+    def _predict_gap(self, gap_s: float) -> None:
+        """A stretch of ``gap_s`` [s] without data (the clock resynchronised forward): predict across it with the
+        missing-IMU model and forget the quasi-static window and the last reading."""
+        if gap_s <= 0.0 or self._t is None:
+            return
+        reading, _, _ = self._imu.reading(None, self._t, gap_s, float(self._x[0]), float(self._x[4]))
+        self._x, self._P = self._predict(
+            self._x,
+            self._P,
+            gap_s,
+            reading.omega,
+            reading.fx,
+            reading.fz,
+            reading.gyro_var_extra,
+            reading.accel_var_extra,
+        )
+        self._t += gap_s
+        self._history.append(
+            _Entry(
+                self._t,
+                gap_s,
+                reading.omega,
+                reading.fx,
+                reading.fz,
+                reading.gyro_var_extra,
+                reading.accel_var_extra,
+                self._x,
+                self._P,
+            )
+        )
+        self._window.clear()
+        self._window_bad = 0
+
+    def _predict_to(self, t: float, reading: ImuReading, flags: set[str]) -> _Entry:
+        """Predict the state to t with the IMU inputs (trapezoidal between two good readings); record the tick."""
+        dt = 0.0 if self._t is None else t - self._t
+        prev_good = self._prev_good
+        if reading.good and prev_good:  # the mean of the previous and the current reading over the interval
+            w_in = 0.5 * (reading.omega + self._prev_omega)
+            fx_in = 0.5 * (reading.fx + self._prev_f[0])
+            fz_in = 0.5 * (reading.fz + self._prev_f[1])
         else:
-            dt = t - self._t
-            if dt > self.config.max_dt_s:
-                flags.add(FLAG_TIME_GAP)
-        omega, fx, fz = reading.omega, reading.fx, reading.fz
-        # trapezoidal inputs: the mean of the previous and the current reading over the interval
-        w_in = 0.5 * (omega + self._last_gyro) if self._have_imu else omega
-        fx_in = 0.5 * (fx + self._last_f[0]) if self._have_imu else fx
-        fz_in = 0.5 * (fz + self._last_f[1]) if self._have_imu else fz
+            w_in, fx_in, fz_in = reading.omega, reading.fx, reading.fz
         gyro_extra, accel_extra = reading.gyro_var_extra, reading.accel_var_extra
         if dt > 0.0:
             self._x, self._P = self._predict(self._x, self._P, dt, w_in, fx_in, fz_in, gyro_extra, accel_extra)
         self._t = t
         entry = _Entry(t, dt, w_in, fx_in, fz_in, gyro_extra, accel_extra, self._x, self._P)
         self._history.append(entry)
+        self._prev_good = reading.good
         if reading.good:
-            self._last_gyro, self._last_f = omega, (fx, fz)
-            self._have_imu = True
-            self._track_phase_and_static(omega, fx, fz)
+            self._prev_omega, self._prev_f = reading.omega, (reading.fx, reading.fz)
+            self._track_phase_and_static(reading.omega, reading.fx, reading.fz)
         else:
             self._window.clear()
             self._window_bad = 0
         return entry
+
+    _prev_good = False
+    _prev_omega = 0.0
+    _prev_f = (0.0, 0.0)
 
     def _accel_update(self, t: float, entry: _Entry, rej: list[Rejection], flags: set[str], used: list[str]) -> None:
         """The accelerometer's gravity-direction pitch update, only while quasi-static and at most once a period."""
@@ -393,41 +477,16 @@ class PitchEkf:
         entry.x, entry.P = self._x, self._P
         used.append("accel_gravity")
 
-    # ------------------------------------------------------------------ validation
-    def _check_imu(self, imu, t: float) -> str | None:
-        g3, a3 = imu.gyro_rad_per_s, imu.accel_m_per_s2
-        nd = np.ndarray
-        if (g3.shape if type(g3) is nd else np.shape(g3)) != (3,) or (a3.shape if type(a3) is nd else np.shape(a3)) != (
-            3,
-        ):
-            return IMU_BAD_SHAPE
-        try:
-            ti = float(imu.t_s)
-            finite = (
-                math.isfinite(ti)
-                and math.isfinite(g3[0])
-                and math.isfinite(g3[1])
-                and math.isfinite(g3[2])
-                and math.isfinite(a3[0])
-                and math.isfinite(a3[1])
-                and math.isfinite(a3[2])
-            )
-        except (TypeError, ValueError):
-            return IMU_NOT_FINITE
-        if not finite:
-            return IMU_NOT_FINITE
-        if abs(ti - t) > 0.5 * self.config.tick_s:
-            return IMU_TIME_MISMATCH
-        return None
-
+    # ------------------------------------------------------------------ refusals and failures
     def _refuse(self, r: Rejection) -> PitchEstimate:
+        """The whole sample is refused: the previous estimate again, flagged, with this rejection."""
         self._count(self.rejection_counts, r.reason)
         self._count(self.flag_counts, FLAG_SAMPLE_REJECTED)
         last = self._last_estimate
         if last is None:
             x, P = self._x, self._P
             return PitchEstimate(
-                t_s=r.t_s,
+                t_s=r.t_s if math.isfinite(r.t_s) else 0.0,
                 pitch_rad=float(x[0]),
                 pitch_rate_rad_per_s=math.nan,
                 gyro_bias_rad_per_s=float(x[1]),
@@ -438,20 +497,29 @@ class PitchEkf:
                 phase=self._phase,
                 rejections=(r,),
                 flags=frozenset({FLAG_SAMPLE_REJECTED}),
+                health=Health(HEALTH_DEGRADED, ("initialising",)),
             )
-        return PitchEstimate(
-            t_s=last.t_s,
-            pitch_rad=last.pitch_rad,
-            pitch_rate_rad_per_s=last.pitch_rate_rad_per_s,
-            gyro_bias_rad_per_s=last.gyro_bias_rad_per_s,
-            height_m=last.height_m,
-            vertical_velocity_m_per_s=last.vertical_velocity_m_per_s,
-            accel_bias_z_m_per_s2=last.accel_bias_z_m_per_s2,
-            covariance=last.covariance,
-            phase=last.phase,
-            rejections=(r,),
-            flags=frozenset({FLAG_SAMPLE_REJECTED}),
-        )
+        return dataclasses.replace(last, rejections=(r,), flags=frozenset({FLAG_SAMPLE_REJECTED}))
+
+    def _numerical_failure(self, sample: SensorSample, detail: str) -> PitchEstimate:
+        """The arithmetic failed: restore the last good state with the initial covariance's uncertainty, drop the
+        history, and report it (health lost until the IR sensors re-initialise the filter)."""
+        last = self._last_estimate
+        if last is not None and np.isfinite(last.state).all():
+            self._x = last.state
+        else:
+            self._x = self._x0.copy()
+        self._P = self._P0.copy()
+        self._history.clear()
+        t = self._t if self._t is not None else 0.0
+        self._history.append(_Entry(t, 0.0, 0.0, 0.0, self._g, 0.0, 0.0, self._x, self._P))
+        self._imu.reset_missing()
+        self._prev_good = False
+        self._converged = False
+        self._conditions = {"numerical_failure"}
+        r = Rejection("filter", NUMERICAL_FAILURE, t, detail)
+        self._count(self.rejection_counts, NUMERICAL_FAILURE)
+        return self._finish(t, 0.0, [r], {FLAG_SAMPLE_REJECTED}, [])
 
     @staticmethod
     def _count(d: dict[str, int], key: str) -> None:
@@ -578,51 +646,60 @@ class PitchEkf:
             return self._joseph(x, P, H, z - pred, r)
         if upd[0] == "inflate":
             return x, P + np.diag(upd[1])
+        if upd[0] == "reset":
+            return self._reset_state(x, P, upd[1], upd[2])
         _, z, r = upd
         H = np.zeros(N_STATES)
         H[0] = 1.0
         return self._joseph(x, P, H, z - x[0], r)
 
     # ------------------------------------------------------------------ IR readings
-    def _ir_reading(self, ir: IrSample, t: float) -> str | Rejection:
+    def _ir_reading(self, ir: IrSample, t: float, shift: float) -> str | Rejection:
         """Apply one IR reading at its measurement time (latency back in the history) and replay the history after
-        it; the sensor's name, or the Rejection that says why the reading was not used."""
+        it; the sensor's name, or the Rejection that says why the reading was not used. ``shift`` maps the
+        reading's stamp onto the internal clock [s]."""
         cfg = self.config
-        checked = self._checked_ir(ir, t)
+        checked = self._checked_ir(ir, t, shift)
         if isinstance(checked, Rejection):
             return checked
         name, code, t_ir = checked
+        sup = self._ir
+        if sup.is_frozen(name, code):
+            return self._reject(Rejection(name, IR_FROZEN, t, f"adc_code={code} repeats beyond the sensor's noise"))
         z = ir_distance_from_code(code, cfg.sensors.ir, cfg.sensors.adc)
         t_meas = t_ir - cfg.sensors.ir.latency_s
+        sup.record_range(name, t_meas, z)
         hist = self._history
-        # index of the history entry nearest the measurement time
-        j = len(hist) - 1
-        while j > 0 and hist[j].t - t_meas > 0.5 * cfg.tick_s:
-            j -= 1
         if t_meas < hist[0].t - 0.5 * cfg.tick_s:
             return self._reject(
                 Rejection(name, IR_TOO_OLD, t, f"measured at {t_meas:.4f} s, history starts {hist[0].t:.4f} s")
             )
+        j = len(hist) - 1  # index of the history entry nearest the measurement time
+        while j > 0 and hist[j].t - t_meas > 0.5 * cfg.tick_s:
+            j -= 1
         i = self.geometry.index(name)
-        e = hist[j]
         x, P = self._prior_at(j)
         pred, H = self._ir_model(x, i)
         r = max(ir_range_sigma_m(max(pred, 1e-3), cfg.sensors.ir, cfg.sensors.adc), cfg.ir_sigma_floor_m) ** 2
         y = z - pred
         S = float(H @ P @ H) + r
         nis = y * y / S
-        if nis > self._gate:
+        passed = nis <= self._gate
+        was_inconsistent = sup.inconsistent[name]
+        sup.gate_result(name, passed, t)
+        if not passed:
             self._bias_fault_check(H[0] / S, y, S)
-            self._gated_streak += 1
-            if self._gated_streak >= cfg.reacquire_after_rejections:
-                self._reacquire()
+            if sup.filter_lost():
+                self._recover(t)
             return self._reject(
                 Rejection(
                     name, IR_GATED, t, f"NIS {nis:.1f} > {self._gate:.1f} (range {z:.4f} m, predicted {pred:.4f} m)"
                 )
             )
-        self._gated_streak = 0
+        if was_inconsistent and sup.inconsistent[name]:
+            return self._reject(Rejection(name, IR_INCONSISTENT, t, "passed the gate; not used until it passes again"))
         Hp0 = H[0]
+        e = hist[j]
         x, P = self._joseph(x, P, H, y, r)
         e.updates.append(("ir", i, z, r))
         e.x, e.P = x, P
@@ -631,8 +708,8 @@ class PitchEkf:
         self._count(self.update_counts, name)
         return name
 
-    def _checked_ir(self, ir: IrSample, t: float) -> tuple[str, int, float] | Rejection:
-        """(sensor name, ADC code, time [s]) of a plausible IR sample, or its Rejection (already counted)."""
+    def _checked_ir(self, ir: IrSample, t: float, shift: float) -> tuple[str, int, float] | Rejection:
+        """(sensor name, ADC code, internal time [s]) of a plausible IR sample, or its Rejection (already counted)."""
         cfg = self.config
         name = getattr(ir, "sensor", None)
         if name not in self.geometry.names:
@@ -656,7 +733,7 @@ class PitchEkf:
                     f"({cfg.sensors.ir.range_min_m}-{cfg.sensors.ir.range_max_m} m)",
                 )
             )
-        t_ir = float(ir.t_s) if isinstance(ir.t_s, (int, float, np.floating, np.integer)) else math.nan
+        t_ir = _as_time(ir.t_s) + shift
         if not math.isfinite(t_ir) or t_ir > t + 1e-9:
             return self._reject(Rejection(name, IR_TIME_INVALID, t, f"t_s={ir.t_s!r}, tick {t!r}"))
         return name, code, t_ir
@@ -721,17 +798,59 @@ class PitchEkf:
         self._count(self.rejection_counts, r.reason)
         return r
 
-    def _reacquire(self) -> None:
-        """Too many IR readings in a row failed the gate: the filter, not both sensors, is probably wrong."""
+    def _recover(self, t: float) -> None:
+        """Both IR sensors keep failing the gate: the filter, not both sensors, is wrong. Re-initialise pitch and
+        height from the two sensors' latest ranges (at the newer one's measurement time, then replayed to now) with
+        the ``reacquire_*`` standard deviations; without a recent pair, open the covariance by them."""
         cfg = self.config
-        d = np.zeros(N_STATES)
-        d[0] = cfg.reacquire_pitch_std_rad**2
-        d[2] = cfg.reacquire_height_std_m**2
-        d[3] = cfg.reacquire_velocity_std_m_per_s**2
-        self._inflate(d)
-        self._gated_streak = 0
-        self._pending_flags.add(FLAG_REACQUIRE)
+        pair = self._ir.fresh_pair(t)
+        solved = None
+        if pair is not None:
+            solved = solve_pitch_height(pair[1], self._lx, self._lz, self._ux, self._uz)
+        self._ir.after_reinit()
         self._count(self.flag_counts, FLAG_REACQUIRE)
+        self._pending_flags.add(FLAG_REACQUIRE)
+        self._conditions.add("recovering")
+        if solved is None or pair is None:
+            d = np.zeros(N_STATES)
+            d[0] = cfg.reacquire_pitch_std_rad**2
+            d[2] = cfg.reacquire_height_std_m**2
+            d[3] = cfg.reacquire_velocity_std_m_per_s**2
+            self._inflate(d)
+            return
+        hist = self._history
+        j = len(hist) - 1
+        while j > 0 and hist[j].t - pair[0] > 0.5 * cfg.tick_s:
+            j -= 1
+        upd = ("reset", solved[0], solved[1])
+        x, P = self._apply(hist[j].x, hist[j].P, upd)
+        hist[j].updates.append(upd)
+        hist[j].x, hist[j].P = x, P
+        self._x, self._P = self._replay_after(j, x, P)
+        self._pending_flags.add(FLAG_REINIT)
+        self._count(self.flag_counts, FLAG_REINIT)
+        self.reinit_times_s.append(t)
+
+    def _reset_state(self, x: np.ndarray, P: np.ndarray, pitch: float, height: float) -> tuple[np.ndarray, np.ndarray]:
+        """x with pitch and height replaced (vertical velocity kept if plausible, else 0), and a covariance with the
+        ``reacquire_*`` standard deviations on them and the biases' variances kept (no cross terms)."""
+        cfg = self.config
+        v = float(x[3]) if math.isfinite(x[3]) and abs(x[3]) < 5.0 else 0.0
+        bg = float(x[1]) if math.isfinite(x[1]) else 0.0
+        ba = float(x[4]) if math.isfinite(x[4]) else 0.0
+        xn = np.array((pitch, bg, height, v, ba))
+        var_bg = P[1, 1] if math.isfinite(P[1, 1]) and P[1, 1] > 0 else self._P0[1, 1]
+        var_ba = P[4, 4] if math.isfinite(P[4, 4]) and P[4, 4] > 0 else self._P0[4, 4]
+        Pn = np.diag(
+            (
+                cfg.reacquire_pitch_std_rad**2,
+                var_bg,
+                cfg.reacquire_height_std_m**2,
+                cfg.reacquire_velocity_std_m_per_s**2,
+                var_ba,
+            )
+        )
+        return xn, Pn
 
     def _inflate(self, d: np.ndarray) -> None:
         """Add diag(d) to the newest covariance, recorded in the history so that replays keep it."""
@@ -746,8 +865,9 @@ class PitchEkf:
         for f in flags:
             self._count(self.flag_counts, f)
         for r in rej:
-            if r.source in ("imu", "accel"):
+            if r.source in ("imu", "accel", "sample"):
                 self._count(self.rejection_counts, r.reason)
+        health = self._assess(t)
         x0, x1, x2, x3, x4 = self._x.tolist()
         est = PitchEstimate(
             t_s=t,
@@ -762,6 +882,32 @@ class PitchEkf:
             used=tuple(used),
             rejections=tuple(rej),
             flags=frozenset(flags),
+            health=health,
         )
         self._last_estimate = est
         return est
+
+    def _assess(self, t: float) -> Health:
+        """This tick's health from its conditions, the IR sensors' marks and the pitch uncertainty."""
+        cfg = self.config
+        cond = self._conditions | self._ir.reasons()
+        std = math.sqrt(self._P[0, 0])
+        if std <= cfg.degraded_pitch_std_rad:
+            self._converged = True
+        if not self._converged:
+            cond.add("initialising")
+        elif std > cfg.lost_pitch_std_rad:
+            cond.add("pitch_lost")
+        elif std > cfg.degraded_pitch_std_rad:
+            cond.add("pitch_uncertain")
+        return self._health.update(t, cond)
+
+
+def _as_time(value) -> float:
+    """A stamp as a float [s] (NaN when it is not a real number)."""
+    if isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, (bool, np.bool_)):
+        try:
+            return float(value)
+        except OverflowError:
+            return math.nan
+    return math.nan

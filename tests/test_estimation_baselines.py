@@ -15,7 +15,7 @@ from kangaroo_pin.estimation import (
 )
 from kangaroo_pin.robot.samples import ImuSample, SensorSample
 
-G = 9.80665
+G = 9.81  # the project's world (the baselines' and the synthetic data's default)
 TICK = 0.002
 
 

@@ -26,8 +26,11 @@ from kangaroo_pin.robot.samples import ImuSample, IrSample, SensorSample
 from kangaroo_pin.robot.sensor_geometry import sensor_geometry_from_model
 from kangaroo_pin.sim.sensors import SensorSuiteConfig
 
-G = 9.80665
+G = 9.81  # the filter's default gravity (the simulated world's)
 TICK = 0.002
+NOISE_FREE = {"frozen_false_alarm_probability": 0.0}
+"""Noise-free synthetic IMU readings repeat exactly, which is what a frozen IMU does: these tests switch the frozen
+detector off (tests/test_estimation_faults.py exercises it on noisy data)."""
 DEG = math.pi / 180
 
 
@@ -168,7 +171,10 @@ def test_delayed_ir_replay_equals_applying_it_in_time(geometry):
     time it was measured (fault heuristics, which act at arrival time, are switched off here)."""
     lat = 0.020
     cfg = PitchEkfConfig(
-        bias_fault_probability=1 - 1e-15, reacquire_after_rejections=10_000, static_accel_tolerance_m_per_s2=0.0
+        **NOISE_FREE,
+        bias_fault_probability=1 - 1e-15,
+        reacquire_after_rejections=10_000,
+        static_accel_tolerance_m_per_s2=0.0,
     )  # no gravity updates: their z uses the estimate
     delayed = PitchEkf(cfg, model=geometry)
     _feed_motion(delayed, 300, lat, geometry=geometry)
@@ -194,7 +200,7 @@ def test_delayed_ir_replay_equals_applying_it_in_time(geometry):
 def test_ignoring_the_latency_costs_accuracy(geometry):
     """The replay matters: a filter told the latency is zero lags the pitch ramp (by about rate * latency)."""
     lat = 0.020
-    cfg = PitchEkfConfig(static_accel_tolerance_m_per_s2=0.0)
+    cfg = PitchEkfConfig(**NOISE_FREE, static_accel_tolerance_m_per_s2=0.0)
     good = PitchEkf(cfg, model=geometry)
     est_good = _feed_motion(good, 500, lat, rate=0.1, geometry=geometry)
     wrong = PitchEkf(
@@ -212,7 +218,7 @@ def test_ignoring_the_latency_costs_accuracy(geometry):
 # ---------------------------------------------------------------------------------------------- gravity update
 def test_quasi_static_accelerometer_update_finds_the_tilt_and_the_bias(geometry):
     th, bias = 4.0 * DEG, 0.02
-    f = PitchEkf(PitchEkfConfig(), model=geometry)
+    f = PitchEkf(PitchEkfConfig(**NOISE_FREE), model=geometry)
     rng = np.random.default_rng(0)
     for k in range(1500):
         t = k * TICK
@@ -226,7 +232,7 @@ def test_quasi_static_accelerometer_update_finds_the_tilt_and_the_bias(geometry)
 
 
 def test_no_gravity_update_in_free_fall_or_at_impact(geometry):
-    f = PitchEkf(PitchEkfConfig(), model=geometry)
+    f = PitchEkf(PitchEkfConfig(**NOISE_FREE), model=geometry)
     for k in range(200):  # free fall: |f| ~ 0
         est = f.update(sample(k * TICK, imu(k * TICK, f=(0.0, 0.0, 0.1))))
         assert "accel_gravity" not in est.used
@@ -239,7 +245,7 @@ def test_no_gravity_update_in_free_fall_or_at_impact(geometry):
 
 # ---------------------------------------------------------------------------------------------- bad inputs
 def _warm(geometry, n=100):
-    f = PitchEkf(PitchEkfConfig(), model=geometry)
+    f = PitchEkf(PitchEkfConfig(**NOISE_FREE), model=geometry)
     for k in range(n):
         f.update(
             sample(k * TICK, imu(k * TICK), IrSample(k * TICK, ir_code(0.1073), "ir_front") if k % 8 == 0 else None)
@@ -247,17 +253,17 @@ def _warm(geometry, n=100):
     return f, n * TICK
 
 
-def test_time_going_backwards_is_refused_and_leaves_the_state(geometry):
+def test_a_stamp_that_is_not_finite_or_repeats_is_refused_and_leaves_the_state(geometry):
+    """(Stamps off the clock are arbitrated, not refused: tests/test_estimation_faults.py.)"""
     f, t = _warm(geometry)
     x, P = f.x, f.P
-    est = f.update(sample(t - 0.01, imu(t - 0.01, rate=5.0)))
-    assert not est.ok and est.rejections[0].reason == ekf_mod.TIME_WENT_BACKWARDS
-    assert np.array_equal(f.x, x) and np.array_equal(f.P, P)
     est = f.update(sample(math.nan, imu(t)))
-    assert est.rejections[0].reason == ekf_mod.TIME_NOT_FINITE
-    assert f.rejection_counts[ekf_mod.TIME_WENT_BACKWARDS] == 1
+    assert not est.ok and est.rejections[0].reason == ekf_mod.TIME_NOT_FINITE
+    est = f.update(sample(t - TICK, imu(t - TICK, rate=5.0)))  # the last accepted stamp again: a duplicate
+    assert not est.ok and est.rejections[0].reason == ekf_mod.DUPLICATE_SAMPLE
     assert f.rejection_counts[ekf_mod.TIME_NOT_FINITE] == 1
-    assert np.array_equal(f.x, x)
+    assert f.rejection_counts[ekf_mod.DUPLICATE_SAMPLE] == 1
+    assert np.array_equal(f.x, x) and np.array_equal(f.P, P)
 
 
 def test_nan_imu_is_rejected_and_never_enters_the_state(geometry):

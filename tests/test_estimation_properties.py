@@ -87,7 +87,7 @@ def _junk(t):
 @given(st.lists(step, min_size=5, max_size=60))
 def test_invalid_inputs_mixed_in_never_break_the_covariance(steps):
     f = drive(steps, junk=_junk)
-    assert f.rejection_counts.get("time_went_backwards", 0) >= 1
+    assert f.rejection_counts.get("time_not_finite", 0) >= 1
 
 
 @pytest.mark.slow

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from kangaroo_pin.errors import ParameterError, check_range
+from kangaroo_pin.robot.conventions import GRAVITY_M_PER_S2
 from kangaroo_pin.robot.conventions import STANDARD_GRAVITY_M_PER_S2 as STANDARD_GRAVITY
 from kangaroo_pin.robot.samples import SensorSample
 from kangaroo_pin.robot.sensor_geometry import (
@@ -136,7 +137,7 @@ class HoppingConfig:
         impact_horizontal_ratio: horizontal (braking) part of the spike, as a fraction of the vertical.
         pitch_mean_rad, pitch_amplitude_rad, pitch_second_harmonic_rad: pitch = mean + A sin(w t) + A2 sin(2 w t
             + 1) at the stride frequency (ramped in over the first stride).
-        gravity_m_per_s2: [m/s^2].
+        gravity_m_per_s2: [m/s^2] (the project's world, as the plant and the EKF's default).
     """
 
     tick_s: float = 0.002
@@ -154,7 +155,7 @@ class HoppingConfig:
     pitch_mean_rad: float = 2.0 * _DEG
     pitch_amplitude_rad: float = 3.0 * _DEG
     pitch_second_harmonic_rad: float = 1.0 * _DEG
-    gravity_m_per_s2: float = STANDARD_GRAVITY
+    gravity_m_per_s2: float = GRAVITY_M_PER_S2
 
     def __post_init__(self) -> None:
         check_range("tick_s", self.tick_s, 1e-4, 0.1, "s")
