@@ -11,6 +11,7 @@ Top level: the mode and the commanded touchdown condition (default: the paper's,
 * ``gait`` (:class:`~kangaroo_pin.control.gait.GaitStabilizerConfig`): the landing-angle and forward-speed law;
 * ``phase`` (:class:`~kangaroo_pin.control.phase.PhaseDetectorConfig`): stance / flight detection;
 * ``ekf`` (:class:`~kangaroo_pin.estimation.PitchEkfConfig`): the pitch EKF;
+* ``health`` (:class:`HealthPolicyConfig`): what a degraded or lost estimate changes (authority, safe stop);
 * ``hip_motor``, ``tail_motor`` (:class:`~kangaroo_pin.robot.drives.MotorParams`): the controller's own copy of
   the drives' datasheet figures (a mismatch with the plant's is possible and tested).
 
@@ -97,6 +98,31 @@ class StanceConfig:
 
 
 @dataclass(frozen=True)
+class HealthPolicyConfig:
+    """What the controller does with the estimator's health (:mod:`kangaroo_pin.estimation.health`).
+
+    Attributes:
+        degraded_authority: while the estimate is ``degraded``, the fraction of the pitch QP's correction bounds,
+            of the world-frame leg shift and of the stance pitch integral's step that is used (1: act as if ok;
+            0: play the database's trajectories, corrected by nothing).
+        imu_missing_authority: the same fraction while the IMU reading is missing (absent, refused or frozen): the
+            pitch rate is then a model's guess and the pitch comes from the IR ranges alone.
+        gait_law_when_degraded: keep choosing each touchdown from the estimated flight (True) or play the commanded
+            condition (False) while degraded.
+
+    (No safe stop yet: docs/control.md, "A degraded estimate".)
+    """
+
+    degraded_authority: float = 0.5
+    imu_missing_authority: float = 1.0
+    gait_law_when_degraded: bool = True
+
+    def __post_init__(self) -> None:
+        check_range("degraded_authority", self.degraded_authority, 0.0, 1.0)
+        check_range("imu_missing_authority", self.imu_missing_authority, 0.0, 1.0)
+
+
+@dataclass(frozen=True)
 class ControllerConfig:
     """Everything the controller is built from (SI units).
 
@@ -106,7 +132,7 @@ class ControllerConfig:
         lookup: how the gait database is read at the commanded condition.
         control_period_s: the tick [s].
         pitch_target_rad: the body pitch the closed loop holds [rad].
-        servo, stance, qp, gait, phase, ekf: the groups (module docstring).
+        servo, stance, qp, gait, phase, ekf, health: the groups (module docstring).
         hip_motor, tail_motor: the drives' figures as the controller knows them.
     """
 
@@ -123,6 +149,7 @@ class ControllerConfig:
     gait: GaitStabilizerConfig = field(default_factory=GaitStabilizerConfig)
     phase: PhaseDetectorConfig = field(default_factory=PhaseDetectorConfig)
     ekf: PitchEkfConfig = field(default_factory=PitchEkfConfig)
+    health: HealthPolicyConfig = field(default_factory=HealthPolicyConfig)
     hip_motor: MotorParams = HIP_MOTOR
     tail_motor: MotorParams = TAIL_MOTOR
 
@@ -143,6 +170,7 @@ class ControllerConfig:
             ("gait", GaitStabilizerConfig),
             ("phase", PhaseDetectorConfig),
             ("ekf", PitchEkfConfig),
+            ("health", HealthPolicyConfig),
             ("hip_motor", MotorParams),
             ("tail_motor", MotorParams),
         )

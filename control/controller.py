@@ -35,6 +35,8 @@ from kangaroo_pin.control.servo import RateEstimator, torque_limits, voltage_for
 from kangaroo_pin.control.trajectories import LegFlightProfile, TailStanceProfile
 from kangaroo_pin.errors import ControlError, DatabaseError, ParameterError
 from kangaroo_pin.estimation import PitchEkf, PitchEstimate
+from kangaroo_pin.estimation.ekf import FLAG_IMU_MISSING, FLAG_SAMPLE_REJECTED
+from kangaroo_pin.estimation.health import HEALTH_OK
 from kangaroo_pin.model import KangarooModel, load_robot
 from kangaroo_pin.robot.samples import MotorCommand, SensorSample
 
@@ -141,6 +143,7 @@ class Controller:
         self.last: TickRecord | None = None
         self.events: list[tuple[float, str]] = []
         self._estimate: PitchEstimate | None = None
+        self._authority = 1.0  # of the corrections, from the estimate's health (HealthPolicyConfig)
 
     @property
     def estimate(self) -> PitchEstimate | None:
@@ -167,10 +170,17 @@ class Controller:
         Reads ``sample.encoders`` (kept from the last tick when None) and ``sample.imu`` (phase and speed skip a
         tick without it); writes :attr:`last`; returns the voltages for (hip left, hip right, tail).
         """
-        t = sample.t_s
-        emf = self._read_encoders(sample)
         est = self.ekf.update(sample)
+        if FLAG_SAMPLE_REJECTED in est.flags and self.last is not None:
+            # a refused sample (a duplicate, a stamp that is not a number): nothing new is known; hold the command
+            self._estimate = est
+            return MotorCommand(*self.last.volts.tolist())
+        # the controller runs on the estimator's clock (stamps arbitrated: a glitched stamp never jumps the phase
+        # timing or the references); the encoders' stamps are shifted as their sample's
+        t = est.t_s
+        emf = self._read_encoders(sample, t - sample.t_s)
         self._estimate = est
+        self._authority = self.health_authority(est)
         ev = self.phase.update(t, self._phase_signal(sample, est))
         if ev is not None:
             self._on_event(ev.kind, ev.t_s, t)
@@ -189,6 +199,7 @@ class Controller:
         ctx = self._tick
         ctx.joint_angles_rad, ctx.joint_rates_rad_per_s = self._angles, self._rates.rate
         ctx.spring_rad, ctx.forward_speed_m_per_s = self._spring_est, self.entry.mean_forward_speed_m_per_s
+        ctx.authority = self._authority
         (t_l, t_r, t_t), qp_res = self.mode.correct(est, torques, bounds, stance, stiff, ctx)
         if qp_res is not None and not qp_res.solved:
             self.qp_failures += 1  # fallback: the servos' nominal torques, no correction
@@ -211,13 +222,14 @@ class Controller:
         )
         return MotorCommand(v_l, v_r, v_t)
 
-    def _read_encoders(self, sample: SensorSample) -> np.ndarray:
-        """Update the joint angles and rates from the encoders; the rates the back-EMF is computed for: the
-        encoder difference is the rate half a tick ago, extrapolated one tick, r_k + (r_k - r_(k-1)) [rad/s]."""
+    def _read_encoders(self, sample: SensorSample, clock_shift_s: float = 0.0) -> np.ndarray:
+        """Update the joint angles and rates from the encoders (their stamp plus ``clock_shift_s`` [s], the
+        estimator clock's correction of the sample's stamp); the rates the back-EMF is computed for: the encoder
+        difference is the rate half a tick ago, extrapolated one tick, r_k + (r_k - r_(k-1)) [rad/s]."""
         if sample.encoders is not None:
             enc = sample.encoders
             self._angles = np.array([enc.hip_left_rad, enc.hip_right_rad, enc.tail_rad])
-            self._rates.update(enc.t_s, self._angles)
+            self._rates.update(enc.t_s + clock_shift_s, self._angles)
         rates = self._rates.rate
         emf = 2.0 * rates - self._rates_prev if self._rates_prev is not None else rates
         self._rates_prev = rates.copy()
@@ -228,8 +240,9 @@ class Controller:
         """The specific force the phase detector thresholds [m/s^2]: its world-vertical part -sin(p) f_x +
         cos(p) f_z with the estimated pitch p (the ground's push is mostly vertical, while a fast leg swing in
         flight shakes the body mostly horizontally, up to ~0.7 g: enough to fake a touchdown on the norm); its
-        magnitude on a tick without a usable estimate; None without an IMU reading."""
-        if sample.imu is None:
+        magnitude on a tick without a usable estimate; None without an IMU reading the estimator used (a refused,
+        frozen or impossible reading must not fake a touchdown)."""
+        if sample.imu is None or FLAG_IMU_MISSING in est.flags:
             return None
         f = sample.imu.accel_m_per_s2
         if est.ok:
@@ -244,10 +257,10 @@ class Controller:
         hip_mean = 0.5 * (float(self._angles[0]) + float(self._angles[1]))
         if stance and math.isfinite(est.height_m):
             self._spring_est = self.belief.stance_spring_angle(float(est.pitch_rad), hip_mean, float(est.height_m))
-        if stance and sample.imu is not None:
+        if stance and sample.imu is not None and FLAG_IMU_MISSING not in est.flags:
             f = sample.imu.accel_m_per_s2
             self._speed.add(
-                sample.t_s,
+                est.t_s,
                 float(est.pitch_rad),
                 hip_mean,
                 self._spring_est,
@@ -362,6 +375,8 @@ class Controller:
         st, est = self.stabilizer, self._estimate
         if st is None or est is None or self._speed_loop is None:
             return self._next_entry
+        if self._authority < 1.0 and not self.config.health.gait_law_when_degraded:
+            return self._next_entry
         pred = st.predicted_touchdown(
             est.height_m, est.vertical_velocity_m_per_s, self._imu_touchdown_height_m, self.belief.gravity_m_per_s2
         )
@@ -407,6 +422,20 @@ class Controller:
         return min(max(t, 0.5 * nominal_s), 1.5 * nominal_s)
 
     def _pitch_error(self) -> float:
-        """Estimated pitch minus its target [rad]; 0 without a usable estimate."""
+        """Estimated pitch minus its target [rad], times the authority the estimate's health leaves; 0 without a
+        usable estimate."""
         est = self._estimate
-        return float(est.pitch_rad - self.config.pitch_target_rad) if est is not None and est.ok else 0.0
+        if est is None or not est.ok:
+            return 0.0
+        return self._authority * float(est.pitch_rad - self.config.pitch_target_rad)
+
+    def health_authority(self, est: PitchEstimate) -> float:
+        """How much of the corrections a tick with this estimate may use (:class:`HealthPolicyConfig`): 1 when ok
+        (and while the filter converges at the start, the state the loop is tuned in), ``imu_missing_authority``
+        without an IMU reading, ``degraded_authority`` otherwise when degraded."""
+        h = self.config.health
+        if FLAG_IMU_MISSING in est.flags:
+            return h.imu_missing_authority
+        if est.health.level == HEALTH_OK or est.health.reasons == ("initialising",):
+            return 1.0
+        return h.degraded_authority

@@ -30,15 +30,17 @@ Bounds = tuple[float, float]  # (min, max) torque [N m]
 class TickContext:
     """What the closed loop's correction reads of the controller's tick besides the estimate (the controller
     sets it each tick): the encoders' (hip left, hip right, tail) angles [rad] and rates [rad/s], the solved
-    spring deflection [rad] (0 in flight) and the forward speed the model's root takes [m/s]."""
+    spring deflection [rad] (0 in flight), the forward speed the model's root takes [m/s], and the authority the
+    estimate's health leaves the corrections (1 ok; :class:`~kangaroo_pin.control.config.HealthPolicyConfig`)."""
 
-    __slots__ = ("joint_angles_rad", "joint_rates_rad_per_s", "spring_rad", "forward_speed_m_per_s")
+    __slots__ = ("joint_angles_rad", "joint_rates_rad_per_s", "spring_rad", "forward_speed_m_per_s", "authority")
 
     def __init__(self) -> None:
         self.joint_angles_rad: np.ndarray = np.zeros(3)
         self.joint_rates_rad_per_s: np.ndarray = np.zeros(3)
         self.spring_rad = 0.0
         self.forward_speed_m_per_s = 0.0
+        self.authority = 1.0
 
 
 class TailFeedforward:
@@ -208,6 +210,10 @@ class ClosedLoop(TailFeedforward):
             hip_lo = hip_hi = 0.0
         # in stance the tail follows its return profile, in flight it corrects the pitch
         tail_b = (0.0, 0.0) if stance else (bounds[2][0] - tau_nominal[2], bounds[2][1] - tau_nominal[2])
+        a = ctx.authority
+        if a < 1.0:  # a degraded estimate: the corrections' bounds shrink towards none (the nominal torques)
+            hip_lo, hip_hi = (min(a * hip_lo, 0.0), max(a * hip_hi, 0.0)) if hip_lo <= 0.0 <= hip_hi else (0.0, 0.0)
+            tail_b = (min(a * tail_b[0], 0.0), max(a * tail_b[1], 0.0)) if tail_b[0] <= 0.0 <= tail_b[1] else (0.0, 0.0)
         problem = build_problem(
             self.qp.config,
             model,

@@ -5,7 +5,13 @@ IMU off the COM's parabola, < 0.3 g), above 1 g through most of a stance (the gr
 and decelerates it: 2-4 g at 1.5 m/s), with spikes of several g at touchdown. A threshold with hysteresis and a
 two-sample confirmation separates them; each transition is also gated by the time the phase has lasted, as a
 fraction of the database's expected stance / flight time, so an impact ringing or a dropout cannot flip the
-phase twice. A missing IMU sample keeps the phase.
+phase twice.
+
+Without a usable IMU reading (missing, refused or frozen) the phase runs on time: it is kept until it has lasted
+as long as the last stance / flight the accelerometer measured (the database's expected duration before any was
+measured), then changes at that time (a "timed" event). A 1 s IMU dropout is three strides; the gait is periodic
+enough that its measured timing carries the stance and flight playback through it. (The database's stance time
+is the template's; the accelerometer's lift-off, when the specific force falls below its threshold, comes later.)
 """
 
 from __future__ import annotations
@@ -48,6 +54,7 @@ class PhaseDetectorConfig:
 class PhaseEvent:
     kind: str  # "touchdown" or "liftoff"
     t_s: float  # estimated time of the transition (first confirming sample) [s]
+    timed: bool = False  # from the expected duration (no IMU reading), not from the accelerometer
 
 
 class PhaseDetector:
@@ -68,12 +75,14 @@ class PhaseDetector:
         self.phase_start_s = t0_s
         self._count = 0
         self._first_t: float | None = None
+        self.measured_stance_s: float | None = None
+        self.measured_flight_s: float | None = None
 
     def update(self, t_s: float, specific_force_m_per_s2: float | None) -> PhaseEvent | None:
-        """One tick at ``t_s`` [s] with the thresholded specific force [m/s^2] (None: no IMU reading, the phase
-        is kept): the event if a transition is confirmed on this tick, else None."""
+        """One tick at ``t_s`` [s] with the thresholded specific force [m/s^2] (None: no usable IMU reading, the
+        phase runs on its expected duration): the event if a transition is confirmed on this tick, else None."""
         if specific_force_m_per_s2 is None:
-            return None
+            return self._timed(t_s)
         c = self.config
         f = specific_force_m_per_s2
         elapsed = t_s - self.phase_start_s
@@ -91,8 +100,27 @@ class PhaseDetector:
         if self._count < c.confirm_samples:
             return None
         t_event = self._first_t if self._first_t is not None else t_s
+        if self.phase == FLIGHT:
+            self.measured_flight_s = t_event - self.phase_start_s
+        else:
+            self.measured_stance_s = t_event - self.phase_start_s
         self.phase = STANCE if self.phase == FLIGHT else FLIGHT
         self.phase_start_s = t_event
         self._count = 0
         self._first_t = None
         return PhaseEvent("touchdown" if self.phase == STANCE else "liftoff", t_event)
+
+    def _timed(self, t_s: float) -> PhaseEvent | None:
+        """The phase's change at its expected end, on a tick without a reading (None before it)."""
+        if self.phase == FLIGHT:
+            expected = self.measured_flight_s if self.measured_flight_s is not None else self.expected_flight_s
+        else:
+            expected = self.measured_stance_s if self.measured_stance_s is not None else self.expected_stance_s
+        t_end = self.phase_start_s + expected
+        if t_s < t_end:
+            return None
+        self.phase = STANCE if self.phase == FLIGHT else FLIGHT
+        self.phase_start_s = t_end
+        self._count = 0
+        self._first_t = None
+        return PhaseEvent("touchdown" if self.phase == STANCE else "liftoff", t_end, timed=True)

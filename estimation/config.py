@@ -85,6 +85,8 @@ class PitchEkfConfig:
             saturated reading.
         missing_accel_std_m_per_s2, missing_accel_correlation_s: the same model for the vertical acceleration
             (decaying towards "no acceleration": the stride's mean).
+        missing_rate_window_s: while the IMU is missing, the reported pitch rate is the slope of the pitch estimate
+            (the IR sensors' information) over this window [s].
         reacquire_after_rejections: when both IR sensors' readings fail the gate this many times in a row each, the
             filter (not both sensors) is wrong: it re-initialises pitch and height from the two sensors' latest
             ranges with the ``reacquire_*`` standard deviations (or, without a recent pair, opens its covariance by
@@ -146,6 +148,7 @@ class PitchEkfConfig:
     missing_rate_correlation_s: float = 0.05
     missing_accel_std_m_per_s2: float = 2.0 * STANDARD_GRAVITY
     missing_accel_correlation_s: float = 0.05
+    missing_rate_window_s: float = 0.04
     reacquire_after_rejections: int = 6
     ir_inconsistent_after: int = 5
     ir_consistent_after: int = 3
@@ -214,7 +217,12 @@ class PitchEkfConfig:
         check_range("clock_tolerance_fraction", self.clock_tolerance_fraction, 0.0, 0.5, high_open=True)
         check_range("full_scale_margin", self.full_scale_margin, 0.0, 10.0)
         check_range("frozen_false_alarm_probability", self.frozen_false_alarm_probability, 0.0, 0.1)
-        for name in ("missing_rate_correlation_s", "missing_accel_correlation_s", "ir_pair_max_age_s"):
+        for name in (
+            "missing_rate_correlation_s",
+            "missing_accel_correlation_s",
+            "missing_rate_window_s",
+            "ir_pair_max_age_s",
+        ):
             check_range(name, getattr(self, name), 0.0, 10.0, "s", low_open=True)
         check_range("ir_inconsistent_after", self.ir_inconsistent_after, 1, 10_000)
         check_range("ir_consistent_after", self.ir_consistent_after, 1, 10_000)

@@ -312,6 +312,12 @@ class PitchEkf:
         """(t_s, level) of every change of health level."""
         return list(self._health.transitions)
 
+    @property
+    def last_health_change_s(self) -> float | None:
+        """Internal time [s] of the last change of health level (None before any)."""
+        tr = self._health.transitions
+        return tr[-1][0] if tr else None
+
     state_names = STATE_NAMES
 
     # ------------------------------------------------------------------ the per-tick call
@@ -869,10 +875,11 @@ class PitchEkf:
                 self._count(self.rejection_counts, r.reason)
         health = self._assess(t)
         x0, x1, x2, x3, x4 = self._x.tolist()
+        rate = float(omega - x1) if FLAG_IMU_MISSING not in flags else self._history_pitch_rate()
         est = PitchEstimate(
             t_s=t,
             pitch_rad=x0,
-            pitch_rate_rad_per_s=float(omega - x1),
+            pitch_rate_rad_per_s=rate,
             gyro_bias_rad_per_s=x1,
             height_m=x2,
             vertical_velocity_m_per_s=x3,
@@ -886,6 +893,25 @@ class PitchEkf:
         )
         self._last_estimate = est
         return est
+
+    def _history_pitch_rate(self) -> float:
+        """Without a gyro reading: the pitch rate as the least-squares slope of the posterior pitch over the last
+        ``missing_rate_window_s`` of history [rad/s] (the IR updates' information about the rate, lagged by half the
+        window; the bias-corrected gyro's rate otherwise)."""
+        hist = self._history
+        t_end = hist[-1].t
+        ts, ps = [], []
+        for e in reversed(hist):
+            if t_end - e.t > self.config.missing_rate_window_s:
+                break
+            ts.append(e.t)
+            ps.append(float(e.x[0]))
+        n = len(ts)
+        if n < 3:
+            return 0.0
+        tm, pm = sum(ts) / n, sum(ps) / n
+        den = sum((a - tm) ** 2 for a in ts)
+        return sum((a - tm) * (b - pm) for a, b in zip(ts, ps, strict=True)) / den if den > 0 else 0.0
 
     def _assess(self, t: float) -> Health:
         """This tick's health from its conditions, the IR sensors' marks and the pitch uncertainty."""

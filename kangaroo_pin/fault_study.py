@@ -22,7 +22,7 @@ import numpy as np
 from kangaroo_pin.estimation.config import PitchEkfConfig
 from kangaroo_pin.estimation.ekf import PitchEkf
 from kangaroo_pin.robot.sensor_specs import SensorSpecs
-from kangaroo_pin.sim.link_faults import LinkFault, LinkFaultInjector
+from kangaroo_pin.sim.link_faults import FaultyLinkBackend, LinkFault, LinkFaultInjector
 from kangaroo_pin.sim.sensors import FaultConfig, SensorSuiteConfig
 from kangaroo_pin.sim.synthetic_hop import HoppingConfig, hopping_trajectory, simulate_sensors
 
@@ -231,3 +231,68 @@ def with_seed_offset(case: FaultCase, dt_s: float) -> FaultCase:
     sf = tuple(replace(f, t_start_s=f.t_start_s + dt_s, t_end_s=f.t_end_s + dt_s) for f in case.sensor_faults)
     lf = tuple(replace(f, t_start_s=f.t_start_s + dt_s, t_end_s=f.t_end_s + dt_s) for f in case.link_faults)
     return replace(case, t_start_s=case.t_start_s + dt_s, t_end_s=case.t_end_s + dt_s, sensor_faults=sf, link_faults=lf)
+
+
+# ---------------------------------------------------------------------------------------------- closed loop
+@dataclass
+class ClosedLoopFaultResult:
+    """What a closed-loop run with one fault measured.
+
+    Attributes:
+        case, seed: the fault and the run's seed.
+        outcome: ``completed``, ``stopped_safely`` or ``fell``; failure_cause: the judge's words if it fell.
+        strides_completed: strides before the end.
+        max_error_deg / late_error_deg: largest |pitch estimate error| from the fault's start / later than
+            LATE_WINDOW_S after its end (while the run lasted) [deg].
+    """
+
+    case: str
+    seed: int
+    outcome: str
+    failure_cause: str | None
+    strides_completed: int
+    max_error_deg: float
+    late_error_deg: float
+
+    def as_dict(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+def closed_loop_fault_run(
+    case: FaultCase | None, seed: int, strides: int = 30, overrides: tuple[str, ...] = ()
+) -> ClosedLoopFaultResult:
+    """Run the closed loop on the plant (shipped defaults, or with the dotted ``overrides`` of the experiment's
+    config) with ``case`` in the controller's sensor stream."""
+    # the experiment package loads the controller and the simulator: imported here, so that the synthetic study
+    # above stays importable without them
+    from kangaroo_pin.config_io import apply_overrides
+    from kangaroo_pin.experiment import ExperimentConfig, run_experiment
+    from kangaroo_pin.sim.backend_sim import SimBackend, default_sensor_config
+
+    base = default_sensor_config()
+    sensors = replace(base, faults=case.sensor_faults) if case else base
+    links = case.link_faults if case else ()
+
+    def factory(sim_cfg, robot, terrain):
+        backend = SimBackend(replace(sim_cfg, sensors=sensors), robot=robot, terrain=terrain)
+        return FaultyLinkBackend(backend, links) if links else backend
+
+    config = apply_overrides(ExperimentConfig(strides=strides, seed=seed), list(overrides))
+    res = run_experiment(config, progress=False, backend_factory=factory)
+    err = np.degrees(np.abs(res.trace_estimate_error_rad))
+    t = res.trace_t_s
+    t0 = case.t_start_s if case else 0.0
+    t1 = case.t_end_s if case else 0.0
+    during = err[t >= t0]
+    late = err[t >= t1 + LATE_WINDOW_S]
+    stopped = res.failure_cause is not None and res.failure_cause.startswith("stopped safely")
+    outcome = "completed" if res.ok else ("stopped_safely" if stopped else "fell")
+    return ClosedLoopFaultResult(
+        case=case.name if case else "none",
+        seed=seed,
+        outcome=outcome,
+        failure_cause=res.failure_cause,
+        strides_completed=res.strides_completed,
+        max_error_deg=float(during.max()) if during.size else math.nan,
+        late_error_deg=float(late.max()) if late.size else math.nan,
+    )

@@ -47,7 +47,8 @@ class Judge:
 
     Attributes:
         strides: strides completed so far; ``rows`` their figures.
-        pitches_rad, estimate_errors_rad: per tick, the true pitch and the estimate's error (estimate - truth).
+        times_s, pitches_rad, estimate_errors_rad: per tick, the time, the true pitch and the estimate's error
+            (estimate - truth).
         in_stance: a leg touched the ground in the last physics step of the last tick.
     """
 
@@ -58,6 +59,7 @@ class Judge:
         self._stall_s = 3.0 * stride_period_s + 0.5
         self.strides = 0
         self.rows: list[StrideRow] = []
+        self.times_s: list[float] = []
         self.pitches_rad: list[float] = []
         self.estimate_errors_rad: list[float] = []
         self.in_stance = False
@@ -69,6 +71,7 @@ class Judge:
     def observe(self, state: TruthState, pitch_estimate_rad: float) -> tuple[bool, bool]:
         """Take one tick's truth (and the controller's pitch estimate); returns (touchdown, liftoff) this tick."""
         pitch, t = state.pitch_rad, state.t_s
+        self.times_s.append(t)
         self.pitches_rad.append(pitch)
         self.estimate_errors_rad.append(pitch_estimate_rad - pitch)
         contact = state.contact_active

@@ -1,9 +1,10 @@
 """Logging a run: the experiment's config, the truth / estimate / command / qp channels and the events.
 
 Channels (docs/runlog.md): ``truth`` (t_s, q, v, pitch_rad, com_m, contact_active, contact_points_m, in_stance,
-energy_j), ``estimate`` (the controller's pitch estimate), ``command`` (the controller's tick record), ``qp`` (the
-pitch QP's result, on ticks it ran) and ``events`` (truth touchdowns and lift-offs, the controller's detected
-phases, pushes, the failure). The config is stored as JSON objects (:func:`kangaroo_pin.config_io.to_dict`).
+energy_j), ``estimate`` (the controller's pitch estimate and its health: 0 ok, 1 degraded, 2 lost), ``command``
+(the controller's tick record), ``qp`` (the pitch QP's result, on ticks it ran) and ``events`` (truth touchdowns and
+lift-offs, the controller's detected phases, the estimator's health changes, pushes, the failure). The config is
+stored as JSON objects (:func:`kangaroo_pin.config_io.to_dict`).
 """
 
 from __future__ import annotations
@@ -70,6 +71,7 @@ class RunLogger:
                 "height_m": e.height_m,
                 "vertical_velocity_m_per_s": e.vertical_velocity_m_per_s,
                 "pitch_std_rad": e.pitch_std_rad,
+                "health": e.health.code,
             },
         )
         rec = record

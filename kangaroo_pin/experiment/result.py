@@ -16,7 +16,8 @@ __all__ = ["ExperimentResult", "result_from_judge"]
 
 @dataclass
 class ExperimentResult:
-    """What a run measured (from the simulation's truth). Angles in degrees, other figures SI."""
+    """What a run measured (from the simulation's truth). Angles in degrees, other figures SI; the per-tick traces
+    (time [s], true pitch [rad], the estimate's error [rad]) for studies that judge a stretch of the run."""
 
     config: ExperimentConfig
     strides_completed: int
@@ -33,6 +34,10 @@ class ExperimentResult:
     qp_solves: int
     rows: list[StrideRow] = field(default_factory=list)
     out_dir: str | None = None
+    trace_t_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    trace_pitch_rad: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    trace_estimate_error_rad: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    estimator: dict[str, Any] = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -78,6 +83,7 @@ class ExperimentResult:
                 "pushes": dist.pushes,
                 "sensor_faults": dist.sensor_faults,
             },
+            "estimator": self.estimator,
             "out_dir": self.out_dir,
         }
 
@@ -94,6 +100,7 @@ def result_from_judge(
     qp_failures: int,
     qp_solves: int,
     out_dir: str | None,
+    estimator: dict[str, Any] | None = None,
 ) -> ExperimentResult:
     """The result of a judged run: pitch and estimate-error RMS over every tick, mean stride speed."""
     p = np.array(judge.pitches_rad) if judge.pitches_rad else np.zeros(1)
@@ -115,4 +122,8 @@ def result_from_judge(
         qp_solves=qp_solves,
         rows=judge.rows,
         out_dir=out_dir,
+        trace_t_s=np.array(judge.times_s),
+        trace_pitch_rad=np.array(judge.pitches_rad),
+        trace_estimate_error_rad=np.array(est_err),
+        estimator=estimator or {},
     )

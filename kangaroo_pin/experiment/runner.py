@@ -50,6 +50,17 @@ def controller_record(ctl: Controller) -> TickRecord:
     return record
 
 
+def estimator_report(ctl: Controller) -> dict[str, Any]:
+    """The estimator's counts over the run: ticks per health reason, refusals per reason, re-initialisations."""
+    ekf = ctl.ekf
+    return {
+        "health_ticks": ekf.health_counts,
+        "health_transitions": len(ekf.health_transitions),
+        "refusals": dict(ekf.rejection_counts),
+        "reinitialisations": len(ekf.reinit_times_s),
+    }
+
+
 # ---------------------------------------------------------------- the loop
 @dataclass
 class _Outcome:
@@ -130,6 +141,7 @@ def run(
         qp_failures=ctl.qp_failures,
         qp_solves=ctl.qp_solves,
         out_dir=str(out_dir) if out_dir is not None else None,
+        estimator=estimator_report(ctl),
     )
     if logger:
         logger.finish(result.summary(), result.rows, outcome.failure, outcome.failure_t)
@@ -194,6 +206,10 @@ def _log_tick(
         logger.event(t, "liftoff", "truth")
     ctl = exp.controller
     logger.controller_events(t, ctl.events)
+    est = controller_estimate(ctl)
+    if ctl.ekf.last_health_change_s == est.t_s:  # the health level changed on this tick
+        health = est.health
+        logger.event(t, "estimator_health", f"{health.level}: {', '.join(health.reasons) or 'no reasons'}")
     if channels:
         logger.tick(
             state, exp.backend.truth_detail(), judge.in_stance, controller_estimate(ctl), controller_record(ctl)
