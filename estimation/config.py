@@ -93,6 +93,9 @@ class PitchEkfConfig:
             them).
         ir_inconsistent_after / ir_consistent_after: one IR sensor failing the gate this many times in a row while
             the other passes is marked inconsistent (not used), and used again after passing this many in a row.
+        ir_inconsistent_retest_s: a sensor inconsistent this long [s] (and not frozen) makes the filter re-initialise
+            from the pair, in case the filter and not the sensor was wrong (doubling after each re-test that the
+            sensor fails again).
         ir_pair_max_age_s: the two sensors' readings used for a re-initialisation are at most this old [s].
         bias_fault_window: number of IR innovations in the bias-step detector's window: when the pitch-weighted
             sum of their normalised innovations leaves its two-sided ``bias_fault_probability`` bound (a bias step
@@ -152,6 +155,7 @@ class PitchEkfConfig:
     reacquire_after_rejections: int = 6
     ir_inconsistent_after: int = 5
     ir_consistent_after: int = 3
+    ir_inconsistent_retest_s: float = 0.2
     ir_pair_max_age_s: float = 0.04
     reacquire_pitch_std_rad: float = 3.0 * _DEG
     reacquire_height_std_m: float = 0.03
@@ -221,6 +225,7 @@ class PitchEkfConfig:
             "missing_rate_correlation_s",
             "missing_accel_correlation_s",
             "missing_rate_window_s",
+            "ir_inconsistent_retest_s",
             "ir_pair_max_age_s",
         ):
             check_range(name, getattr(self, name), 0.0, 10.0, "s", low_open=True)

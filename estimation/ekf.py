@@ -693,6 +693,9 @@ class PitchEkf:
         passed = nis <= self._gate
         was_inconsistent = sup.inconsistent[name]
         sup.gate_result(name, passed, t)
+        if sup.retest_due(name, t):
+            self._recover(t)  # the blame might be wrong: re-initialise from the pair and see who agrees
+            return self._reject(Rejection(name, IR_INCONSISTENT, t, "re-testing the blame: the filter re-initialised"))
         if not passed:
             self._bias_fault_check(H[0] / S, y, S)
             if sup.filter_lost():

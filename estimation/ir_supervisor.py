@@ -10,6 +10,12 @@ The EKF asks this supervisor about every plausible IR reading and tells it the o
 * both sensors failing the gate ``reacquire_after_rejections`` times in a row each means the filter is wrong (two
   sensors a baseline apart rarely fail the same way): the EKF re-initialises pitch and height from the pair.
 
+A confidently wrong filter can also make one sensor pass and the other fail (a wrong pitch and height that
+happen to fit one range): blaming that sensor would lock the error in. So the blame is re-tested: a sensor
+inconsistent for ``ir_inconsistent_retest_s`` that is not frozen (its code moves as a working sensor's does) makes
+the filter re-initialise from the pair; if the sensor was right, both pass from then on; if it really is wrong, it
+is marked again and the next re-test waits twice as long.
+
 This is how the IR innovations' consistency tells "the IMU-driven state is wrong" from "an IR sensor is wrong"
 instead of always trusting the IMU.
 """
@@ -40,6 +46,8 @@ class IrSupervisor:
         self.pass_streak = {n: 0 for n in names}
         self.inconsistent = {n: False for n in names}
         self.last_accept_s = {n: -float("inf") for n in names}
+        self.inconsistent_since_s = {n: float("inf") for n in names}
+        self._retest_after_s = {n: cfg.ir_inconsistent_retest_s for n in names}
         self.latest = {n: (-float("inf"), float("nan")) for n in names}  # (measurement time [s], range [m])
 
     def is_frozen(self, name: str, code: int) -> bool:
@@ -61,6 +69,8 @@ class IrSupervisor:
             self.pass_streak[name] += 1
             if self.inconsistent[name] and self.pass_streak[name] >= cfg.ir_consistent_after:
                 self.inconsistent[name] = False
+            if self.pass_streak[name] >= cfg.ir_consistent_after and not self.inconsistent[self.other(name)]:
+                self._retest_after_s[name] = cfg.ir_inconsistent_retest_s  # trusted again: the back-off resets
             if not self.inconsistent[name]:
                 self.last_accept_s[name] = t_s
             return
@@ -75,6 +85,17 @@ class IrSupervisor:
             and self.last_accept_s[other] > self.last_accept_s[name]
         ):
             self.inconsistent[name] = True
+            self.inconsistent_since_s[name] = t_s
+
+    def retest_due(self, name: str, t_s: float) -> bool:
+        """``name`` has been inconsistent long enough, and is not frozen: re-test the blame (re-initialise from the
+        pair); the next re-test of this sensor waits twice as long."""
+        if not self.inconsistent[name] or t_s - self.inconsistent_since_s[name] < self._retest_after_s[name]:
+            return False
+        if self._frozen is not None and self._frozen[name].frozen:
+            return False
+        self._retest_after_s[name] *= 2.0
+        return True
 
     def filter_lost(self) -> bool:
         """Both sensors failed the gate ``reacquire_after_rejections`` times in a row each."""

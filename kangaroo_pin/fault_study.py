@@ -296,3 +296,46 @@ def closed_loop_fault_run(
         max_error_deg=float(during.max()) if during.size else math.nan,
         late_error_deg=float(late.max()) if late.size else math.nan,
     )
+
+
+@dataclass(frozen=True)
+class RecoveryResult:
+    """A filter started confidently wrong: when it re-initialised and when it was back within 1 deg [s from the
+    start] (inf: never), and its largest error later than 0.3 s after the re-initialisation [deg]."""
+
+    wrong_pitch_deg: float
+    seed: int
+    reinit_s: float
+    back_within_1deg_s: float
+    error_after_deg: float
+
+
+def lost_filter_recovery(
+    wrong_pitch_rad: float, seed: int, *, hopping: HoppingConfig | None = None, config: PitchEkfConfig | None = None
+) -> RecoveryResult:
+    """Start the EKF ``wrong_pitch_rad`` off with a confident 0.5 deg std on synthetic hopping data: every IR
+    reading fails its gate, the filter concludes it is lost and re-initialises from the IR pair; measure when."""
+    hop = hopping or HoppingConfig(stand_s=0.5, run_s=2.5)
+    base = config or PitchEkfConfig()
+    traj = hopping_trajectory(hop)
+    run = simulate_sensors(traj, SensorSuiteConfig.from_specs(base.sensors), rng=np.random.default_rng(seed))
+    cfg = replace(
+        base,
+        initial_pitch_rad=wrong_pitch_rad,
+        initial_pitch_std_rad=0.5 * _DEG,
+        initial_height_m=float(traj.height_m[0]),
+        initial_height_std_m=0.005,
+    )
+    ekf = PitchEkf(cfg, model=run.geometry)
+    err = np.array([abs(ekf.update(s).pitch_rad - p) for s, p in zip(run.samples, traj.pitch_rad, strict=True)])
+    t = traj.t_s
+    reinit = ekf.reinit_times_s[0] if ekf.reinit_times_s else math.inf
+    back = np.nonzero(err < _DEG)[0]
+    after = err[t >= reinit + 0.3]
+    return RecoveryResult(
+        wrong_pitch_deg=math.degrees(wrong_pitch_rad),
+        seed=seed,
+        reinit_s=reinit,
+        back_within_1deg_s=float(t[back[0]]) if back.size else math.inf,
+        error_after_deg=float(np.degrees(after.max())) if after.size else math.nan,
+    )

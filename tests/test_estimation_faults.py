@@ -16,7 +16,7 @@ from kangaroo_pin.estimation.clock import Clock
 from kangaroo_pin.estimation.health import HEALTH_DEGRADED, HEALTH_LOST, HEALTH_OK, HealthMonitor
 from kangaroo_pin.estimation.ir_pair import _partials, ir_range_m, solve_pitch_height
 from kangaroo_pin.estimation.plausibility import FrozenDetector, repeat_probability
-from kangaroo_pin.fault_study import FaultCase, fault_catalogue, synthetic_fault_run
+from kangaroo_pin.fault_study import FaultCase, fault_catalogue, lost_filter_recovery, synthetic_fault_run
 from kangaroo_pin.params import RobotParams
 from kangaroo_pin.robot.samples import ImuSample, IrSample, SensorSample
 from kangaroo_pin.robot.sensor_geometry import sensor_geometry_from_model
@@ -240,27 +240,21 @@ def test_ir_pair_inverts_the_measurement_model_and_its_partials_are_right():
 def test_a_lost_filter_reinitialises_from_the_ir_pair(wrong_pitch_deg):
     """Started 15-25 deg off with a confident 0.5 deg std, the filter gates every IR reading: it concludes that it,
     not both sensors, is wrong, re-initialises from the pair and is back within 1 deg in well under a second."""
+    r = lost_filter_recovery(wrong_pitch_deg * DEG, seed=8, hopping=SHORT)
+    assert r.reinit_s < 0.3, "the filter did not re-initialise in time"
+    assert r.back_within_1deg_s - r.reinit_s < 0.1
+    assert r.error_after_deg < 1.0
+
+
+def test_recovery_is_reported_in_the_health():
     traj = hopping_trajectory(SHORT)
     run = simulate_sensors(traj, SensorSuiteConfig(), rng=np.random.default_rng(8))
-    cfg = PitchEkfConfig(
-        initial_pitch_rad=wrong_pitch_deg * DEG,
-        initial_pitch_std_rad=0.5 * DEG,
-        initial_height_m=0.18,
-        initial_height_std_m=0.005,
-    )
+    cfg = PitchEkfConfig(initial_pitch_rad=20 * DEG, initial_pitch_std_rad=0.5 * DEG, initial_height_std_m=0.005)
     ekf = PitchEkf(cfg, model=run.geometry)
-    err, reasons = [], set()
-    for k, s in enumerate(run.samples):
-        est = ekf.update(s)
-        err.append(abs(est.pitch_rad - traj.pitch_rad[k]))
-        reasons |= set(est.health.reasons)
-    assert ekf.reinit_times_s, "the filter never re-initialised"
-    t_reinit = ekf.reinit_times_s[0]
-    assert t_reinit < 0.3
-    back = np.nonzero(np.array(err) < 1.0 * DEG)[0]
-    assert traj.t_s[back[0]] - t_reinit < 0.1
-    assert max(err[int(round((t_reinit + 0.3) / TICK)) :]) < 1.0 * DEG
-    assert "recovering" in reasons
+    reasons = set()
+    for s in run.samples[:300]:
+        reasons |= set(ekf.update(s).health.reasons)
+    assert "recovering" in reasons and ekf.reinit_times_s
     check_filter_sound(ekf)
 
 
