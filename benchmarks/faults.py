@@ -8,6 +8,8 @@ seeds each:
 * synthetic hopping data through the EKF: the largest pitch error after the fault starts, the largest later than
   0.5 s after it ends, the time back within 1 deg, whether ``update`` raised, the refusals by reason; and the same
   runs without a fault: false refusals (good readings refused), accuracy;
+* a filter started 15-25 deg off with a confident 0.5 deg std: when it re-initialises from the IR pair and when
+  it is back within 1 deg;
 * closed loop on the plant (``--strides`` strides, the fault 3 s in): how many runs complete, stop safely or fall,
   and the estimate's error.
 
@@ -33,6 +35,7 @@ from kangaroo_pin.fault_study import (
     LATE_WINDOW_S,
     closed_loop_fault_run,
     fault_catalogue,
+    lost_filter_recovery,
     synthetic_fault_run,
 )
 from kangaroo_pin.sim.synthetic_hop import HoppingConfig
@@ -73,6 +76,27 @@ def _synthetic(seeds: list[int], bar: tqdm) -> dict:
             "lost_ticks": int(sum(r.lost_ticks for r in rs)),
             "refusals": _sum_counts([r.refusals for r in rs]),
             "meets_target": bool(all(r.late_error_deg <= 2.0 and not r.raised for r in rs)),
+        }
+    return out
+
+
+WRONG_PITCH_DEG = (15.0, -15.0, 25.0, -25.0)
+
+
+def _recovery(seeds: list[int], bar: tqdm) -> dict:
+    """A filter started confidently wrong (0.5 deg std): when it re-initialises from the IR pair and is back."""
+    out = {}
+    for w in WRONG_PITCH_DEG:
+        rs = []
+        for s in seeds:
+            rs.append(lost_filter_recovery(math.radians(w), s))
+            bar.update(1)
+        back = [r.back_within_1deg_s for r in rs]
+        out[f"{w:+.0f}deg"] = {
+            "reinit_s_worst": float(max(r.reinit_s for r in rs)),
+            "back_within_1deg_s_median": float(np.median(back)),
+            "back_within_1deg_s_worst": float(max(back)),
+            "error_after_deg_worst": float(max(r.error_after_deg for r in rs)),
         }
     return out
 
@@ -122,15 +146,17 @@ def main() -> None:
     n_seeds, strides = (2, 12) if args.quick else (args.seeds, args.strides)
     seeds = list(range(args.first_seed, args.first_seed + n_seeds))
     n_cases = len(fault_catalogue(0.0))
-    total = n_seeds * (n_cases + 1) * (1 if args.skip_closed_loop else 2)
+    total = n_seeds * ((n_cases + 1) * (1 if args.skip_closed_loop else 2) + len(WRONG_PITCH_DEG))
     t0 = time.perf_counter()
     with tqdm(total=total, desc="fault runs", unit="run") as bar:
         synthetic = _synthetic(seeds, bar)
+        recovery = _recovery(seeds, bar)
         closed = None if args.skip_closed_loop else _closed_loop(seeds, strides, bar)
     result = {
         "seeds": seeds,
         "late_window_s": LATE_WINDOW_S,
         "synthetic": synthetic,
+        "recovery_from_a_wrong_start": recovery,
         "closed_loop": {"strides": strides, "fault_at_s": CLOSED_LOOP_T0_S, "cases": closed},
         "targets": {
             "late_error_deg": 2.0,
