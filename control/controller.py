@@ -181,7 +181,8 @@ class Controller:
         emf = self._read_encoders(sample, t - sample.t_s)
         self._estimate = est
         self._authority = self.health_authority(est)
-        ev = self.phase.update(t, self._phase_signal(sample, est))
+        above = est.height_m - self._imu_touchdown_height_m if est.ok and math.isfinite(est.height_m) else None
+        ev = self.phase.update(t, self._phase_signal(sample, est), above)
         if ev is not None:
             self._on_event(ev.kind, ev.t_s, t)
         (hq, hqd, hqdd), tail_ref = self._references(t)

@@ -28,13 +28,16 @@ STANCE = "stance"
 @dataclass(frozen=True)
 class PhaseDetectorConfig:
     """Thresholds on the specific force [m/s^2], confirmations [samples], minimum phase durations [fraction of the
-    expected stance / flight time]."""
+    expected stance / flight time], and how far above its touchdown height the estimated IMU may be for a
+    touchdown to be believed [m] (a fast leg swing in a short flight shakes the body by up to ~0.9 g vertically;
+    the ground is then still centimetres away)."""
 
     touchdown_threshold_m_per_s2: float = 0.8 * GRAVITY_M_PER_S2
     liftoff_threshold_m_per_s2: float = 0.35 * GRAVITY_M_PER_S2
     confirm_samples: int = 2
     min_stance_fraction: float = 0.4
     min_flight_fraction: float = 0.35
+    touchdown_height_margin_m: float = 0.025
 
     def __post_init__(self) -> None:
         check_range("touchdown_threshold_m_per_s2", self.touchdown_threshold_m_per_s2, 0.0, 100.0, low_open=True)
@@ -48,6 +51,7 @@ class PhaseDetectorConfig:
         check_range("confirm_samples", self.confirm_samples, 1, 20)
         check_range("min_stance_fraction", self.min_stance_fraction, 0.0, 1.0)
         check_range("min_flight_fraction", self.min_flight_fraction, 0.0, 1.0)
+        check_range("touchdown_height_margin_m", self.touchdown_height_margin_m, 0.0, 1.0, "m", low_open=True)
 
 
 @dataclass(frozen=True)
@@ -78,9 +82,12 @@ class PhaseDetector:
         self.measured_stance_s: float | None = None
         self.measured_flight_s: float | None = None
 
-    def update(self, t_s: float, specific_force_m_per_s2: float | None) -> PhaseEvent | None:
+    def update(
+        self, t_s: float, specific_force_m_per_s2: float | None, height_above_touchdown_m: float | None = None
+    ) -> PhaseEvent | None:
         """One tick at ``t_s`` [s] with the thresholded specific force [m/s^2] (None: no usable IMU reading, the
-        phase runs on its expected duration): the event if a transition is confirmed on this tick, else None."""
+        phase runs on its expected duration) and the estimated IMU height above its touchdown height [m] (None:
+        unknown): the event if a transition is confirmed on this tick, else None."""
         if specific_force_m_per_s2 is None:
             return self._timed(t_s)
         c = self.config
@@ -88,6 +95,8 @@ class PhaseDetector:
         elapsed = t_s - self.phase_start_s
         if self.phase == FLIGHT:
             crossing = f > c.touchdown_threshold_m_per_s2 and elapsed >= c.min_flight_fraction * self.expected_flight_s
+            if height_above_touchdown_m is not None and height_above_touchdown_m > c.touchdown_height_margin_m:
+                crossing = False  # the ground is still too far below: a shake, not a touchdown
         else:
             crossing = f < c.liftoff_threshold_m_per_s2 and elapsed >= c.min_stance_fraction * self.expected_stance_s
         if not crossing:
