@@ -9,8 +9,13 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
+import signal
 import sys
+from typing import Any, NoReturn
 
+from kangaroo_pin import __version__
+from kangaroo_pin.commands._common import Terminated
 from kangaroo_pin.errors import KangarooError
 
 COMMAND_MODULES: list[str] = [
@@ -25,10 +30,15 @@ COMMAND_MODULES: list[str] = [
 ]
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="kangaroo", description=__doc__.splitlines()[0])
-    from kangaroo_pin import __version__
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser, with its errors on one line (the usage is one ``--help`` away)."""
 
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="kangaroo", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"kangaroo-pin {__version__}")
     sub = parser.add_subparsers(dest="noun", metavar="<noun>")
     for name in COMMAND_MODULES:
@@ -42,21 +52,42 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _on_signal(signum: int, frame: Any) -> None:
+    raise Terminated(signum)
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run one command; the exit status: 0 done, 1 the work failed, 2 bad input (the message says what is
+    valid), 130 Ctrl-C, 143 SIGTERM (a run's log is closed as ``interrupted`` and its path printed)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
-        if args.noun is None and "kangaroo_pin.commands.run" in sys.modules:
-            # no arguments at all: the project's main job, a closed-loop run on the defaults
-            args = parser.parse_args(["run"])
-        else:
-            parser.print_help()
-            return 2
+        parser.print_help()
+        return 2
+    previous = signal.signal(signal.SIGTERM, _on_signal)
     try:
         return int(args.func(args) or 0)
     except KangarooError as exc:
         print(f"kangaroo: error: {exc}", file=sys.stderr)
-        return 2
+        return int(getattr(exc, "exit_code", 2))
+    except KeyboardInterrupt as exc:
+        signum = exc.signum if isinstance(exc, Terminated) else signal.SIGINT
+        print(f"kangaroo: interrupted ({signal.Signals(signum).name})", file=sys.stderr)
+        return 128 + int(signum)
+    except BrokenPipeError:  # the reader of stdout went away (`kangaroo ... | head`): nothing more to say
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # Python's own flush at exit must not fail again
+        return 1
+    except MemoryError:
+        print(
+            "kangaroo: error: out of memory; ask for less (a shorter run, fewer frames, a lower --dpi)", file=sys.stderr
+        )
+        return 1
+    except OSError as exc:  # the environment refused (a full disk, a permission): not a bug of the command
+        print(f"kangaroo: error: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

@@ -31,10 +31,13 @@ from __future__ import annotations
 import dataclasses
 import datetime as _dt
 import enum
+import errno
 import functools
 import json
 import math
+import os
 import re
+import secrets
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -184,6 +187,23 @@ class _Channel:
         self.n_written = 0
         self.pending: list[dict[str, Any]] = []
         self.last_t = -math.inf
+        self.last_written_t: float | None = None
+        self.row_bytes = sum(
+            (64 if spec.kind == "str" else np.dtype(spec.dtype).itemsize) * int(np.prod(spec.shape, dtype=np.int64))
+            for spec in self.specs.values()
+        )
+        self.chunk_bytes = sum(
+            chunk_rows * (16 if spec.kind == "str" else np.dtype(spec.dtype).itemsize) * int(np.prod(spec.shape))
+            for spec in self.specs.values()
+        )
+
+    def pending_bytes(self) -> int:
+        """An upper bound of the bytes the pending rows take in the file [bytes]: their data, plus one new chunk
+        per field (and its index) when they cross a chunk boundary; strings at up to 64 bytes each."""
+        if not self.pending:
+            return 0
+        strings = sum(len(r[k]) for r in self.pending for k, s in self.specs.items() if s.kind == "str")
+        return len(self.pending) * self.row_bytes + strings + 2 * self.chunk_bytes + 4096
 
     def check(self, record: dict[str, Any]) -> dict[str, Any]:
         if record.keys() != self.specs.keys():
@@ -254,6 +274,7 @@ class _Channel:
         # the commit marker is updated last: a reader trusts only rows below n_records
         self.group.attrs["n_records"] = stop
         self.n_written = stop
+        self.last_written_t = float(self.pending[-1]["t_s"])
         self.pending.clear()
 
 
@@ -265,7 +286,8 @@ class RunLogWriter:
         path: the ``.h5`` file to create (parent directories are created).
         config: the run's full configuration, stored as JSON in the root attribute ``config_json``.
         software_version: stored in ``software_version`` (default: ``kangaroo_pin.__version__``).
-        overwrite: replace an existing file (default: refuse with RunLogExistsError).
+        overwrite: replace an existing file (default: refuse with RunLogExistsError). A file another process is
+            writing is refused even so.
         flush_every: write buffered records after this many appends (all channels together).
         flush_interval_s: ... or when this much wall time has passed since the last write [s].
         chunk_rows: HDF5 chunk length along time.
@@ -274,9 +296,16 @@ class RunLogWriter:
     holds ``t_s`` (time [s], non-decreasing per channel). A channel's fields, shapes and kinds are fixed by its
     first record. Events (``event(t_s, kind, detail)``) are written at once.
 
+    The log is written to a hidden temporary file beside ``path`` and put in place (an atomic link, or with
+    ``overwrite`` an atomic rename over the old file) at the first flush that writes records, or at a ``complete``
+    close: an existing log is replaced only once the new run has recorded something, and a run that fails before
+    that leaves nothing (and the old log untouched). Every flush is followed by ``fsync``. Space for each flush is
+    reserved (``posix_fallocate``) before HDF5 writes it: on a full disk the writer keeps what it flushed, closes
+    the file and raises RunLogError.
+
     On leaving the ``with`` block the root attribute ``status`` becomes ``"complete"``, ``"interrupted"``
-    (KeyboardInterrupt) or ``"failed"`` (any other exception; ``error`` holds its text); a killed writer leaves
-    ``"running"``.
+    (KeyboardInterrupt, which the CLI also raises on SIGTERM) or ``"failed"`` (any other exception; ``error`` holds
+    its text); a killed writer leaves ``"running"``.
     """
 
     def __init__(
@@ -300,28 +329,16 @@ class RunLogWriter:
         if software_version is None:
             software_version = __version__
         self.path = Path(path)
-        if self.path.is_dir():
-            raise RunLogError(
-                f"{self.path} is a directory; give the log file's path (e.g. {self.path / LOG_FILE_NAME})"
-            )
-        if self.path.exists() and not overwrite:
-            raise RunLogExistsError(
-                f"{self.path} exists already; pass overwrite=True (CLI: --overwrite) to replace "
-                f"it, or choose another run name"
-            )
+        self._overwrite = bool(overwrite)
+        _check_target(self.path, self._overwrite)
         config_json = _to_json(config, "config")
+        _make_parent(self.path)
+        self._tmp: Path | None = self.path.with_name(f".{self.path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp")
         try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-        except (FileExistsError, NotADirectoryError) as exc:
-            raise RunLogError(
-                f"{self.path}: cannot create the directory {self.path.parent} (a file is in the way): {exc}"
-            ) from exc
+            self._file = h5py.File(self._tmp, "x", libver=_LIBVER)
         except OSError as exc:
-            raise RunLogError(f"{self.path}: cannot create the directory {self.path.parent}: {exc}") from exc
-        try:
-            self._file = h5py.File(self.path, "w", libver=_LIBVER)
-        except OSError as exc:
-            raise RunLogError(f"{self.path}: cannot create the log file: {exc}") from exc
+            raise RunLogError(f"{self.path}: cannot create the log file in {self.path.parent}: {exc}") from exc
+        self._fd: int | None = _vfd(self._file)
         a = self._file.attrs
         a["format"] = FORMAT_NAME
         a["format_version"] = FORMAT_VERSION
@@ -338,6 +355,8 @@ class RunLogWriter:
         self._chunk_rows = int(chunk_rows)
         self._n_pending = 0
         self._last_flush = time.monotonic()
+        self._reserved_bytes = 0  # the file's size on disk, reserved ahead of HDF5's own end of allocation
+        self._broken = ""  # why writing stopped (a full disk), or ""
         self._file.flush()
 
     # ------------------------------------------------------------------ writing
@@ -345,9 +364,14 @@ class RunLogWriter:
     def closed(self) -> bool:
         return self._file is None
 
+    @property
+    def in_place(self) -> bool:
+        """The log is at ``path`` (it has recorded something or was closed complete), not at its temporary name."""
+        return self._tmp is None
+
     def _require_open(self) -> None:
         if self._file is None:
-            raise RunLogError(f"{self.path}: the log is closed")
+            raise RunLogError(f"{self.path}: the log is closed" + (f" ({self._broken})" if self._broken else ""))
 
     def append(self, channel: str, record: dict[str, Any]) -> None:
         """Buffer one record on ``channel`` (created by its first record); written at the next flush."""
@@ -395,25 +419,129 @@ class RunLogWriter:
         self.flush()
 
     def flush(self) -> None:
-        """Write all buffered records and flush the file to disk."""
+        """Write all buffered records, flush the file and fsync it; put it in place if it now holds records.
+
+        Raises:
+            RunLogError: the disk is full (or the file may not grow): the log keeps what earlier flushes wrote and
+                is closed; or another log took ``path`` meanwhile (without ``overwrite``).
+        """
         self._require_open()
-        for ch in self._channels.values():
-            ch.write_pending()
-        self._file.flush()
+        n_rows = sum(len(ch.pending) for ch in self._channels.values())
+        self._reserve(sum(ch.pending_bytes() for ch in self._channels.values()))
+        try:
+            for ch in self._channels.values():
+                ch.write_pending()
+            self._file.flush()
+            if self._fd is not None:
+                os.fsync(self._fd)
+        except (OSError, RuntimeError) as exc:
+            self._stop_writing(f"writing failed ({exc})")
         self._n_pending = 0
         self._last_flush = time.monotonic()
+        if n_rows and self._tmp is not None:
+            self._put_in_place()
+
+    def _reserve(self, n_bytes: int) -> None:
+        """Make sure the disk holds room for the next ``n_bytes`` of records and the closing metadata."""
+        if self._fd is None or self._reserved_bytes < 0:
+            return
+        eoa = int(self._file.id.get_filesize())  # HDF5's end of allocation [bytes]
+        need = eoa + 2 * n_bytes + _RESERVE_BYTES
+        if need <= self._reserved_bytes:
+            return
+        target = need + max(_RESERVE_BYTES, eoa // 4)  # grow in steps of a quarter: few fallocate calls
+        try:
+            os.posix_fallocate(self._fd, 0, target)
+        except OSError as exc:
+            if exc.errno in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT):
+                self._stop_writing(f"the disk is full ({exc.strerror})")
+            self._reserved_bytes = -1  # the file system cannot reserve space: write without it
+            return
+        self._reserved_bytes = target
+
+    def _stop_writing(self, why: str) -> None:
+        """Drop the unwritten records, close the file keeping what was flushed, and raise RunLogError."""
+        t_last = max((t for ch in self._channels.values() if (t := ch.last_written_t) is not None), default=None)
+        for ch in self._channels.values():
+            ch.pending.clear()
+        self._broken = why
+        kept = f"up to t = {t_last:.3f} s" if t_last is not None else "its config only"
+        try:
+            self._file.attrs["status"] = "failed"
+            self._file.attrs["error"] = f"RunLogError: {why}; records after the last flush were not written"
+            self._file.close()
+        except Exception:  # the metadata could not be written either: the file keeps its last flush
+            pass
+        self._file = None
+        if self._tmp is not None:  # nothing was recorded yet: nothing to keep
+            self._tmp.unlink(missing_ok=True)
+            self._tmp = None
+            raise RunLogError(f"{self.path}: {why} before the first records were written; no log was written")
+        raise RunLogError(f"{self.path}: {why}; the log keeps what was flushed ({kept}) and is closed")
+
+    def _put_in_place(self) -> None:
+        """Move the temporary file to ``path``: a link that fails if a file is there, or (overwrite) a rename."""
+        assert self._tmp is not None
+        tmp = self._tmp
+        try:
+            if self._overwrite:
+                _check_not_being_written(self.path)
+                os.replace(tmp, self.path)
+            else:
+                _link_no_clobber(tmp, self.path)
+        except RunLogError:
+            self._discard()
+            raise
+        except OSError as exc:
+            self._discard()
+            raise RunLogError(f"{self.path}: cannot put the log in place: {exc}") from exc
+        self._tmp = None
+        _fsync_dir(self.path.parent)
+
+    def _discard(self) -> None:
+        """Close and delete the temporary file (nothing of it was put in place)."""
+        if self._file is not None:
+            try:
+                self._file.close()
+            except Exception:
+                pass
+            self._file = None
+        if self._tmp is not None:
+            self._tmp.unlink(missing_ok=True)
+            self._tmp = None
 
     def close(self, status: str = "complete", error: str = "") -> None:
-        """Flush, set ``status`` (and ``error``) and close. Idempotent."""
+        """Flush, set ``status`` (and ``error``) and close. Idempotent.
+
+        A log that recorded nothing is put in place only when ``status`` is ``complete``; otherwise its temporary
+        file is deleted (and an existing log at ``path`` is left as it was).
+        """
         if self._file is None:
             return
         try:
             self.flush()
+        except BaseException:
+            self._discard()
+            raise
+        if self._file is None:  # flush() gave up on a full disk, or lost the name to another log
+            return
+        if self._tmp is not None and status != "complete":
+            self._discard()
+            return
+        try:
             self._file.attrs["status"] = status
             self._file.attrs["error"] = error
+            self._file.flush()
+            eoa = int(self._file.id.get_filesize())
+            if self._fd is not None:
+                os.fsync(self._fd)
         finally:
             self._file.close()
             self._file = None
+        if self._reserved_bytes > eoa:  # give back the space reserved past the end of the file
+            os.truncate(self._tmp or self.path, eoa)
+        if self._tmp is not None:
+            self._put_in_place()
 
     def __enter__(self) -> RunLogWriter:
         return self
@@ -422,7 +550,7 @@ class RunLogWriter:
         if exc_type is None:
             self.close()
         elif issubclass(exc_type, KeyboardInterrupt):
-            self.close("interrupted", "KeyboardInterrupt")
+            self.close("interrupted", str(exc) or "KeyboardInterrupt")
         else:
             self.close("failed", f"{exc_type.__name__}: {exc}")
 
@@ -432,6 +560,93 @@ class RunLogWriter:
                 self.close("unclosed")
         except Exception:
             pass
+
+
+_RESERVE_BYTES = 1 << 20
+"""Disk space the writer keeps reserved past what HDF5 has allocated: room for a flush's metadata and the closing
+status [bytes]."""
+
+
+def _vfd(f: Any) -> int | None:
+    """The POSIX file descriptor of an h5py file (the default sec2 driver), or None for another driver."""
+    try:
+        fd = f.id.get_vfd_handle()
+    except Exception:
+        return None
+    return int(fd) if isinstance(fd, int) and fd >= 0 else None
+
+
+def _check_target(path: Path, overwrite: bool) -> None:
+    """RunLogError unless ``path`` may be written: not a directory; absent, or ``overwrite`` and not being written."""
+    if path.is_dir():
+        raise RunLogError(f"{path} is a directory; give the log file's path (e.g. {path / LOG_FILE_NAME})")
+    if path.exists():
+        if not overwrite:
+            raise RunLogExistsError(
+                f"{path} exists already; pass overwrite=True (CLI: --overwrite) to replace it, or choose another "
+                f"run name"
+            )
+        _check_not_being_written(path)
+
+
+def _check_not_being_written(path: Path) -> None:
+    """RunLogError if another process holds ``path`` open for writing (its HDF5 file lock)."""
+    try:
+        with h5py.File(path, "r"):
+            pass
+    except OSError as exc:
+        if _is_lock_error(exc):
+            raise RunLogError(
+                f"{path} is being written by another run (it holds the file's lock); --overwrite does not replace "
+                f"a live log: wait for that run to end or choose another run name"
+            ) from None
+        # not readable as HDF5 (damaged, or not a log): --overwrite may replace it
+
+
+def _is_lock_error(exc: BaseException) -> bool:
+    return "unable to lock file" in str(exc).lower()
+
+
+def _make_parent(path: Path) -> None:
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError) as exc:
+        raise RunLogError(f"{path}: cannot create the directory {path.parent} (a file is in the way): {exc}") from exc
+    except OSError as exc:
+        raise RunLogError(f"{path}: cannot create the directory {path.parent}: {exc}") from exc
+
+
+def _link_no_clobber(src: Path, dst: Path) -> None:
+    """Give ``src`` the name ``dst`` unless ``dst`` exists (atomic: a hard link), then drop the name ``src``."""
+    try:
+        os.link(src, dst)
+    except FileExistsError:
+        raise RunLogExistsError(
+            f"{dst} was created by another run while this one started; choose another run name (nothing of this run "
+            f"was kept)"
+        ) from None
+    except OSError as exc:
+        if exc.errno not in (errno.EPERM, errno.ENOTSUP, errno.EOPNOTSUPP, errno.EXDEV):
+            raise
+        if dst.exists():  # a file system without hard links: a checked rename (not atomic)
+            raise RunLogExistsError(f"{dst} was created by another run while this one started") from None
+        os.rename(src, dst)
+        return
+    os.unlink(src)
+
+
+def _fsync_dir(directory: Path) -> None:
+    """fsync a directory, so a rename or link in it survives a power cut (best effort)."""
+    try:
+        fd = os.open(directory, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
 
 
 # ---------------------------------------------------------------------------------------------------- reader
@@ -498,27 +713,7 @@ def read_run_log(path: str | Path, *, channels: bool = True) -> RunLog:
     log.
     """
     p = resolve_log_path(path)
-    try:
-        f = h5py.File(p, "r")
-    except OSError as exc:
-        if "lock" in str(exc):  # a writer (a run in progress) holds the file: read what it has flushed
-            try:
-                f = h5py.File(p, "r", locking=False)
-            except OSError as exc2:
-                raise RunLogError(
-                    f"{p}: the log is open for writing by another process (a run in progress?) "
-                    f"and could not be read meanwhile: {exc2}; read it when the run ends"
-                ) from exc2
-        elif "open for write" in str(exc):
-            try:  # a file in the superblock-v3 format whose writer died (not written by this module)
-                f = h5py.File(p, "r", swmr=True)
-            except OSError:
-                raise RunLogError(
-                    f"{p}: the file is marked open for writing (its writer may still run or have "
-                    f"died); try `h5clear -s {p}`: {exc}"
-                ) from exc
-        else:
-            raise RunLogError(f"{p}: not a readable HDF5 file: {exc}") from exc
+    f = _open_for_reading(p)
     with f:
         a = f.attrs
         if a.get("format") != FORMAT_NAME:
@@ -526,16 +721,24 @@ def read_run_log(path: str | Path, *, channels: bool = True) -> RunLog:
                 f"{p}: an HDF5 file but not a kangaroo-pin run log (root attribute format="
                 f"{a.get('format')!r}, expected {FORMAT_NAME!r})"
             )
-        version = int(a.get("format_version", 0))
-        if version > FORMAT_VERSION:
+        try:
+            version = int(a.get("format_version", 0))
+            if version > FORMAT_VERSION:
+                raise RunLogError(
+                    f"{p}: log format version {version} is newer than this reader ({FORMAT_VERSION}); "
+                    f"upgrade kangaroo-pin"
+                )
+            data = _read_channels(f) if channels else {}
+            summary = json.loads(a.get("summary_json", "null"))
+            config = json.loads(a.get("config_json", "{}"))
+        except (OSError, RuntimeError, KeyError, ValueError, TypeError) as exc:  # json.JSONDecodeError is a ValueError
             raise RunLogError(
-                f"{p}: log format version {version} is newer than this reader ({FORMAT_VERSION}); upgrade kangaroo-pin"
-            )
-        data = _read_channels(f) if channels else {}
-        summary = json.loads(a.get("summary_json", "null"))
+                f"{p}: the log is damaged (its root attributes or channels cannot be read: {exc}); the run that wrote "
+                f"it may have hit a full disk or been cut off mid-write"
+            ) from None
         return RunLog(
             path=p,
-            config=json.loads(a.get("config_json", "{}")),
+            config=config,
             software_version=str(a.get("software_version", "")),
             summary=summary,
             status=str(a.get("status", "")),
@@ -546,6 +749,43 @@ def read_run_log(path: str | Path, *, channels: bool = True) -> RunLog:
         )
 
 
+def _open_for_reading(p: Path) -> Any:
+    """The h5py file of a log: without file locking if a writer (a run in progress) holds it; RunLogError naming
+    what is wrong otherwise (damaged or truncated, not HDF5)."""
+    try:
+        return h5py.File(p, "r")
+    except OSError as exc:
+        text = str(exc)
+        if _is_lock_error(exc):  # a writer (a run in progress) holds the file: read what it has flushed
+            try:
+                return h5py.File(p, "r", locking=False)
+            except OSError as exc2:
+                raise RunLogError(
+                    f"{p}: the log is open for writing by another process (a run in progress?) "
+                    f"and could not be read meanwhile: {exc2}; read it when the run ends"
+                ) from exc2
+        if "open for write" in text:
+            try:  # a file in the superblock-v3 format whose writer died (not written by this module)
+                return h5py.File(p, "r", swmr=True)
+            except OSError:
+                raise RunLogError(
+                    f"{p}: the file is marked open for writing (its writer may still run or have "
+                    f"died); try `h5clear -s {p}`: {exc}"
+                ) from exc
+        if "truncated file" in text:
+            raise RunLogError(
+                f"{p}: the log is damaged: the file is shorter than its own header says ({exc}); its writer was cut "
+                f"off mid-write (a full disk?)"
+            ) from None
+        if "signature" in text and p.stat().st_size > 0:
+            with p.open("rb") as fh:
+                if fh.read(8) == b"\x89HDF\r\n\x1a\n":
+                    raise RunLogError(
+                        f"{p}: the log is damaged (an HDF5 file whose metadata is corrupt: {exc})"
+                    ) from None
+        raise RunLogError(f"{p}: not a readable HDF5 file: {exc}") from exc
+
+
 def _read_channels(f: Any) -> dict[str, dict[str, np.ndarray]]:
     """Every channel's committed rows (``n_records``) of an open log file."""
     channels: dict[str, dict[str, np.ndarray]] = {}
@@ -554,6 +794,8 @@ def _read_channels(f: Any) -> dict[str, dict[str, np.ndarray]]:
         order = json.loads(group.attrs.get("fields", "[]")) or list(group)
         fields = {}
         for k in order:
+            if k not in group:
+                raise KeyError(f"channel {name!r} lists the field {k!r} but has no dataset for it")
             ds = group[k]
             m = min(n, ds.shape[0])
             if ds.attrs.get("kind") == "str" or h5py.check_string_dtype(ds.dtype) is not None:

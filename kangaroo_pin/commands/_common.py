@@ -1,19 +1,82 @@
-"""Helpers shared by the CLI commands: JSON output, degree/radian edges, progress bars, error exits."""
+"""Helpers shared by the CLI commands: JSON output, degree/radian edges, progress bars, bounded arguments, error
+exits."""
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
+import os
 import sys
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
+from pathlib import Path
 from typing import Any, TypeVar
 
 import numpy as np
 from tqdm import tqdm
 
+from kangaroo_pin.errors import KangarooError
 from kangaroo_pin.jsonutil import jsonable
 
 T = TypeVar("T")
+
+
+class CommandFailed(KangarooError):
+    """The command's input was valid but its work failed (the CLI exits 1, not 2)."""
+
+    exit_code = 1
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (or another terminating signal) arrived: handled as Ctrl-C is, exit status 128 + ``signum``."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(f"terminated by signal {signum}")
+        self.signum = signum
+
+
+def bounded(kind: type, low: float, high: float, unit: str = "", *, low_open: bool = False) -> Callable[[str], Any]:
+    """An argparse ``type``: a finite ``kind`` (int or float) in [low, high] (``(low, high]`` with ``low_open``);
+    the error names the valid range and the unit."""
+
+    def parse(text: str) -> Any:
+        lb = "(" if low_open else "["
+        u = f" {unit}" if unit else ""
+        what = "an integer" if kind is int else "a number"
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {what}; valid: {lb}{low}, {high}]{u}") from None
+        ok = math.isfinite(value) and (value > low if low_open else value >= low) and value <= high
+        if not ok:
+            raise argparse.ArgumentTypeError(f"{text}{u} is outside the valid range {lb}{low}, {high}]{u}")
+        return value
+
+    parse.__name__ = kind.__name__  # argparse names the type in its messages
+    return parse
+
+
+def finite_float(text: str) -> float:
+    """An argparse ``type``: a finite float (no nan / inf)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text} is not a finite number")
+    return value
+
+
+def check_writable_dir(directory: Path, what: str) -> None:
+    """KangarooError unless a file can be created in ``directory`` (created if missing): checked before the work
+    that would write there starts."""
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        probe = directory / f".kangaroo-write-check-{os.getpid()}"
+        probe.touch(exist_ok=False)
+        probe.unlink()
+    except OSError as exc:
+        raise KangarooError(f"cannot write the {what} to {directory}: {exc.strerror or exc}") from None
 
 
 def print_json(obj: dict[str, Any]) -> None:

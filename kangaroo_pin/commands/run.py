@@ -9,16 +9,29 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from kangaroo_pin.commands._common import add_json_flag, print_json, print_table
+from kangaroo_pin.commands._common import (
+    CommandFailed,
+    add_json_flag,
+    bounded,
+    print_json,
+    print_table,
+)
 from kangaroo_pin.config_io import apply_overrides, load_config
+from kangaroo_pin.errors import KangarooError
+from kangaroo_pin.runlog import LOG_FILE_NAME, RunLogError, read_run_log
 
 if TYPE_CHECKING:
+    from kangaroo_pin.control.database import GaitDatabase
     from kangaroo_pin.experiment import ExperimentConfig
+
+FIGURE_FILES: tuple[str, ...] = ("pitch.png", "joints.png", "com_path.png", "replay.html")
+"""What earlier commands may have left beside a log that --overwrite replaces (the run's figures, its replay)."""
 
 MODES: tuple[str, ...] = ("open-loop", "tail-feedforward", "closed-loop")  # ControllerConfig.mode's values
 
@@ -49,20 +62,52 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="set one field, e.g. controller.qp.w_tail=2 (repeatable; after --config)",
     )
     p.add_argument("--controller", choices=list(MODES), default=None, help="controller mode (default closed-loop)")
-    p.add_argument("--strides", type=int, default=None, help="strides to run (default 20)")
-    p.add_argument("--seed", type=int, default=None)
-    p.add_argument("--speed", type=float, default=None, help="commanded touchdown speed [m/s] (default 1.5)")
-    p.add_argument("--alpha", type=float, default=None, help="commanded touchdown velocity angle [deg] (default 44)")
-    p.add_argument("--beta", type=float, default=None, help="commanded landing angle [deg] (default 58)")
-    p.add_argument("--body-mass-scale", type=float, default=None, help="plant body mass / controller's (e.g. 1.1)")
-    p.add_argument("--leg-stiffness-scale", type=float, default=None, help="plant leg stiffness / controller's")
-    p.add_argument("--terrain-amplitude", type=float, default=None, help="uneven ground amplitude [m]")
+    p.add_argument("--strides", type=bounded(int, 1, 100000), default=None, help="strides to run (default 20)")
+    p.add_argument("--seed", type=bounded(int, 0, 2**32 - 1), default=None, help="random seed, 0..2^32-1 (default 0)")
+    p.add_argument(
+        "--speed",
+        type=bounded(float, 0.0, 10.0, "m/s", low_open=True),
+        default=None,
+        help="commanded touchdown speed [m/s] (default 1.5)",
+    )
+    p.add_argument(
+        "--alpha",
+        type=bounded(float, 0.0, 90.0, "deg"),
+        default=None,
+        help="commanded touchdown velocity angle [deg] (default 44)",
+    )
+    p.add_argument(
+        "--beta", type=bounded(float, 0.0, 90.0, "deg"), default=None, help="commanded landing angle [deg] (default 58)"
+    )
+    p.add_argument(
+        "--body-mass-scale",
+        type=bounded(float, 0.0, 10.0, low_open=True),
+        default=None,
+        help="plant body mass / controller's (e.g. 1.1)",
+    )
+    p.add_argument(
+        "--leg-stiffness-scale",
+        type=bounded(float, 0.0, 10.0, low_open=True),
+        default=None,
+        help="plant leg stiffness / controller's",
+    )
+    p.add_argument(
+        "--terrain-amplitude", type=bounded(float, 0.0, 0.2, "m"), default=None, help="uneven ground amplitude [m]"
+    )
+    p.add_argument("--urdf", default=None, metavar="FILE", help="robot description for the controller and the plant")
+    p.add_argument("--database", default=None, metavar="FILE", help="gait database (default: the shipped one)")
     p.add_argument("--pushes", action="store_const", const=True, default=None, help="random pushes on the body")
     p.add_argument(
         "--sensor-faults", action="store_const", const=True, default=None, help="IR dropout, IR spikes, gyro bias step"
     )
-    p.add_argument("--out", default=None, help="run directory (default runs/<controller>-<time>)")
-    p.add_argument("--overwrite", action="store_true", help="replace an existing log in --out")
+    p.add_argument(
+        "--out", default=None, help="run directory (default runs/<controller>-<time>, never an existing one)"
+    )
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an existing log in --out once the new run has started (its old figures are removed)",
+    )
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("--view", action="store_true", help="watch it live in meshcat")
     p.add_argument("--strict", action="store_true", help="exit 1 if the robot fails before the requested strides")
@@ -102,12 +147,81 @@ def experiment_config_from_args(args: argparse.Namespace) -> ExperimentConfig:
     return apply_overrides(cfg, flags)
 
 
+def default_run_dir(mode: str, root: Path = Path("runs")) -> Path:
+    """A new run directory ``root/<mode>-<YYYYmmdd-HHMMSS>[-N]``, created here (atomically: two runs started in the
+    same second get different directories)."""
+    stamp = f"{mode}-{time.strftime('%Y%m%d-%H%M%S')}"
+    root.mkdir(parents=True, exist_ok=True)
+    for n in range(1, 10000):
+        out = root / (stamp if n == 1 else f"{stamp}-{n}")
+        try:
+            out.mkdir()
+        except FileExistsError:
+            continue
+        return out
+    raise KangarooError(f"{root}: no free run directory name for {stamp}; pass --out")
+
+
+def check_condition(cfg: ExperimentConfig, db: GaitDatabase) -> None:
+    """KangarooError, in degrees, if the commanded touchdown condition is outside the database's coverage."""
+    c = cfg.controller
+    cov = db.coverage()
+    asked = {
+        "speed_m_per_s": c.speed_m_per_s,
+        "alpha_deg": math.degrees(c.alpha_rad),
+        "beta_deg": math.degrees(c.beta_rad),
+    }
+    flags = {"speed_m_per_s": "--speed [m/s]", "alpha_deg": "--alpha [deg]", "beta_deg": "--beta [deg]"}
+    for name, value in asked.items():
+        lo, hi = cov[name]
+        if not lo - 1e-9 <= value <= hi + 1e-9:
+            raise KangarooError(
+                f"{flags[name]} = {value:.4g} is outside the gait database's coverage {lo:.4g}..{hi:.4g}; the database "
+                f"covers speed {cov['speed_m_per_s'][0]:.3g}..{cov['speed_m_per_s'][1]:.3g} m/s, alpha "
+                f"{cov['alpha_deg'][0]:.1f}..{cov['alpha_deg'][1]:.1f} deg, beta {cov['beta_deg'][0]:.1f}.."
+                f"{cov['beta_deg'][1]:.1f} deg"
+            )
+
+
+def _database(path: str | None) -> GaitDatabase:
+    from kangaroo_pin.control.database import load_database, load_default_database  # see experiment_config_from_args
+
+    return load_database(path) if path else load_default_database()
+
+
+def _remove_stale_figures(out: Path) -> None:
+    """The figures and replay an earlier run left in ``out`` (they no longer match its log)."""
+    for name in FIGURE_FILES:
+        (out / name).unlink(missing_ok=True)
+
+
+def _report_interrupted(log: Path) -> None:
+    """Say where the interrupted run's log is (or that it had recorded nothing)."""
+    try:
+        status = read_run_log(log, channels=False).status if log.is_file() else ""
+    except RunLogError:
+        status = ""
+    if status == "interrupted":
+        print(f"kangaroo: run interrupted; its log up to the last flush: {log} (status interrupted)", file=sys.stderr)
+    else:
+        print("kangaroo: run interrupted before it recorded anything; no log was written", file=sys.stderr)
+
+
 def _run(args: argparse.Namespace) -> int:
     from kangaroo_pin.experiment import run_experiment  # see experiment_config_from_args
 
     cfg = experiment_config_from_args(args)
     mode = cfg.controller.mode
-    out = Path(args.out) if args.out else Path("runs") / f"{mode}-{time.strftime('%Y%m%d-%H%M%S')}"
+    db = _database(args.database)
+    check_condition(cfg, db)
+    if args.out:
+        out = Path(args.out)
+        if (out / LOG_FILE_NAME).exists() and not args.overwrite:
+            raise KangarooError(
+                f"{out / LOG_FILE_NAME} exists already; pass --overwrite to replace it, or another --out"
+            )
+    else:
+        out = default_run_dir(mode)
     viewer = None
     if args.view:
         from kangaroo_pin.model import load_robot
@@ -116,10 +230,19 @@ def _run(args: argparse.Namespace) -> int:
         viewer = LiveViewer(load_robot(), open_browser=False)
         print(f"meshcat: {viewer.url}")
     try:
-        result = run_experiment(cfg, out, progress=not args.json, overwrite=args.overwrite, viewer=viewer)
+        result = run_experiment(
+            cfg, out, progress=not args.json, overwrite=args.overwrite, viewer=viewer, urdf=args.urdf, database=db
+        )
+    except KeyboardInterrupt:
+        _report_interrupted(out / LOG_FILE_NAME)
+        raise
+    except RunLogError as exc:  # the log could not be written (a full disk, a name taken meanwhile)
+        raise CommandFailed(str(exc)) from None
     finally:
         if viewer is not None:
             viewer.close()
+    if args.overwrite:
+        _remove_stale_figures(out)
     plots = []
     if not args.no_plots:
         from kangaroo_pin.plots import plot_run

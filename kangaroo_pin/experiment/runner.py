@@ -21,6 +21,7 @@ from typing import Any
 from tqdm import tqdm
 
 from kangaroo_pin.control.controller import Controller, TickRecord
+from kangaroo_pin.control.database import GaitDatabase, load_database
 from kangaroo_pin.errors import ControlError, SimulationError
 from kangaroo_pin.estimation import PitchEstimate
 from kangaroo_pin.experiment.config import ExperimentConfig
@@ -66,6 +67,8 @@ def run_experiment(
     overwrite: bool = False,
     viewer: Any = None,
     backend_factory: BackendFactory | None = None,
+    urdf: str | Path | None = None,
+    database: GaitDatabase | str | Path | None = None,
 ) -> ExperimentResult:
     """Run one experiment; log it to ``out_dir/log.h5`` (if given) and return what it measured.
 
@@ -76,13 +79,16 @@ def run_experiment(
         overwrite: replace an existing log.
         viewer: anything with ``show(q, contact_points_m)`` (e.g. a LiveViewer), called every tick.
         backend_factory: builds the backend (default SimBackend; see :mod:`kangaroo_pin.experiment.setup`).
+        urdf: a robot description for the controller and the plant (default: the shipped one).
+        database: a gait database, or its file (default: the shipped one).
     Raises:
         ControlError: before anything runs or is written, if the commanded condition is not in the database.
+        ModelError, DatabaseError: before anything runs or is written, if ``urdf`` or ``database`` is unusable.
     """
     config = config or ExperimentConfig()
-    return run(
-        build_experiment(config, backend_factory), out_dir, progress=progress, overwrite=overwrite, viewer=viewer
-    )
+    db = load_database(database) if isinstance(database, (str, Path)) else database
+    exp = build_experiment(config, backend_factory, urdf=urdf, database=db)
+    return run(exp, out_dir, progress=progress, overwrite=overwrite, viewer=viewer)
 
 
 def run(

@@ -16,6 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from kangaroo_pin.control.controller import Controller
+from kangaroo_pin.control.database import GaitDatabase
+from kangaroo_pin.errors import ConfigError
 from kangaroo_pin.experiment.config import Disturbances, ExperimentConfig, PlantSetup
 from kangaroo_pin.model import KangarooModel, load_robot
 from kangaroo_pin.params import RobotParams
@@ -55,6 +57,16 @@ def plant_robot(plant: PlantSetup) -> KangarooModel:
     )
     path = Path(tempfile.mkdtemp(prefix="kangaroo_plant_")) / "plant.urdf"
     return load_robot(urdf_path=write_urdf(path, p), params=p)
+
+
+def _urdf_plant(urdf: str | Path, plant: PlantSetup) -> KangarooModel:
+    """The plant's robot from a given URDF (the scales would need the parameters it was made from)."""
+    if plant.body_mass_scale != 1.0 or plant.leg_stiffness_scale != 1.0:
+        raise ConfigError(
+            "plant.body_mass_scale and plant.leg_stiffness_scale must be 1 with a given URDF (the scaled plant is "
+            "generated from the default parameters); scale the masses in the URDF instead"
+        )
+    return load_robot(urdf_path=urdf)
 
 
 def terrain(plant: PlantSetup, seed: int) -> Terrain:
@@ -129,21 +141,29 @@ class Experiment:
     pushes: PushSchedule | None
 
 
-def build_experiment(config: ExperimentConfig, backend_factory: BackendFactory | None = None) -> Experiment:
+def build_experiment(
+    config: ExperimentConfig,
+    backend_factory: BackendFactory | None = None,
+    *,
+    urdf: str | Path | None = None,
+    database: GaitDatabase | None = None,
+) -> Experiment:
     """Build the controller (first: an unplayable condition raises ControlError), the plant and the backend.
 
     The plant starts at the controller's commanded touchdown condition (speed, alpha, beta), 50 ms before
-    touchdown.
+    touchdown. ``urdf`` (a robot description for the controller and the plant, whose body mass and leg stiffness
+    scales must then be 1) and ``database`` replace the shipped ones.
     """
     c = config.controller
-    ctl = Controller(c)
+    ctl = Controller(c, robot=load_robot(urdf_path=urdf) if urdf is not None else None, database=database)
     sim_cfg = SimConfig(
         sensors=sensor_config(config.disturbances),
         keep_truth_log=False,
         initial=TouchdownCondition(speed_m_per_s=c.speed_m_per_s, alpha_rad=c.alpha_rad, beta_rad=c.beta_rad),
     )
     factory = backend_factory or SimBackend
-    backend = factory(sim_cfg, robot=plant_robot(config.plant), terrain=terrain(config.plant, config.seed))
+    plant = plant_robot(config.plant) if urdf is None else _urdf_plant(urdf, config.plant)
+    backend = factory(sim_cfg, robot=plant, terrain=terrain(config.plant, config.seed))
     max_time = config.max_time_s or (config.strides * ctl.nominal_entry.period_s * 2.5 + 1.0)
     n_ticks = int(math.ceil(max_time / backend.control_period_s))
     d = config.disturbances
