@@ -11,11 +11,13 @@ body pitch at its target (0): hip angle q_hip = zeta/2 - theta - pitch, with the
 Eq. (1) (docs/rslip.md; the angle conventions in docs/architecture.md). Time runs from touchdown (leg) or lift-off
 (tail).
 
-**File format** (``kangaroo-gait-db``, version 1): a zip (``.npz``) holding ``meta.json`` and one ``.npy`` per
+**File format** (``kangaroo-gait-db``, version 2): a zip (``.npz``) holding ``meta.json`` and one ``.npy`` per
 array, written with fixed zip timestamps so the same build is the same file bit for bit. ``meta.json`` holds the
 format name and version, the software version, the R-SLIP and robot parameters and build settings it was built
-from, the grid, each array's dtype and shape, and the SHA-256 of the arrays' bytes. :func:`load_database`
-rejects another format, a newer version, different parameters, or a checksum that does not match.
+from, the grid, each array's dtype and shape, and the SHA-256 of the arrays' bytes and of every other entry of
+``meta.json`` (version 1 covered only the arrays and causes). :func:`load_database` rejects another format or
+version, different parameters, arrays whose shapes disagree with the grid, malformed metadata, or a checksum that
+does not match, each with a DatabaseError.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ import math
 import multiprocessing as mp
 import os
 import zipfile
+import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -50,7 +53,7 @@ from kangaroo_pin.params import RobotParams, RSlipParams
 from kangaroo_pin.robot.conventions import PAPER_TOUCHDOWN
 
 FORMAT_NAME = "kangaroo-gait-db"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
 
@@ -574,7 +577,9 @@ def _params_dict(obj) -> dict:
     return out
 
 
-def _checksum(arrays: dict[str, np.ndarray], causes: Sequence[str]) -> str:
+def _checksum(arrays: dict[str, np.ndarray], causes: Sequence[str], meta: dict | None = None) -> str:
+    """SHA-256 of the arrays' names, dtypes, shapes and bytes, the causes and (format 2) every other entry of
+    ``meta.json`` but the checksum itself, as canonical JSON."""
     h = hashlib.sha256()
     for name in sorted(arrays):
         a = np.ascontiguousarray(arrays[name])
@@ -583,11 +588,14 @@ def _checksum(arrays: dict[str, np.ndarray], causes: Sequence[str]) -> str:
         h.update(str(a.shape).encode())
         h.update(a.tobytes())
     h.update(json.dumps(list(causes)).encode())
+    if meta is not None:
+        rest = {k: v for k, v in meta.items() if k != "checksum_sha256"}
+        h.update(json.dumps(rest, sort_keys=True, separators=(",", ":")).encode())
     return h.hexdigest()
 
 
 def _meta(db: GaitDatabase) -> dict:
-    return {
+    meta = {
         "format": FORMAT_NAME,
         "format_version": FORMAT_VERSION,
         "software_version": db.software_version,
@@ -604,26 +612,42 @@ def _meta(db: GaitDatabase) -> dict:
         "status_names": {str(k): v for k, v in Status.NAMES.items()},
         "units": "SI: m, s, rad; quintic coefficients of powers of t [rad/s^k] with t from touchdown (leg) or "
         "lift-off (tail); joint angles relative to the body",
-        "checksum_sha256": _checksum(db.arrays, db.causes),
     }
+    # the JSON round trip first: the checksum is of what load_database will read back
+    meta = json.loads(json.dumps(meta))
+    meta["checksum_sha256"] = _checksum(db.arrays, db.causes, meta)
+    return meta
 
 
 def save_database(db: GaitDatabase, path: str | Path) -> Path:
-    """Write ``db`` to ``path`` (deterministic bytes; written to a temporary file, then moved into place)."""
+    """Write ``db`` to ``path`` (deterministic bytes; written to a new temporary file beside it, fsync'd, then
+    renamed into place, so a reader never sees half a file).
+
+    Raises:
+        DatabaseError: the file cannot be written there (the message names the directory and why).
+    """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as z:
-        info = zipfile.ZipInfo("meta.json", date_time=_ZIP_DATE)
-        info.compress_type = zipfile.ZIP_DEFLATED
-        z.writestr(info, json.dumps(_meta(db), indent=1, sort_keys=True))
-        for name in sorted(db.arrays):
-            buf = io.BytesIO()
-            np.lib.format.write_array(buf, np.ascontiguousarray(db.arrays[name]), allow_pickle=False)
-            info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_DATE)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            z.writestr(info, buf.getvalue())
-    tmp.replace(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(tmp, "xb") as fh:
+            with zipfile.ZipFile(fh, "w", compression=zipfile.ZIP_DEFLATED) as z:
+                info = zipfile.ZipInfo("meta.json", date_time=_ZIP_DATE)
+                info.compress_type = zipfile.ZIP_DEFLATED
+                z.writestr(info, json.dumps(_meta(db), indent=1, sort_keys=True))
+                for name in sorted(db.arrays):
+                    buf = io.BytesIO()
+                    np.lib.format.write_array(buf, np.ascontiguousarray(db.arrays[name]), allow_pickle=False)
+                    info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_DATE)
+                    info.compress_type = zipfile.ZIP_DEFLATED
+                    z.writestr(info, buf.getvalue())
+            fh.flush()
+            os.fsync(fh.fileno())
+        tmp.replace(path)
+    except OSError as exc:
+        if tmp.is_file():
+            tmp.unlink()
+        raise DatabaseError(f"cannot write the database {path}: {exc.strerror or exc}") from None
     return path
 
 
@@ -660,48 +684,23 @@ def load_database(
             been built for exactly these parameters. ``None`` skips the check.
         expected_settings: if given, the build settings must match too.
     Raises:
-        DatabaseError: not a database, a newer format, different parameters, or corrupted (checksum).
+        DatabaseError: not a database, another format version, different parameters, metadata or arrays that do
+            not fit together, or corrupted (checksum over the arrays and the metadata).
     """
     path = Path(path)
-    try:
-        with zipfile.ZipFile(path) as z:
-            meta = json.loads(z.read("meta.json"))
-            if meta.get("format") != FORMAT_NAME:
-                raise DatabaseError(
-                    f"{path}: not a gait database (format {meta.get('format')!r}, expected {FORMAT_NAME!r})"
-                )
-            version = int(meta.get("format_version", -1))
-            if version > FORMAT_VERSION:
-                raise DatabaseError(
-                    f"{path}: format version {version} is newer than this software reads "
-                    f"(<= {FORMAT_VERSION}); upgrade kangaroo-pin or rebuild the database"
-                )
-            if version < 1:
-                raise DatabaseError(f"{path}: invalid format version {version}")
-            arrays = {}
-            for name, spec in meta["arrays"].items():
-                a = np.lib.format.read_array(io.BytesIO(z.read(f"{name}.npy")), allow_pickle=False)
-                if str(a.dtype) != spec["dtype"] or list(a.shape) != spec["shape"]:
-                    raise DatabaseError(
-                        f"{path}: array {name} has dtype/shape {a.dtype}/{list(a.shape)}, metadata "
-                        f"says {spec['dtype']}/{spec['shape']}: the file is corrupted"
-                    )
-                arrays[name] = a
-    except FileNotFoundError:
-        raise DatabaseError(f"{path}: no such database file") from None
-    except (zipfile.BadZipFile, KeyError, ValueError, OSError, EOFError, json.JSONDecodeError) as exc:
-        raise DatabaseError(
-            f"{path}: cannot read the database ({type(exc).__name__}: {exc}); the file is corrupted or not a database"
-        ) from None
-    missing = [f for f in ARRAY_FIELDS if f not in arrays]
-    if missing:
-        raise DatabaseError(f"{path}: arrays {missing} are missing: the file is corrupted")
+    meta, arrays = _read_file(path)
     causes = tuple(meta["causes"])
-    if _checksum(arrays, causes) != meta.get("checksum_sha256"):
-        raise DatabaseError(f"{path}: checksum mismatch: the file is corrupted (rebuild it)")
-    robot_params = _dataclass_from(RobotParams, meta["robot_params"])
-    rslip = _dataclass_from(RSlipParams, meta["rslip_params"])
-    settings = _dataclass_from(BuildSettings, meta["settings"])
+    if _checksum(arrays, causes, meta) != meta["checksum_sha256"]:
+        raise DatabaseError(f"{path}: checksum mismatch: the file is corrupted or was edited (rebuild it)")
+    try:
+        g = meta["grid"]
+        grid = Grid(tuple(g["speed_m_per_s"]), tuple(g["alpha_rad"]), tuple(g["beta_rad"]))
+        robot_params = _dataclass_from(RobotParams, meta["robot_params"])
+        rslip = _dataclass_from(RSlipParams, meta["rslip_params"])
+        settings = _dataclass_from(BuildSettings, meta["settings"])
+    except (KangarooError, TypeError, ValueError, AttributeError, KeyError) as exc:
+        raise DatabaseError(f"{path}: meta.json's grid or parameters are not valid ({exc})") from None
+    _check_arrays(path, arrays, grid, causes)
     if expected_robot_params is not None and robot_params != expected_robot_params:
         diffs = [
             f"{f.name}: file {getattr(robot_params, f.name)!r}, expected {getattr(expected_robot_params, f.name)!r}"
@@ -714,9 +713,105 @@ def load_database(
         )
     if expected_settings is not None and settings != expected_settings:
         raise DatabaseError(f"{path}: built with different build settings ({settings} != {expected_settings})")
-    g = meta["grid"]
-    grid = Grid(tuple(g["speed_m_per_s"]), tuple(g["alpha_rad"]), tuple(g["beta_rad"]))
-    return GaitDatabase(grid, arrays, causes, rslip, robot_params, settings, meta.get("software_version", "?"))
+    return GaitDatabase(grid, arrays, causes, rslip, robot_params, settings, str(meta["software_version"]))
+
+
+_META_TYPES: dict[str, type | tuple[type, ...]] = {
+    "format": str,
+    "format_version": int,
+    "software_version": str,
+    "rslip_params": dict,
+    "robot_params": dict,
+    "settings": dict,
+    "grid": dict,
+    "arrays": dict,
+    "causes": list,
+    "checksum_sha256": str,
+}
+
+
+def _read_file(path: Path) -> tuple[dict, dict[str, np.ndarray]]:
+    """meta.json (checked by :func:`_check_meta`) and the arrays it lists, as stored; DatabaseError otherwise."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            meta = json.loads(z.read("meta.json"))
+            _check_meta(path, meta)
+            arrays = {}
+            for name, spec in meta["arrays"].items():
+                a = np.lib.format.read_array(io.BytesIO(z.read(f"{name}.npy")), allow_pickle=False)
+                if (
+                    not isinstance(spec, dict)
+                    or str(a.dtype) != spec.get("dtype")
+                    or list(a.shape) != spec.get("shape")
+                ):
+                    raise DatabaseError(
+                        f"{path}: array {name} has dtype/shape {a.dtype}/{list(a.shape)}, metadata "
+                        f"says {spec}: the file is corrupted"
+                    )
+                arrays[name] = a
+    except FileNotFoundError:
+        raise DatabaseError(f"{path}: no such database file") from None
+    except IsADirectoryError:
+        raise DatabaseError(f"{path}: is a directory, not a database file (.npz)") from None
+    except (zipfile.BadZipFile, zlib.error, KeyError, ValueError, OSError, EOFError, UnicodeDecodeError) as exc:
+        raise DatabaseError(
+            f"{path}: cannot read the database ({type(exc).__name__}: {exc}); the file is corrupted or not a database"
+        ) from None
+    missing = [f for f in ARRAY_FIELDS if f not in arrays]
+    if missing:
+        raise DatabaseError(f"{path}: arrays {missing} are missing: the file is corrupted")
+    return meta, arrays
+
+
+def _check_meta(path: Path, meta: object) -> None:
+    """DatabaseError unless meta.json is an object of this format and version with every entry of its kind."""
+    if not isinstance(meta, dict):
+        raise DatabaseError(f"{path}: meta.json must be a JSON object; it is a {type(meta).__name__}")
+    if meta.get("format") != FORMAT_NAME:
+        raise DatabaseError(f"{path}: not a gait database (format {meta.get('format')!r}, expected {FORMAT_NAME!r})")
+    version = meta.get("format_version")
+    if type(version) is not int:  # not a bool, a float or a string that looks like one
+        raise DatabaseError(f"{path}: format_version {version!r} is not valid; this software reads {FORMAT_VERSION}")
+    if version > FORMAT_VERSION:
+        raise DatabaseError(
+            f"{path}: format version {version} is newer than this software reads "
+            f"({FORMAT_VERSION}); upgrade kangaroo-pin or rebuild the database"
+        )
+    if version != FORMAT_VERSION:
+        raise DatabaseError(
+            f"{path}: format version {version} is not read any more (format {FORMAT_VERSION} covers meta.json by "
+            f"the checksum); rebuild it with `kangaroo database build`"
+        )
+    wrong = [
+        f"{k} ({'missing' if k not in meta else type(meta[k]).__name__})"
+        for k, kind in _META_TYPES.items()
+        if not isinstance(meta.get(k), kind)
+    ]
+    if wrong:
+        raise DatabaseError(
+            f"{path}: meta.json's entries {', '.join(wrong)} are missing or of the wrong kind: the file is corrupted"
+        )
+
+
+_TRAILING_SHAPES: dict[str, tuple[int, ...]] = {"leg_coeffs": (6,), "tail_coeffs": (6,)}
+
+
+def _check_arrays(path: Path, arrays: dict[str, np.ndarray], grid: Grid, causes: tuple[str, ...]) -> None:
+    """DatabaseError unless every array is grid-shaped (the quintics with 6 coefficients) and there is one cause
+    per condition."""
+    for name in ARRAY_FIELDS:
+        want = grid.shape + _TRAILING_SHAPES.get(name, ())
+        if arrays[name].shape != want:
+            raise DatabaseError(
+                f"{path}: array {name} has shape {arrays[name].shape}, but the grid needs {want}: the file is corrupted"
+            )
+    if len(causes) != grid.size or not all(isinstance(c, str) for c in causes):
+        raise DatabaseError(
+            f"{path}: {len(causes)} causes for {grid.size} grid conditions (one string each): the file is corrupted"
+        )
+    unknown = sorted(set(np.unique(arrays["status"]).tolist()) - set(Status.NAMES))
+    if unknown:
+        raise DatabaseError(f"{path}: status codes {unknown} are not valid (valid: {Status.NAMES})")
 
 
 def default_database_path() -> Path:

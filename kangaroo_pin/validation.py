@@ -227,7 +227,9 @@ def validate_urdf(path: str | Path, **kwargs) -> ET.Element:
     """Validate the URDF file at ``path`` (see :func:`validate_urdf_text`)."""
     p = Path(path)
     try:
-        text = p.read_text()
+        text = p.read_text(encoding="utf-8")
     except OSError as exc:
         raise ModelError(f"cannot read the file: {exc.strerror}", path=str(p)) from None
+    except UnicodeDecodeError:
+        raise ModelError("not a text file; a URDF is XML text (UTF-8)", path=str(p)) from None
     return validate_urdf_text(text, str(p), **kwargs)

@@ -7,8 +7,13 @@ import math
 import sys
 import time
 
-from kangaroo_pin.commands._common import add_json_flag, print_json
-from kangaroo_pin.errors import KangarooError
+from pathlib import Path
+
+from kangaroo_pin.commands._common import add_json_flag, bounded, check_writable_dir, print_json
+from kangaroo_pin.errors import DatabaseError, KangarooError
+
+DEFAULT_BUILD_OUT: str = "gait_database.npz"
+"""Where ``kangaroo database build`` writes without ``--out`` (in the current directory; never the shipped file)."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -45,8 +50,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=DEFAULT_BETAS_DEG,
         help="landing angle range [deg] (default %(default)s)",
     )
-    b.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
-    b.add_argument("--out", default=None, help="output file (default: the package's shipped default database)")
+    b.add_argument("--workers", type=bounded(int, 1, 256), default=2, help="worker processes (default 2)")
+    b.add_argument(
+        "--out",
+        default=DEFAULT_BUILD_OUT,
+        help=f"output file (default ./{DEFAULT_BUILD_OUT}; the shipped database is replaced only if named here)",
+    )
+    b.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
     add_json_flag(b)
     b.set_defaults(func=_build)
     for name, helptext in (
@@ -54,9 +64,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         ("plot", "draw Fig. 4 (leg) and Fig. 6 (tail) for a touchdown condition"),
     ):
         s = verbs.add_parser(name, help=helptext)
-        s.add_argument("--speed", type=float, default=1.5, help="touchdown speed [m/s]")
-        s.add_argument("--alpha", type=float, default=44.0, help="touchdown velocity angle [deg]")
-        s.add_argument("--beta", type=float, default=58.0, help="landing angle [deg]")
+        s.add_argument(
+            "--speed", type=bounded(float, 0.0, 20.0, "m/s", low_open=True), default=1.5, help="touchdown speed [m/s]"
+        )
+        s.add_argument(
+            "--alpha", type=bounded(float, 0.0, 90.0, "deg"), default=44.0, help="touchdown velocity angle [deg]"
+        )
+        s.add_argument("--beta", type=bounded(float, 0.0, 90.0, "deg"), default=58.0, help="landing angle [deg]")
         s.add_argument("--mode", choices=["exact", "nearest", "interpolate"], default="interpolate")
         s.add_argument("--clamp", action="store_true", help="clamp a condition outside the covered range")
         s.add_argument("--database", default=None, help="database file (default: the shipped one)")
@@ -68,7 +82,7 @@ def register(sub: argparse._SubParsersAction) -> None:
             s.set_defaults(func=_plot)
 
 
-def _load(args):
+def _load(args: argparse.Namespace):
     from kangaroo_pin.control.database import load_database, load_default_database
 
     return load_database(args.database) if args.database else load_default_database()
@@ -83,7 +97,11 @@ def _build(args: argparse.Namespace) -> int:
     )
 
     grid = Grid.from_ranges(tuple(args.speeds), tuple(args.alphas), tuple(args.betas))
-    out = args.out or str(default_database_path())
+    out = args.out
+    if Path(out).exists() and not args.overwrite:
+        shipped = " (the shipped database)" if Path(out).resolve() == default_database_path() else ""
+        raise KangarooError(f"{out}{shipped} exists already; pass --overwrite to replace it, or another --out")
+    check_writable_dir(Path(out).resolve().parent, "database")  # before the build, not after it
     from tqdm import tqdm
 
     t0 = time.perf_counter()
@@ -126,9 +144,19 @@ def entry_figures(e) -> dict:
     }
 
 
+def _lookup(args: argparse.Namespace, db):
+    """The entry at the CLI's condition (degrees); the error names the CLI's flags, not the API's arguments."""
+    try:
+        return db.lookup(args.speed, math.radians(args.alpha), math.radians(args.beta), args.mode, clamp=args.clamp)
+    except DatabaseError as exc:
+        raise DatabaseError(
+            str(exc).replace("pass clamp=True", "pass --clamp").replace("use mode=", "use --mode ")
+        ) from None
+
+
 def _show(args: argparse.Namespace) -> int:
     db = _load(args)
-    e = db.lookup(args.speed, math.radians(args.alpha), math.radians(args.beta), args.mode, clamp=args.clamp)
+    e = _lookup(args, db)
     fig = entry_figures(e)
     fig["mode"] = args.mode
     if args.json:
@@ -163,7 +191,7 @@ def _plot(args: argparse.Namespace) -> int:
     from kangaroo_pin.rslip import stride
 
     db = _load(args)
-    e = db.lookup(args.speed, math.radians(args.alpha), math.radians(args.beta), args.mode, clamp=args.clamp)
+    e = _lookup(args, db)
     res = stride(e.speed_m_per_s, e.alpha_rad, e.beta_rad, db.rslip_params, history=True)
     law = tail_flight_trajectory(
         load_robot(params=db.robot_params), e.leg_flight(), tail_start_rad=db.settings.tail_start_rad

@@ -4,15 +4,19 @@ from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 
 from kangaroo_pin.commands._common import (
     add_json_flag,
+    bounded,
+    check_writable_dir,
     deg,
     print_json,
     print_table,
     progress,
     rad,
 )
+from kangaroo_pin.errors import KangarooError
 from kangaroo_pin.params import RSlipParams
 
 
@@ -20,11 +24,23 @@ def _add_params(p: argparse.ArgumentParser) -> None:
     d = RSlipParams()
     p.add_argument(
         "--stiffness",
-        type=float,
+        type=bounded(float, 0.0, 1e4, "N m/rad", low_open=True),
         default=d.stiffness_nm_per_rad,
         help="virtual-leg stiffness [N·m/rad] (default 2 x 16.2: both legs in parallel)",
     )
-    p.add_argument("--mass", type=float, default=d.mass_kg, help="point mass [kg]")
+    p.add_argument(
+        "--mass", type=bounded(float, 0.0, 1e3, "kg", low_open=True), default=d.mass_kg, help="point mass [kg]"
+    )
+
+
+_SPEED = bounded(float, 0.0, 20.0, "m/s", low_open=True)
+_ANGLE = bounded(float, 0.0, 90.0, "deg")
+_N_BETAS = bounded(int, 2, 10000)
+
+
+def _beta_range(args: argparse.Namespace) -> None:
+    if not args.beta_min < args.beta_max:
+        raise KangarooError(f"--beta-min ({args.beta_min} deg) must be below --beta-max ({args.beta_max} deg)")
 
 
 def _params(args: argparse.Namespace) -> RSlipParams:
@@ -63,6 +79,7 @@ def _fixed_points(args: argparse.Namespace) -> int:
     if args.beta is not None:
         betas = [rad(b) for b in args.beta]
     else:
+        _beta_range(args)
         n = args.n_betas
         betas = [rad(args.beta_min + (args.beta_max - args.beta_min) * i / (n - 1)) for i in range(n)]
     points = []
@@ -82,6 +99,8 @@ def _map(args: argparse.Namespace) -> int:
     from kangaroo_pin.rslip import fixed_point_map
     from kangaroo_pin.rslip.plot import plot_fixed_point_map
 
+    _beta_range(args)
+    check_writable_dir(Path(args.out).parent, "figure")
     betas = np.radians(np.linspace(args.beta_min, args.beta_max, args.n_betas))
     t0 = time.perf_counter()
     pts = fixed_point_map(
@@ -110,28 +129,28 @@ def register(sub) -> None:
     verbs = noun.add_subparsers(dest="verb", metavar="<verb>")
 
     p = verbs.add_parser("stride", help="one stride from a touchdown condition")
-    p.add_argument("--speed", type=float, default=1.5, help="touchdown speed V_amp [m/s]")
-    p.add_argument("--alpha", type=float, default=44.0, help="touchdown velocity angle below horizontal [deg]")
-    p.add_argument("--beta", type=float, default=58.0, help="landing angle [deg]")
+    p.add_argument("--speed", type=_SPEED, default=1.5, help="touchdown speed V_amp [m/s]")
+    p.add_argument("--alpha", type=_ANGLE, default=44.0, help="touchdown velocity angle below horizontal [deg]")
+    p.add_argument("--beta", type=_ANGLE, default=58.0, help="landing angle [deg]")
     _add_params(p)
     add_json_flag(p)
     p.set_defaults(func=_stride)
 
     p = verbs.add_parser("fixed-points", help="fixed points alpha* and their stability at one speed")
-    p.add_argument("--speed", type=float, default=1.5, help="touchdown speed V_amp [m/s]")
-    p.add_argument("--beta", type=float, nargs="+", default=None, help="landing angle(s) [deg] (default: a sweep)")
-    p.add_argument("--beta-min", type=float, default=10.0, help="sweep start [deg]")
-    p.add_argument("--beta-max", type=float, default=85.0, help="sweep end [deg]")
-    p.add_argument("--n-betas", type=int, default=101, help="sweep points")
+    p.add_argument("--speed", type=_SPEED, default=1.5, help="touchdown speed V_amp [m/s]")
+    p.add_argument("--beta", type=_ANGLE, nargs="+", default=None, help="landing angle(s) [deg] (default: a sweep)")
+    p.add_argument("--beta-min", type=_ANGLE, default=10.0, help="sweep start [deg]")
+    p.add_argument("--beta-max", type=_ANGLE, default=85.0, help="sweep end [deg]")
+    p.add_argument("--n-betas", type=_N_BETAS, default=101, help="sweep points (2..10000)")
     _add_params(p)
     add_json_flag(p)
     p.set_defaults(func=_fixed_points)
 
     p = verbs.add_parser("map", help="Fig. 3: fixed points over (alpha, beta) for several speeds, as a PNG")
-    p.add_argument("--speeds", type=float, nargs="+", default=[1.5, 1.8, 2.0, 2.5], help="touchdown speeds [m/s]")
-    p.add_argument("--beta-min", type=float, default=10.0, help="landing angle sweep start [deg]")
-    p.add_argument("--beta-max", type=float, default=85.0, help="landing angle sweep end [deg]")
-    p.add_argument("--n-betas", type=int, default=101, help="landing angles per speed")
+    p.add_argument("--speeds", type=_SPEED, nargs="+", default=[1.5, 1.8, 2.0, 2.5], help="touchdown speeds [m/s]")
+    p.add_argument("--beta-min", type=_ANGLE, default=10.0, help="landing angle sweep start [deg]")
+    p.add_argument("--beta-max", type=_ANGLE, default=85.0, help="landing angle sweep end [deg]")
+    p.add_argument("--n-betas", type=_N_BETAS, default=101, help="landing angles per speed (2..10000)")
     p.add_argument("--out", default="fig3.png", help="PNG to write")
     _add_params(p)
     add_json_flag(p)

@@ -8,6 +8,7 @@ import time
 
 from kangaroo_pin.commands._common import (
     add_json_flag,
+    bounded,
     deg,
     print_json,
     print_table,
@@ -97,8 +98,15 @@ def _stance(args: argparse.Namespace) -> int:
 
 
 def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--dt-ms", type=float, default=0.5, help="physics step [ms] (default 0.5)")
-    p.add_argument("--mu", type=float, default=0.8, help="Coulomb friction coefficient (default 0.8)")
+    p.add_argument(
+        "--dt-ms",
+        type=bounded(float, 0.0, 5.0, "ms", low_open=True),
+        default=0.5,
+        help="physics step [ms] (default 0.5)",
+    )
+    p.add_argument(
+        "--mu", type=bounded(float, 0.0, 10.0), default=0.8, help="Coulomb friction coefficient (default 0.8)"
+    )
     p.add_argument(
         "--motors",
         choices=("off", "short"),
@@ -112,15 +120,28 @@ def register(sub) -> None:
     p = sub.add_parser("sim", help="run the plant alone (passive drop, one passive stance)")
     verbs = p.add_subparsers(dest="verb", metavar="<verb>")
     d = verbs.add_parser("drop", help="drop the robot passively from a height and report springs, height, energy")
-    d.add_argument("--height", type=float, default=0.1, help="height of the leg tips above the ground [m]")
-    d.add_argument("--duration", type=float, default=1.0, help="simulated time [s]")
-    d.add_argument("--pitch", type=float, default=0.0, help="initial pitch [deg] (positive nose down)")
+    d.add_argument(
+        "--height", type=bounded(float, 0.0, 5.0, "m"), default=0.1, help="height of the leg tips above the ground [m]"
+    )
+    d.add_argument(
+        "--duration",
+        type=bounded(float, 0.0, 60.0, "s", low_open=True),
+        default=1.0,
+        help="simulated time [s] (up to 60)",
+    )
+    d.add_argument(
+        "--pitch", type=bounded(float, -90.0, 90.0, "deg"), default=0.0, help="initial pitch [deg] (positive nose down)"
+    )
     _common(d)
     d.set_defaults(func=_drop)
     s = verbs.add_parser("stance", help="one passive stance from a touchdown condition (V, alpha, beta)")
-    s.add_argument("--speed", type=float, default=1.5, help="touchdown speed [m/s]")
-    s.add_argument("--alpha", type=float, default=44.0, help="velocity angle below the horizontal [deg]")
-    s.add_argument("--beta", type=float, default=58.0, help="landing angle [deg]")
+    s.add_argument(
+        "--speed", type=bounded(float, 0.0, 20.0, "m/s", low_open=True), default=1.5, help="touchdown speed [m/s]"
+    )
+    s.add_argument(
+        "--alpha", type=bounded(float, 0.0, 90.0, "deg"), default=44.0, help="velocity angle below the horizontal [deg]"
+    )
+    s.add_argument("--beta", type=bounded(float, 0.0, 90.0, "deg"), default=58.0, help="landing angle [deg]")
     _common(s)
     s.set_defaults(func=_stance)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])

@@ -8,7 +8,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from kangaroo_pin.commands._common import add_json_flag, print_json, print_table
+from kangaroo_pin.commands._common import add_json_flag, bounded, check_writable_dir, print_json, print_table
+from kangaroo_pin.errors import KangarooError
+from kangaroo_pin.runlog import LOG_FILE_NAME, RunLogError, read_run_log
+
+MAX_FPS: float = 240.0
+"""The highest replay frame rate the CLI takes [1/s] (a browser shows 60)."""
+MAX_DEMO_DURATION_S: float = 600.0
 
 
 def _default_html(run: str) -> Path:
@@ -16,6 +22,21 @@ def _default_html(run: str) -> Path:
     if p.is_dir() or p.suffix != ".h5":
         return p / "replay.html"
     return p.with_name("replay.html") if p.name == "log.h5" else p.with_name(p.stem + "_replay.html")
+
+
+def _refuse_real_log(log: Path) -> None:
+    """KangarooError if ``log`` exists and is not a synthetic demo log (``--demo`` replaces only those)."""
+    if not log.exists():
+        return
+    try:
+        config = read_run_log(log, channels=False).config
+    except RunLogError:
+        config = {}
+    if config.get("kind") != "synthetic":
+        raise KangarooError(
+            f"{log} holds a real run's log; --demo writes its synthetic run only to a new directory or over an "
+            f"earlier demo: give another RUN (default runs/demo)"
+        )
 
 
 def _replay(args: argparse.Namespace) -> int:
@@ -26,12 +47,15 @@ def _replay(args: argparse.Namespace) -> int:
 
         if args.run is None:
             args.run = "runs/demo"
-        write_synthetic_log(Path(args.run) / "log.h5", duration_s=args.demo_duration, overwrite=True)
+        log = Path(args.run) / LOG_FILE_NAME
+        _refuse_real_log(log)
+        write_synthetic_log(log, duration_s=args.demo_duration, overwrite=True)
     if args.run is None:
         from kangaroo_pin.viz import ReplayError
 
         raise ReplayError("give a run to replay (runs/NAME or a .h5 log), or --demo for a synthetic one")
     out = Path(args.html) if args.html else _default_html(args.run)
+    check_writable_dir(out.parent, "replay page")
     page = write_replay_html(args.run, out, fps=args.fps, camera=args.camera, autoplay=not args.no_autoplay)
     fig = {
         "html": str(page.path),
@@ -60,6 +84,7 @@ def _plot(args: argparse.Namespace) -> int:
         if args.out
         else (log.parent / "figures" if log.name == "log.h5" else log.with_name(log.stem + "_figures"))
     )
+    check_writable_dir(out, "figures")
     notes: list[str] = []
     paths = plot_run(log, out, notes=notes, dpi=args.dpi)
     if args.json:
@@ -80,7 +105,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     r.add_argument("run", nargs="?", default=None, help="run directory (holding log.h5) or .h5 run log")
     r.add_argument("--html", default=None, help="page to write (default: RUN/replay.html)")
-    r.add_argument("--fps", type=float, default=50.0, help="animation frame rate [1/s] (default 50)")
+    r.add_argument(
+        "--fps",
+        type=bounded(float, 0.0, MAX_FPS, "1/s", low_open=True),
+        default=50.0,
+        help=f"animation frame rate [1/s] (default 50, up to {MAX_FPS:.0f})",
+    )
     r.add_argument(
         "--camera",
         choices=("auto", "fixed", "follow"),
@@ -93,7 +123,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="first write a synthetic hopping run (kinematic, no physics) to RUN (default runs/demo)",
     )
-    r.add_argument("--demo-duration", type=float, default=2.0, help="length of the --demo run [s]")
+    r.add_argument(
+        "--demo-duration",
+        type=bounded(float, 0.0, MAX_DEMO_DURATION_S, "s", low_open=True),
+        default=2.0,
+        help=f"length of the --demo run [s] (default 2, up to {MAX_DEMO_DURATION_S:.0f})",
+    )
     add_json_flag(r)
     r.set_defaults(func=_replay)
 
@@ -105,6 +140,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("run", help="run directory (holding log.h5) or .h5 run log")
     p.add_argument("--out", default=None, help="output directory (default: RUN/figures)")
-    p.add_argument("--dpi", type=int, default=120, help="resolution (default 120)")
+    p.add_argument("--dpi", type=bounded(int, 10, 600), default=120, help="resolution (default 120; 10..600)")
     add_json_flag(p)
     p.set_defaults(func=_plot)
