@@ -7,8 +7,11 @@
 * ``task(**params)`` is called once per params dict; it returns something JSON-serialisable (a dict of figures,
   ideally). It must be picklable (a module-level function) for processes and Dask workers.
 * Results are stored as they arrive: one JSON line per finished item in ``store/results.jsonl``, keyed by a
-  stable hash of (task name, params). A sweep that is stopped (Ctrl-C, kill, crash) and restarted skips every
-  item already stored; ``retry_failed=True`` reruns the failed ones.
+  stable hash of (task name, params), numbers compared by value (``x=1`` and ``x=1.0`` are one item). A sweep that
+  is stopped (Ctrl-C, kill, crash) and restarted skips every item already stored by this software version (records
+  carry ``software_version``; those of another version are run again); ``retry_failed=True`` reruns the failed
+  ones. One sweep at a time holds a store (a lock file, ``store/.lock``): a second sweep on it is refused.
+* Local worker processes watch the sweep's process: if it dies (even by ``kill -9``) they exit within a second.
 * One item's exception is caught on the worker and stored with its message and traceback; the sweep goes on.
   A worker that dies (segfault, OOM kill) fails only its items, which are *not* stored, so a restart retries them.
 * ``workers=0`` runs the items in this process, one after another (debugging, profiling).
@@ -21,6 +24,8 @@ field of that config by its dotted name (``controller.qp.w_tail``, ``plant.body_
 from __future__ import annotations
 
 import datetime as _dt
+import errno
+import fcntl
 import hashlib
 import importlib
 import inspect
@@ -30,6 +35,7 @@ import math
 import os
 import socket
 import sys
+import threading
 import time
 import traceback
 from collections.abc import Callable, Iterable
@@ -42,6 +48,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from kangaroo_pin import __version__
 from kangaroo_pin.config_io import field_paths
 from kangaroo_pin.errors import KangarooError
 
@@ -61,6 +68,9 @@ __all__ = [
 ]
 
 RESULTS_FILE: str = "results.jsonl"
+LOCK_FILE: str = ".lock"
+PARENT_POLL_S: float = 0.5
+"""How often a local worker checks that the sweep's process is alive [s]."""
 
 
 from kangaroo_pin.jsonutil import jsonable  # noqa: E402
@@ -78,9 +88,25 @@ def _task_name(task: Callable[..., Any]) -> str:
     return f"{getattr(task, '__module__', '?')}.{getattr(task, '__qualname__', repr(task))}"
 
 
+def _canonical(value: Any) -> Any:
+    """``value`` with every number as a float (booleans kept), lists and dicts recursively: equal values, one key."""
+    if isinstance(value, bool) or value is None or isinstance(value, str):
+        return value
+    if isinstance(value, (int, float)):
+        return float(value)
+    if isinstance(value, dict):
+        return {str(k): _canonical(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_canonical(v) for v in value]
+    return value
+
+
 def params_key(params: dict[str, Any], task_name: str = "") -> str:
-    """Stable 16-hex-digit key of (task_name, params): same params (any key order) give the same key."""
-    blob = json.dumps({"task": task_name, "params": jsonable(params)}, sort_keys=True, separators=(",", ":"))
+    """Stable 16-hex-digit key of (task_name, params): same params (any key order; ``1`` and ``1.0`` alike) give the
+    same key."""
+    blob = json.dumps(
+        {"task": task_name, "params": _canonical(jsonable(params))}, sort_keys=True, separators=(",", ":")
+    )
     return hashlib.sha256(blob.encode("utf-8")).hexdigest()[:16]
 
 
@@ -97,7 +123,12 @@ def grid(**axes: Iterable[Any]) -> list[dict[str, Any]]:
 def _run_one(task: Callable[..., Any], params: dict[str, Any], key: str, task_name: str) -> dict[str, Any]:
     """Run one item on a worker; never raises for the task's own exceptions."""
     t0 = time.perf_counter()
-    rec: dict[str, Any] = {"key": key, "task": task_name, "params": jsonable(params)}
+    rec: dict[str, Any] = {
+        "key": key,
+        "task": task_name,
+        "params": jsonable(params),
+        "software_version": __version__,
+    }
     try:
         rec["result"] = jsonable(task(**params))
         rec["status"] = "ok"
@@ -112,6 +143,22 @@ def _run_one(task: Callable[..., Any], params: dict[str, Any], key: str, task_na
     rec["pid"] = os.getpid()
     rec["finished_utc"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
     return rec
+
+
+def _describe(params: dict[str, Any]) -> str:
+    """``seed=3, x=1.0``: an item's parameters, for messages."""
+    return ", ".join(f"{k}={v}" for k, v in params.items()) or "(none)"
+
+
+def _watch_parent(parent_pid: int) -> None:
+    """A local worker's initializer: a daemon thread that ends the worker once ``parent_pid`` is gone."""
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(PARENT_POLL_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="kangaroo-parent-watch", daemon=True).start()
 
 
 def load_results(store: str | Path) -> dict[str, dict[str, Any]]:
@@ -143,6 +190,7 @@ class _Store:
             raise SweepError(f"cannot create the sweep store {self.dir}: {exc}") from exc
         if not self.dir.is_dir():
             raise SweepError(f"the sweep store {self.dir} is not a directory")
+        self._lock = self._take_lock()
         self.path = self.dir / RESULTS_FILE
         self.done = load_results(self.dir)
         # a torn last line (killed mid-write) must not glue onto the next record
@@ -155,6 +203,27 @@ class _Store:
                     f.write("\n")
         self._f = self.path.open("a", encoding="utf-8")
 
+    def _take_lock(self) -> Any:
+        """The store's lock file, locked (flock, released when this process ends however it ends)."""
+        lock = (self.dir / LOCK_FILE).open("a+", encoding="utf-8")
+        try:
+            fcntl.flock(lock.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            lock.seek(0)
+            holder = lock.read().strip() or "another process"
+            lock.close()
+            if exc.errno in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
+                raise SweepError(
+                    f"another sweep ({holder}) is running on the store {self.dir}; wait for it to end, or pass "
+                    f"another store (--store)"
+                ) from None
+            raise SweepError(f"cannot lock the sweep store {self.dir}: {exc}") from exc
+        lock.seek(0)
+        lock.truncate()
+        lock.write(f"pid {os.getpid()} on {socket.gethostname()}\n")
+        lock.flush()
+        return lock
+
     def write(self, rec: dict[str, Any]) -> None:
         self._f.write(json.dumps(rec, allow_nan=False) + "\n")
         self._f.flush()
@@ -163,6 +232,7 @@ class _Store:
 
     def close(self) -> None:
         self._f.close()
+        self._lock.close()
 
 
 # ---------------------------------------------------------------------------------------------------- executor
@@ -213,6 +283,8 @@ def run_sweep(
             continue
         seen.add(k)
         old = st.done.get(k)
+        if old is not None and old.get("software_version") != __version__:
+            old = None  # a result of other code: run it again
         if old is not None and (old.get("status") == "ok" or not retry_failed):
             records[k] = {**old, "cached": True}
         else:
@@ -263,6 +335,7 @@ def _lost(key: str, params: dict[str, Any], name: str, why: str) -> dict[str, An
         "status": "failed",
         "result": None,
         "error": why,
+        "software_version": __version__,
         "elapsed_s": None,
         "host": None,
         "pid": None,
@@ -278,7 +351,7 @@ def _run_processes(
     arrived: Callable[..., None],
 ) -> None:
     n = min(workers or os.cpu_count() or 1, len(todo))
-    pool = ProcessPoolExecutor(max_workers=n)
+    pool = ProcessPoolExecutor(max_workers=n, initializer=_watch_parent, initargs=(os.getpid(),))
     try:
         futures = {pool.submit(_run_one, task, p, k, name): (k, p) for k, p in todo}
         for fut in as_completed(futures):
@@ -292,7 +365,9 @@ def _run_processes(
                 )
             except Exception as exc:  # e.g. the task or its result could not be pickled
                 arrived(_lost(k, p, name, f"{type(exc).__name__}: {exc}"))
-    except BaseException:
+    except BaseException:  # Ctrl-C, SIGTERM: stop the workers now (their items are not stored; a rerun retries them)
+        for proc in list(getattr(pool, "_processes", {}).values()):
+            proc.terminate()
         pool.shutdown(wait=False, cancel_futures=True)
         raise
     else:
@@ -338,12 +413,15 @@ def _run_dask(
 # ---------------------------------------------------------------------------------------------------- summary
 def summarize(records: list[dict[str, Any]]) -> dict[str, Any]:
     """Counts and timing of a sweep's records: items, ok, failed, cached (skipped), run now, total and mean
-    elapsed time [s], and the distinct errors with their counts."""
+    elapsed time [s], the distinct errors with their counts, and each failed item (``failures``: its params, as
+    ``seed=3, x=1.0``, and its error)."""
     errors: dict[str, int] = {}
+    failures: list[dict[str, str]] = []
     for r in records:
         if r.get("status") != "ok":
             e = str(r.get("error"))
             errors[e] = errors.get(e, 0) + 1
+            failures.append({"params": _describe(r.get("params") or {}), "error": e})
     elapsed = [r["elapsed_s"] for r in records if r.get("elapsed_s") is not None and not r.get("cached")]
     return {
         "items": len(records),
@@ -354,6 +432,7 @@ def summarize(records: list[dict[str, Any]]) -> dict[str, Any]:
         "task_time_total_s": float(sum(elapsed)),
         "task_time_mean_s": float(sum(elapsed) / len(elapsed)) if elapsed else None,
         "errors": errors,
+        "failures": failures,
     }
 
 
@@ -447,10 +526,13 @@ def get_task(name: str) -> TaskSpec:
 
 
 # ---------------------------------------------------------------------------------------------------- built-in tasks
-def check_task(x: float, fail: bool = False, sleep_s: float = 0.0) -> dict[str, float]:
-    """A trivial task to check an executor or a cluster: returns x and x**2; raises ValueError if ``fail``."""
+def check_task(x: float, fail: bool = False, sleep_s: float = 0.0, wait_for: str = "") -> dict[str, float]:
+    """A trivial task to check an executor or a cluster: returns x and x**2; raises ValueError if ``fail``. It first
+    sleeps ``sleep_s`` [s] and, if ``wait_for`` names a file, waits until that file exists (tests hold items so)."""
     if sleep_s > 0:
         time.sleep(sleep_s)
+    while wait_for and not os.path.exists(wait_for):
+        time.sleep(0.02)
     if fail:
         raise ValueError(f"asked to fail (x={x})")
     return {"x": float(x), "x_squared": float(x) ** 2}

@@ -10,8 +10,10 @@ import textwrap
 import time
 from pathlib import Path
 
+import psutil
 import pytest
 
+from kangaroo_pin import __version__
 from kangaroo_pin.sweep import (
     RESULTS_FILE,
     SweepError,
@@ -67,36 +69,116 @@ def test_restart_skips_done_items_and_can_retry_failed(tmp_path: Path) -> None:
     assert not retried[0]["cached"]
 
 
-_STOPPED = textwrap.dedent("""
+_HELD = textwrap.dedent("""
     import sys
-    from kangaroo_pin.sweep import check_task, grid, run_sweep
-    run_sweep(check_task, grid(x=list(range(12)), sleep_s=[0.15]), store=sys.argv[1], workers=2, progress=False)
+    from kangaroo_pin.sweep import check_task, run_sweep
+    params = [{"x": x, "wait_for": "" if x < 3 else sys.argv[2]} for x in range(12)]
+    run_sweep(check_task, params, store=sys.argv[1], workers=2, progress=False)
 """)
 
 
+def _held_params(gate: Path) -> list[dict]:
+    """Items 0-2 finish at once; items 3-11 wait until ``gate`` exists (so a stopped sweep has stored exactly 3)."""
+    return [{"x": x, "wait_for": "" if x < 3 else str(gate)} for x in range(12)]
+
+
+def _start_held_sweep(tmp_path: Path) -> tuple[subprocess.Popen, Path, Path, list[psutil.Process]]:
+    """A local sweep in a subprocess that has stored items 0-2 and whose two workers wait: (process, store, gate,
+    its worker processes)."""
+    store, gate, script = tmp_path / "store", tmp_path / "gate", tmp_path / "sweep.py"
+    script.write_text(_HELD)
+    proc = subprocess.Popen([sys.executable, str(script), str(store), str(gate)], stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 120
+    while not ((store / RESULTS_FILE).is_file() and len(_lines(store)) >= 3):
+        assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read().decode() if proc.stderr else ""
+        time.sleep(0.05)
+    workers = psutil.Process(proc.pid).children(recursive=True)
+    assert len(workers) == 2
+    return proc, store, gate, workers
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait()
+
+
 def test_interrupted_sweep_resumes(tmp_path: Path) -> None:
-    store = tmp_path / "store"
-    script = tmp_path / "sweep.py"
-    script.write_text(_STOPPED)
-    proc = subprocess.Popen([sys.executable, str(script), str(store)], stderr=subprocess.PIPE)
+    proc, store, gate, workers = _start_held_sweep(tmp_path)
     try:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            if (store / RESULTS_FILE).is_file() and len(_lines(store)) >= 3:
-                break
-            time.sleep(0.05)
         proc.send_signal(signal.SIGINT)  # Ctrl-C
         proc.wait(timeout=30)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    n_done = len(load_results(store))
-    assert 3 <= n_done < 12, "the sweep should have been stopped part-way"
-    recs = run_sweep(check_task, grid(x=list(range(12)), sleep_s=[0.15]), store=store, workers=0, progress=False)
-    assert sum(r["cached"] for r in recs) == n_done
-    assert all(r["status"] == "ok" for r in recs) and len(load_results(store)) == 12
-    assert len(_lines(store)) == 12
+        _stop(proc)
+    assert not psutil.wait_procs(workers, timeout=10)[1], "the interrupted sweep's workers must end with it"
+    assert len(load_results(store)) == 3  # items 0-2; the held ones were not stored
+    gate.touch()
+    recs = run_sweep(check_task, _held_params(gate), store=store, workers=0, progress=False)
+    assert [r["cached"] for r in recs] == [True] * 3 + [False] * 9
+    assert all(r["status"] == "ok" for r in recs) and len(_lines(store)) == 12
+
+
+def test_kill_9_of_a_sweep_ends_its_workers(tmp_path: Path) -> None:
+    proc, store, gate, workers = _start_held_sweep(tmp_path)
+    try:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+        alive = psutil.wait_procs(workers, timeout=10)[1]
+    finally:
+        _stop(proc)
+        for w in workers:
+            if w.is_running():
+                w.kill()
+    assert not alive, "workers of a killed sweep must not keep running (they watch their parent)"
+    assert len(load_results(store)) == 3
+
+
+def test_a_second_sweep_on_a_busy_store_is_refused(tmp_path: Path) -> None:
+    proc, store, gate, _ = _start_held_sweep(tmp_path)
+    try:
+        with pytest.raises(SweepError, match=f"another sweep \\(pid {proc.pid} .*is running on the store"):
+            run_sweep(check_task, _held_params(gate), store=store, workers=0, progress=False)
+        gate.touch()
+        assert proc.wait(timeout=60) == 0
+    finally:
+        _stop(proc)
+    assert len(_lines(store)) == 12  # every item once
+    again = run_sweep(check_task, _held_params(gate), store=store, workers=0, progress=False)  # the lock is free
+    assert all(r["cached"] for r in again)
+
+
+def test_keys_compare_numbers_by_value(tmp_path: Path, capsys) -> None:
+    assert params_key({"x": 1, "y": [2, 3]}, "t") == params_key({"x": 1.0, "y": [2.0, 3.0]}, "t")
+    assert params_key({"x": True}, "t") != params_key({"x": 1}, "t")
+    from kangaroo_pin.cli import main
+
+    base = ["sweep", "check", "--store", str(tmp_path), "--workers", "0", "--no-progress", "--json"]
+    assert main([*base, "--param", "x=1,2"]) == 0
+    capsys.readouterr()
+    assert main([*base, "--param", "x=1.0,2.0"]) == 0
+    assert [r["cached"] for r in json.loads(capsys.readouterr().out)["results"]] == [True, True]
+
+
+def test_results_of_another_software_version_are_run_again(tmp_path: Path) -> None:
+    first = run_sweep(check_task, grid(x=[1, 2]), store=tmp_path, workers=0, progress=False)
+    assert {r["software_version"] for r in first} == {__version__}
+    lines = _lines(tmp_path)
+    lines[0]["software_version"] = "0.0.1"  # written by older code
+    (tmp_path / RESULTS_FILE).write_text("".join(json.dumps(x) + "\n" for x in lines))
+    recs = run_sweep(check_task, grid(x=[1, 2]), store=tmp_path, workers=0, progress=False)
+    assert [r["cached"] for r in recs] == [False, True]
+
+
+def test_an_all_failed_sweep_exits_1_and_names_each_failed_item(tmp_path: Path, capsys) -> None:
+    from kangaroo_pin.cli import main
+
+    args = ["sweep", "model.com", "--seeds", "2", "--param", "n_samples=-1", "--store", str(tmp_path)]
+    assert main([*args, "--workers", "0", "--no-progress"]) == 1
+    err = capsys.readouterr().err
+    assert "failed: n_samples=-1, seed=0:" in err and "failed: n_samples=-1, seed=1:" in err
+    ok = ["sweep", "check", "--param", "x=1", "--param", "fail=false,true", "--store", str(tmp_path / "c")]
+    assert main([*ok, "--workers", "0", "--no-progress"]) == 0  # some items measured: 0, the failed one listed
+    assert "failed: x=1, fail=True: ValueError: asked to fail" in capsys.readouterr().err
 
 
 def test_torn_last_line_is_ignored(tmp_path: Path) -> None:

@@ -6,7 +6,6 @@ import argparse
 import math
 import sys
 import time
-
 from pathlib import Path
 
 from kangaroo_pin.commands._common import add_json_flag, bounded, check_writable_dir, print_json

@@ -14,7 +14,9 @@ import sys
 import time
 from typing import Any
 
-from kangaroo_pin.commands._common import add_json_flag, print_json, print_table
+from kangaroo_pin.commands._common import add_json_flag, bounded, print_json, print_table
+
+MAX_FAILURES_SHOWN: int = 20
 
 
 def _value(text: str) -> Any:
@@ -85,7 +87,7 @@ def _list_tasks() -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from kangaroo_pin.sweep import SweepError, get_task, run_sweep, summarize
+    from kangaroo_pin.sweep import RESULTS_FILE, SweepError, get_task, load_results, run_sweep, summarize
 
     if args.list:
         return _list_tasks()
@@ -95,16 +97,25 @@ def _sweep(args: argparse.Namespace) -> int:
     params_list = _build_grid(spec, args.param, args.seeds)
     store = args.store or f"sweeps/{spec.name}"
     t0 = time.perf_counter()
-    records = run_sweep(
-        spec.func,
-        params_list,
-        store=store,
-        scheduler=args.scheduler,
-        workers=args.workers,
-        progress=not args.no_progress,
-        retry_failed=args.retry_failed,
-        task_name=spec.name,
-    )
+    try:
+        records = run_sweep(
+            spec.func,
+            params_list,
+            store=store,
+            scheduler=args.scheduler,
+            workers=args.workers,
+            progress=not args.no_progress,
+            retry_failed=args.retry_failed,
+            task_name=spec.name,
+        )
+    except KeyboardInterrupt:
+        n = len(load_results(store))
+        print(
+            f"kangaroo: sweep interrupted; {n} items are stored in {store}/{RESULTS_FILE}; run the same command "
+            f"again to resume",
+            file=sys.stderr,
+        )
+        raise
     wall = time.perf_counter() - t0
     summary = {
         "task": spec.name,
@@ -123,7 +134,7 @@ def _sweep(args: argparse.Namespace) -> int:
                 ],
             }
         )
-        return 0
+        return _exit_status(summary)
     axes = [k for k in params_list[0]] if params_list else []
     rows = []
     for r in records[: args.rows]:
@@ -140,10 +151,19 @@ def _sweep(args: argparse.Namespace) -> int:
     if len(records) > args.rows:
         print(f"... {len(records) - args.rows} more rows in {store}/results.jsonl (--rows to show more)")
     print()
-    print_table([{"figure": k, "value": v} for k, v in summary.items() if k != "errors"])
-    for err, n in summary["errors"].items():
-        print(f"failed x{n}: {err}", file=sys.stderr)
-    return 0
+    print_table([{"figure": k, "value": v} for k, v in summary.items() if k not in ("errors", "failures")])
+    for f in summary["failures"][:MAX_FAILURES_SHOWN]:
+        print(f"failed: {f['params']}: {f['error']}", file=sys.stderr)
+    if len(summary["failures"]) > MAX_FAILURES_SHOWN:
+        print(
+            f"... {len(summary['failures']) - MAX_FAILURES_SHOWN} more failed items (--json lists all)", file=sys.stderr
+        )
+    return _exit_status(summary)
+
+
+def _exit_status(summary: dict[str, Any]) -> int:
+    """1 if every item failed (nothing was measured), else 0 (failed items are listed and stored)."""
+    return 1 if summary["items"] and summary["ok"] == 0 else 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -166,7 +186,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="NAME=VALUES",
         help="values of one parameter: V1,V2,... or START:STOP:NUM (repeatable)",
     )
-    p.add_argument("--seeds", type=int, default=None, help="Monte Carlo: run seeds 0..N-1 for every grid point")
+    p.add_argument(
+        "--seeds",
+        type=bounded(int, 1, 1_000_000),
+        default=None,
+        help="Monte Carlo: run seeds 0..N-1 for every grid point",
+    )
     p.add_argument(
         "--scheduler",
         default=None,
@@ -174,13 +199,18 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="run on this Dask distributed scheduler (default: local processes)",
     )
     p.add_argument(
-        "--workers", type=int, default=None, help="local worker processes (default: CPU count; 0: in this process)"
+        "--workers",
+        type=bounded(int, 0, 1024),
+        default=None,
+        help="local worker processes (default: CPU count; 0: in this process)",
     )
     p.add_argument(
         "--store", default=None, help="results directory (default: sweeps/TASK); reruns skip what is stored there"
     )
     p.add_argument("--retry-failed", action="store_true", help="rerun items stored as failed")
-    p.add_argument("--rows", type=int, default=20, help="rows of the results table to print (default 20)")
+    p.add_argument(
+        "--rows", type=bounded(int, 0, 10_000_000), default=20, help="rows of the results table to print (default 20)"
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--list", action="store_true", help="list the registered tasks and exit")
     add_json_flag(p)
