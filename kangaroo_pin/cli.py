@@ -60,7 +60,10 @@ def main(argv: list[str] | None = None) -> int:
     """Run one command; the exit status: 0 done, 1 the work failed, 2 bad input (the message says what is
     valid), 130 Ctrl-C, 143 SIGTERM (a run's log is closed as ``interrupted`` and its path printed)."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version (0) or a usage error (2, already printed on one line)
+        return int(exc.code or 0) if not isinstance(exc.code, str) else 2
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
