@@ -4,10 +4,13 @@ yourdfpy and urdfdom both accept some broken files silently (a ``<box/>`` withou
 drops the inertial), so the framework checks the file itself and raises :class:`~kangaroo_pin.errors.ModelError`
 naming the file, the element and what would be valid.
 
-Checked: well-formed XML with a ``<robot>`` root; every ``<inertial>`` has a numeric, finite, positive mass and
-an inertia that is symmetric positive definite and satisfies the triangle inequality of principal moments;
-geometry elements carry their dimensions; revolute/prismatic joints have an axis, and actuated ones limits with
-``lower < upper`` and positive effort and velocity; the links, joints and frames the framework needs exist.
+Checked: well-formed XML text with a ``<robot>`` root; every ``<inertial>`` has a numeric, finite, positive mass
+of at most :data:`MAX_LINK_MASS_KG` and an inertia that is symmetric positive definite, at most
+:data:`MAX_PRINCIPAL_MOMENT_KG_M2`, and satisfies the triangle inequality of principal moments; geometry elements
+carry their dimensions; revolute/prismatic joints have an axis, and actuated ones limits with ``lower < upper`` and
+positive effort and velocity; the links, joints and frames the framework needs exist; the sagittal joints (hips,
+springs, tail) turn about the body's y axis (the pitch axis); the sensor frames (IMU, IR sensors) are fixed to the
+body (a chain of fixed joints to ``base_link``: an IMU on the tail would measure the tail's motion).
 """
 
 from __future__ import annotations
@@ -39,6 +42,15 @@ REQUIRED_FRAMES: tuple[str, ...] = (
 )
 MASSIVE_LINKS: tuple[str, ...] = ("base_link", "rod_left", "arc_left", "rod_right", "arc_right", "tail_link")
 
+SAGITTAL_JOINTS: tuple[str, ...] = ("hip_left", "spring_left", "hip_right", "spring_right", "tail")
+"""Joints that must turn about the body's y axis (the sagittal model's pitch axis)."""
+BODY_FIXED_FRAMES: tuple[str, ...] = ("imu", "ir_front", "ir_rear")
+"""Sensor frames the estimator reads as rigidly attached to ``base_link``."""
+MAX_LINK_MASS_KG: float = 100.0
+"""The heaviest link this check accepts [kg] (the robot weighs 5.4 kg: more is a unit slip or a typo)."""
+MAX_PRINCIPAL_MOMENT_KG_M2: float = 100.0
+"""The largest principal moment of inertia this check accepts [kg m^2]."""
+
 _GEOMETRY_ATTRS = {"box": ("size",), "cylinder": ("radius", "length"), "sphere": ("radius",), "mesh": ("filename",)}
 
 
@@ -63,8 +75,10 @@ def _check_inertial(inertial: ET.Element, link: str, path: str) -> None:
     if mass_el is None:
         raise ModelError("<mass> is missing; every inertial needs a positive mass [kg]", path=path, element=el)
     (mass,) = _floats(mass_el.get("value"), 1, path=path, element=f"{el}/mass", attr="value")
-    if mass <= 0:
-        raise ModelError(f"mass {mass} kg must be positive", path=path, element=f"{el}/mass")
+    if not 0 < mass <= MAX_LINK_MASS_KG:
+        raise ModelError(
+            f"mass {mass} kg must be positive and at most {MAX_LINK_MASS_KG} kg", path=path, element=f"{el}/mass"
+        )
     inertia_el = inertial.find("inertia")
     if inertia_el is None:
         raise ModelError("<inertia> is missing", path=path, element=el)
@@ -83,6 +97,12 @@ def _check_inertial(inertial: ET.Element, link: str, path: str) -> None:
         raise ModelError(
             f"inertia is not positive definite (principal moments {eig.tolist()} kg m^2); "
             "all principal moments must be > 0",
+            path=path,
+            element=f"{el}/inertia",
+        )
+    if eig[-1] > MAX_PRINCIPAL_MOMENT_KG_M2:
+        raise ModelError(
+            f"principal moment {eig[-1]} kg m^2 is above {MAX_PRINCIPAL_MOMENT_KG_M2} kg m^2 (a unit slip?)",
             path=path,
             element=f"{el}/inertia",
         )
@@ -220,7 +240,69 @@ def validate_urdf_text(
         raise ModelError(
             f"required frame link(s) {missing_f} missing; the framework needs {list(required_frames)}", path=path
         )
+    for name in SAGITTAL_JOINTS:
+        if name in joints:
+            _check_pitch_axis(joints[name], path)
+    by_child = {j.find("child").get("link"): j for j in joints.values()}  # type: ignore[union-attr]
+    for frame in BODY_FIXED_FRAMES:
+        if frame in links:
+            _check_fixed_to_body(frame, by_child, path)
     return root
+
+
+def _rpy_matrix(rpy: list[float]) -> np.ndarray:
+    """URDF's roll-pitch-yaw: R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    r, p, y = rpy
+    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+
+
+def _check_pitch_axis(joint: ET.Element, path: str) -> None:
+    """ModelError unless the joint's axis, in its parent's frame, is the y axis (either sign)."""
+    name = joint.get("name")
+    el = f"joint[@name='{name}']/axis"
+    axis_el = joint.find("axis")
+    axis = (
+        np.array([1.0, 0.0, 0.0]) if axis_el is None else np.array([float(v) for v in axis_el.get("xyz", "").split()])
+    )
+    origin = joint.find("origin")
+    rpy = [0.0, 0.0, 0.0]
+    if origin is not None and origin.get("rpy") is not None:
+        rpy = [float(v) for v in origin.get("rpy", "").split()]
+    in_parent = _rpy_matrix(rpy) @ axis
+    if abs(abs(in_parent[1]) - 1.0) > 1e-6:
+        raise ModelError(
+            f"the joint turns about {np.round(in_parent, 6).tolist()} in its parent's frame (no <axis> means x); the "
+            "sagittal model needs it along y, xyz='0 1 0' (the pitch axis)",
+            path=path,
+            element=el,
+        )
+
+
+def _check_fixed_to_body(frame: str, by_child: dict[str | None, ET.Element], path: str) -> None:
+    """ModelError unless ``frame`` hangs from ``base_link`` through fixed joints only."""
+    link, seen = frame, set()
+    while link != "base_link":
+        joint = by_child.get(link)
+        if joint is None or link in seen:
+            raise ModelError(
+                f"sensor frame {frame!r} is not attached to base_link", path=path, element=f"link[@name='{frame}']"
+            )
+        seen.add(link)
+        if joint.get("type") != "fixed":
+            raise ModelError(
+                f"sensor frame {frame!r} moves with joint {joint.get('name')!r} ({joint.get('type')}); it must be "
+                "fixed to base_link through fixed joints (the estimator reads it as part of the body)",
+                path=path,
+                element=f"link[@name='{frame}']",
+            )
+        link = joint.find("parent").get("link")  # type: ignore[union-attr]  # present: _check_joint
 
 
 def validate_urdf(path: str | Path, **kwargs) -> ET.Element:

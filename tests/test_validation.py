@@ -92,6 +92,27 @@ CASES = {
         ),
         r"hip_left.*<limit> is missing",
     ),
+    "IMU on the tail link": (
+        lambda t: t.replace(
+            '<joint name="imu_joint" type="fixed"><parent link="base_link"/>',
+            '<joint name="imu_joint" type="fixed"><parent link="tail_link"/>',
+        ),
+        r"imu.*moves with joint 'tail'",
+    ),
+    "tail axis along x": (
+        lambda t: re.sub(
+            r'(<joint name="tail" type="revolute">.*?)<axis xyz="0.0 1.0 0.0"/>',
+            r'\1<axis xyz="1.0 0.0 0.0"/>',
+            t,
+            count=1,
+            flags=re.S,
+        ),
+        r"joint\[@name='tail'\]/axis.*along y",
+    ),
+    "absurd mass": (
+        lambda t: t.replace('<mass value="0.371"/>', '<mass value="1e30"/>'),
+        r"tail_link.*mass 1e\+30 kg must be positive and at most 100.0 kg",
+    ),
     "limits reversed": (
         lambda t: t.replace('lower="0.0" upper="1.5707963267948966"', 'lower="1.5707963267948966" upper="0.0"'),
         r"tail.*lower=.*below upper",
@@ -119,3 +140,21 @@ def test_shipped_model_is_valid():
 def test_missing_file_is_a_clear_error(tmp_path):
     with pytest.raises(ModelError, match="cannot read"):
         load_robot(urdf_path=tmp_path / "nope.urdf")
+
+
+def test_kangaroo_run_takes_a_urdf(tmp_path, capsys):
+    """`kangaroo run --urdf` plays the given robot (here the shipped one, copied) and refuses a broken one."""
+    import json
+
+    from kangaroo_pin.cli import main
+
+    good = _write(tmp_path, GOOD)
+    assert (
+        main(["run", "--strides", "1", "--urdf", str(good), "--out", str(tmp_path / "r"), "--no-plots", "--json"]) == 0
+    )
+    assert json.loads(capsys.readouterr().out)["strides_completed"] == 1
+    bad = tmp_path / "tail_imu.urdf"
+    bad.write_text(CASES["IMU on the tail link"][0](GOOD))
+    assert main(["run", "--strides", "1", "--urdf", str(bad), "--out", str(tmp_path / "b"), "--json"]) == 2
+    err = capsys.readouterr().err
+    assert "moves with joint 'tail'" in err and not (tmp_path / "b" / "log.h5").exists()
