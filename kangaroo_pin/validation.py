@@ -302,7 +302,8 @@ def _check_fixed_to_body(frame: str, by_child: dict[str | None, ET.Element], pat
                 path=path,
                 element=f"link[@name='{frame}']",
             )
-        link = joint.find("parent").get("link")  # type: ignore[union-attr]  # present: _check_joint
+        parent = joint.find("parent")
+        link = parent.get("link", "") if parent is not None else ""  # present: _check_joint
 
 
 def validate_urdf(path: str | Path, **kwargs) -> ET.Element:
