@@ -19,7 +19,7 @@ import numpy as np
 from kangaroo_pin.estimation import PitchEkf
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _results import write_results  # noqa: E402
+from _results import parse_cli, write_results  # noqa: E402
 
 
 def tick_timings(seconds: float = 3.0, seeds: int = 3) -> dict:
@@ -125,4 +125,5 @@ def main() -> dict:
 
 
 if __name__ == "__main__":
+    parse_cli(__doc__)
     main()

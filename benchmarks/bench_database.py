@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _results import RESULTS, write_results  # noqa: E402
+from _results import RESULTS, parse_cli, write_results  # noqa: E402
 
 from kangaroo_pin.control.database import (
     Grid,
@@ -78,4 +78,5 @@ def main() -> dict:
 
 
 if __name__ == "__main__":
+    parse_cli(__doc__)
     main()

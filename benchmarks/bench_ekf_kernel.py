@@ -23,7 +23,7 @@ from collections.abc import Callable
 
 import numba
 import numpy as np
-from _results import write_results
+from _results import parse_cli, write_results
 from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
@@ -161,4 +161,5 @@ def main() -> dict:
 
 
 if __name__ == "__main__":
+    parse_cli(__doc__)
     main()

@@ -24,7 +24,7 @@ from kangaroo_pin.control.pitch_qp import PitchQp, PitchQpProblem
 from kangaroo_pin.sim.backend_sim import SimBackend, SimConfig
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _results import write_results  # noqa: E402
+from _results import parse_cli, write_results  # noqa: E402
 
 
 def recorded_problems(seconds: float = 3.0, seed: int = 0) -> list[PitchQpProblem]:
@@ -90,4 +90,5 @@ def main(rounds: int = 7) -> dict:
 
 
 if __name__ == "__main__":
+    parse_cli(__doc__)
     main()

@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _results import parse_cli
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
@@ -226,4 +227,5 @@ def main() -> dict:
 
 
 if __name__ == "__main__":
+    parse_cli(__doc__)
     main()

@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
+from _results import parse_cli
 
 from kangaroo_pin.model import load_robot
 from kangaroo_pin.robot.conventions import PAPER_TOUCHDOWN
@@ -251,4 +252,5 @@ def main() -> int:
 
 
 if __name__ == "__main__":
+    parse_cli(__doc__)
     raise SystemExit(main())

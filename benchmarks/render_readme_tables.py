@@ -5,6 +5,7 @@ python benchmarks/render_readme_tables.py
 
 from __future__ import annotations
 
+import argparse
 import json
 from pathlib import Path
 
@@ -63,4 +64,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
+    argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter).parse_args()
     main()
