@@ -21,6 +21,7 @@ only here, at the edge, as the design notes ask.
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -31,12 +32,29 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from kangaroo_pin.errors import KangarooError
 from kangaroo_pin.model import KangarooModel, load_robot
 from kangaroo_pin.runlog import RunLog, read_run_log
 
-__all__ = ["plot_run", "stance_intervals", "FIGURES"]
+__all__ = ["plot_run", "stance_intervals", "FIGURES", "PlotError", "MAX_PLOT_ROWS"]
 
 FIGURES: tuple[str, ...] = ("pitch.png", "joints.png", "com_path.png")
+MAX_PLOT_ROWS: int = 20_000
+"""A log is read with at most this many rows per channel (every k-th row of a longer run; the events whole): a
+figure 1,000 pixels wide shows no more, and memory stays bounded however long the run."""
+PLOT_FIELDS: dict[str, tuple[str, ...]] = {
+    "truth": ("q", "pitch_rad", "in_stance", "com_m"),
+    "estimate": ("pitch_rad",),
+    "command": ("tail_ref_rad", "hip_ref_rad", "hip_left_ref_rad", "hip_right_ref_rad"),
+    "events": ("kind", "detail"),
+}
+"""What the figures draw from: the only channels and fields plot_run reads."""
+
+
+class PlotError(KangarooError):
+    """The figures cannot be written where asked."""
+
+
 _STANCE_COLOUR = "#f4c27a"
 
 
@@ -111,9 +129,12 @@ def plot_run(
         notes: a list that receives one line per figure skipped or degraded (default: printed on stderr).
         dpi: resolution.
     """
-    run = log if isinstance(log, RunLog) else read_run_log(log)
+    run = log if isinstance(log, RunLog) else read_run_log(log, fields=PLOT_FIELDS, max_rows=MAX_PLOT_ROWS)
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise PlotError(f"cannot write the figures to {out}: {exc.strerror or exc}") from None
     said: list[str] = [] if notes is None else notes
 
     def note(msg: str) -> None:
@@ -140,6 +161,11 @@ def plot_run(
 
     r = _Run(out, title, stance, failures, truth, est, cmd, t_truth, q, rb, note, dpi)
     drawn = (_plot_pitch(r), _plot_joints(r), _plot_com_path(r))
+    for name, path in zip(FIGURES, drawn):
+        stale = out / name
+        if path is None and stale.is_file():  # an earlier figure of this name would pass for this run's
+            stale.unlink()
+            note(f"{name}: removed the earlier file of that name (it did not show this log)")
     return [path for path in drawn if path is not None]
 
 
@@ -210,10 +236,11 @@ def _plot_joints(r: _Run) -> Path | None:
                 ls=":",
                 label=f"spring {leg}",
             )
-            if f"hip_{leg}_ref_rad" in r.cmd:
+            ref_name = f"hip_{leg}_ref_rad" if f"hip_{leg}_ref_rad" in r.cmd else "hip_ref_rad"  # one for both
+            if ref_name in r.cmd and np.ndim(r.cmd[ref_name]) == 1:
                 ax_l.plot(
                     r.cmd["t_s"],
-                    deg(r.cmd[f"hip_{leg}_ref_rad"]),
+                    deg(r.cmd[ref_name]),
                     color=colour,
                     lw=1.0,
                     ls="--",
@@ -273,5 +300,11 @@ def _figure(size: tuple[float, float]) -> Any:
 
 
 def _save(fig: Any, path: Path, dpi: int) -> Path:
-    fig.savefig(path, dpi=dpi)
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.png")  # a new file renamed into place: never half a PNG
+    try:
+        fig.savefig(tmp, dpi=dpi)
+        tmp.replace(path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise PlotError(f"cannot write the figure {path}: {exc.strerror or exc}") from None
     return path

@@ -39,6 +39,7 @@ import os
 import re
 import secrets
 import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -335,7 +336,9 @@ class RunLogWriter:
         _make_parent(self.path)
         self._tmp: Path | None = self.path.with_name(f".{self.path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp")
         try:
-            self._file = h5py.File(self._tmp, "x", libver=_LIBVER)
+            # no chunk cache: rows are written once, in whole flushes, and never read back; HDF5's default 1 MiB
+            # cache per dataset grew the writer's memory by tens of MB over a long run (benchmarks/bench_runlog.py)
+            self._file = h5py.File(self._tmp, "x", libver=_LIBVER, rdcc_nbytes=0)
         except OSError as exc:
             raise RunLogError(f"{self.path}: cannot create the log file in {self.path.parent}: {exc}") from exc
         self._fd: int | None = _vfd(self._file)
@@ -702,10 +705,19 @@ class RunLog:
         return len(self.channels)
 
 
-def read_run_log(path: str | Path, *, channels: bool = True) -> RunLog:
-    """Read a whole run log: ``path`` is a ``.h5`` log or a run directory holding ``log.h5``.
+def read_run_log(
+    path: str | Path,
+    *,
+    channels: bool = True,
+    fields: Mapping[str, Sequence[str]] | None = None,
+    max_rows: int | None = None,
+) -> RunLog:
+    """Read a run log: ``path`` is a ``.h5`` log or a run directory holding ``log.h5``.
 
     ``channels=False`` reads only the root attributes (config, summary, status, ...): ``RunLog.channels`` is empty.
+    ``fields`` reads only the named channels and, of each, the named fields that exist (``t_s`` always);
+    ``max_rows`` reads every k-th row of each channel but ``events``, k chosen so at most ``max_rows`` rows are read
+    (bounded memory for plotting a long run).
 
     Reads only the rows each channel committed (``n_records``), so a log whose writer was killed reads back up
     to its last flush. A log still being written (a run in progress) is read without HDF5 file locking, up to
@@ -728,7 +740,7 @@ def read_run_log(path: str | Path, *, channels: bool = True) -> RunLog:
                     f"{p}: log format version {version} is newer than this reader ({FORMAT_VERSION}); "
                     f"upgrade kangaroo-pin"
                 )
-            data = _read_channels(f) if channels else {}
+            data = _read_channels(f, fields, max_rows) if channels else {}
             summary = json.loads(a.get("summary_json", "null"))
             config = json.loads(a.get("config_json", "{}"))
         except (OSError, RuntimeError, KeyError, ValueError, TypeError) as exc:  # json.JSONDecodeError is a ValueError
@@ -786,12 +798,19 @@ def _open_for_reading(p: Path) -> Any:
         raise RunLogError(f"{p}: not a readable HDF5 file: {exc}") from exc
 
 
-def _read_channels(f: Any) -> dict[str, dict[str, np.ndarray]]:
-    """Every channel's committed rows (``n_records``) of an open log file."""
+def _read_channels(
+    f: Any, select: Mapping[str, Sequence[str]] | None = None, max_rows: int | None = None
+) -> dict[str, dict[str, np.ndarray]]:
+    """The channels' committed rows (``n_records``) of an open log file (see :func:`read_run_log`)."""
     channels: dict[str, dict[str, np.ndarray]] = {}
     for name, group in f.get("channels", {}).items():
+        if select is not None and name not in select:
+            continue
         n = int(group.attrs.get("n_records", 0))
         order = json.loads(group.attrs.get("fields", "[]")) or list(group)
+        if select is not None:
+            order = [k for k in order if k == "t_s" or k in select[name]]
+        step = 1 if max_rows is None or name == EVENTS_CHANNEL else max(1, -(-n // max(1, max_rows)))
         fields = {}
         for k in order:
             if k not in group:
@@ -799,8 +818,8 @@ def _read_channels(f: Any) -> dict[str, dict[str, np.ndarray]]:
             ds = group[k]
             m = min(n, ds.shape[0])
             if ds.attrs.get("kind") == "str" or h5py.check_string_dtype(ds.dtype) is not None:
-                fields[k] = np.array(ds.asstr()[:m], dtype=object).astype(str) if m else np.array([], dtype=str)
+                fields[k] = np.array(ds.asstr()[:m:step], dtype=object).astype(str) if m else np.array([], dtype=str)
             else:
-                fields[k] = ds[:m]
+                fields[k] = ds[:m:step] if m else ds[:0]
         channels[str(name)] = fields
     return channels

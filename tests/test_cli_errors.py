@@ -154,3 +154,25 @@ def test_a_run_whose_log_cannot_be_written_exits_1(tmp_path: Path, monkeypatch, 
     assert main(["run", "--strides", "1", "--out", str(tmp_path / "r"), "--no-plots", "--json"]) == 1
     assert "the disk is full" in _one_clean_line(capsys.readouterr().err)
     assert os.listdir(tmp_path / "r") == []
+
+
+def test_a_long_run_is_replayed_within_max_frames(tmp_path: Path) -> None:
+    from kangaroo_pin.viz import write_replay_html
+    from kangaroo_pin.viz.synthetic import write_synthetic_log
+
+    log = write_synthetic_log(tmp_path / "run" / "log.h5", duration_s=4.0, rate_hz=100.0)
+    page = write_replay_html(log, tmp_path / "r.html", fps=50.0, max_frames=41)
+    assert page.n_frames == 41 and page.fps == pytest.approx(10.0) and "replayed at 10 fps" in page.note
+    assert write_replay_html(log, tmp_path / "s.html", fps=5.0, max_frames=41).note == ""
+
+
+def test_plot_removes_an_earlier_figure_it_does_not_redraw(tmp_path: Path, capsys) -> None:
+    run = tmp_path / "run"
+    with RunLogWriter(run / "log.h5", {}) as log:  # pitch only: no q, so no joints.png or com_path.png
+        for i in range(50):
+            log.append("truth", {"t_s": i * 0.002, "pitch_rad": 0.01 * i})
+    (run / "figures").mkdir()
+    (run / "figures" / "joints.png").write_bytes(b"an earlier run's figure")
+    assert main(["plot", str(run), "--json"]) == 0
+    assert (run / "figures" / "pitch.png").is_file() and not (run / "figures" / "joints.png").exists()
+    assert "removed the earlier file" in capsys.readouterr().out

@@ -156,3 +156,19 @@ def test_unclosed_log_still_reads_with_its_channels(tmp_path: Path) -> None:
     log.append("truth", {"t_s": 0.1, "x_m": 2.0})
     assert read_run_log(path).channel("truth")["x_m"].tolist() == [1.0, 2.0]
     log.close()
+
+
+def test_reading_selected_fields_and_every_kth_row(tmp_path: Path) -> None:
+    path = tmp_path / "log.h5"
+    with RunLogWriter(path, {}) as log:
+        for i in range(1000):
+            log.append("truth", {"t_s": i * 0.002, "q": np.full(3, float(i)), "big": np.zeros((6, 3))})
+            log.append("estimate", {"t_s": i * 0.002, "pitch_rad": 0.1})
+        for i in range(30):
+            log.event(2.0 + i, "touchdown", "truth")
+    run = read_run_log(path, fields={"truth": ["q"], "events": ["kind"]}, max_rows=100)
+    assert set(run.channels) == {"truth", "events"} and set(run.channels["truth"]) == {"t_s", "q"}
+    q = run.channels["truth"]["q"]
+    assert len(q) == 100 and q[1, 0] == 10.0 and run.channels["truth"]["t_s"][1] == 10 * 0.002
+    assert len(run.channels["events"]["kind"]) == 30  # the events are read whole
+    assert len(read_run_log(path).channels["truth"]["big"]) == 1000

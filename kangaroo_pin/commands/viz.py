@@ -10,7 +10,7 @@ from pathlib import Path
 
 from kangaroo_pin.commands._common import add_json_flag, bounded, check_writable_dir, print_json, print_table
 from kangaroo_pin.errors import KangarooError
-from kangaroo_pin.runlog import LOG_FILE_NAME, RunLogError, read_run_log
+from kangaroo_pin.runlog import LOG_FILE_NAME, RunLogError, read_run_log, resolve_log_path
 
 MAX_FPS: float = 240.0
 """The highest replay frame rate the CLI takes [1/s] (a browser shows 60)."""
@@ -54,6 +54,7 @@ def _replay(args: argparse.Namespace) -> int:
         from kangaroo_pin.viz import ReplayError
 
         raise ReplayError("give a run to replay (runs/NAME or a .h5 log), or --demo for a synthetic one")
+    resolve_log_path(args.run)  # a missing log is the error, before any folder for the page is made
     out = Path(args.html) if args.html else _default_html(args.run)
     check_writable_dir(out.parent, "replay page")
     page = write_replay_html(args.run, out, fps=args.fps, camera=args.camera, autoplay=not args.no_autoplay)
@@ -65,18 +66,20 @@ def _replay(args: argparse.Namespace) -> int:
         "duration_s": page.duration_s,
         "camera": page.camera,
         "camera_distance_m": page.camera_distance_m,
+        "note": page.note,
     }
     if args.json:
         print_json(fig)
     else:
         print_table([{"figure": k, "value": v} for k, v in fig.items()])
+        if page.note:
+            print(f"note: {page.note}")
         print(f"open {page.path} in a browser (works offline); append #t=SECONDS to open it paused at a moment")
     return 0
 
 
 def _plot(args: argparse.Namespace) -> int:
     from kangaroo_pin.plots import plot_run
-    from kangaroo_pin.runlog import resolve_log_path
 
     log = resolve_log_path(args.run)
     out = (

@@ -15,6 +15,7 @@ moment with ``page.html#t=0.42`` (seconds from the first sample): it is then pau
 
 from __future__ import annotations
 
+import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,10 +31,15 @@ from kangaroo_pin.runlog import RunLog, read_run_log
 from kangaroo_pin.viz._server import MeshcatServer, ViewerError
 from kangaroo_pin.viz.scene import RobotScene, model_contact_points
 
-__all__ = ["write_replay_html", "ReplayPage", "ReplayError", "FOLLOW_SPAN_M"]
+__all__ = ["write_replay_html", "ReplayPage", "ReplayError", "FOLLOW_SPAN_M", "MAX_FRAMES"]
 
 FOLLOW_SPAN_M: float = 1.5
 """With camera="auto", a run whose base travels further than this along x is followed by the camera [m]."""
+MAX_FRAMES: int = 6000
+"""The most frames a page holds (2 min at 50 fps): a longer run is replayed at a lower frame rate, so the page and
+the memory that builds it stay bounded (about 0.1 MB of page per frame)."""
+REPLAY_FIELDS: dict[str, tuple[str, ...]] = {"truth": ("q", "contact_points_m", "contact_active")}
+"""The only channel and fields a replay reads."""
 
 _FETCH_RE = re.compile(
     r'fetch\("data:application/octet-binary;base64,([A-Za-z0-9+/=]*)"\)\s*'
@@ -63,6 +69,7 @@ class ReplayPage:
         view_centre_m: world (x, z) at the centre of the view at the first frame [m].
         camera_distance_m: camera distance from the sagittal plane (y = 0) [m].
         fov_deg: vertical field of view [deg].
+        note: why the frame rate is lower than asked (a run longer than MAX_FRAMES frames), or "".
     """
 
     path: Path
@@ -74,6 +81,7 @@ class ReplayPage:
     view_centre_m: tuple[float, float]
     camera_distance_m: float
     fov_deg: float
+    note: str = ""
 
 
 def _hook_script(duration_s: float, t0_s: float, synchronous: bool) -> str:
@@ -134,6 +142,7 @@ def write_replay_html(
     camera: str = "auto",
     autoplay: bool = True,
     title: str | None = None,
+    max_frames: int = MAX_FRAMES,
 ) -> ReplayPage:
     """Write the replay of a run as a self-contained HTML page; returns a ReplayPage (``.path``, framing).
 
@@ -146,6 +155,8 @@ def write_replay_html(
             ``"auto"`` (follow when the base travels more than FOLLOW_SPAN_M).
         autoplay: play the animation when the page opens.
         title: the page title (default: the log's file path).
+        max_frames: the most frames the page holds; a longer run is played at the frame rate that fits (the
+            page's ``note`` says so).
     Raises:
         ReplayError: no ``truth`` channel, missing ``t_s``/``q``, or q does not fit the model.
         ViewerError: the meshcat server failed.
@@ -154,13 +165,20 @@ def write_replay_html(
         raise ReplayError(f"camera={camera!r} is not valid; choose 'auto', 'fixed' or 'follow'")
     if not (fps > 0 and np.isfinite(fps)):
         raise ReplayError(f"fps must be a positive number, got {fps!r}")
-    run = log if isinstance(log, RunLog) else read_run_log(log)
+    if max_frames < 2:
+        raise ReplayError(f"max_frames must be at least 2, got {max_frames}")
+    run = log if isinstance(log, RunLog) else read_run_log(log, fields=REPLAY_FIELDS)
     t_log, q_log = _replayable_truth(run)
     if robot is None:
         robot = _pick_robot(run, q_log.shape[1])
     elif q_log.shape[1] != robot.nq:
         raise ReplayError(f"{run.path}: truth/q has {q_log.shape[1]} columns but the robot has nq = {robot.nq}")
     t0, t1 = float(t_log[0]), float(t_log[-1])
+    note = ""
+    if (t1 - t0) * fps + 1 > max_frames:
+        note = f"{fps:g} fps would take more than {max_frames} frames for this {t1 - t0:.1f} s run"
+        fps = (max_frames - 1) / (t1 - t0)
+        note += f": replayed at {fps:.3g} fps"
     n_frames = int(np.floor((t1 - t0) * fps + 1e-9)) + 1
     t_frames = t0 + np.arange(n_frames) / fps
     idx = np.clip(np.searchsorted(t_log, t_frames, side="right") - 1, 0, len(t_log) - 1)
@@ -193,7 +211,9 @@ def write_replay_html(
     out = Path(out_html)
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(page, encoding="utf-8")
+        tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")  # a new file renamed into place: never half a page
+        tmp.write_text(page, encoding="utf-8")
+        tmp.replace(out)
     except OSError as exc:
         raise ReplayError(f"cannot write the replay page {out}: {exc}") from exc
     return ReplayPage(
@@ -206,6 +226,7 @@ def write_replay_html(
         view_centre_m=view_centre,
         camera_distance_m=scene.camera_distance_m,
         fov_deg=scene.style.fov_deg,
+        note=note,
     )
 
 
