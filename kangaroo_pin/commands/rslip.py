@@ -11,6 +11,7 @@ from kangaroo_pin.commands._common import (
     bounded,
     check_writable_dir,
     deg,
+    finite_float,
     print_json,
     print_table,
     progress,
@@ -34,7 +35,7 @@ def _add_params(p: argparse.ArgumentParser) -> None:
 
 
 _SPEED = bounded(float, 0.0, 20.0, "m/s", low_open=True)
-_ANGLE = bounded(float, 0.0, 90.0, "deg")
+_ANGLE = finite_float  # the template says which angles are valid, and why (they depend on the leg's geometry)
 _N_BETAS = bounded(int, 2, 10000)
 
 
