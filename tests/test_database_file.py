@@ -143,3 +143,17 @@ def test_save_database_error_is_a_database_error(tmp_path: Path) -> None:
     with pytest.raises(DatabaseError, match="cannot write the database"):
         save_database(load_default_database(), blocker / "db.npz")
     assert np.isfinite(load_default_database().arrays["stance_time_s"]).any()
+
+
+def test_run_experiment_takes_a_urdf_and_a_database_file(tmp_path: Path) -> None:
+    from kangaroo_pin.experiment import ExperimentConfig, run_experiment
+    from kangaroo_pin.model import default_urdf_path
+
+    urdf = tmp_path / "robot.urdf"
+    urdf.write_text(default_urdf_path().read_text())
+    db = tmp_path / "db.npz"
+    db.write_bytes(default_database_path().read_bytes())
+    result = run_experiment(ExperimentConfig(strides=1), None, progress=False, urdf=urdf, database=db)
+    assert result.strides_completed == 1
+    with pytest.raises(DatabaseError, match="no such database file"):
+        run_experiment(ExperimentConfig(strides=1), None, progress=False, database=tmp_path / "missing.npz")
