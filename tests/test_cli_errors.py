@@ -16,7 +16,7 @@ import pytest
 
 from kangaroo_pin.cli import main
 from kangaroo_pin.commands.run import default_run_dir
-from kangaroo_pin.runlog import RunLogWriter, read_run_log
+from kangaroo_pin.runlog import RunLogError, RunLogWriter, read_run_log
 
 
 @pytest.fixture
@@ -113,13 +113,23 @@ def _kangaroo(*args: str, **kw) -> subprocess.Popen:
     )
 
 
+def _flushed_truth_rows(log: Path) -> int:
+    """Rows of the truth channel a running writer has flushed so far (0 before its log is in place)."""
+    if not log.exists():
+        return 0
+    try:
+        return len(read_run_log(log).channels.get("truth", {}).get("t_s", []))
+    except RunLogError:  # caught mid-flush: look again
+        return 0
+
+
 @pytest.mark.parametrize(("signum", "code"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
 def test_an_interrupted_run_closes_its_log_and_says_where(tmp_path: Path, signum: int, code: int) -> None:
     out = tmp_path / "run"
     proc = _kangaroo("run", "--strides", "1000", "--out", str(out), "--no-plots")
     try:
         deadline = time.monotonic() + 120
-        while not (out / "log.h5").exists():  # in place once the run recorded its first rows
+        while not _flushed_truth_rows(out / "log.h5"):  # in place once the run recorded something
             assert proc.poll() is None and time.monotonic() < deadline
             time.sleep(0.05)
         proc.send_signal(signum)
