@@ -233,7 +233,7 @@ def test_local_coulomb_solve_satisfies_the_contact_conditions(a, b, rho, bn, bt,
     """Per-contact solve: lambda_n >= 0, u_n >= target with complementarity, |lambda_t| <= mu lambda_n, stick
     (u_t = 0) inside the cone and sliding against the friction impulse on it."""
     off = rho * math.sqrt(a * b)
-    ln, lt = contact_kernels._local_2d(a, off, off, b, bn, bt, target, mu)
+    ln, lt = contact_kernels._local_2d(a, off, off, b, bn, bt, target, mu, target)
     un = bn + a * ln + off * lt
     ut = bt + off * ln + b * lt
     tol = 1e-9 * (1 + abs(bn) + abs(bt))
@@ -329,6 +329,8 @@ def test_step_scalars_pack_and_unpack_agree(robot):
         "solver_tolerance": contact_kernels.SOLVER_TOLERANCE,
         "clearance_accel_bound_m_per_s2": contact_kernels.CLEARANCE_ACCEL_BOUND,
         "clearance_tail_accel_bound_rad_per_s2": contact_kernels.CLEARANCE_TAIL_ACCEL_BOUND,
+        "ground_stiffness_n_per_m": contact_kernels.GROUND_STIFFNESS,
+        "ground_damping_ns_per_m": contact_kernels.GROUND_DAMPING,
     }
     assert sorted(index.values()) == list(range(len(fields(StepScalars))))
     for f in fields(StepScalars):
@@ -404,4 +406,5 @@ def test_plain_coulomb_solve_agrees_with_the_kernel():
         bn, bt, target = rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(-1, 1)
         mu = rng.uniform(0.1, 2.0)
         ref = planar_coulomb_impulse(np.array([[a, off], [off, b]]), np.array([bn, bt]), target, mu)
-        assert contact_kernels._local_2d(a, off, off, b, bn, bt, target, mu) == pytest.approx(tuple(ref), abs=1e-9)
+        kernel = contact_kernels._local_2d(a, off, off, b, bn, bt, target, mu, target)
+        assert kernel == pytest.approx(tuple(ref), abs=1e-9)

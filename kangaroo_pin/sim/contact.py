@@ -23,6 +23,16 @@ per-contact 2x2 problem (n, t1) is solved exactly (separate / stick / slip forwa
 solve alternates with the lateral row t2, the tangential pair projected onto the friction disc. Restitution is
 zero (plastic impacts).
 
+Compliant ground (``StepScalars.ground_stiffness_n_per_m`` k > 0, damping c, per contact): the normal impulse is
+the spring-damper's, lambda_n = dt (k (delta + delta+) / 2 + c delta_dot+), clipped at lambda_n >= 0, with the
+penetrations delta = -gap now and delta+ = delta - dt u_n after the step: the spring at the step's middle
+(trapezoidal, so the bounce is not damped numerically) and the damper at its end. Solved for u_n this is a soft
+row of the same solver, u_n + eps lambda_n >= target with eps = 1 / (dt (dt k / 2 + c)) and
+target = -k gap / (dt k / 2 + c) (the compliance adds eps to the row's Delassus diagonal; implicit, so stable at
+any stiffness), complementary as before; a point with an open gap that stays above the ground over the step
+(u_n >= -gap / dt) takes no impulse. Friction keeps its Coulomb cone on the soft normal impulse; there is no
+Baumgarte correction (the spring is the restoring law).
+
 Code. The plant runs the compiled kernels of :mod:`kangaroo_pin.sim.contact_kernels` every physics step. This
 module is the same step written plainly with numpy and Pinocchio for one configuration:
 :func:`candidate_geometry` (points, normals, gaps, rows from ``pin.getJointJacobian``), :func:`planar_coulomb_impulse`
@@ -139,13 +149,17 @@ def candidate_geometry(
     return CandidateGeometry(points, normals, gaps, psis, Jn, Jt1, Jt2)
 
 
-def planar_coulomb_impulse(W2: np.ndarray, b: np.ndarray, target_n: float, mu: float) -> np.ndarray:
+def planar_coulomb_impulse(
+    W2: np.ndarray, b: np.ndarray, target_n: float, mu: float, separation_n: float | None = None
+) -> np.ndarray:
     """(lambda_n, lambda_t) [N s] of one planar contact with Delassus block W2 (2x2) and impulse-free velocity b.
 
     The contact must end with u_n >= target_n, lambda_n >= 0 (complementary) and Coulomb friction with maximum
-    dissipation: stick (u_t = 0, |lambda_t| <= mu lambda_n), else slip on the cone opposite to u_t.
+    dissipation: stick (u_t = 0, |lambda_t| <= mu lambda_n), else slip on the cone opposite to u_t. A compliant
+    contact passes W2 with its compliance added to W2[0, 0] and ``separation_n``, the normal velocity from which
+    it takes no impulse (None: target_n, the rigid contact).
     """
-    if b[0] >= target_n:
+    if b[0] >= (target_n if separation_n is None else separation_n):
         return np.zeros(2)  # separating: no impulse
     stick = np.linalg.solve(W2, np.array([target_n - b[0], -b[1]]))
     if stick[0] >= 0.0 and abs(stick[1]) <= mu * stick[0]:
@@ -167,6 +181,8 @@ def solve_contact_impulses(
     mu: float,
     max_sweeps: int,
     tol: float,
+    compliance_n: np.ndarray | None = None,
+    separation_n: np.ndarray | None = None,
 ) -> np.ndarray:
     """Impulses lambda (2 per contact (n, t), then 1 per one-sided stop) by projected Gauss-Seidel.
 
@@ -174,6 +190,8 @@ def solve_contact_impulses(
         W: Delassus matrix J M^-1 J^T of the rows (n, t) per contact, then the stops' rows.
         u_free: the rows' velocities J v_free.
         target_n, target_stop: lower bounds on the contacts' normal and the stops' row velocities.
+        compliance_n, separation_n: per contact, a compliant ground's eps [m/(N s^2)] and no-impulse velocity
+            [m/s] (None: rigid contacts).
     """
     lam = np.zeros(len(u_free))
     for _ in range(max_sweeps):
@@ -181,7 +199,12 @@ def solve_contact_impulses(
         for c in range(n_contacts):
             rows = slice(2 * c, 2 * c + 2)
             b = u_free[rows] + W[rows] @ lam - W[rows, rows] @ lam[rows]  # this contact's velocity, own impulse out
-            lam[rows] = planar_coulomb_impulse(W[rows, rows], b, target_n[c], mu)
+            W2 = W[rows, rows].copy()
+            sep = None
+            if compliance_n is not None and separation_n is not None:
+                W2[0, 0] += compliance_n[c]
+                sep = float(separation_n[c])
+            lam[rows] = planar_coulomb_impulse(W2, b, target_n[c], mu, sep)
         for s in range(len(target_stop)):
             r = 2 * n_contacts + s
             u = u_free[r] + W[r] @ lam
@@ -189,6 +212,21 @@ def solve_contact_impulses(
         if np.max(np.abs(lam - lam_before)) <= tol * (1.0 + np.max(np.abs(lam))):
             break
     return lam
+
+
+def _normal_targets(
+    gaps_m: np.ndarray, scalars: StepScalars
+) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """(target, compliance, separation) of the active contacts' normal rows; (target, None, None) on rigid ground."""
+    dt = scalars.dt_s
+    k, c = scalars.ground_stiffness_n_per_m, scalars.ground_damping_ns_per_m
+    if k <= 0.0:
+        depth = np.maximum(-gaps_m - scalars.penetration_slop_m, 0.0)
+        return np.where(gaps_m >= 0.0, -gaps_m / dt, scalars.erp * depth / dt), None, None
+    den = 0.5 * dt * k + c
+    target = -k * gaps_m / den
+    separation = np.where(gaps_m > 0.0, np.minimum(-gaps_m / dt, target), target)
+    return target, np.full(len(gaps_m), 1.0 / (dt * den)), separation
 
 
 def reference_contact_step(
@@ -216,7 +254,7 @@ def reference_contact_step(
     closing = geo.gaps_m + 2.0 * dt * np.minimum(geo.Jn @ v, 0.0)
     active = (geo.gaps_m < scalars.contact_margin_m) | (closing < scalars.contact_margin_m)
     gaps = geo.gaps_m[active]
-    target_n = np.where(gaps >= 0.0, -gaps / dt, scalars.erp * np.maximum(-gaps - scalars.penetration_slop_m, 0.0) / dt)
+    target_n, compliance, separation = _normal_targets(gaps, scalars)
     rows = [r for i in np.flatnonzero(active) for r in (geo.Jn[i], geo.Jt1[i])]
     target_stop = []
     tail_rate = np.zeros(model.nv)
@@ -239,6 +277,8 @@ def reference_contact_step(
         scalars.friction_coefficient,
         scalars.max_solver_sweeps,
         scalars.solver_tolerance,
+        compliance,
+        separation,
     )
     v_next = v_free + Minv @ J.T @ lam
     impulses[active, :2] = lam[: 2 * int(active.sum())].reshape(-1, 2)

@@ -56,6 +56,8 @@ class StepScalars:
         solver_tolerance: PGS convergence tolerance [-].
         clearance_accel_bound_m_per_s2: candidate acceleration bound of the clearance skip, 0 = no skip [m/s^2].
         clearance_tail_accel_bound_rad_per_s2: the tail's acceleration bound of the clearance skip [rad/s^2].
+        ground_stiffness_n_per_m: normal stiffness k of a compliant ground per contact [N/m]; 0 = rigid ground.
+        ground_damping_ns_per_m: normal damping c of the compliant ground per contact [N s/m].
     """
 
     rim_radius_m: float
@@ -75,6 +77,8 @@ class StepScalars:
     solver_tolerance: float
     clearance_accel_bound_m_per_s2: float
     clearance_tail_accel_bound_rad_per_s2: float
+    ground_stiffness_n_per_m: float = 0.0
+    ground_damping_ns_per_m: float = 0.0
 
     def pack(self) -> np.ndarray:
         """The (N_STEP_SCALARS,) float64 array the kernels read."""
@@ -107,7 +111,9 @@ MAX_SOLVER_SWEEPS = 13
 SOLVER_TOLERANCE = 14
 CLEARANCE_ACCEL_BOUND = 15
 CLEARANCE_TAIL_ACCEL_BOUND = 16
-N_STEP_SCALARS = 17
+GROUND_STIFFNESS = 17
+GROUND_DAMPING = 18
+N_STEP_SCALARS = 19
 
 
 @numba.njit(cache=True)
@@ -216,10 +222,13 @@ def contact_geometry(
 
 @numba.njit(cache=True)
 def _local_2d(
-    wnn: float, wnt: float, wtn: float, wtt: float, bn: float, bt: float, target: float, mu: float
+    wnn: float, wnt: float, wtn: float, wtt: float, bn: float, bt: float, target: float, mu: float, sep: float
 ) -> tuple[float, float]:
-    """Exact (lambda_n, lambda_t) of one planar contact given the velocity (bn, bt) without its impulse."""
-    if bn >= target:
+    """Exact (lambda_n, lambda_t) of one planar contact given the velocity (bn, bt) without its impulse.
+
+    No impulse when bn >= sep (the rigid ground: sep = target; a compliant one: the point stays above the ground,
+    see :func:`normal_targets`); wnn includes a compliant contact's compliance."""
+    if bn >= sep:
         return 0.0, 0.0
     rhs_n = target - bn
     if wtt <= 1e-14 or mu <= 0.0:
@@ -275,7 +284,16 @@ def _stacked_rows(
 
 @numba.njit(cache=True)
 def _lateral_contact_impulse(
-    W: np.ndarray, u: np.ndarray, lam: np.ndarray, a: int, bn: float, bt: float, target: float, mu: float
+    W: np.ndarray,
+    u: np.ndarray,
+    lam: np.ndarray,
+    a: int,
+    bn: float,
+    bt: float,
+    target: float,
+    mu: float,
+    eps: float,
+    sep: float,
 ) -> tuple[float, float, float]:
     """3-D contact (rows a, a + 1, a + 2 = n, t1, t2): the exact planar (n, t1) solve with t2's impulse held,
     alternated with t2's own row, the tangential pair projected onto the friction disc."""
@@ -283,7 +301,7 @@ def _lateral_contact_impulse(
     n0, n1, n2 = lam[a], lam[a + 1], lam[a + 2]
     for _ in range(6):
         n0, n1 = _local_2d(
-            W[a, a],
+            W[a, a] + eps,
             W[a, a + 1],
             W[a + 1, a],
             W[a + 1, a + 1],
@@ -291,6 +309,7 @@ def _lateral_contact_impulse(
             bt + W[a + 1, a + 2] * n2,
             target,
             mu,
+            sep,
         )
         n2 = -(bs + W[a + 2, a] * n0 + W[a + 2, a + 1] * n1) / W[a + 2, a + 2]
         norm = math.sqrt(n1 * n1 + n2 * n2)
@@ -339,6 +358,8 @@ def solve_impulses(
     Jt1: np.ndarray,
     Jt2: np.ndarray,
     target_n: np.ndarray,
+    eps_n: np.ndarray,
+    sep_n: np.ndarray,
     mu: float,
     lim_col: np.ndarray,
     lim_sign: np.ndarray,
@@ -354,7 +375,9 @@ def solve_impulses(
     """Contact and stop impulses by projected Gauss-Seidel on the Delassus matrix; v_out = v_free + M^-1 J^T lambda.
 
     Args:
-        act: indices of the active candidates (rows of Jn/Jt1/Jt2, target_n).
+        act: indices of the active candidates (rows of Jn/Jt1/Jt2, target_n, eps_n, sep_n).
+        target_n, eps_n, sep_n: per candidate, the normal row's bound u_n + eps_n lambda_n >= target_n, its
+            compliance eps_n [m/(N s^2)] (0: rigid) and the velocity at or above which it takes no impulse.
         lim_col, lim_sign, lim_target, lim_lo, lim_hi: joint-space rows sign * e_col with sign * v >= target
             (one-sided stop: lo = 0, hi = inf; a bilateral lock: lo = -inf, hi = inf).
         lam_c: (len(act), 3) impulses (n, t1, t2) [N s]; lam_l: stop impulses [N m s].
@@ -385,11 +408,14 @@ def solve_impulses(
             bn = u[a] - W[a, a] * lam[a] - W[a, a + 1] * lam[a + 1] - W[a, a + 2] * lam[a + 2]
             bt = u[a + 1] - W[a + 1, a] * lam[a] - W[a + 1, a + 1] * lam[a + 1] - W[a + 1, a + 2] * lam[a + 2]
             old0, old1, old2 = lam[a], lam[a + 1], lam[a + 2]
+            i = act[c]
             if W[a + 2, a + 2] <= 1e-12 * (W[a, a] + 1e-300):  # planar: no lateral row
-                n0, n1 = _local_2d(W[a, a], W[a, a + 1], W[a + 1, a], W[a + 1, a + 1], bn, bt, target_n[act[c]], mu)
+                n0, n1 = _local_2d(
+                    W[a, a] + eps_n[i], W[a, a + 1], W[a + 1, a], W[a + 1, a + 1], bn, bt, target_n[i], mu, sep_n[i]
+                )
                 n2 = 0.0
             else:
-                n0, n1, n2 = _lateral_contact_impulse(W, u, lam, a, bn, bt, target_n[act[c]], mu)
+                n0, n1, n2 = _lateral_contact_impulse(W, u, lam, a, bn, bt, target_n[i], mu, eps_n[i], sep_n[i])
             d0, d1, d2 = n0 - old0, n1 - old1, n2 - old2
             if d0 != 0.0 or d1 != 0.0 or d2 != 0.0:
                 for r in range(m):
@@ -500,6 +526,40 @@ def _time_to_close(gap: float, speed: float, accel: float) -> float:
 
 
 @numba.njit(cache=True)
+def normal_targets(
+    gaps: np.ndarray, act: np.ndarray, P: np.ndarray, target: np.ndarray, eps: np.ndarray, sep: np.ndarray
+) -> None:
+    """Each active candidate's normal row: u_n + eps lambda_n >= target, no impulse while u_n >= sep.
+
+    Rigid ground (P[GROUND_STIFFNESS] = 0): eps = 0, sep = target = -gap / dt for an open gap (speculative
+    contact), erp * depth / dt beyond the slop to push out a penetration. Compliant ground (stiffness k, damping c
+    per contact): the impulse is the spring-damper's lambda = dt (k (delta + delta+) / 2 + c delta_dot+), the
+    spring at the step's middle (trapezoidal: no numerical damping of the bounce) and the damper at its end, with
+    the penetrations delta = -gap and delta+ = delta - dt u_n; this gives eps = 1 / (dt (dt k / 2 + c)) and
+    target = -k gap / (dt k / 2 + c) (implicit, stable at any k); for an open gap sep = min(-gap / dt, target)
+    (a point that stays above the ground over the step takes no impulse), else sep = target.
+    """
+    dt = P[DT_S]
+    inv_dt = 1.0 / dt
+    k = P[GROUND_STIFFNESS]
+    for c in range(act.shape[0]):
+        i = act[c]
+        g = gaps[i]
+        if k > 0.0:
+            den = 0.5 * dt * k + P[GROUND_DAMPING]
+            target[i] = -k * g / den
+            eps[i] = 1.0 / (dt * den)
+            sep[i] = min(-g * inv_dt, target[i]) if g > 0.0 else target[i]
+        else:
+            if g >= 0.0:
+                target[i] = -g * inv_dt
+            else:
+                target[i] = P[ERP] * max(-g - P[PENETRATION_SLOP_M], 0.0) * inv_dt
+            eps[i] = 0.0
+            sep[i] = target[i]
+
+
+@numba.njit(cache=True)
 def contact_step(
     Minv: np.ndarray,
     q: np.ndarray,
@@ -539,16 +599,10 @@ def contact_step(
         act = act_all[:nact]
         inv_dt = 1.0 / dt
         erp = P[ERP]
-        # lower bounds on the rows' velocities: -gap / dt for an open gap (speculative contact), erp * depth / dt
-        # beyond the slop to push out a penetration; the same for the tail stops' one-sided joint rows
         target = np.zeros(ncand)
-        for c in range(nact):
-            i = act[c]
-            g = geom[i, 6]
-            if g >= 0.0:
-                target[i] = -g * inv_dt
-            else:
-                target[i] = erp * max(-g - P[PENETRATION_SLOP_M], 0.0) * inv_dt
+        eps = np.zeros(ncand)
+        sep = np.zeros(ncand)
+        normal_targets(geom[:, 6], act, P, target, eps, sep)
         lim_col = np.empty(nl, dtype=np.int64)
         lim_sign = np.empty(nl)
         lim_target = np.empty(nl)
@@ -574,6 +628,8 @@ def contact_step(
             rows[1],
             rows[2],
             target,
+            eps,
+            sep,
             P[FRICTION_COEFFICIENT],
             lim_col,
             lim_sign,
@@ -660,6 +716,7 @@ __all__ = [
     "anchor_abscissae",
     "contact_geometry",
     "solve_impulses",
+    "normal_targets",
     "select_active",
     "step_geometry",
     "contact_step",

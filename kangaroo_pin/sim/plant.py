@@ -85,6 +85,12 @@ class PlantConfig:
             for as many steps as no candidate could close its gap even accelerating towards the ground at this
             bound (100 g; the leg tips reach ~200 m/s^2 under full drive torque) [m/s^2]; 0 disables the skip.
         clearance_tail_accel_bound_rad_per_s2: the same bound for the tail approaching a stop [rad/s^2].
+        ground_sinkage_m: 0 (default) = rigid ground; > 0 = a compliant ground (grass, a mat) that yields this much
+            under the whole robot's weight standing on its two legs (0-0.05 m): each contact gets the normal
+            stiffness k = M g / (2 sinkage), M the plant model's total mass (see :func:`ground_stiffness_n_per_m`).
+        ground_damping_ratio: the compliant ground's damping as the ratio zeta of the robot's mass on the two
+            legs' ground springs (0-2; 0.5: a drop's coefficient of restitution about 0.16); each contact's
+            damping c = zeta sqrt(2 k M).
     """
 
     dt_s: float = 0.0005
@@ -105,10 +111,14 @@ class PlantConfig:
     solver_tolerance: float = 1e-10
     clearance_accel_bound_m_per_s2: float = 1000.0
     clearance_tail_accel_bound_rad_per_s2: float = 5000.0
+    ground_sinkage_m: float = 0.0
+    ground_damping_ratio: float = 0.5
 
     def __post_init__(self) -> None:
         check_range("dt_s", self.dt_s, 0.0, 0.01, "s", low_open=True)
         check_range("friction_coefficient", self.friction_coefficient, 0.0, 10.0)
+        check_range("ground_sinkage_m", self.ground_sinkage_m, 0.0, 0.05, "m")
+        check_range("ground_damping_ratio", self.ground_damping_ratio, 0.0, 2.0)
         check_range("contact_margin_m", self.contact_margin_m, 0.0, 0.1, "m")
         check_range("erp", self.erp, 0.0, 1.0)
         if self.rim not in ("arc", "full-circle"):
@@ -151,6 +161,25 @@ class TruthSample:
     work_drives_j: float
     work_damping_j: float
     com_m: np.ndarray
+
+
+def ground_stiffness_n_per_m(model: pin.Model, cfg: PlantConfig) -> float:
+    """Normal stiffness of the compliant ground per contact, k = M g / (2 sinkage) [N/m] (0: rigid ground).
+
+    M is the model's total mass (``pin.computeTotalMass``) and g its gravity: the robot standing still on its two
+    legs sinks ``cfg.ground_sinkage_m``.
+    """
+    if cfg.ground_sinkage_m <= 0.0:
+        return 0.0
+    weight = pin.computeTotalMass(model) * float(np.linalg.norm(model.gravity.linear))
+    return weight / (2.0 * cfg.ground_sinkage_m)
+
+
+def ground_damping_ns_per_m(model: pin.Model, cfg: PlantConfig) -> float:
+    """Normal damping of the compliant ground per contact, c = zeta sqrt(2 k M) [N s/m] (0: rigid ground): the
+    robot's mass M on the two contacts' springs 2 k has the damping ratio ``cfg.ground_damping_ratio``."""
+    k = ground_stiffness_n_per_m(model, cfg)
+    return cfg.ground_damping_ratio * math.sqrt(2.0 * k * pin.computeTotalMass(model)) if k > 0.0 else 0.0
 
 
 class PlantDiverged(SimulationError):
@@ -301,6 +330,7 @@ class Plant:
 
     def _step_scalars_of(self, cfg: PlantConfig) -> StepScalars:
         flat = self.terrain.is_flat  # the clearance skip is for flat ground only
+        k, c = ground_stiffness_n_per_m(self.model, cfg), ground_damping_ns_per_m(self.model, cfg)
         return StepScalars(
             rim_radius_m=self._r,
             psi_lo_rad=self.candidates.psi_lo_rad,
@@ -319,6 +349,8 @@ class Plant:
             solver_tolerance=cfg.solver_tolerance,
             clearance_accel_bound_m_per_s2=cfg.clearance_accel_bound_m_per_s2 if flat else 0.0,
             clearance_tail_accel_bound_rad_per_s2=cfg.clearance_tail_accel_bound_rad_per_s2 if flat else 0.0,
+            ground_stiffness_n_per_m=k,
+            ground_damping_ns_per_m=c,
         )
 
     def _init_state_and_buffers(self) -> None:
@@ -615,7 +647,7 @@ class Plant:
             )
         k = int(np.argmax(np.abs(vn)))
         i = int(np.argmin(self.gaps))
-        if self.gaps[i] < -0.01:
+        if self.gaps[i] < -0.01 - 3.0 * self.config.ground_sinkage_m:
             return (
                 f"runaway: |{self._rate_names[k]}| = {abs(float(vn[k])):.4g} with {CANDIDATE_NAMES[i]} "
                 f"{-float(self.gaps[i]):.3g} m below the ground (a contact pushed through or missed: was the "
@@ -690,4 +722,13 @@ class Plant:
         return np.array(pin.centerOfMass(self.model, self.data, self.q, False))
 
 
-__all__ = ["Plant", "PlantConfig", "PlantDiverged", "TruthSample", "CANDIDATE_NAMES", "PITCH_LOCK_ARMATURE_KG_M2"]
+__all__ = [
+    "Plant",
+    "PlantConfig",
+    "PlantDiverged",
+    "TruthSample",
+    "CANDIDATE_NAMES",
+    "PITCH_LOCK_ARMATURE_KG_M2",
+    "ground_stiffness_n_per_m",
+    "ground_damping_ns_per_m",
+]

@@ -154,8 +154,10 @@ def sinusoidal_ground(amplitude_m: float, wavelength_m: float, phase_rad: float 
 
 @dataclass(frozen=True)
 class SumOfSinesGround(Terrain):
-    """Uneven ground h(x) = a sum_i (sin(k_i x + phi_i) - sin(phi_i)) r(x), with a ramp r(x) = clip(x - x0, 0, L) / L
-    that makes the ground flat and at height 0 behind ``x0`` [m], so a robot placed there lands on level ground.
+    """Uneven ground h(x) = a sum_i (sin(k_i x + phi_i) - sin(phi_i)) r(x) + tan(theta) R(x), with a ramp
+    r(x) = clip(x - x0, 0, L) / L that makes the ground flat and at height 0 behind ``x0`` [m], so a robot placed
+    there lands on level ground, and an incline theta whose slope ramps in the same way (R(x) = integral of r: the
+    slope grows from 0 at x0 to tan(theta) at x0 + L, a smooth start without a kink).
 
     Heights and analytic slopes, scalar (``math``) for the plant's single queries (the IR rays, ~140 a tick) and
     vectorised (numpy) for its per-step batch; the same formula as a plain callable in a
@@ -166,6 +168,7 @@ class SumOfSinesGround(Terrain):
         wavenumbers_per_m: k_i = 2 pi / wavelength_i [1/m].
         phases_rad: phi_i [rad].
         ramp_start_m: x0 [m]; ramp_length_m: L [m].
+        slope_rad: theta, the ground's incline beyond the ramp [rad] (positive: uphill forwards; |theta| < 30 deg).
     """
 
     amplitude_m: float
@@ -173,6 +176,7 @@ class SumOfSinesGround(Terrain):
     phases_rad: tuple[float, ...]
     ramp_start_m: float = -0.2
     ramp_length_m: float = 1.0
+    slope_rad: float = 0.0
 
     def __post_init__(self) -> None:
         if len(self.wavenumbers_per_m) != len(self.phases_rad) or not self.wavenumbers_per_m:
@@ -182,6 +186,20 @@ class SumOfSinesGround(Terrain):
             )
         if self.ramp_length_m <= 0:
             raise ParameterError(f"ramp_length_m = {self.ramp_length_m} must be > 0")
+        if not abs(self.slope_rad) < math.radians(30.0):
+            raise ParameterError(f"slope_rad = {self.slope_rad} rad must lie within +-30 deg (+-0.5236 rad)")
+
+    def _incline(self, x: float) -> tuple[float, float]:
+        """(height [m], slope [-]) of the incline tan(theta) R(x) at x."""
+        if self.slope_rad == 0.0:
+            return 0.0, 0.0
+        s, length = math.tan(self.slope_rad), self.ramp_length_m
+        u = (x - self.ramp_start_m) / length
+        if u <= 0.0:
+            return 0.0, 0.0
+        if u >= 1.0:
+            return s * length * (u - 0.5), s
+        return s * length * 0.5 * u * u, s * u
 
     def _ramp(self, x: float) -> tuple[float, float]:
         u = (x - self.ramp_start_m) / self.ramp_length_m
@@ -198,6 +216,8 @@ class SumOfSinesGround(Terrain):
         w = 0.0
         for k, p in zip(self.wavenumbers_per_m, self.phases_rad):
             w += math.sin(k * x_m + p) - math.sin(p)
+        if self.slope_rad != 0.0:
+            return self.amplitude_m * w * r + self._incline(x_m)[0]
         return self.amplitude_m * w * r
 
     def slope(self, x_m: float) -> float:
@@ -207,6 +227,8 @@ class SumOfSinesGround(Terrain):
         s = a * sum(k * math.cos(k * x_m + p) for k, p in zip(ks, ps)) * r
         if dr:
             s += a * sum(math.sin(k * x_m + p) - math.sin(p) for k, p in zip(ks, ps)) * dr
+        if self.slope_rad != 0.0:
+            s += self._incline(x_m)[1]
         return s
 
     def height_and_slope(self, x_m: np.ndarray, h_out: np.ndarray, s_out: np.ndarray) -> None:
@@ -220,6 +242,10 @@ class SumOfSinesGround(Terrain):
         wave = self.amplitude_m * np.sum(np.sin(arg) - np.sin(p), axis=-1)
         h_out[:] = wave * r
         s_out[:] = self.amplitude_m * np.sum(k * np.cos(arg), axis=-1) * r + wave * dr
+        if self.slope_rad != 0.0:
+            tan, length = math.tan(self.slope_rad), self.ramp_length_m
+            h_out += tan * length * np.where(u >= 1.0, u - 0.5, 0.5 * r * r)
+            s_out += tan * r
 
 
 __all__ = ["Terrain", "FlatGround", "HeightProfile", "SumOfSinesGround", "slope_ground", "sinusoidal_ground"]
