@@ -122,10 +122,11 @@ def tail_mass_properties(params: RobotParams) -> MassProperties:
 
 
 def body_mass_properties(params: RobotParams) -> MassProperties:
+    """The body as a uniform box's inertia about its COM, the COM at the box's centre (r_b_m, 0, 0) moved by
+    ``body_com_offset_x_m`` / ``body_com_offset_z_m`` (0 on the shipped robot) [kg, m, kg m^2]."""
     size = (params.body_length_m, params.body_width_m, params.body_height_m)
-    return MassProperties(
-        params.body_mass_kg, np.array([params.r_b_m, 0.0, 0.0]), box_inertia(params.body_mass_kg, size)
-    )
+    com = np.array([params.r_b_m + params.body_com_offset_x_m, 0.0, params.body_com_offset_z_m])
+    return MassProperties(params.body_mass_kg, com, box_inertia(params.body_mass_kg, size))
 
 
 def tail_pivot_in_body(params: RobotParams) -> np.ndarray:

@@ -15,28 +15,90 @@ from kangaroo_pin.config_io import from_dict
 from kangaroo_pin.control.controller import ControllerConfig
 from kangaroo_pin.errors import check_range
 
-__all__ = ["ExperimentConfig", "PlantSetup", "Disturbances", "experiment_config_from_log_dict"]
+__all__ = ["ExperimentConfig", "PlantSetup", "Disturbances", "PLANT_SETUP_RANGES", "experiment_config_from_log_dict"]
 
 
 @dataclass(frozen=True)
 class PlantSetup:
-    """The simulated robot and ground as they differ from what the controller believes.
+    """The simulated robot and ground as they differ from what the controller believes (the controller always
+    keeps the shipped model; the defaults are that model on rigid, flat ground).
+
+    The ranges below are what each field accepts; the randomized plant (:mod:`kangaroo_pin.experiment.randomize`,
+    ``ExperimentConfig.randomize``) draws within narrower ones (docs/sim.md, "The randomized plant").
 
     Attributes:
         body_mass_scale: plant body mass / the controller's (0.5-1.5).
+        body_com_offset_x_m, body_com_offset_z_m: the body's COM moved along body x (forwards) / z (up) [m]
+            (+-0.05; through RobotParams and the URDF).
         leg_stiffness_scale: plant leg spring stiffness / the controller's (0.5-1.5).
+        spring_damping_scale: plant leg spring damping / the model's 0.01 N m s/rad (0-10).
+        tail_mass_scale: plant tail mass / the controller's (0.5-1.5).
+        motor_resistance_scale: the three drives' terminal resistance / the datasheet's (0.5-1.5).
+        motor_torque_constant_scale: the three drives' torque (and back-EMF) constant / the datasheet's (0.5-1.5).
+        gear_efficiency: the three gearheads' efficiency (0.3-1; the datasheet's 0.70).
+        friction_coefficient: Coulomb mu between the robot and the ground (0.1-2; 0.8).
         terrain_amplitude_m: uneven ground, a sum of three sines whose peak-to-peak stays within twice this [m]
             (0: flat; at most 0.05).
+        terrain_slope_rad: the ground's incline [rad] (+-0.1745, i.e. +-10 deg; positive uphill), ramped in from
+            0.2 m behind the start over 1 m, with the sines.
+        ground_sinkage_m: a compliant ground that yields this under the robot's weight on its two legs [m]
+            (0: rigid; at most 0.05).
+        ground_damping_ratio: that ground's damping ratio (0-2; 0.5).
+        imu_misalignment_rad: the IMU mounted pitched by this about body y [rad] (+-0.0873, i.e. +-5 deg).
+        ir_front_offset_x_m, ir_front_offset_z_m, ir_rear_offset_x_m, ir_rear_offset_z_m: each IR sensor
+            mounted this far off its nominal place, along body x / z [m] (+-0.02).
+        sensor_latency_s: extra latency of the IMU and IR readings [s] (0-0.02; resolved to the 0.5 ms step).
     """
 
     body_mass_scale: float = 1.0
+    body_com_offset_x_m: float = 0.0
+    body_com_offset_z_m: float = 0.0
     leg_stiffness_scale: float = 1.0
+    spring_damping_scale: float = 1.0
+    tail_mass_scale: float = 1.0
+    motor_resistance_scale: float = 1.0
+    motor_torque_constant_scale: float = 1.0
+    gear_efficiency: float = 0.70
+    friction_coefficient: float = 0.8
     terrain_amplitude_m: float = 0.0
+    terrain_slope_rad: float = 0.0
+    ground_sinkage_m: float = 0.0
+    ground_damping_ratio: float = 0.5
+    imu_misalignment_rad: float = 0.0
+    ir_front_offset_x_m: float = 0.0
+    ir_front_offset_z_m: float = 0.0
+    ir_rear_offset_x_m: float = 0.0
+    ir_rear_offset_z_m: float = 0.0
+    sensor_latency_s: float = 0.0
 
     def __post_init__(self) -> None:
-        check_range("body_mass_scale", self.body_mass_scale, 0.5, 1.5)
-        check_range("leg_stiffness_scale", self.leg_stiffness_scale, 0.5, 1.5)
-        check_range("terrain_amplitude_m", self.terrain_amplitude_m, 0.0, 0.05, "m")
+        for name, lo, hi, unit in PLANT_SETUP_RANGES:
+            check_range(name, getattr(self, name), lo, hi, unit)
+
+
+PLANT_SETUP_RANGES: tuple[tuple[str, float, float, str], ...] = (
+    ("body_mass_scale", 0.5, 1.5, ""),
+    ("body_com_offset_x_m", -0.05, 0.05, "m"),
+    ("body_com_offset_z_m", -0.05, 0.05, "m"),
+    ("leg_stiffness_scale", 0.5, 1.5, ""),
+    ("spring_damping_scale", 0.0, 10.0, ""),
+    ("tail_mass_scale", 0.5, 1.5, ""),
+    ("motor_resistance_scale", 0.5, 1.5, ""),
+    ("motor_torque_constant_scale", 0.5, 1.5, ""),
+    ("gear_efficiency", 0.3, 1.0, ""),
+    ("friction_coefficient", 0.1, 2.0, ""),
+    ("terrain_amplitude_m", 0.0, 0.05, "m"),
+    ("terrain_slope_rad", -math.radians(10.0), math.radians(10.0), "rad"),
+    ("ground_sinkage_m", 0.0, 0.05, "m"),
+    ("ground_damping_ratio", 0.0, 2.0, ""),
+    ("imu_misalignment_rad", -math.radians(5.0), math.radians(5.0), "rad"),
+    ("ir_front_offset_x_m", -0.02, 0.02, "m"),
+    ("ir_front_offset_z_m", -0.02, 0.02, "m"),
+    ("ir_rear_offset_x_m", -0.02, 0.02, "m"),
+    ("ir_rear_offset_z_m", -0.02, 0.02, "m"),
+    ("sensor_latency_s", 0.0, 0.02, "s"),
+)
+"""(field, lowest, highest, unit) of every PlantSetup field: what the config accepts."""
 
 
 @dataclass(frozen=True)
@@ -71,6 +133,9 @@ class ExperimentConfig:
             same condition, 50 ms before touchdown.
         plant: the plant's differences from the controller's model, and the ground.
         disturbances: pushes and sensor faults.
+        randomize: replace ``plant`` and ``disturbances`` by a randomized plant drawn from ``seed``
+            (:func:`kangaroo_pin.experiment.randomize.randomized_config`; the run's log stores the draw as its
+            ``plant`` and ``disturbances``).
     """
 
     strides: int = 20
@@ -80,6 +145,7 @@ class ExperimentConfig:
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     plant: PlantSetup = field(default_factory=PlantSetup)
     disturbances: Disturbances = field(default_factory=Disturbances)
+    randomize: bool = False
 
     def __post_init__(self) -> None:
         check_range("strides", self.strides, 1, 100000)

@@ -17,10 +17,13 @@ import numpy as np
 
 from kangaroo_pin.control.controller import Controller
 from kangaroo_pin.experiment.config import Disturbances, ExperimentConfig, PlantSetup
+from kangaroo_pin.experiment.randomize import randomized_config
 from kangaroo_pin.model import KangarooModel, load_robot
 from kangaroo_pin.params import RobotParams
-from kangaroo_pin.sim.backend_sim import SimBackend, SimConfig, default_sensor_config
+from kangaroo_pin.robot.drives import MotorParams
+from kangaroo_pin.sim.backend_sim import SensorMounting, SimBackend, SimConfig, default_sensor_config
 from kangaroo_pin.sim.initial import TouchdownCondition
+from kangaroo_pin.sim.plant import PlantConfig
 from kangaroo_pin.sim.sensors import FaultConfig, SensorSuiteConfig
 from kangaroo_pin.sim.terrain import FlatGround, SumOfSinesGround, Terrain
 from kangaroo_pin.sim.truth import TruthBackend
@@ -31,6 +34,9 @@ __all__ = [
     "PushSchedule",
     "build_experiment",
     "plant_robot",
+    "plant_params",
+    "plant_config",
+    "sensor_mounting",
     "terrain",
     "sensor_config",
     "BackendFactory",
@@ -44,24 +50,78 @@ BackendFactory = Callable[..., TruthBackend]
 """``factory(sim_config, robot=..., terrain=...) -> backend``: SimBackend's signature (tests pass a subclass)."""
 
 
-def plant_robot(plant: PlantSetup) -> KangarooModel:
-    """The plant's robot: the shipped one, or one whose body mass / leg stiffness differ from the controller's."""
-    if plant.body_mass_scale == 1.0 and plant.leg_stiffness_scale == 1.0:
-        return load_robot()
+def plant_params(plant: PlantSetup) -> RobotParams:
+    """The plant robot's parameters: the shipped RobotParams with the setup's masses, body COM and springs."""
     base = RobotParams()
-    p = RobotParams(
+    return replace(
+        base,
         body_mass_kg=base.body_mass_kg * plant.body_mass_scale,
+        body_com_offset_x_m=plant.body_com_offset_x_m,
+        body_com_offset_z_m=plant.body_com_offset_z_m,
         spring_stiffness_nm_per_rad=base.spring_stiffness_nm_per_rad * plant.leg_stiffness_scale,
+        spring_damping_nms_per_rad=base.spring_damping_nms_per_rad * plant.spring_damping_scale,
+        tail_mass_kg=base.tail_mass_kg * plant.tail_mass_scale,
     )
+
+
+def plant_robot(plant: PlantSetup) -> KangarooModel:
+    """The plant's robot: the shipped one, or one built (URDF and Pinocchio model) from :func:`plant_params`."""
+    p = plant_params(plant)
+    if p == RobotParams():
+        return load_robot()
     path = Path(tempfile.mkdtemp(prefix="kangaroo_plant_")) / "plant.urdf"
     return load_robot(urdf_path=write_urdf(path, p), params=p)
 
 
+def _drive(motor: MotorParams, plant: PlantSetup) -> MotorParams:
+    if (plant.motor_resistance_scale, plant.motor_torque_constant_scale, plant.gear_efficiency) == (
+        1.0,
+        1.0,
+        motor.gear_efficiency,
+    ):
+        return motor
+    return replace(
+        motor,
+        terminal_resistance_ohm=motor.terminal_resistance_ohm * plant.motor_resistance_scale,
+        torque_constant_nm_per_a=motor.torque_constant_nm_per_a * plant.motor_torque_constant_scale,
+        gear_efficiency=plant.gear_efficiency,
+    )
+
+
+def plant_config(plant: PlantSetup) -> PlantConfig:
+    """The plant's physics settings: the drives (resistance, torque constant, gear efficiency), the friction and
+    the compliant ground of the setup; the rest at PlantConfig's defaults."""
+    base = PlantConfig()
+    return replace(
+        base,
+        friction_coefficient=plant.friction_coefficient,
+        ground_sinkage_m=plant.ground_sinkage_m,
+        ground_damping_ratio=plant.ground_damping_ratio,
+        hip_motor=_drive(base.hip_motor, plant),
+        tail_motor=_drive(base.tail_motor, plant),
+    )
+
+
+def sensor_mounting(plant: PlantSetup) -> SensorMounting:
+    """The sensors' mounting errors and extra latency of the setup (none by default)."""
+    offsets = tuple(
+        (name, dx, dz)
+        for name, dx, dz in (
+            ("ir_front", plant.ir_front_offset_x_m, plant.ir_front_offset_z_m),
+            ("ir_rear", plant.ir_rear_offset_x_m, plant.ir_rear_offset_z_m),
+        )
+        if dx != 0.0 or dz != 0.0
+    )
+    return SensorMounting(
+        imu_pitch_misalignment_rad=plant.imu_misalignment_rad, ir_offsets_m=offsets, latency_s=plant.sensor_latency_s
+    )
+
+
 def terrain(plant: PlantSetup, seed: int) -> Terrain:
     """Flat ground, or three sines (:data:`TERRAIN_WAVELENGTHS_M`, random phases from ``seed``) whose peak-to-peak
-    stays within twice ``terrain_amplitude_m``, ramped in from 0.2 m behind the start (the robot lands on level
-    ground)."""
-    if plant.terrain_amplitude_m <= 0:
+    stays within twice ``terrain_amplitude_m``, and the incline ``terrain_slope_rad``, both ramped in from 0.2 m
+    behind the start (the robot lands on level ground)."""
+    if plant.terrain_amplitude_m <= 0 and plant.terrain_slope_rad == 0.0:
         return FlatGround()
     rng = np.random.default_rng(seed + 1000)
     k = 2 * np.pi / np.array(TERRAIN_WAVELENGTHS_M)  # wavenumbers [rad/m]
@@ -72,6 +132,7 @@ def terrain(plant: PlantSetup, seed: int) -> Terrain:
         tuple(float(x) for x in ph),
         ramp_start_m=-0.2,
         ramp_length_m=1.0,
+        slope_rad=plant.terrain_slope_rad,
     )
 
 
@@ -132,15 +193,20 @@ class Experiment:
 def build_experiment(config: ExperimentConfig, backend_factory: BackendFactory | None = None) -> Experiment:
     """Build the controller (first: an unplayable condition raises ControlError), the plant and the backend.
 
-    The plant starts at the controller's commanded touchdown condition (speed, alpha, beta), 50 ms before
-    touchdown.
+    With ``config.randomize`` the plant and disturbances are first replaced by the seed's draw; the returned
+    ``Experiment.config`` holds the draw (the runner logs it). The plant starts at the controller's commanded
+    touchdown condition (speed, alpha, beta), 50 ms before touchdown.
     """
+    if config.randomize:
+        config = randomized_config(config)
     c = config.controller
     ctl = Controller(c)
     sim_cfg = SimConfig(
+        plant=plant_config(config.plant),
         sensors=sensor_config(config.disturbances),
         keep_truth_log=False,
         initial=TouchdownCondition(speed_m_per_s=c.speed_m_per_s, alpha_rad=c.alpha_rad, beta_rad=c.beta_rad),
+        mounting=sensor_mounting(config.plant),
     )
     factory = backend_factory or SimBackend
     backend = factory(sim_cfg, robot=plant_robot(config.plant), terrain=terrain(config.plant, config.seed))

@@ -18,6 +18,12 @@ quantities (:class:`~kangaroo_pin.sim.sensor_truth.SensorTruth`) from Pinocchio 
 * IR ranges: distance along each IR frame's +x axis (the beam) to the terrain, ``inf`` beyond ``ir_max_range_m``;
 * joint angles of hip_left, hip_right, tail.
 
+Sensor mounting (:class:`SensorMounting`, ``SimConfig.mounting``; the shipped robot's: none of it): an IMU
+mounted pitched by an angle reads its rates and specific force in its own rotated axes; an IR sensor mounted off
+its place casts its beam from there; an extra latency hands the sensor suite the IMU's and the IR beams' true
+quantities of that long ago (to the physics step: captured at the step that long before the tick's end; the
+encoders' angles and the sample's time stay current). The controller is not told: it keeps the nominal geometry.
+
 Truth (:mod:`kangaroo_pin.sim.truth`): :meth:`SimBackend.truth_state` every tick (time, base pose and velocity,
 contact flags per named candidate), :meth:`SimBackend.truth_detail` on request (COM, contact points, energy),
 ``truth`` for the full :class:`~kangaroo_pin.sim.plant.TruthSample` (drive currents, contact forces, ...). A runner
@@ -31,6 +37,7 @@ sample up to the last good tick and further steps raise until the next reset.
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -44,7 +51,7 @@ from kangaroo_pin.robot.conventions import ACTUATED_JOINTS
 from kangaroo_pin.robot.samples import MotorCommand, SensorSample
 from kangaroo_pin.robot.sensor_specs import EncoderConfig
 from kangaroo_pin.sim.initial import InitialCondition, TouchdownCondition
-from kangaroo_pin.sim.plant import CANDIDATE_NAMES, Plant, PlantConfig, PlantDiverged, TruthSample
+from kangaroo_pin.sim.plant import CANDIDATE_NAMES, ROOT_JOINT_ID, Plant, PlantConfig, PlantDiverged, TruthSample
 from kangaroo_pin.sim.sensor_truth import SensorTruth
 from kangaroo_pin.sim.sensors import SensorSuite, SensorSuiteConfig
 from kangaroo_pin.sim.terrain import FlatGround, Terrain
@@ -69,6 +76,34 @@ def default_sensor_config() -> SensorSuiteConfig:
 
 
 @dataclass(frozen=True)
+class SensorMounting:
+    """How the sensors sit on the simulated robot, off the model's nominal (SI units; defaults: as the model).
+
+    Attributes:
+        imu_pitch_misalignment_rad: the IMU's axes rotated about its y axis by this [rad] (|.| <= 0.2).
+        ir_offsets_m: per IR frame name, its origin moved by (dx, dz) in body axes [m] (|.| <= 0.05 each).
+        latency_s: extra latency of the IMU and IR readings [s] (0-0.05; rounded to the physics step).
+    """
+
+    imu_pitch_misalignment_rad: float = 0.0
+    ir_offsets_m: tuple[tuple[str, float, float], ...] = ()
+    latency_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        check_range("imu_pitch_misalignment_rad", self.imu_pitch_misalignment_rad, -0.2, 0.2, "rad")
+        check_range("latency_s", self.latency_s, 0.0, 0.05, "s")
+        for name, dx, dz in self.ir_offsets_m:
+            if name not in IR_FRAMES:
+                raise ParameterError(f"ir_offsets_m names {name!r}; the IR frames are {', '.join(IR_FRAMES)}")
+            check_range(f"ir_offsets_m[{name}].dx", dx, -0.05, 0.05, "m")
+            check_range(f"ir_offsets_m[{name}].dz", dz, -0.05, 0.05, "m")
+
+    @property
+    def is_nominal(self) -> bool:
+        return self.imu_pitch_misalignment_rad == 0.0 and self.latency_s == 0.0 and not self.ir_offsets_m
+
+
+@dataclass(frozen=True)
 class SimConfig:
     """Settings of a simulated episode.
 
@@ -80,6 +115,7 @@ class SimConfig:
         ir_max_range_m: an IR beam that meets no ground within this is ``inf`` [m].
         keep_truth_log: append a TruthSample per tick to ``truth_log`` (about 50 us per tick; without a log or a
             callback the truth is only computed when ``SimBackend.truth`` is read).
+        mounting: the sensors' mounting errors and extra latency (default none).
     """
 
     plant: PlantConfig = field(default_factory=PlantConfig)
@@ -88,6 +124,7 @@ class SimConfig:
     initial: InitialCondition = field(default_factory=TouchdownCondition)
     ir_max_range_m: float = 2.0
     keep_truth_log: bool = True
+    mounting: SensorMounting = field(default_factory=SensorMounting)
 
     def __post_init__(self) -> None:
         check_range("control_period_s", self.control_period_s, 0.0, 1.0, "s", low_open=True)
@@ -143,6 +180,19 @@ class SimBackend:
         self._q_act = [self.robot.q_index(j) for j in ACTUATED_JOINTS]
         g = np.array(m.gravity.linear)
         self._gravity = g
+        self._init_mounting(self.config.mounting)
+
+    def _init_mounting(self, mounting: SensorMounting) -> None:
+        """The mounting's rotation of the IMU axes, IR offsets (body axes) and latency in physics steps."""
+        a = mounting.imu_pitch_misalignment_rad
+        c, s = math.cos(a), math.sin(a)
+        self._imu_mount_rotation = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])  # sensor axes in imu frame
+        self._misaligned = a != 0.0
+        offsets = {name: np.array([dx, 0.0, dz]) for name, dx, dz in mounting.ir_offsets_m}
+        self._ir_offsets_body = [offsets.get(name) for name in IR_FRAMES]
+        self._latency_steps = int(round(mounting.latency_s / self.config.plant.dt_s))
+        self._steps = 0
+        self._captures: deque[tuple[int, tuple[np.ndarray, np.ndarray, dict[str, float]]]] = deque()
 
     @property
     def plant(self) -> Plant:
@@ -166,6 +216,10 @@ class SimBackend:
         self.truth_log = []
         _, v_imu, _ = self._plant.frame_velocity("imu")
         self._v_imu_prev = v_imu
+        self._steps = 0
+        self._captures.clear()
+        if self._latency_steps:
+            self._captures.append((0, self._imu_and_ir()))
         return self._sense()
 
     def step(self, command: MotorCommand) -> SensorSample:
@@ -182,8 +236,11 @@ class SimBackend:
         plant = self._plant
         plant.set_voltages(volts)
         try:
-            for _ in range(self._substeps):
-                plant.step()
+            if self._latency_steps:
+                self._steps_capturing()
+            else:
+                for _ in range(self._substeps):
+                    plant.step()
         except PlantDiverged as exc:
             self._failed = exc
             raise
@@ -196,9 +253,20 @@ class SimBackend:
         if self._closed:
             raise SimulationError("the SimBackend is closed")
 
+    def _steps_capturing(self) -> None:
+        """One control period of physics steps, capturing the IMU and IR quantities at the steps that a tick's
+        reading, ``latency`` steps before its end, will want."""
+        plant, n, lat = self._plant, self._substeps, self._latency_steps
+        for _ in range(n):
+            plant.step()
+            self._steps += 1
+            if (self._steps + lat) % n == 0:
+                self._captures.append((self._steps, self._imu_and_ir()))
+
     # ------------------------------------------------------------------ sensors and truth
-    def compute_sensor_truth(self) -> SensorTruth:
-        """The sensors' true quantities now (advances the accelerometer's finite difference: once per tick)."""
+    def _imu_and_ir(self) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
+        """(gyro [rad/s], specific force [m/s^2], IR ranges [m]) as the mounted sensors sense them now (advances
+        the accelerometer's finite difference)."""
         plant = self._plant
         m, d = plant.model, plant.data
         pin.forwardKinematics(m, d, plant.q, plant.v)
@@ -210,14 +278,33 @@ class SimBackend:
         acc = (v_imu - self._v_imu_prev) / self.config.control_period_s
         self._v_imu_prev = v_imu
         f_spec = rot.T @ (acc - self._gravity)
+        if self._misaligned:
+            gyro = self._imu_mount_rotation.T @ gyro
+            f_spec = self._imu_mount_rotation.T @ f_spec
         ranges = {}
-        for name, fid in zip(IR_FRAMES, self._fid_ir):
+        body_rotation = d.oMi[ROOT_JOINT_ID].rotation
+        for name, fid, offset in zip(IR_FRAMES, self._fid_ir, self._ir_offsets_body):
             P = pin.updateFramePlacement(m, d, fid)
+            origin = np.array(P.translation) if offset is None else np.array(P.translation) + body_rotation @ offset
             ranges[name] = float(
-                self.terrain.ray_distance_m(
-                    np.array(P.translation), np.array(P.rotation[:, 0]), self.config.ir_max_range_m
-                )
+                self.terrain.ray_distance_m(origin, np.array(P.rotation[:, 0]), self.config.ir_max_range_m)
             )
+        return gyro, f_spec, ranges
+
+    def compute_sensor_truth(self) -> SensorTruth:
+        """The sensors' true quantities now (advances the accelerometer's finite difference: once per tick)."""
+        return self._sensor_truth(*self._imu_and_ir())
+
+    def _delayed_sensor_truth(self) -> SensorTruth:
+        """The IMU and IR quantities captured ``latency`` physics steps ago (before the episode: at its start),
+        with the joint angles and the time of now."""
+        wanted = max(self._steps - self._latency_steps, 0)
+        while len(self._captures) > 1 and self._captures[0][0] < wanted:
+            self._captures.popleft()
+        return self._sensor_truth(*self._captures[0][1])
+
+    def _sensor_truth(self, gyro: np.ndarray, f_spec: np.ndarray, ranges: dict[str, float]) -> SensorTruth:
+        plant = self._plant
         angles = {j: float(plant.q[i]) for j, i in zip(ACTUATED_JOINTS, self._q_act)}
         return SensorTruth(
             t_s=plant.t,
@@ -284,7 +371,7 @@ class SimBackend:
     def _sense(self) -> SensorSample:
         if self._suite is None:
             raise SimulationError("SimBackend: no sensor suite before reset(seed)")
-        self.sensor_truth = self.compute_sensor_truth()
+        self.sensor_truth = self._delayed_sensor_truth() if self._latency_steps else self.compute_sensor_truth()
         self._truth = None
         if self.config.keep_truth_log or self._truth_callback is not None:
             truth = self._truth = self._plant.truth_sample()
@@ -295,4 +382,12 @@ class SimBackend:
         return self._suite.sample(self.sensor_truth)
 
 
-__all__ = ["SimBackend", "SimConfig", "default_sensor_config", "IR_FRAMES", "TruthState", "TruthDetail"]
+__all__ = [
+    "SimBackend",
+    "SimConfig",
+    "SensorMounting",
+    "default_sensor_config",
+    "IR_FRAMES",
+    "TruthState",
+    "TruthDetail",
+]
