@@ -61,6 +61,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--sensor-faults", action="store_const", const=True, default=None, help="IR dropout, IR spikes, gyro bias step"
     )
+    p.add_argument(
+        "--randomize",
+        action="store_const",
+        const=True,
+        default=None,
+        help="a randomized plant drawn from the seed (masses, springs, drives, ground, sensors, pushes, faults)",
+    )
     p.add_argument("--out", default=None, help="run directory (default runs/<controller>-<time>)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing log in --out")
     p.add_argument("--no-plots", action="store_true")
@@ -83,6 +90,7 @@ _FLAGS: dict[str, tuple[str, Callable[[Any], Any]]] = {
     "terrain_amplitude": ("plant.terrain_amplitude_m", float),
     "pushes": ("disturbances.pushes", bool),
     "sensor_faults": ("disturbances.sensor_faults", bool),
+    "randomize": ("randomize", bool),
 }
 
 
