@@ -11,6 +11,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from scipy.integrate import solve_ivp
+from test_sim_contact import _compare_contact_steps  # tests/ is on sys.path (rootdir conftest, no package)
 
 from kangaroo_pin.model import load_robot
 from kangaroo_pin.sim import contact_kernels
@@ -19,7 +20,6 @@ from kangaroo_pin.sim.contact_kernels import POINT, StepScalars
 from kangaroo_pin.sim.initial import drop_state, touchdown_state
 from kangaroo_pin.sim.plant import Plant, PlantConfig, ground_damping_ns_per_m, ground_stiffness_n_per_m
 from kangaroo_pin.sim.terrain import FlatGround, slope_ground
-from tests.test_sim_contact import _compare_contact_steps
 
 V, ALPHA, BETA = 1.5, math.radians(44.0), math.radians(58.0)
 G = 9.81
