@@ -215,15 +215,17 @@ def test_displaced_ir_sensor_casts_its_beam_from_there():
 
 @pytest.mark.parametrize("ticks", [1, 2])
 def test_latency_hands_the_readings_of_that_long_ago(ticks):
-    """An extra latency of whole control periods: the IMU and IR readings are those of as many ticks before (at
-    the start: the episode's first), the joint angles and the time current."""
+    """An extra latency of whole control periods: the IMU and IR readings are those of as many ticks before (the
+    reset's its own; until the episode is that old, its first tick's), the joint angles and the time current."""
     nominal = _ticks(SensorMounting())
     delayed = _ticks(SensorMounting(latency_s=0.002 * ticks))
-    for k in range(ticks, len(nominal)):
-        assert np.array_equal(delayed[k].gyro_true_rad_per_s, nominal[k - ticks].gyro_true_rad_per_s)
-        assert np.array_equal(delayed[k].specific_force_true_m_per_s2, nominal[k - ticks].specific_force_true_m_per_s2)
-        assert delayed[k].ir_range_true_m == nominal[k - ticks].ir_range_true_m
+    for k in range(len(nominal)):
+        j = 0 if k == 0 else max(k - ticks, 1)
+        assert np.array_equal(delayed[k].gyro_true_rad_per_s, nominal[j].gyro_true_rad_per_s)
+        assert np.array_equal(delayed[k].specific_force_true_m_per_s2, nominal[j].specific_force_true_m_per_s2)
+        assert delayed[k].ir_range_true_m == nominal[j].ir_range_true_m
         assert delayed[k].joint_angles_rad == nominal[k].joint_angles_rad and delayed[k].t_s == nominal[k].t_s
+    assert abs(delayed[1].specific_force_true_m_per_s2[2]) < 3.0  # falling: near 0 g, not the reset's 9.81 m/s^2
 
 
 def test_half_a_period_of_latency_reads_between_the_ticks():

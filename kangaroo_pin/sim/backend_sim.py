@@ -22,7 +22,8 @@ Sensor mounting (:class:`SensorMounting`, ``SimConfig.mounting``; the shipped ro
 mounted pitched by an angle reads its rates and specific force in its own rotated axes; an IR sensor mounted off
 its place casts its beam from there; an extra latency hands the sensor suite the IMU's and the IR beams' true
 quantities of that long ago (to the physics step: captured at the step that long before the tick's end; the
-encoders' angles and the sample's time stay current). The controller is not told: it keeps the nominal geometry.
+encoders' angles and the sample's time stay current; until the episode is that old, its first reading after the
+start is repeated). The controller is not told: it keeps the nominal geometry.
 
 Truth (:mod:`kangaroo_pin.sim.truth`): :meth:`SimBackend.truth_state` every tick (time, base pose and velocity,
 contact flags per named candidate), :meth:`SimBackend.truth_detail` on request (COM, contact points, energy),
@@ -191,7 +192,10 @@ class SimBackend:
         offsets = {name: np.array([dx, 0.0, dz]) for name, dx, dz in mounting.ir_offsets_m}
         self._ir_offsets_body = [offsets.get(name) for name in IR_FRAMES]
         self._latency_steps = int(round(mounting.latency_s / self.config.plant.dt_s))
+        lat, n = self._latency_steps, self._substeps
+        self._first_capture = n - lat % n if lat % n else n  # the first step after the start a reading is taken
         self._steps = 0
+        self._last_capture = 0
         self._captures: deque[tuple[int, tuple[np.ndarray, np.ndarray, dict[str, float]]]] = deque()
 
     @property
@@ -217,6 +221,7 @@ class SimBackend:
         _, v_imu, _ = self._plant.frame_velocity("imu")
         self._v_imu_prev = v_imu
         self._steps = 0
+        self._last_capture = 0
         self._captures.clear()
         if self._latency_steps:
             self._captures.append((0, self._imu_and_ir()))
@@ -261,12 +266,16 @@ class SimBackend:
             plant.step()
             self._steps += 1
             if (self._steps + lat) % n == 0:
-                self._captures.append((self._steps, self._imu_and_ir()))
+                elapsed = self._steps - self._last_capture
+                interval = None if elapsed == n else elapsed * self.config.plant.dt_s
+                self._captures.append((self._steps, self._imu_and_ir(interval)))
+                self._last_capture = self._steps
 
     # ------------------------------------------------------------------ sensors and truth
-    def _imu_and_ir(self) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
+    def _imu_and_ir(self, interval_s: float | None = None) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
         """(gyro [rad/s], specific force [m/s^2], IR ranges [m]) as the mounted sensors sense them now (advances
-        the accelerometer's finite difference)."""
+        the accelerometer's finite difference, over ``interval_s`` since the last call; None: one control
+        period)."""
         plant = self._plant
         m, d = plant.model, plant.data
         pin.forwardKinematics(m, d, plant.q, plant.v)
@@ -275,7 +284,7 @@ class SimBackend:
         rot = np.array(oMf.rotation)
         v_imu = np.array(vel.linear)
         gyro = rot.T @ np.array(vel.angular)
-        acc = (v_imu - self._v_imu_prev) / self.config.control_period_s
+        acc = (v_imu - self._v_imu_prev) / (self.config.control_period_s if interval_s is None else interval_s)
         self._v_imu_prev = v_imu
         f_spec = rot.T @ (acc - self._gravity)
         if self._misaligned:
@@ -296,9 +305,11 @@ class SimBackend:
         return self._sensor_truth(*self._imu_and_ir())
 
     def _delayed_sensor_truth(self) -> SensorTruth:
-        """The IMU and IR quantities captured ``latency`` physics steps ago (before the episode: at its start),
-        with the joint angles and the time of now."""
-        wanted = max(self._steps - self._latency_steps, 0)
+        """The IMU and IR quantities captured ``latency`` physics steps ago, with the joint angles and the time of
+        now. At the reset: its own reading; until the episode has a reading that old: its first reading after the
+        start (repeating the reset's at-rest convention instead would read +1 g in the flight the episode starts
+        in, which the phase detector takes for a touchdown)."""
+        wanted = max(self._steps - self._latency_steps, min(self._steps, self._first_capture))
         while len(self._captures) > 1 and self._captures[0][0] < wanted:
             self._captures.popleft()
         return self._sensor_truth(*self._captures[0][1])
