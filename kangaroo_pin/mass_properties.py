@@ -121,11 +121,11 @@ def tail_mass_properties(params: RobotParams) -> MassProperties:
     return MassProperties(m, np.array([-params.r_tv_m, 0.0, 0.0]), inertia)
 
 
-def body_mass_properties(params: RobotParams) -> MassProperties:
-    """The body as a uniform box's inertia about its COM, the COM at the box's centre (r_b_m, 0, 0) moved by
-    ``body_com_offset_x_m`` / ``body_com_offset_z_m`` (0 on the shipped robot) [kg, m, kg m^2]."""
+def body_mass_properties(params: RobotParams, com_offset_xz_m: tuple[float, float] = (0.0, 0.0)) -> MassProperties:
+    """The body as a uniform box's inertia about its COM, the COM at the box's centre (r_b_m, 0, 0), moved by
+    ``com_offset_xz_m`` along body x and z (0 on the shipped robot; a randomized plant moves it) [kg, m, kg m^2]."""
     size = (params.body_length_m, params.body_width_m, params.body_height_m)
-    com = np.array([params.r_b_m + params.body_com_offset_x_m, 0.0, params.body_com_offset_z_m])
+    com = np.array([params.r_b_m + com_offset_xz_m[0], 0.0, com_offset_xz_m[1]])
     return MassProperties(params.body_mass_kg, com, box_inertia(params.body_mass_kg, size))
 
 

@@ -122,10 +122,6 @@ class RobotParams:
     tail_effort_limit_nm: float = 3.0
     ir_baseline_m: float = 0.360  # distance between the front and rear IR sensors along body x
     gravity_m_per_s2: float = GRAVITY_M_PER_S2
-    # the body's COM off its box's centre (r_b_m, 0, 0), body x / z [m]: 0 on the shipped robot; a plant that is
-    # not the model (kangaroo_pin.experiment.PlantSetup.body_com_offset_*) moves it
-    body_com_offset_x_m: float = 0.0
-    body_com_offset_z_m: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("body_mass_kg", "legs_mass_total_kg", "tail_mass_kg"):
@@ -145,8 +141,6 @@ class RobotParams:
         ):
             check_range(name, getattr(self, name), 0.0, 10.0, "m", low_open=True)
         check_range("r_b_m", self.r_b_m, 0.0, 1.0, "m")
-        check_range("body_com_offset_x_m", self.body_com_offset_x_m, -0.05, 0.05, "m")
-        check_range("body_com_offset_z_m", self.body_com_offset_z_m, -0.05, 0.05, "m")
         check_range("zeta_rad", self.zeta_rad, 0.0, math.pi, "rad", low_open=True, high_open=True)
         check_range("spring_stiffness_nm_per_rad", self.spring_stiffness_nm_per_rad, 0.0, 1e6, "N·m/rad", low_open=True)
         check_range("spring_damping_nms_per_rad", self.spring_damping_nms_per_rad, 0.0, 1e3, "N·m·s/rad")

@@ -67,14 +67,15 @@ def _round(x: np.ndarray) -> np.ndarray:
 Parts = tuple[list[y.Link], list[y.Joint]]
 
 
-def build_robot(params: RobotParams | None = None) -> y.Robot:
-    """The kangaroo robot as a yourdfpy Robot built from ``params``: body, both legs, tail, sensor frames."""
+def build_robot(params: RobotParams | None = None, body_com_offset_xz_m: tuple[float, float] = (0.0, 0.0)) -> y.Robot:
+    """The kangaroo robot as a yourdfpy Robot built from ``params``: body, both legs, tail, sensor frames; the body's
+    COM moved off its box's centre by ``body_com_offset_xz_m`` [m] (body x, z; a plant that is not the model)."""
     params = params or RobotParams()
     geo = LegGeometry(params)
     mats = {k: y.Material(name=k, color=y.Color(rgba=np.array(v))) for k, v in COLOURS.items()}
     links: list[y.Link] = []
     joints: list[y.Joint] = []
-    parts = [_body_parts(params)]
+    parts = [_body_parts(params, body_com_offset_xz_m)]
     parts += [_leg_parts(params, geo, side, sign) for side, sign in SIDES.items()]
     parts += [_tail_parts(params), _sensor_parts(params)]
     for part_links, part_joints in parts:
@@ -91,9 +92,9 @@ def _visual(name: str, geometry: y.Geometry, origin: np.ndarray, colour: str) ->
     return y.Visual(name=name, origin=origin, geometry=geometry, material=y.Material(name=colour))
 
 
-def _body_parts(params: RobotParams) -> Parts:
+def _body_parts(params: RobotParams, com_offset_xz_m: tuple[float, float]) -> Parts:
     """The body box (base_link)."""
-    body = body_mass_properties(params)
+    body = body_mass_properties(params, com_offset_xz_m)
     body_size = np.array([params.body_length_m, params.body_width_m, params.body_height_m])
     body_geom = y.Geometry(box=y.Box(size=_round(body_size)))
     link = y.Link(
@@ -275,10 +276,12 @@ def _tf_axis_y() -> np.ndarray:
     return T
 
 
-def urdf_text(params: RobotParams | None = None) -> str:
-    """The URDF XML for ``params``, with a header saying where it comes from and what the springs carry."""
+def urdf_text(params: RobotParams | None = None, body_com_offset_xz_m: tuple[float, float] = (0.0, 0.0)) -> str:
+    """The URDF XML for ``params`` (and a body COM offset, see :func:`build_robot`), with a header saying where it
+    comes from and what the springs carry."""
     params = params or RobotParams()
-    xml = y.URDF(robot=build_robot(params), build_scene_graph=False, load_meshes=False).write_xml_string()
+    robot = build_robot(params, body_com_offset_xz_m)
+    xml = y.URDF(robot=robot, build_scene_graph=False, load_meshes=False).write_xml_string()
     if isinstance(xml, bytes):
         xml = xml.decode()
     header = (
@@ -303,12 +306,15 @@ def default_urdf_path() -> Path:
     return Path(__file__).resolve().parent.parent / "urdf" / "kangaroo.urdf"
 
 
-def write_urdf(path: str | Path, params: RobotParams | None = None) -> Path:
-    """Write the URDF for ``params`` to ``path`` atomically; return the path."""
+def write_urdf(
+    path: str | Path, params: RobotParams | None = None, body_com_offset_xz_m: tuple[float, float] = (0.0, 0.0)
+) -> Path:
+    """Write the URDF for ``params`` (and a body COM offset [m], see :func:`build_robot`) to ``path`` atomically;
+    return the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(urdf_text(params))
+    tmp.write_text(urdf_text(params, body_com_offset_xz_m))
     tmp.replace(path)
     return path
 

@@ -29,7 +29,7 @@ class PlantSetup:
     Attributes:
         body_mass_scale: plant body mass / the controller's (0.5-1.5).
         body_com_offset_x_m, body_com_offset_z_m: the body's COM moved along body x (forwards) / z (up) [m]
-            (+-0.05; through RobotParams and the URDF).
+            (+-0.05; through the URDF and the Pinocchio model).
         leg_stiffness_scale: plant leg spring stiffness / the controller's (0.5-1.5).
         spring_damping_scale: plant leg spring damping / the model's 0.01 N m s/rad (0-10).
         tail_mass_scale: plant tail mass / the controller's (0.5-1.5).

@@ -51,13 +51,12 @@ BackendFactory = Callable[..., TruthBackend]
 
 
 def plant_params(plant: PlantSetup) -> RobotParams:
-    """The plant robot's parameters: the shipped RobotParams with the setup's masses, body COM and springs."""
+    """The plant robot's parameters: the shipped RobotParams with the setup's masses and springs (the body COM
+    offset goes to the URDF writer, :func:`plant_robot`)."""
     base = RobotParams()
     return replace(
         base,
         body_mass_kg=base.body_mass_kg * plant.body_mass_scale,
-        body_com_offset_x_m=plant.body_com_offset_x_m,
-        body_com_offset_z_m=plant.body_com_offset_z_m,
         spring_stiffness_nm_per_rad=base.spring_stiffness_nm_per_rad * plant.leg_stiffness_scale,
         spring_damping_nms_per_rad=base.spring_damping_nms_per_rad * plant.spring_damping_scale,
         tail_mass_kg=base.tail_mass_kg * plant.tail_mass_scale,
@@ -65,12 +64,14 @@ def plant_params(plant: PlantSetup) -> RobotParams:
 
 
 def plant_robot(plant: PlantSetup) -> KangarooModel:
-    """The plant's robot: the shipped one, or one built (URDF and Pinocchio model) from :func:`plant_params`."""
+    """The plant's robot: the shipped one, or one built (URDF and Pinocchio model) from :func:`plant_params` and
+    the body COM offset."""
     p = plant_params(plant)
-    if p == RobotParams():
+    offset = (plant.body_com_offset_x_m, plant.body_com_offset_z_m)
+    if p == RobotParams() and offset == (0.0, 0.0):
         return load_robot()
     path = Path(tempfile.mkdtemp(prefix="kangaroo_plant_")) / "plant.urdf"
-    return load_robot(urdf_path=write_urdf(path, p), params=p)
+    return load_robot(urdf_path=write_urdf(path, p, offset), params=p)
 
 
 def _drive(motor: MotorParams, plant: PlantSetup) -> MotorParams:
