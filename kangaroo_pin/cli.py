@@ -12,11 +12,11 @@ import importlib
 import os
 import signal
 import sys
-from typing import Any, NoReturn
+from typing import NoReturn
 
-from kangaroo_pin import __version__
-from kangaroo_pin.commands._common import Terminated
+from kangaroo_pin import __version__, interrupts
 from kangaroo_pin.errors import KangarooError
+from kangaroo_pin.interrupts import Terminated
 
 COMMAND_MODULES: list[str] = [
     "kangaroo_pin.commands.model",
@@ -52,10 +52,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _on_signal(signum: int, frame: Any) -> None:
-    raise Terminated(signum)
-
-
 def main(argv: list[str] | None = None) -> int:
     """Run one command; the exit status: 0 done, 1 the work failed, 2 bad input (the message says what is
     valid), 130 Ctrl-C, 143 SIGTERM (a run's log is closed as ``interrupted`` and its path printed)."""
@@ -67,7 +63,8 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
-    previous = signal.signal(signal.SIGTERM, _on_signal)
+    previous = signal.signal(signal.SIGTERM, interrupts.handle)
+    previous_int = signal.signal(signal.SIGINT, interrupts.handle)
     try:
         return int(args.func(args) or 0)
     except KangarooError as exc:
@@ -91,6 +88,8 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     finally:
         signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGINT, previous_int)
+        interrupts.clear()
 
 
 if __name__ == "__main__":

@@ -16,6 +16,7 @@ import numpy as np
 from tqdm import tqdm
 
 from kangaroo_pin.errors import KangarooError
+from kangaroo_pin.interrupts import Terminated as Terminated  # re-exported: the commands' name for it
 from kangaroo_pin.jsonutil import jsonable
 
 T = TypeVar("T")
@@ -25,14 +26,6 @@ class CommandFailed(KangarooError):
     """The command's input was valid but its work failed (the CLI exits 1, not 2)."""
 
     exit_code = 1
-
-
-class Terminated(KeyboardInterrupt):
-    """SIGTERM (or another terminating signal) arrived: handled as Ctrl-C is, exit status 128 + ``signum``."""
-
-    def __init__(self, signum: int) -> None:
-        super().__init__(f"terminated by signal {signum}")
-        self.signum = signum
 
 
 def bounded(kind: type, low: float, high: float, unit: str = "", *, low_open: bool = False) -> Callable[[str], Any]:

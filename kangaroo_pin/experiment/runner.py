@@ -20,6 +20,7 @@ from typing import Any
 
 from tqdm import tqdm
 
+from kangaroo_pin import interrupts
 from kangaroo_pin.control.controller import Controller, TickRecord
 from kangaroo_pin.control.database import GaitDatabase, load_database
 from kangaroo_pin.errors import ControlError, SimulationError
@@ -164,6 +165,7 @@ def _loop(exp: Experiment, judge: Judge, logger: RunLogger | None, viewer: Any, 
     state = backend.truth_state()
     tick = 0
     for tick in range(exp.n_ticks):
+        interrupts.check()  # a Ctrl-C / SIGTERM whose first raise Python swallowed (kangaroo_pin.interrupts)
         cmd = ctl.step(sample)
         if pushes is not None:
             _push_if_due(exp, state.t_s, logger)
