@@ -29,7 +29,7 @@ from kangaroo_pin.control.database import GaitDatabase, GaitEntry, load_default_
 from kangaroo_pin.control.forward_speed import StanceForwardSpeed
 from kangaroo_pin.control.gait import ForwardSpeedLoop, GaitStabilizer
 from kangaroo_pin.control.modes import Bounds, ModePolicy, Reference, TickContext, make_mode
-from kangaroo_pin.control.phase import FLIGHT, STANCE, PhaseDetector
+from kangaroo_pin.control.phase import FLIGHT, STANCE, PhaseDetector, PhaseEvent
 from kangaroo_pin.control.pitch_qp import PitchQp, QpResult
 from kangaroo_pin.control.servo import RateEstimator, torque_limits, voltage_for_torque
 from kangaroo_pin.control.trajectories import LegFlightProfile, TailStanceProfile
@@ -60,6 +60,18 @@ class TickRecord:
     qp: QpResult | None
 
 
+@dataclass(frozen=True)
+class _StrideSnapshot:
+    """The per-stride loops' state just before a lift-off's updates (restored if the lift-off was false): the
+    mode's (:meth:`ModePolicy.stride_state`), the forward-speed loop's integral [rad], how many landing angles
+    were chosen, and the entry chosen for the coming touchdown before."""
+
+    mode_state: float
+    speed_integral_rad: float
+    n_landing_angles: int
+    next_entry: GaitEntry
+
+
 class Controller:
     """Builds everything from its config in one call; raises before any run if the condition is not playable.
 
@@ -75,8 +87,10 @@ class Controller:
         stabilizer (the gait law, or None), ekf, phase (the :class:`PhaseDetector`);
         entry (the GaitEntry being played), nominal_entry (the commanded one), last (the last tick's
         :class:`TickRecord`), estimate (the last PitchEstimate), events ((t_s, kind) of detected touchdowns and
-        lift-offs and of gait-law notes), touchdowns, liftoffs, qp_failures, qp_solves, landing_angles (the
-        gait law's choices [rad]), last_forward_speed_estimate (at the last lift-off [m/s], or None).
+        lift-offs and of gait-law notes), touchdowns, liftoffs (real ones: a cancelled one is taken back),
+        cancelled_liftoffs (lift-offs found false: the legs loaded again inside the minimum flight time),
+        qp_failures, qp_solves, landing_angles (the gait law's choices [rad]), last_forward_speed_estimate (at the
+        last lift-off [m/s], or None).
     """
 
     def __init__(
@@ -139,6 +153,8 @@ class Controller:
         self._tail_ref_rate = 0.0  # the tail reference's rate on the last tick [rad/s]
         self.touchdowns = 0
         self.liftoffs = 0
+        self.cancelled_liftoffs = 0
+        self._liftoff_snapshot: _StrideSnapshot | None = None
         self.qp_failures = 0
         self.last: TickRecord | None = None
         self.events: list[tuple[float, str]] = []
@@ -184,7 +200,7 @@ class Controller:
         above = est.height_m - self._imu_touchdown_height_m if est.ok and math.isfinite(est.height_m) else None
         ev = self.phase.update(t, self._phase_signal(sample, est), above)
         if ev is not None:
-            self._on_event(ev.kind, ev.t_s, t)
+            self._on_event(ev, t)
         (hq, hqd, hqdd), tail_ref = self._references(t)
         stance = self.phase.phase == STANCE
         self._stance_belief(sample, est, stance)
@@ -321,13 +337,35 @@ class Controller:
             )
         return hip, self.mode.tail_reference(tail, e.settings.tail_start_rad)
 
-    def _on_event(self, kind: str, t_event: float, t_now: float) -> None:
-        """A detected touchdown or lift-off (estimated at ``t_event``, confirmed at ``t_now`` [s])."""
-        self.events.append((t_event, kind))
-        if kind == "touchdown":
-            self._on_touchdown(t_event)
+    def _on_event(self, ev: PhaseEvent, t_now: float) -> None:
+        """A detected touchdown or lift-off (estimated at ``ev.t_s``, confirmed at ``t_now`` [s])."""
+        if ev.cancels_liftoff:
+            self.events.append((ev.t_s, "touchdown: lift-off cancelled"))
+            self._cancel_liftoff()
+            return
+        self.events.append((ev.t_s, ev.kind))
+        if ev.kind == "touchdown":
+            self._on_touchdown(ev.t_s)
         else:
-            self._on_liftoff(t_event, t_now)
+            self._on_liftoff(ev.t_s, t_now)
+
+    def _cancel_liftoff(self) -> None:
+        """The legs are on the ground again inside the minimum flight time: the last lift-off was false. The
+        stance it ended resumes (its start, entry and references: past its end the leg reference holds the
+        stance's last angle, the hips weak under the pitch QP) and the per-stride updates of that lift-off are
+        undone, so the real lift-off runs them once. The flight's fast leg swing never starts against the ground."""
+        self.cancelled_liftoffs += 1
+        self.liftoffs -= 1
+        snap = self._liftoff_snapshot
+        if snap is not None:
+            self.mode.restore_stride_state(snap.mode_state)
+            if self._speed_loop is not None:
+                self._speed_loop.integral_rad = snap.speed_integral_rad
+            del self.landing_angles[snap.n_landing_angles :]
+            self._next_entry = snap.next_entry
+            self._liftoff_snapshot = None
+        self._flight_t0 = None
+        self._leg_flight = None
 
     def _on_touchdown(self, t_event: float) -> None:
         """Play the condition chosen at lift-off; start the stance's forward-speed samples and tail return."""
@@ -346,6 +384,12 @@ class Controller:
         """Estimate the forward speed, run the per-stride loops, choose the coming touchdown and plan the flight."""
         e = self.entry
         self.liftoffs += 1
+        self._liftoff_snapshot = _StrideSnapshot(
+            self.mode.stride_state(),
+            self._speed_loop.integral_rad if self._speed_loop is not None else 0.0,
+            len(self.landing_angles),
+            self._next_entry,
+        )
         self._flight_t0 = t_event
         self.last_forward_speed_estimate = self._com_forward_speed()
         self.mode.on_liftoff(self._estimate, self._pitch_error())

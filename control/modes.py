@@ -83,6 +83,13 @@ class TailFeedforward:
     def on_liftoff(self, est: Estimate | None, pitch_error_rad: float) -> None:
         """Per-stride update at a detected lift-off: none."""
 
+    def stride_state(self) -> float:
+        """The per-stride state :meth:`on_liftoff` changes (to undo a false lift-off's update): none, 0."""
+        return 0.0
+
+    def restore_stride_state(self, state: float) -> None:
+        """Set the per-stride state back to ``state`` (from :meth:`stride_state`): nothing to restore."""
+
     def liftoff_hip_angle(self, hip_rad: float, est: Estimate | None, pitch_error_rad: float) -> float:
         """The hip angle the flight profile is planned from [rad]: the measured one."""
         return hip_rad
@@ -162,6 +169,12 @@ class ClosedLoop(TailFeedforward):
             self.pitch_integral_rad = min(
                 max(self.pitch_integral_rad + self.stance.pitch_integral_gain * pitch_error_rad, -lim), lim
             )
+
+    def stride_state(self) -> float:
+        return self.pitch_integral_rad  # [rad]
+
+    def restore_stride_state(self, state: float) -> None:
+        self.pitch_integral_rad = state
 
     def liftoff_hip_angle(self, hip_rad: float, est: Estimate | None, pitch_error_rad: float) -> float:
         return hip_rad + pitch_error_rad if est is not None else hip_rad  # planned in the world frame

@@ -12,6 +12,14 @@ as long as the last stance / flight the accelerometer measured (the database's e
 measured), then changes at that time (a "timed" event). A 1 s IMU dropout is three strides; the gait is periodic
 enough that its measured timing carries the stance and flight playback through it. (The database's stance time
 is the template's; the accelerometer's lift-off, when the specific force falls below its threshold, comes later.)
+
+A lift-off can be false: on a compliant ground or after a weak stance the specific force dips below the lift-off
+threshold while the rim is still (or within a few milliseconds again) on the ground, and the legs are loaded
+again long before the minimum flight time. So inside the minimum flight time a confirmed touchdown-level force
+with the estimated IMU within ``touchdown_height_margin_m`` of its touchdown height (the ground right there, not a
+shake higher up) cancels the lift-off: the event is a touchdown with ``cancels_liftoff`` set and the stance
+resumes from where it was (its start and duration as before the false lift-off). Without a height estimate the
+minimum flight time still gates.
 """
 
 from __future__ import annotations
@@ -59,6 +67,7 @@ class PhaseEvent:
     kind: str  # "touchdown" or "liftoff"
     t_s: float  # estimated time of the transition (first confirming sample) [s]
     timed: bool = False  # from the expected duration (no IMU reading), not from the accelerometer
+    cancels_liftoff: bool = False  # a touchdown inside the minimum flight time: the last lift-off was false
 
 
 class PhaseDetector:
@@ -81,6 +90,8 @@ class PhaseDetector:
         self._first_t: float | None = None
         self.measured_stance_s: float | None = None
         self.measured_flight_s: float | None = None
+        # the stance's (start [s], measured duration before it [s]) at the last lift-off, to resume it if false
+        self._stance_before_liftoff: tuple[float, float | None] | None = None
 
     def update(
         self, t_s: float, specific_force_m_per_s2: float | None, height_above_touchdown_m: float | None = None
@@ -93,8 +104,12 @@ class PhaseDetector:
         c = self.config
         f = specific_force_m_per_s2
         elapsed = t_s - self.phase_start_s
+        early = False
         if self.phase == FLIGHT:
-            crossing = f > c.touchdown_threshold_m_per_s2 and elapsed >= c.min_flight_fraction * self.expected_flight_s
+            early = elapsed < c.min_flight_fraction * self.expected_flight_s
+            # inside the minimum flight time only with the ground known to be right below (a false lift-off)
+            resumable = height_above_touchdown_m is not None and self._stance_before_liftoff is not None
+            crossing = f > c.touchdown_threshold_m_per_s2 and (not early or resumable)
             if height_above_touchdown_m is not None and height_above_touchdown_m > c.touchdown_height_margin_m:
                 crossing = False  # the ground is still too far below: a shake, not a touchdown
         else:
@@ -109,15 +124,26 @@ class PhaseDetector:
         if self._count < c.confirm_samples:
             return None
         t_event = self._first_t if self._first_t is not None else t_s
+        self._count = 0
+        self._first_t = None
+        if self.phase == FLIGHT and early and self._stance_before_liftoff is not None:
+            return self._cancel_liftoff(t_event, self._stance_before_liftoff)
         if self.phase == FLIGHT:
             self.measured_flight_s = t_event - self.phase_start_s
+            self._stance_before_liftoff = None
         else:
+            self._stance_before_liftoff = (self.phase_start_s, self.measured_stance_s)
             self.measured_stance_s = t_event - self.phase_start_s
         self.phase = STANCE if self.phase == FLIGHT else FLIGHT
         self.phase_start_s = t_event
-        self._count = 0
-        self._first_t = None
         return PhaseEvent("touchdown" if self.phase == STANCE else "liftoff", t_event)
+
+    def _cancel_liftoff(self, t_event: float, stance_before: tuple[float, float | None]) -> PhaseEvent:
+        """Back to the stance the last lift-off ended: its start [s] and the stance time measured before it [s]."""
+        self.phase_start_s, self.measured_stance_s = stance_before
+        self._stance_before_liftoff = None
+        self.phase = STANCE
+        return PhaseEvent("touchdown", t_event, cancels_liftoff=True)
 
     def _timed(self, t_s: float) -> PhaseEvent | None:
         """The phase's change at its expected end, on a tick without a reading (None before it)."""
@@ -128,6 +154,7 @@ class PhaseDetector:
         t_end = self.phase_start_s + expected
         if t_s < t_end:
             return None
+        self._stance_before_liftoff = None
         self.phase = STANCE if self.phase == FLIGHT else FLIGHT
         self.phase_start_s = t_end
         self._count = 0

@@ -57,6 +57,36 @@ def test_phase_detector_needs_confirmation_and_minimum_durations():
     assert det.update(0.21, None) is None  # a missing IMU sample keeps the phase
 
 
+def test_a_loaded_leg_inside_the_minimum_flight_time_cancels_the_liftoff():
+    """A touchdown-level force inside the minimum flight time with the ground right below (a false lift-off on a
+    yielding ground) resumes the stance it ended: its start and measured time as before; a shake higher up or
+    without a height estimate is still gated, and a real flight's touchdown is an ordinary one."""
+    g = 9.81
+    det = PhaseDetector(PhaseDetectorConfig(), expected_stance_s=0.14, expected_flight_s=0.2, t0_s=0.0)
+    det.update(0.10, 3 * g, 0.0)
+    det.update(0.102, 3 * g, 0.0)  # touchdown at 0.1
+    det.update(0.20, 0.1 * g, 0.0)
+    assert det.update(0.202, 0.1 * g, 0.0).kind == "liftoff"  # at 0.2, 0.1 s of stance
+    assert det.measured_stance_s == pytest.approx(0.1)
+    # 10 ms later (minimum flight 70 ms): loaded again, 3 cm above the touchdown height: a shake, ignored
+    assert det.update(0.21, 1.2 * g, 0.03) is None and det.update(0.212, 1.2 * g, 0.03) is None
+    # without a height estimate the minimum flight time gates
+    assert det.update(0.214, 1.2 * g, None) is None and det.update(0.216, 1.2 * g, None) is None
+    assert det.phase == FLIGHT
+    det.update(0.218, 1.2 * g, 0.002)
+    ev = det.update(0.220, 1.2 * g, 0.002)
+    assert ev is not None and ev.kind == "touchdown" and ev.cancels_liftoff and ev.t_s == pytest.approx(0.218)
+    assert det.phase == STANCE and det.phase_start_s == pytest.approx(0.1) and det.measured_stance_s is None
+    # the resumed stance is past its minimum time: the real lift-off comes with the force's next dip
+    det.update(0.24, 0.1 * g, 0.01)
+    ev = det.update(0.242, 0.1 * g, 0.01)
+    assert ev.kind == "liftoff" and not ev.cancels_liftoff and det.measured_stance_s == pytest.approx(0.14)
+    # after the minimum flight time a touchdown is an ordinary one, and measures the flight
+    det.update(0.44, 3 * g, 0.0)
+    ev = det.update(0.442, 3 * g, 0.0)
+    assert ev.kind == "touchdown" and not ev.cancels_liftoff and det.measured_flight_s == pytest.approx(0.2)
+
+
 def test_a_condition_outside_the_database_is_refused_before_any_run():
     with pytest.raises(ControlError, match="outside the database's coverage"):
         Controller(ControllerConfig(speed_m_per_s=3.5))
@@ -325,3 +355,32 @@ def test_public_names_the_runner_reads():
     assert ctl.touchdowns >= 1 and [k for _, k in ctl.events][0] == "touchdown"
     assert ctl.entry is not None and ctl.nominal_entry is not None
     assert isinstance(ctl.landing_angles, list)
+
+
+def test_a_false_liftoff_on_a_yielding_ground_is_cancelled_and_its_stride_updates_undone():
+    """On a ground that yields 15 mm (seed 0) the first stance ends weak: the specific force dips below the lift-off
+    threshold at about 0.22 s, but the legs are loaded again about 25 ms later. The controller takes the lift-off
+    back (no flight leg swing against the ground) and undoes that lift-off's per-stride updates: every landing
+    angle chosen belongs to a lift-off that stood."""
+    from kangaroo_pin.config_io import apply_overrides
+    from kangaroo_pin.experiment import ExperimentConfig
+    from kangaroo_pin.experiment.setup import build_experiment
+
+    cfg = apply_overrides(ExperimentConfig(strides=5, seed=0), {"plant.ground_sinkage_m": 0.015})
+    exp = build_experiment(cfg)
+    ctl, backend = exp.controller, exp.backend
+    sample = backend.reset(cfg.seed)
+    ctl.reset(sample.t_s)
+    in_contact_stance: list[bool] = []
+    while backend.truth_state().t_s < 0.265:
+        cmd = ctl.step(sample)
+        sample = backend.step(cmd)
+        if 0.255 <= backend.truth_state().t_s and backend.truth_state().contact_active.any():
+            in_contact_stance.append(ctl.phase.phase == STANCE)
+    cancels = [t for t, kind in ctl.events if kind == "touchdown: lift-off cancelled"]
+    assert ctl.cancelled_liftoffs == len(cancels) >= 1
+    assert 0.24 <= cancels[0] <= 0.26
+    n_liftoff_events = sum(kind == "liftoff" for _, kind in ctl.events)
+    assert ctl.liftoffs == n_liftoff_events - ctl.cancelled_liftoffs
+    assert len(ctl.landing_angles) == ctl.liftoffs
+    assert in_contact_stance and all(in_contact_stance)  # legs on the ground after the cancel: stance
