@@ -23,16 +23,14 @@ of a delayed reading (IR) onto it. Nothing is refused for longer than one sample
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, NamedTuple
 
 __all__ = ["Clock", "ClockDecision", "ClockKind"]
 
 ClockKind = Literal["first", "ok", "gap", "duplicate", "suspect", "resync_forward", "resync_back"]
 
 
-@dataclass(frozen=True)
-class ClockDecision:
+class ClockDecision(NamedTuple):
     """What the clock made of one stamp.
 
     Attributes:

@@ -263,6 +263,7 @@ class PitchEkf:
         self._ir = IrSupervisor(cfg, self.geometry.names)
         self._health = HealthMonitor(cfg.health_hold_s)
         self._converged = False
+        self._degraded_var = cfg.degraded_pitch_std_rad**2
         self._static_n = max(2, int(round(cfg.static_window_s / cfg.tick_s)))
         # quasi-static window: (|f| within tolerance of g, gyro y, f_x, f_z) per reading, and how many are not
         self._window: deque[tuple[bool, float, float, float]] = deque(maxlen=self._static_n)
@@ -353,8 +354,10 @@ class PitchEkf:
         if dec.kind == "resync_forward":
             self._predict_gap(dec.dt_s - self.config.tick_s)
         dt = t - self._t if self._t is not None else 0.0
-        reading, reason, imu_flags = self._imu.reading(sample.imu, stamp, dt, float(self._x[0]), float(self._x[4]))
-        flags |= imu_flags
+        x_pitch, _, _, _, x_ba = self._x.tolist()
+        reading, reason, imu_flags = self._imu.reading(sample.imu, stamp, dt, x_pitch, x_ba)
+        if imu_flags:
+            flags |= imu_flags
         if reason is not None:
             rej.append(Rejection("imu", reason, stamp))
             cond.add(reason if reason in (IMU_FROZEN, IMU_BEYOND_FULL_SCALE) else "imu_missing")
@@ -372,9 +375,11 @@ class PitchEkf:
                 rej.append(out)
             else:
                 used.append(out)
-        flags |= self._pending_flags
-        self._pending_flags.clear()
-        if not (np.isfinite(self._x).all() and np.isfinite(self._P).all() and min(np.diag(self._P)) > 0.0):
+        if self._pending_flags:
+            flags |= self._pending_flags
+            self._pending_flags.clear()
+        # one sum is finite only if every element is (an overflow to inf counts as a failure too)
+        if not (math.isfinite(float(self._x.sum()) + float(self._P.sum())) and min(self._P.diagonal().tolist()) > 0.0):
             return self._numerical_failure(sample, "state or covariance not finite / not positive")
         return self._finish(t, reading.omega, rej, flags, used)
 
@@ -919,7 +924,11 @@ class PitchEkf:
     def _assess(self, t: float) -> Health:
         """This tick's health from its conditions, the IR sensors' marks and the pitch uncertainty."""
         cfg = self.config
-        cond = self._conditions | self._ir.reasons()
+        if not self._conditions and self._converged and self._health.idle and self._P[0, 0] <= self._degraded_var:
+            if not self._ir.reasons():
+                return self._health.update_ok(t)
+        ir_reasons = self._ir.reasons()
+        cond = self._conditions | ir_reasons if ir_reasons else self._conditions
         std = math.sqrt(self._P[0, 0])
         if std <= cfg.degraded_pitch_std_rad:
             self._converged = True

@@ -116,5 +116,18 @@ class HealthMonitor:
         return health
 
     @property
+    def idle(self) -> bool:
+        """No reason is active (the last health was ok and nothing is held)."""
+        return not self._until
+
+    def update_ok(self, t_s: float) -> Health:
+        """:meth:`update` with no conditions while :attr:`idle` (the common tick, without the bookkeeping)."""
+        if self._level != HEALTH_OK:
+            self.transitions.append((t_s, HEALTH_OK))
+            self._level = HEALTH_OK
+        self._last = _OK
+        return _OK
+
+    @property
     def last(self) -> Health:
         return self._last

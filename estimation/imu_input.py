@@ -86,9 +86,9 @@ class ImuInput:
         flags: set[str] = set()
         reason = None
         if imu is not None:
-            reason = self._check(imu, stamp_s)
+            reason, values = self._check(imu, stamp_s)
             if reason is None:
-                out = self._good(imu, flags)
+                out = self._good(values, flags)
                 if out is not None:
                     self.missing_s = 0.0
                     return out, None, flags
@@ -96,42 +96,49 @@ class ImuInput:
         flags.add(FLAG_IMU_MISSING)
         return self._missing(dt_s, pitch_rad, accel_bias_m_per_s2), reason, flags
 
+    @staticmethod
+    def _values(imu) -> tuple[float, float, float, float, float, float]:
+        """The six axes as floats (gyro x, y, z, accel x, y, z)."""
+        g3, a3 = imu.gyro_rad_per_s, imu.accel_m_per_s2
+        g = g3.tolist() if type(g3) is np.ndarray else [float(v) for v in g3]
+        a = a3.tolist() if type(a3) is np.ndarray else [float(v) for v in a3]
+        return (float(g[0]), float(g[1]), float(g[2]), float(a[0]), float(a[1]), float(a[2]))
+
     # ------------------------------------------------------------------ a reading
-    def _check(self, imu, stamp_s: float) -> str | None:
+    def _check(self, imu, stamp_s: float) -> tuple[str | None, tuple[float, ...]]:
+        """(the refusal reason or None, the six axes as floats)."""
         g3, a3 = imu.gyro_rad_per_s, imu.accel_m_per_s2
         nd = np.ndarray
         if (g3.shape if type(g3) is nd else np.shape(g3)) != (3,) or (a3.shape if type(a3) is nd else np.shape(a3)) != (
             3,
         ):
-            return IMU_BAD_SHAPE
+            return IMU_BAD_SHAPE, ()
         try:
             ti = float(imu.t_s)
-            vals = (float(g3[0]), float(g3[1]), float(g3[2]), float(a3[0]), float(a3[1]), float(a3[2]))
+            vals = self._values(imu)
         except (TypeError, ValueError, OverflowError):
-            return IMU_NOT_FINITE
+            return IMU_NOT_FINITE, ()
         if not (math.isfinite(ti) and all(math.isfinite(v) for v in vals)):
-            return IMU_NOT_FINITE
+            return IMU_NOT_FINITE, ()
         if abs(ti - stamp_s) > 0.5 * self._tick:
-            return IMU_TIME_MISMATCH
+            return IMU_TIME_MISMATCH, ()
         lg, la = self._lim_g, self._lim_a
         if abs(vals[0]) > lg or abs(vals[1]) > lg or abs(vals[2]) > lg:
-            return IMU_BEYOND_FULL_SCALE
+            return IMU_BEYOND_FULL_SCALE, ()
         if abs(vals[3]) > la or abs(vals[4]) > la or abs(vals[5]) > la:
-            return IMU_BEYOND_FULL_SCALE
-        return None
+            return IMU_BEYOND_FULL_SCALE, ()
+        return None, vals
 
-    def _good(self, imu, flags: set[str]) -> ImuReading | None:
+    def _good(self, values: tuple[float, ...], flags: set[str]) -> ImuReading | None:
         """The reading as the prediction's input (bounded, saturation noted), or None when the IMU is frozen."""
-        g3, a3 = imu.gyro_rad_per_s, imu.accel_m_per_s2
-        omega, fx, fz = float(g3[1]), float(a3[0]), float(a3[2])
+        gx, omega, gz, fx, fy, fz = values
         sg, sa = self._sat_g, self._sat_a
         if self.frozen is not None:
-            sat = tuple(abs(float(v)) >= sg for v in g3) + tuple(abs(float(v)) >= sa for v in a3)
-            values = (float(g3[0]), omega, float(g3[2]), fx, float(a3[1]), fz)
+            sat = (abs(gx) >= sg, abs(omega) >= sg, abs(gz) >= sg, abs(fx) >= sa, abs(fy) >= sa, abs(fz) >= sa)
             if self.frozen.observe(values, sat):
                 return None
         gyro_extra = accel_extra = 0.0
-        if abs(fx) >= sa or abs(float(a3[1])) >= sa or abs(fz) >= sa:
+        if abs(fx) >= sa or abs(fy) >= sa or abs(fz) >= sa:
             flags.add(FLAG_ACCEL_SATURATED)
             accel_extra += self._cfg.saturation_accel_std_m_per_s2**2
             ra = self._range_a

@@ -119,8 +119,11 @@ class IrSupervisor:
             self.inconsistent[k] = False
 
     def reasons(self) -> set[str]:
-        """Health reasons of the sensors' current marks."""
-        out = {f"{k}_inconsistent" for k in self.names if self.inconsistent[k]}
-        if self._frozen is not None:
-            out |= {f"{k}_frozen" for k in self.names if self._frozen[k].frozen}
+        """Health reasons of the sensors' current marks (empty, without building anything, when there are none)."""
+        out: set[str] = set()
+        for k in self.names:
+            if self.inconsistent[k]:
+                out.add(f"{k}_inconsistent")
+            if self._frozen is not None and self._frozen[k].repeats and self._frozen[k].frozen:
+                out.add(f"{k}_frozen")
         return out
