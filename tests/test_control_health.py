@@ -106,3 +106,14 @@ def test_the_run_log_records_the_estimators_health(tmp_path):
     est = res.summary()["estimator"]
     assert est["health_ticks"]["imu_missing"] >= 45
     assert math.isfinite(res.pitch_rms_deg)
+
+
+def test_a_touchdown_needs_the_ground_within_reach():
+    """A touchdown-level specific force 3 cm above the touchdown height (a leg swing's shake) is not a touchdown;
+    the same force with the IMU at its touchdown height is (and an unknown height does not block it)."""
+    cfg = PhaseDetectorConfig()
+    for above, expected in ((0.03, None), (0.0, "touchdown"), (None, "touchdown")):
+        det = PhaseDetector(cfg, expected_stance_s=0.1, expected_flight_s=0.2, t0_s=0.0)
+        events = [det.update(0.1 + k * 0.002, 3 * G, above) for k in range(5)]
+        kinds = [e.kind for e in events if e is not None]
+        assert kinds == ([] if expected is None else [expected]), (above, kinds)
