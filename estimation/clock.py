@@ -17,8 +17,9 @@ the two apart; the samples that follow can, so the decision waits for them:
   it with the missing-IMU noise, so the covariance says what was not seen), a backward jump as the clock re-zeroed
   (the filter's internal time keeps running; later stamps are shifted by the measured offset).
 
-Internal time (what the filter integrates with) is therefore always monotonic; :meth:`Clock.to_internal` maps a stamp
-of a delayed reading (IR) onto it. Nothing is refused for longer than one sample: a bad stamp never blinds the filter.
+Internal time (what the filter integrates with) is therefore always monotonic; a delayed reading's stamp (IR) is
+shifted onto it as its sample's stamp was (the EKF adds ``t_internal - sample stamp``). Nothing is refused for
+longer than one sample: a bad stamp never blinds the filter.
 """
 
 from __future__ import annotations
@@ -88,10 +89,6 @@ class Clock:
     def suspect(self) -> bool:
         """A candidate clock is pending (the last sample(s) were off the clock)."""
         return self._candidate is not None
-
-    def to_internal(self, stamp_s: float, sample_stamp_s: float, sample_t_internal_s: float) -> float:
-        """Internal time of a stamp carried by a sample (e.g. an IR reading's), shifted as its sample was [s]."""
-        return stamp_s + (sample_t_internal_s - sample_stamp_s)
 
     def _continues(self, stamp: float, last: float) -> bool:
         """``stamp`` lies 1..max_gap_s after ``last`` (a period or a few lost ones)."""

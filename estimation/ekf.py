@@ -259,6 +259,10 @@ class PitchEkf:
         n_hist = int(math.ceil(cfg.history_s / cfg.tick_s)) + 2
         self._history: deque[_Entry] = deque(maxlen=n_hist)
         self._imu = ImuInput(cfg)
+        # the previous tick's IMU input, for the trapezoid (only when that tick's reading was good)
+        self._prev_good = False
+        self._prev_omega = 0.0
+        self._prev_f = (0.0, 0.0)
         self._clock = Clock(cfg.tick_s, cfg.max_dt_s, cfg.clock_tolerance_fraction * cfg.tick_s)
         self._ir = IrSupervisor(cfg, self.geometry.names)
         self._health = HealthMonitor(cfg.health_hold_s)
@@ -458,10 +462,6 @@ class PitchEkf:
             self._window.clear()
             self._window_bad = 0
         return entry
-
-    _prev_good = False
-    _prev_omega = 0.0
-    _prev_f = (0.0, 0.0)
 
     def _accel_update(self, t: float, entry: _Entry, rej: list[Rejection], flags: set[str], used: list[str]) -> None:
         """The accelerometer's gravity-direction pitch update, only while quasi-static and at most once a period."""

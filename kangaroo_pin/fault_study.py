@@ -226,13 +226,6 @@ def _recovery_s(t: np.ndarray, err_deg: np.ndarray, t_end: float) -> float:
     return float(t[last + 1] - t_end)
 
 
-def with_seed_offset(case: FaultCase, dt_s: float) -> FaultCase:
-    """The case moved by ``dt_s`` [s] (the faults' windows and the case's start and end)."""
-    sf = tuple(replace(f, t_start_s=f.t_start_s + dt_s, t_end_s=f.t_end_s + dt_s) for f in case.sensor_faults)
-    lf = tuple(replace(f, t_start_s=f.t_start_s + dt_s, t_end_s=f.t_end_s + dt_s) for f in case.link_faults)
-    return replace(case, t_start_s=case.t_start_s + dt_s, t_end_s=case.t_end_s + dt_s, sensor_faults=sf, link_faults=lf)
-
-
 # ---------------------------------------------------------------------------------------------- closed loop
 @dataclass
 class ClosedLoopFaultResult:
