@@ -11,7 +11,9 @@ Top level: the mode and the commanded touchdown condition (default: the paper's,
 * ``gait`` (:class:`~kangaroo_pin.control.gait.GaitStabilizerConfig`): the landing-angle and forward-speed law;
 * ``phase`` (:class:`~kangaroo_pin.control.phase.PhaseDetectorConfig`): stance / flight detection;
 * ``ekf`` (:class:`~kangaroo_pin.estimation.PitchEkfConfig`): the pitch EKF;
-* ``health`` (:class:`HealthPolicyConfig`): what a degraded or lost estimate changes (authority, safe stop);
+* ``health`` (:class:`HealthPolicyConfig`): what a degraded estimate changes (the corrections' authority);
+* ``safe_stop`` (:class:`~kangaroo_pin.control.safe_stop.SafeStopConfig`): the stop a lost estimate (or a request)
+  starts: land, sit on the legs and the tail;
 * ``hip_motor``, ``tail_motor`` (:class:`~kangaroo_pin.robot.drives.MotorParams`): the controller's own copy of
   the drives' datasheet figures (a mismatch with the plant's is possible and tested).
 
@@ -27,6 +29,7 @@ from typing import Literal
 from kangaroo_pin.control.gait import GaitStabilizerConfig
 from kangaroo_pin.control.phase import PhaseDetectorConfig
 from kangaroo_pin.control.pitch_qp import PitchQpConfig
+from kangaroo_pin.control.safe_stop import SafeStopConfig
 from kangaroo_pin.control.servo import ServoGains
 from kangaroo_pin.errors import ParameterError, check_range
 from kangaroo_pin.estimation import PitchEkfConfig
@@ -110,7 +113,7 @@ class HealthPolicyConfig:
         gait_law_when_degraded: keep choosing each touchdown from the estimated flight (True) or play the commanded
             condition (False) while degraded.
 
-    (No safe stop yet: docs/control.md, "A degraded estimate".)
+    A lost estimate starts the safe stop (:class:`~kangaroo_pin.control.safe_stop.SafeStopConfig`).
     """
 
     degraded_authority: float = 0.5
@@ -132,7 +135,7 @@ class ControllerConfig:
         lookup: how the gait database is read at the commanded condition.
         control_period_s: the tick [s].
         pitch_target_rad: the body pitch the closed loop holds [rad].
-        servo, stance, qp, gait, phase, ekf, health: the groups (module docstring).
+        servo, stance, qp, gait, phase, ekf, health, safe_stop: the groups (module docstring).
         hip_motor, tail_motor: the drives' figures as the controller knows them.
     """
 
@@ -150,6 +153,7 @@ class ControllerConfig:
     phase: PhaseDetectorConfig = field(default_factory=PhaseDetectorConfig)
     ekf: PitchEkfConfig = field(default_factory=PitchEkfConfig)
     health: HealthPolicyConfig = field(default_factory=HealthPolicyConfig)
+    safe_stop: SafeStopConfig = field(default_factory=SafeStopConfig)
     hip_motor: MotorParams = HIP_MOTOR
     tail_motor: MotorParams = TAIL_MOTOR
 
@@ -171,6 +175,7 @@ class ControllerConfig:
             ("phase", PhaseDetectorConfig),
             ("ekf", PitchEkfConfig),
             ("health", HealthPolicyConfig),
+            ("safe_stop", SafeStopConfig),
             ("hip_motor", MotorParams),
             ("tail_motor", MotorParams),
         )

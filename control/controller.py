@@ -31,13 +31,15 @@ from kangaroo_pin.control.gait import ForwardSpeedLoop, GaitStabilizer
 from kangaroo_pin.control.modes import Bounds, ModePolicy, Reference, TickContext, make_mode
 from kangaroo_pin.control.phase import FLIGHT, STANCE, PhaseDetector, PhaseEvent
 from kangaroo_pin.control.pitch_qp import PitchQp, QpResult
+from kangaroo_pin.control.safe_stop import STOP_REQUESTED, SafeStop
 from kangaroo_pin.control.servo import RateEstimator, torque_limits, voltage_for_torque
-from kangaroo_pin.control.trajectories import LegFlightProfile, TailStanceProfile
+from kangaroo_pin.control.trajectories import LegFlightProfile, QuinticSwing, TailStanceProfile
 from kangaroo_pin.errors import ControlError, DatabaseError, ParameterError
 from kangaroo_pin.estimation import PitchEkf, PitchEstimate
 from kangaroo_pin.estimation.ekf import FLAG_IMU_MISSING, FLAG_SAMPLE_REJECTED
-from kangaroo_pin.estimation.health import HEALTH_OK
+from kangaroo_pin.estimation.health import HEALTH_LOST, HEALTH_OK
 from kangaroo_pin.model import KangarooModel, load_robot
+from kangaroo_pin.robot.conventions import hip_angle_for_landing_angle
 from kangaroo_pin.robot.samples import MotorCommand, SensorSample
 
 __all__ = ["MODES", "Controller", "ControllerConfig", "Mode", "ServoConfig", "StanceConfig", "TickRecord"]
@@ -119,6 +121,7 @@ class Controller:
             self._speed_loop = ForwardSpeedLoop(self.stabilizer)
         self._imu_touchdown_height_m = self.belief.imu_touchdown_height_m(self.entry.beta_rad)
         self._tick = TickContext()
+        self.safe_stop = SafeStop(c.safe_stop)
         self.reset()
 
     # ------------------------------------------------------------------ lifecycle
@@ -148,7 +151,8 @@ class Controller:
         self._angles = np.array([e.leg_stance.position(0.0), e.leg_stance.position(0.0), e.settings.tail_start_rad])
         self._stance_t0: float | None = None
         self._flight_t0: float | None = None
-        self._leg_flight: LegFlightProfile | None = None
+        self._leg_flight: LegFlightProfile | QuinticSwing | None = None
+        self._leg_flight_t0 = 0.0  # the leg profile's start [s]: the lift-off, or a re-plan in flight (safe stop)
         self._tail_stance: TailStanceProfile | None = None
         self._tail_ref_rate = 0.0  # the tail reference's rate on the last tick [rad/s]
         self.touchdowns = 0
@@ -160,6 +164,7 @@ class Controller:
         self.events: list[tuple[float, str]] = []
         self._estimate: PitchEstimate | None = None
         self._authority = 1.0  # of the corrections, from the estimate's health (HealthPolicyConfig)
+        self.safe_stop.reset()
 
     @property
     def estimate(self) -> PitchEstimate | None:
@@ -201,6 +206,17 @@ class Controller:
         ev = self.phase.update(t, self._phase_signal(sample, est), above)
         if ev is not None:
             self._on_event(ev, t)
+        stop = self.safe_stop
+        lost = est.health.level == HEALTH_LOST
+        if not stop.active:
+            stop.watch_health(t, lost, FLAG_IMU_MISSING in est.flags)
+            if stop.active:
+                self.events.append((t, f"safe stop: {stop.reason}"))
+        stop.track_pitch(t, float(est.pitch_rad), float(est.pitch_rate_rad_per_s), not lost)
+        if stop.stage == STOP_REQUESTED and self.phase.phase == FLIGHT:
+            self._brake_this_flight(t)
+        if stop.in_control:
+            return self._stop_tick(t, sample, est, emf)
         (hq, hqd, hqdd), tail_ref = self._references(t)
         stance = self.phase.phase == STANCE
         self._stance_belief(sample, est, stance)
@@ -238,6 +254,54 @@ class Controller:
             qp_res,
         )
         return MotorCommand(v_l, v_r, v_t)
+
+    def request_stop(self, reason: str = "requested") -> None:
+        """Stop hopping: finish the stride, land and sit on the legs and the tail (:mod:`.safe_stop`); the run ends
+        when the robot is at rest. The estimator's loss requests it by itself (``config.safe_stop.on_lost``)."""
+        t = self._estimate.t_s if self._estimate is not None else 0.0
+        if not self.safe_stop.active:
+            self.safe_stop.request(t, reason)
+            self.events.append((t, f"safe stop: {reason}"))
+
+    def _stop_tick(self, t: float, sample: SensorSample, est: PitchEstimate, emf: np.ndarray) -> MotorCommand:
+        """A tick of the safe stop: the joints on their encoders to the stop's references (:mod:`.safe_stop`)."""
+        hip_ref, hip_gains, tail_ref, tail_gains = self.safe_stop.references(t)
+        angles, rates = self._angles.tolist(), self._rates.rate.tolist()
+        c = self.config
+        torques = []
+        body_rate = float(est.pitch_rate_rad_per_s) if math.isfinite(est.pitch_rate_rad_per_s) else 0.0
+        damp = (0.0, 0.0, c.safe_stop.tail_pitch_rate_gain_nms_per_rad * body_rate)
+        for i, (ref, g, motor) in enumerate(
+            ((hip_ref, hip_gains, c.hip_motor), (hip_ref, hip_gains, c.hip_motor), (tail_ref, tail_gains, c.tail_motor))
+        ):
+            lo, hi = torque_limits(motor, rates[i])
+            tau = g.kp_nm_per_rad * (ref - angles[i]) - g.kd_nms_per_rad * rates[i] + damp[i]
+            torques.append(min(max(tau, lo), hi))
+        e_l, e_r, e_t = emf.tolist()
+        volts = np.array(
+            (
+                voltage_for_torque(c.hip_motor, torques[0], e_l),
+                voltage_for_torque(c.hip_motor, torques[1], e_r),
+                voltage_for_torque(c.tail_motor, torques[2], e_t),
+            )
+        )
+        if self.safe_stop.stopped_s is None:
+            self.safe_stop.watch_rest(t, angles, body_rate)  # the gyro's rate, bias-corrected
+            if self.safe_stop.stopped_s is not None:
+                self.events.append((t, "safe stop: at rest"))
+        self.last = TickRecord(
+            t,
+            self.phase.phase,
+            hip_ref,
+            tail_ref,
+            0.5 * (torques[0] + torques[1]),
+            torques[2],
+            volts,
+            float(est.pitch_rad),
+            body_rate,
+            None,
+        )
+        return MotorCommand(*volts.tolist())
 
     def _read_encoders(self, sample: SensorSample, clock_shift_s: float = 0.0) -> np.ndarray:
         """Update the joint angles and rates from the encoders (their stamp plus ``clock_shift_s`` [s], the
@@ -328,7 +392,7 @@ class Controller:
             tail = (e.settings.tail_start_rad, 0.0, 0.0)
         else:
             tau = t - self._flight_t0
-            hip = self._leg_flight.state(tau)
+            hip = self._leg_flight.state(t - self._leg_flight_t0)
             q = self._flight_tail
             tail = (
                 q.position(tau) + self._flight_tail_offset,
@@ -339,6 +403,9 @@ class Controller:
 
     def _on_event(self, ev: PhaseEvent, t_now: float) -> None:
         """A detected touchdown or lift-off (estimated at ``ev.t_s``, confirmed at ``t_now`` [s])."""
+        if self.safe_stop.in_control:  # sitting: the gait's phases no longer matter
+            self.events.append((ev.t_s, f"{ev.kind} (safe stop)"))
+            return
         if ev.cancels_liftoff:
             self.events.append((ev.t_s, "touchdown: lift-off cancelled"))
             self._cancel_liftoff()
@@ -346,6 +413,7 @@ class Controller:
         self.events.append((ev.t_s, ev.kind))
         if ev.kind == "touchdown":
             self._on_touchdown(ev.t_s)
+            self.safe_stop.on_touchdown(ev.t_s, float(np.mean(self._angles[:2])), float(self._angles[2]))
         else:
             self._on_liftoff(ev.t_s, t_now)
 
@@ -390,7 +458,7 @@ class Controller:
             len(self.landing_angles),
             self._next_entry,
         )
-        self._flight_t0 = t_event
+        self._flight_t0 = self._leg_flight_t0 = t_event
         self.last_forward_speed_estimate = self._com_forward_speed()
         self.mode.on_liftoff(self._estimate, self._pitch_error())
         qh = self.mode.liftoff_hip_angle(float(np.mean(self._angles[:2])), self._estimate, self._pitch_error())
@@ -398,6 +466,8 @@ class Controller:
         self._flight_tail = e.tail_flight  # the tail law of the stride that just lifted off
         self._flight_tail_offset = self.mode.flight_tail_offset(self._angles[2], e.tail_flight.position(0.0))
         nxt = self._choose_next_entry()
+        if self.safe_stop.on_liftoff():
+            nxt = self._braking_entry(nxt)
         remaining = e.flight_time_s - (t_now - t_event)
         remaining = self.mode.flight_time(remaining, self._predicted_flight_time(remaining))
         try:
@@ -434,6 +504,33 @@ class Controller:
         except DatabaseError:
             self.events.append((est.t_s, "gait: predicted condition not playable, commanded one kept"))
         self.landing_angles.append(self._next_entry.beta_rad)
+        return self._next_entry
+
+    def _brake_this_flight(self, t: float) -> None:
+        """A stop requested in flight: if enough of the flight is left for the leg to swing, re-plan its swing to
+        the braking landing now (else the stop waits for the next lift-off)."""
+        if self._leg_flight is None or self._flight_t0 is None:
+            return
+        remaining = self.entry.flight_time_s - (t - self._flight_t0)
+        if remaining < self.config.safe_stop.min_flight_left_s:
+            return
+        c = self.config.safe_stop
+        swing_s = min(c.brake_swing_s, max(remaining - 0.5 * c.min_flight_left_s, 0.5 * c.min_flight_left_s))
+        brake_hip = hip_angle_for_landing_angle(c.brake_beta_rad)
+        profile = QuinticSwing(
+            float(np.mean(self._angles[:2])), float(np.mean(self._rates.rate[:2])), brake_hip, swing_s
+        )
+        self._leg_flight, self._leg_flight_t0 = profile, t
+        self.safe_stop.on_liftoff()  # the braking flight starts now
+
+    def _braking_entry(self, entry: GaitEntry) -> GaitEntry:
+        """The safe stop's braking touchdown: ``entry``'s speed and velocity angle at the stop's landing angle."""
+        try:
+            self._next_entry = self.database.lookup(
+                entry.speed_m_per_s, entry.alpha_rad, self.config.safe_stop.brake_beta_rad, "interpolate", clamp=True
+            )
+        except DatabaseError:
+            self.events.append((self._estimate.t_s if self._estimate else 0.0, "safe stop: no braking entry"))
         return self._next_entry
 
     def _com_forward_speed(self) -> float | None:

@@ -267,3 +267,34 @@ class TailStanceProfile:
         """(min, max) angle the profile visits [rad]."""
         vals = [self.q_td, self.q_rest, self.q_flight_start]
         return min(vals), max(vals)
+
+
+@dataclass(frozen=True)
+class QuinticSwing:
+    """A joint's swing from (``q0``, ``qd0``) to ``q1`` at rest over ``duration_s``, then held: the quintic with
+    zero start and end accelerations [rad, rad/s, s] (the safe stop's re-planned leg swing)."""
+
+    q0: float
+    qd0: float
+    q1: float
+    duration_s: float
+
+    def __post_init__(self) -> None:
+        check_range("duration_s", self.duration_s, 0.0, 10.0, "s", low_open=True)
+
+    def state(self, t: float) -> tuple[float, float, float]:
+        """(angle, rate, acceleration) at time ``t`` after the swing's start [rad, rad/s, rad/s^2]."""
+        T = self.duration_s
+        if t >= T:
+            return self.q1, 0.0, 0.0
+        s = max(t, 0.0) / T
+        # the boundary-value quintic in normalised time s = t / T (v = qd0 T, d = q1 - q0):
+        # q(0) = q0, q'(0) = v, q''(0) = 0, q(1) = q1, q'(1) = 0, q''(1) = 0 (checked with sympy in the tests)
+        d, v = self.q1 - self.q0, self.qd0 * T
+        c3 = 10.0 * d - 6.0 * v
+        c4 = -15.0 * d + 8.0 * v
+        c5 = 6.0 * d - 3.0 * v
+        q = self.q0 + v * s + c3 * s**3 + c4 * s**4 + c5 * s**5
+        qd = (v + 3.0 * c3 * s**2 + 4.0 * c4 * s**3 + 5.0 * c5 * s**4) / T
+        qdd = (6.0 * c3 * s + 12.0 * c4 * s**2 + 20.0 * c5 * s**3) / (T * T)
+        return q, qd, qdd

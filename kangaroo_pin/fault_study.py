@@ -234,7 +234,7 @@ class ClosedLoopFaultResult:
     Attributes:
         case, seed: the fault and the run's seed.
         outcome: ``completed``, ``stopped_safely`` or ``fell``; failure_cause: the judge's words if it fell.
-        strides_completed: strides before the end.
+        strides_completed: strides before the end; stopped_time_s: when a safe stop had the robot at rest [s].
         max_error_deg / late_error_deg: largest |pitch estimate error| from the fault's start / later than
             LATE_WINDOW_S after its end (while the run lasted) [deg].
     """
@@ -246,6 +246,7 @@ class ClosedLoopFaultResult:
     strides_completed: int
     max_error_deg: float
     late_error_deg: float
+    stopped_time_s: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
@@ -278,8 +279,7 @@ def closed_loop_fault_run(
     t1 = case.t_end_s if case else 0.0
     during = err[t >= t0]
     late = err[t >= t1 + LATE_WINDOW_S]
-    stopped = res.failure_cause is not None and res.failure_cause.startswith("stopped safely")
-    outcome = "completed" if res.ok else ("stopped_safely" if stopped else "fell")
+    outcome = "completed" if res.ok else ("stopped_safely" if res.stopped is not None else "fell")
     return ClosedLoopFaultResult(
         case=case.name if case else "none",
         seed=seed,
@@ -288,6 +288,7 @@ def closed_loop_fault_run(
         strides_completed=res.strides_completed,
         max_error_deg=float(during.max()) if during.size else math.nan,
         late_error_deg=float(late.max()) if late.size else math.nan,
+        stopped_time_s=res.stopped_time_s,
     )
 
 

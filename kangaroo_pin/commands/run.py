@@ -269,6 +269,7 @@ def _run(args: argparse.Namespace) -> int:
             if result.failure_cause is None
             else f"; failed at t = {result.failure_time_s:.3f} s: {result.failure_cause}"
         )
+        + (f"; {result.stopped} (at rest at t = {result.stopped_time_s:.3f} s)" if result.stopped else "")
     )
     if result.rows:
         print_table(

@@ -133,6 +133,9 @@ class ExperimentConfig:
             same condition, 50 ms before touchdown.
         plant: the plant's differences from the controller's model, and the ground.
         disturbances: pushes and sensor faults.
+        stop_at_s: request the controller's safe stop at this time [s] (a scripted stop: the robot finishes the
+            stride, brakes and sits down; :mod:`kangaroo_pin.control.safe_stop`); None: only the controller's own
+            reasons (a lost estimate, a lost IMU) stop it.
         randomize: replace ``plant`` and ``disturbances`` by a randomized plant drawn from ``seed``
             (:func:`kangaroo_pin.experiment.randomize.randomized_config`; the run's log stores the draw as its
             ``plant`` and ``disturbances``).
@@ -145,6 +148,7 @@ class ExperimentConfig:
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     plant: PlantSetup = field(default_factory=PlantSetup)
     disturbances: Disturbances = field(default_factory=Disturbances)
+    stop_at_s: float | None = None
     randomize: bool = False
 
     def __post_init__(self) -> None:
@@ -152,6 +156,8 @@ class ExperimentConfig:
         check_range("log_every_ticks", self.log_every_ticks, 1, 1000)
         if self.max_time_s is not None:
             check_range("max_time_s", self.max_time_s, 0.0, math.inf, "s", low_open=True, high_open=True)
+        if self.stop_at_s is not None:
+            check_range("stop_at_s", self.stop_at_s, 0.0, math.inf, "s", high_open=True)
 
 
 _V1_GROUPS = {

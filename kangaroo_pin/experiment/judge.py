@@ -3,7 +3,9 @@
 A stride is counted at a touchdown of either leg's arc that follows a touchdown and a lift-off. A run fails when
 the body pitches beyond 45 deg, a contact candidate other than the legs' arcs (body corners, tail tip) touches
 the ground, the robot moves backwards faster than 0.2 m/s, or no touchdown comes for three stride periods plus
-0.5 s.
+0.5 s. While the controller's safe stop sits the robot down, the tail tip is a support (the robot sits on the
+arcs and the tail, :mod:`kangaroo_pin.control.safe_stop`), and the stall and backwards rules are off (rocking back
+onto the tail moves the body backwards); the body still may not touch and the pitch limit holds.
 """
 
 from __future__ import annotations
@@ -15,12 +17,14 @@ import numpy as np
 
 from kangaroo_pin.sim.truth import TruthState
 
-__all__ = ["StrideRow", "Judge", "PITCH_LIMIT_RAD", "LEG_CONTACTS", "BACKWARDS_LIMIT_M_PER_S"]
+__all__ = ["StrideRow", "Judge", "PITCH_LIMIT_RAD", "LEG_CONTACTS", "SITTING_CONTACTS", "BACKWARDS_LIMIT_M_PER_S"]
 
 PITCH_LIMIT_RAD: float = math.radians(45.0)
 """A body pitch beyond this fails the run [rad]."""
 LEG_CONTACTS: tuple[str, str] = ("arc_left", "arc_right")
 """The contact candidates a hopping robot stands on; any other candidate touching the ground fails the run."""
+SITTING_CONTACTS: tuple[str, ...] = (*LEG_CONTACTS, "tail_tip")
+"""The contact candidates a robot sitting down in a safe stop rests on."""
 BACKWARDS_LIMIT_M_PER_S: float = -0.2
 """A forward velocity below this fails the run [m/s]."""
 
@@ -55,6 +59,9 @@ class Judge:
     def __init__(self, contact_names: tuple[str, ...], stride_period_s: float) -> None:
         self._legs = tuple(contact_names.index(n) for n in LEG_CONTACTS)
         self._others = np.array([i for i, n in enumerate(contact_names) if n not in LEG_CONTACTS], dtype=np.intp)
+        self._not_sitting = np.array(
+            [i for i, n in enumerate(contact_names) if n not in SITTING_CONTACTS], dtype=np.intp
+        )
         self._names = contact_names
         self._stall_s = 3.0 * stride_period_s + 0.5
         self.strides = 0
@@ -98,16 +105,18 @@ class Judge:
         self.in_stance = legs
         return touchdown, liftoff
 
-    def failure(self, state: TruthState) -> str | None:
-        """The failure cause at this tick's truth, or None."""
+    def failure(self, state: TruthState, sitting: bool = False) -> str | None:
+        """The failure cause at this tick's truth, or None; ``sitting``: the controller's safe stop is sitting the
+        robot down (the tail tip may touch; no stall or backwards rule)."""
         pitch = state.pitch_rad
         if abs(pitch) > PITCH_LIMIT_RAD:
             return f"body pitch beyond {math.degrees(PITCH_LIMIT_RAD):.0f} deg ({math.degrees(pitch):.1f} deg)"
-        if state.contact_active[self._others].any():
-            hit = [self._names[i] for i in self._others if state.contact_active[i]]
+        others = self._not_sitting if sitting else self._others
+        if state.contact_active[others].any():
+            hit = [self._names[i] for i in others if state.contact_active[i]]
             return f"{', '.join(hit)} hit the ground"
-        if state.vx_m_per_s < BACKWARDS_LIMIT_M_PER_S:
+        if not sitting and state.vx_m_per_s < BACKWARDS_LIMIT_M_PER_S:
             return "the robot moves backwards"
-        if self._last_td is not None and state.t_s - self._last_td > self._stall_s:
+        if not sitting and self._last_td is not None and state.t_s - self._last_td > self._stall_s:
             return "stalled: no touchdown for 3 stride periods"
         return None

@@ -17,7 +17,10 @@ __all__ = ["ExperimentResult", "result_from_judge"]
 @dataclass
 class ExperimentResult:
     """What a run measured (from the simulation's truth). Angles in degrees, other figures SI; the per-tick traces
-    (time [s], true pitch [rad], the estimate's error [rad]) for studies that judge a stretch of the run."""
+    (time [s], true pitch [rad], the estimate's error [rad]) for studies that judge a stretch of the run.
+
+    ``stopped``: "stopped safely: <reason>" when the controller's safe stop ended the run (the robot sat down and
+    came to rest, at ``stopped_time_s``): not a failure, and not a completed run either."""
 
     config: ExperimentConfig
     strides_completed: int
@@ -38,6 +41,8 @@ class ExperimentResult:
     trace_pitch_rad: np.ndarray = field(default_factory=lambda: np.zeros(0))
     trace_estimate_error_rad: np.ndarray = field(default_factory=lambda: np.zeros(0))
     estimator: dict[str, Any] = field(default_factory=dict)
+    stopped: str | None = None
+    stopped_time_s: float | None = None
 
     @property
     def ok(self) -> bool:
@@ -60,6 +65,8 @@ class ExperimentResult:
             "completed": self.ok,
             "failure_cause": self.failure_cause,
             "failure_time_s": self.failure_time_s,
+            "stopped": self.stopped,
+            "stopped_time_s": self.stopped_time_s,
             "pitch_rms_deg": self.pitch_rms_deg,
             "pitch_max_deg": self.pitch_max_deg,
             "estimate_rms_error_deg": self.estimate_rms_error_deg,
@@ -101,6 +108,8 @@ def result_from_judge(
     qp_solves: int,
     out_dir: str | None,
     estimator: dict[str, Any] | None = None,
+    stopped: str | None = None,
+    stopped_t: float | None = None,
 ) -> ExperimentResult:
     """The result of a judged run: pitch and estimate-error RMS over every tick, mean stride speed."""
     p = np.array(judge.pitches_rad) if judge.pitches_rad else np.zeros(1)
@@ -126,4 +135,6 @@ def result_from_judge(
         trace_pitch_rad=np.array(judge.pitches_rad),
         trace_estimate_error_rad=np.array(est_err),
         estimator=estimator or {},
+        stopped=stopped,
+        stopped_time_s=stopped_t if stopped is not None else None,
     )

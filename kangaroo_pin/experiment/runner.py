@@ -23,6 +23,7 @@ from tqdm import tqdm
 from kangaroo_pin import interrupts
 from kangaroo_pin.control.controller import Controller, TickRecord
 from kangaroo_pin.control.database import GaitDatabase, load_database
+from kangaroo_pin.control.safe_stop import STOP_STOPPED
 from kangaroo_pin.errors import ControlError, SimulationError
 from kangaroo_pin.estimation import PitchEstimate
 from kangaroo_pin.experiment.config import ExperimentConfig
@@ -69,6 +70,7 @@ class _Outcome:
     ticks: int
     failure: str | None
     failure_t: float | None
+    stopped: str | None = None
 
 
 def run_experiment(
@@ -149,6 +151,8 @@ def run(
         qp_solves=ctl.qp_solves,
         out_dir=str(out_dir) if out_dir is not None else None,
         estimator=estimator_report(ctl),
+        stopped=outcome.stopped,
+        stopped_t=ctl.safe_stop.stopped_s,
     )
     if logger:
         logger.finish(result.summary(), result.rows, outcome.failure, outcome.failure_t)
@@ -163,9 +167,12 @@ def _loop(exp: Experiment, judge: Judge, logger: RunLogger | None, viewer: Any, 
     sample = backend.reset(exp.config.seed)
     ctl.reset(sample.t_s)
     state = backend.truth_state()
+    stop_at = exp.config.stop_at_s
     tick = 0
     for tick in range(exp.n_ticks):
         interrupts.check()  # a Ctrl-C / SIGTERM whose first raise Python swallowed (kangaroo_pin.interrupts)
+        if stop_at is not None and state.t_s >= stop_at:
+            ctl.request_stop(f"requested at {stop_at:g} s")
         cmd = ctl.step(sample)
         if pushes is not None:
             _push_if_due(exp, state.t_s, logger)
@@ -183,9 +190,12 @@ def _loop(exp: Experiment, judge: Judge, logger: RunLogger | None, viewer: Any, 
             _log_tick(logger, exp, judge, state, touchdown, liftoff, tick % every == 0)
         if viewer is not None:
             viewer.show(state.q.copy(), backend.truth_detail().contact_points_m[state.contact_active])
-        failure = judge.failure(state)
+        stop = ctl.safe_stop
+        failure = judge.failure(state, sitting=stop.in_control)
         if failure:
             return _Outcome(tick, failure, state.t_s)
+        if stop.stage == STOP_STOPPED:
+            return _Outcome(tick, None, None, f"stopped safely: {stop.reason}")
         if judge.strides >= exp.config.strides:
             return _Outcome(tick, None, None)
     return _Outcome(tick, "time limit reached before the requested strides", state.t_s)

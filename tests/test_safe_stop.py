@@ -1,0 +1,253 @@
+"""The safe stop: its stage machine, its swing, the sitting posture's physics, and stops in closed loop."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from kangaroo_pin.control.safe_stop import (
+    STOP_FLIGHT,
+    STOP_IDLE,
+    STOP_REQUESTED,
+    STOP_SITTING,
+    STOP_STOPPED,
+    SafeStop,
+    SafeStopConfig,
+)
+from kangaroo_pin.control.servo import voltage_for_torque
+from kangaroo_pin.control.trajectories import QuinticSwing
+from kangaroo_pin.errors import ParameterError
+from kangaroo_pin.experiment import ExperimentConfig, run_experiment
+from kangaroo_pin.experiment.judge import Judge
+from kangaroo_pin.fault_study import closed_loop_fault_run, fault_catalogue
+from kangaroo_pin.model import load_robot
+from kangaroo_pin.robot.drives import HIP_MOTOR, TAIL_MOTOR
+from kangaroo_pin.runlog import read_run_log
+from kangaroo_pin.sim.plant import CANDIDATE_NAMES, Plant
+
+DEG = math.pi / 180.0
+
+
+# ---------------------------------------------------------------- the stage machine
+def _sitting_stop(cfg: SafeStopConfig | None = None) -> SafeStop:
+    stop = SafeStop(cfg or SafeStopConfig())
+    stop.request(1.0, "requested")
+    assert stop.on_liftoff()
+    stop.on_touchdown(1.3, -50 * DEG, 45 * DEG)
+    return stop
+
+
+def test_stages_follow_the_stride():
+    stop = SafeStop(SafeStopConfig())
+    assert stop.stage == STOP_IDLE and not stop.active and not stop.in_control
+    stop.on_touchdown(0.5, 0.0, 0.0)  # nothing requested: nothing happens
+    assert not stop.on_liftoff() and stop.stage == STOP_IDLE
+    stop.request(1.0, "requested")
+    assert stop.stage == STOP_REQUESTED and stop.active and not stop.in_control
+    stop.request(1.1, "another reason")  # idempotent: the first reason stays
+    assert stop.reason == "requested" and stop.requested_s == 1.0
+    stop.on_touchdown(1.2, 0.0, 0.0)  # a touchdown before the braking flight: the gait's stance runs on
+    assert stop.stage == STOP_REQUESTED
+    assert stop.on_liftoff() and stop.stage == STOP_FLIGHT and not stop.in_control
+    stop.on_touchdown(1.5, -50 * DEG, 45 * DEG)
+    assert stop.stage == STOP_SITTING and stop.in_control
+    stop.reset()
+    assert stop.stage == STOP_IDLE and stop.reason is None
+
+
+def test_lost_estimate_and_lost_imu_request_the_stop_after_their_time():
+    cfg = SafeStopConfig(lost_for_s=0.2, imu_missing_for_s=0.1)
+    stop = SafeStop(cfg)
+    for k in range(100):  # lost for 0.198 s, then back: no stop
+        stop.watch_health(k * 0.002, k < 99, False)
+    assert not stop.active
+    t0 = 1.0
+    for k in range(102):
+        stop.watch_health(t0 + k * 0.002, True, False)
+    assert (
+        stop.active and stop.reason == "estimator lost" and stop.requested_s == pytest.approx(t0 + 0.2, abs=0.0021)
+    )  # within a tick
+    stop = SafeStop(cfg)
+    for k in range(51):
+        stop.watch_health(k * 0.002, False, True)
+    assert stop.reason == "IMU lost" and stop.requested_s == pytest.approx(0.1, abs=0.0021)
+    never = SafeStop(replace(cfg, on_lost=False, imu_missing_for_s=math.inf))
+    for k in range(5000):
+        never.watch_health(k * 0.002, True, True)
+    assert not never.active
+
+
+def test_sitting_references_ramp_to_the_posture_and_keep_the_legs_forward():
+    cfg = SafeStopConfig()
+    stop = _sitting_stop(cfg)
+    stop.track_pitch(1.3, 0.0, 0.0, True)
+    hip, _, tail, _ = stop.references(1.3)
+    assert hip == pytest.approx(-50 * DEG) and tail == pytest.approx(45 * DEG)  # continuous at the touchdown
+    # the body sat back as planned: the ramp ends at the posture
+    stop.track_pitch(1.3 + cfg.sit_ramp_s, -23 * DEG, 0.0, True)
+    hip, _, tail, _ = stop.references(1.3 + cfg.sit_ramp_s)
+    assert hip == pytest.approx(cfg.sit_hip_rad) and tail == pytest.approx(cfg.tail_sit_rad)
+    # the body pitched nose-down: the legs' world angle stays at the limit, forward of the vertical
+    stop.track_pitch(1.3 + cfg.sit_ramp_s, 20 * DEG, 0.0, True)
+    hip, _, _, _ = stop.references(1.3 + cfg.sit_ramp_s)
+    assert hip + 20 * DEG == pytest.approx(cfg.sit_leg_max_rad)
+
+
+def test_an_untrusted_pitch_is_carried_on_by_the_rate():
+    stop = SafeStop(SafeStopConfig())
+    stop.track_pitch(0.0, 0.1, 5.0, True)
+    stop.track_pitch(0.1, 9.0, 0.5, False)  # the lost filter says 9 rad: not used
+    assert stop.pitch_rad == pytest.approx(0.1 + 0.5 * 0.1)
+    stop.track_pitch(0.2, -0.2, 0.0, True)
+    assert stop.pitch_rad == pytest.approx(-0.2)
+
+
+def test_rest_is_declared_after_a_still_window_only():
+    cfg = SafeStopConfig(still_rate_rad_per_s=0.05, still_time_s=0.3)
+    stop = _sitting_stop(cfg)
+    tol = cfg.still_rate_rad_per_s * cfg.still_time_s
+    angles = [0.2, 0.2, 0.0]
+    t = 2.0
+    for _ in range(140):  # 0.28 s still: not yet
+        stop.watch_rest(t, angles, 0.0)
+        t += 0.002
+    assert stop.stage == STOP_SITTING
+    stop.watch_rest(t, [0.2 + 2 * tol, 0.2, 0.0], 0.0)  # a joint moved: the window starts again
+    t += 0.002
+    for _ in range(149):
+        stop.watch_rest(t, [0.2 + 2 * tol, 0.2, 0.0], 0.0)
+        t += 0.002
+    assert stop.stage == STOP_SITTING
+    for _ in range(5):
+        stop.watch_rest(t, [0.2 + 2 * tol, 0.2, 0.0], 0.0)
+        t += 0.002
+    assert stop.stage == STOP_STOPPED and stop.stopped_s is not None
+    # a body still turning at 2x the still rate never comes to rest, however still the joints
+    turning = _sitting_stop(cfg)
+    for k in range(1000):
+        turning.watch_rest(2.0 + 0.002 * k, angles, 2.0 * cfg.still_rate_rad_per_s)
+    assert turning.stage == STOP_SITTING
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [("lost_for_s", -1.0), ("imu_missing_for_s", -0.1), ("imu_missing_for_s", math.nan), ("brake_beta_rad", 2.0)],
+)
+def test_bad_settings_are_refused_with_their_name(field, value):
+    with pytest.raises(ParameterError, match=field):
+        SafeStopConfig(**{field: value})
+
+
+# ---------------------------------------------------------------- the re-planned swing
+def test_quintic_swing_meets_its_boundary_conditions():
+    swing = QuinticSwing(0.3, 4.0, -0.8, 0.12)
+    q, qd, qdd = swing.state(0.0)
+    assert (q, qd, qdd) == pytest.approx((0.3, 4.0, 0.0))
+    assert swing.state(0.12 - 1e-12) == pytest.approx((-0.8, 0.0, 0.0), abs=1e-6)
+    assert swing.state(0.5) == (-0.8, 0.0, 0.0)
+    h = 1e-6  # rates and accelerations are the derivatives of the angle (central differences)
+    for t in (0.01, 0.05, 0.1):
+        q_m, qd_m, _ = swing.state(t - h)
+        q_p, qd_p, _ = swing.state(t + h)
+        _, qd, qdd = swing.state(t)
+        assert (q_p - q_m) / (2 * h) == pytest.approx(qd, rel=1e-6)
+        assert (qd_p - qd_m) / (2 * h) == pytest.approx(qdd, rel=1e-5)
+
+
+def test_quintic_swing_coefficients_solve_the_boundary_value_problem():
+    """The coefficients in QuinticSwing.state are the solution of the six boundary conditions (sympy)."""
+    s, q0, v, d = sp.symbols("s q0 v d")
+    c = sp.symbols("c3:6")
+    q = q0 + v * s + c[0] * s**3 + c[1] * s**4 + c[2] * s**5
+    sol = sp.solve([q.subs(s, 1) - q0 - d, sp.diff(q, s).subs(s, 1), sp.diff(q, s, 2).subs(s, 1)], c)
+    assert sp.simplify(sol[c[0]] - (10 * d - 6 * v)) == 0
+    assert sp.simplify(sol[c[1]] - (-15 * d + 8 * v)) == 0
+    assert sp.simplify(sol[c[2]] - (6 * d - 3 * v)) == 0
+
+
+# ---------------------------------------------------------------- the sitting posture is statically stable
+def test_sitting_on_the_arcs_and_the_tail_is_a_stable_rest():
+    """Put down in the sitting posture (body 24 deg nose-up, legs 10 deg forward of the vertical, tail on its
+    lower stop) with the joints held on their encoders only, the plant comes to rest on the arcs and the tail tip
+    with the body clear of the ground and the COM between the two supports; and again after a push."""
+    robot = load_robot()
+    pitch, leg = -24 * DEG, -10 * DEG
+    q = robot.nominal_configuration(z=0.205, pitch=pitch, hip=leg - pitch, tail=0.0)
+    plant = Plant(robot)
+    plant.set_state(q, np.zeros(robot.nv))
+    iq = [robot.q_index(j) for j in ("hip_left", "hip_right", "tail")]
+    iv = [robot.v_index(j) for j in ("hip_left", "hip_right", "tail")]
+    refs, gains = (leg - pitch, leg - pitch, -6 * DEG), ((20.0, 1.0), (20.0, 1.0), (40.0, 1.2))
+    motors = (HIP_MOTOR, HIP_MOTOR, TAIL_MOTOR)
+
+    def hold(duration_s: float) -> None:
+        for k in range(int(round(duration_s / plant.dt))):
+            if k % 4 == 0:  # the 500 Hz controller on the 2 kHz plant
+                volts = [
+                    voltage_for_torque(m, kp * (r - plant.q[i]) - kd * plant.v[j], plant.v[j])
+                    for m, r, (kp, kd), i, j in zip(motors, refs, gains, iq, iv)
+                ]
+                plant.set_voltages(np.array(volts))
+            plant.step()
+
+    hold(2.0)
+    for push in (0.0, 0.3):  # [m/s] forward, then settle again
+        if push:
+            dv = np.zeros(robot.nv)
+            dv[0] = push
+            plant.add_velocity(dv)
+            hold(2.0)
+        active = {n for n, a in zip(CANDIDATE_NAMES, plant.contact_active) if a}
+        assert active == {"arc_left", "arc_right", "tail_tip"}
+        assert np.max(np.abs(plant.v)) < 1e-2
+        assert -30 * DEG < plant.q[2] < -15 * DEG
+        x_com = plant.com()[0]
+        x_arc = plant.points[CANDIDATE_NAMES.index("arc_left")][0]
+        x_tail = plant.points[CANDIDATE_NAMES.index("tail_tip")][0]
+        assert x_tail < x_com < x_arc
+
+
+def test_the_judge_lets_a_sitting_robot_rest_on_its_tail_only():
+    names = CANDIDATE_NAMES
+    judge = Judge(names, 0.35)
+
+    class State:
+        pitch_rad, vx_m_per_s, t_s = -0.4, -0.3, 10.0
+        contact_active = np.array([n in ("arc_left", "arc_right", "tail_tip") for n in names])
+
+    st = State()
+    assert "tail_tip" in judge.failure(st)  # running: the tail on the ground is a fall
+    assert judge.failure(st, sitting=True) is None  # sitting: a support; backwards rocking is no failure
+    st.contact_active = np.array([n in ("arc_left", "body_rear_bottom") for n in names])
+    assert "body_rear_bottom" in judge.failure(st, sitting=True)
+    st.contact_active = np.zeros(len(names), dtype=bool)
+    st.pitch_rad = 0.9
+    assert "pitch" in judge.failure(st, sitting=True)
+
+
+# ---------------------------------------------------------------- closed loop
+def test_a_requested_stop_sits_the_robot_down_and_ends_the_run(tmp_path):
+    res = run_experiment(ExperimentConfig(strides=40, seed=3, stop_at_s=3.0), tmp_path, progress=False)
+    assert res.failure_cause is None and not res.ok
+    assert res.stopped == "stopped safely: requested at 3 s"
+    assert 3.0 < res.stopped_time_s < 7.0
+    s = res.summary()
+    assert s["stopped"] == res.stopped and s["completed"] is False and s["failure_cause"] is None
+    events = [f"{kind}: {detail}" for _, kind, detail in read_run_log(tmp_path / "log.h5").events()]
+    assert any("safe stop: requested at 3 s" in e for e in events), events
+    assert any("safe stop: at rest" in e for e in events), events
+
+
+def test_a_lost_imu_stops_the_robot_instead_of_a_fall():
+    """The catalogue's 1 s IMU dropout, which the gait alone does not survive on this seed: the robot sits down."""
+    case = {c.name: c for c in fault_catalogue(3.0)}["imu_dropout_1s"]
+    res = closed_loop_fault_run(case, seed=1, strides=30)
+    assert res.outcome == "stopped_safely", res
+    gait_only = closed_loop_fault_run(
+        case, seed=1, strides=30, overrides=("controller.safe_stop.imu_missing_for_s=inf",)
+    )
+    assert gait_only.outcome == "fell"
