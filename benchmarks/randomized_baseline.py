@@ -51,6 +51,7 @@ def one_draw(seed: int, strides: int, mode: str) -> dict[str, Any]:
         "strides_completed": s["strides_completed"],
         "failure_cause": s["failure_cause"],
         "failure_time_s": s["failure_time_s"],
+        "stopped": s["stopped"],
         "pitch_rms_deg": s["pitch_rms_deg"],
         "forward_speed_m_per_s": s["forward_speed_m_per_s"],
     }

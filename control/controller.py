@@ -208,10 +208,7 @@ class Controller:
             self._on_event(ev, t)
         stop = self.safe_stop
         lost = est.health.level == HEALTH_LOST
-        if not stop.active:
-            stop.watch_health(t, lost, FLAG_IMU_MISSING in est.flags)
-            if stop.active:
-                self.events.append((t, f"safe stop: {stop.reason}"))
+        stop.watch_health(t, lost, FLAG_IMU_MISSING in est.flags)
         stop.track_pitch(t, float(est.pitch_rad), float(est.pitch_rate_rad_per_s), not lost)
         if stop.stage == STOP_REQUESTED and self.phase.phase == FLIGHT:
             self._brake_this_flight(t)
@@ -259,9 +256,7 @@ class Controller:
         """Stop hopping: finish the stride, land and sit on the legs and the tail (:mod:`.safe_stop`); the run ends
         when the robot is at rest. The estimator's loss requests it by itself (``config.safe_stop.on_lost``)."""
         t = self._estimate.t_s if self._estimate is not None else 0.0
-        if not self.safe_stop.active:
-            self.safe_stop.request(t, reason)
-            self.events.append((t, f"safe stop: {reason}"))
+        self.safe_stop.request(t, reason)
 
     def _stop_tick(self, t: float, sample: SensorSample, est: PitchEstimate, emf: np.ndarray) -> MotorCommand:
         """A tick of the safe stop: the joints on their encoders to the stop's references (:mod:`.safe_stop`)."""
@@ -285,10 +280,7 @@ class Controller:
                 voltage_for_torque(c.tail_motor, torques[2], e_t),
             )
         )
-        if self.safe_stop.stopped_s is None:
-            self.safe_stop.watch_rest(t, angles, body_rate)  # the gyro's rate, bias-corrected
-            if self.safe_stop.stopped_s is not None:
-                self.events.append((t, "safe stop: at rest"))
+        self.safe_stop.watch_rest(t, angles, body_rate)  # the gyro's rate, bias-corrected
         self.last = TickRecord(
             t,
             self.phase.phase,

@@ -186,9 +186,9 @@ class SafeStop:
             self.request(t_s, "IMU lost")
 
     def on_liftoff(self) -> bool:
-        """A lift-off: a requested stop's braking flight starts; returns whether it did (the flight then lands at
-        ``brake_beta_rad``)."""
-        if self.stage != STOP_REQUESTED:
+        """A lift-off: a requested stop's braking flight starts (or starts again, after a lift-off found false);
+        returns whether this flight is the braking one (it then lands at ``brake_beta_rad``)."""
+        if self.stage not in (STOP_REQUESTED, STOP_FLIGHT):
             return False
         self.stage = STOP_FLIGHT
         return True

@@ -237,9 +237,9 @@ def test_a_requested_stop_sits_the_robot_down_and_ends_the_run(tmp_path):
     assert 3.0 < res.stopped_time_s < 7.0
     s = res.summary()
     assert s["stopped"] == res.stopped and s["completed"] is False and s["failure_cause"] is None
-    events = [f"{kind}: {detail}" for _, kind, detail in read_run_log(tmp_path / "log.h5").events()]
-    assert any("safe stop: requested at 3 s" in e for e in events), events
-    assert any("safe stop: at rest" in e for e in events), events
+    stages = [detail for _, kind, detail in read_run_log(tmp_path / "log.h5").events() if kind == "safe_stop"]
+    assert [d.split(":")[0] for d in stages] == ["requested", "flight", "sitting", "stopped"], stages
+    assert all(d.endswith("requested at 3 s") for d in stages)
 
 
 def test_a_lost_imu_stops_the_robot_instead_of_a_fall():

@@ -167,7 +167,7 @@ def _loop(exp: Experiment, judge: Judge, logger: RunLogger | None, viewer: Any, 
     sample = backend.reset(exp.config.seed)
     ctl.reset(sample.t_s)
     state = backend.truth_state()
-    stop_at = exp.config.stop_at_s
+    stop_at, stop_stage = exp.config.stop_at_s, ctl.safe_stop.stage
     tick = 0
     for tick in range(exp.n_ticks):
         interrupts.check()  # a Ctrl-C / SIGTERM whose first raise Python swallowed (kangaroo_pin.interrupts)
@@ -188,6 +188,9 @@ def _loop(exp: Experiment, judge: Judge, logger: RunLogger | None, viewer: Any, 
             bar.update(1)
         if logger:
             _log_tick(logger, exp, judge, state, touchdown, liftoff, tick % every == 0)
+            if ctl.safe_stop.stage != stop_stage:  # the safe stop moved on (kangaroo_pin.control.safe_stop)
+                stop_stage = ctl.safe_stop.stage
+                logger.event(state.t_s, "safe_stop", f"{stop_stage}: {ctl.safe_stop.reason}")
         if viewer is not None:
             viewer.show(state.q.copy(), backend.truth_detail().contact_points_m[state.contact_active])
         stop = ctl.safe_stop
