@@ -11,9 +11,8 @@ seeds each:
 * a filter started 15-25 deg off with a confident 0.5 deg std: when it re-initialises from the IR pair and when
   it is back within 1 deg;
 * closed loop on the plant (``--strides`` strides, the fault 3 s in): how many runs complete, stop safely or fall,
-  and the estimate's error;
-* the safe stop on request (``stop_at_s``, spread over a stride period from 3 s on), on the nominal plant and on
-  the randomized plant: how many runs sit down safely and how long the stop takes.
+  and the estimate's error (a fault that takes the IMU away starts the safe stop: ``stopped_safely``; the stop on
+  request is benchmarks/safe_stop.py).
 
 Targets: no fault leaves the estimate more than 2 deg off later than 0.5 s after it ends; nothing raises; no
 false refusals; no sensor fault makes the robot fall. Headline seeds start at 10,000 (nobody tuned on them).
@@ -125,31 +124,6 @@ def _closed_loop(seeds: list[int], strides: int, bar: tqdm) -> dict:
     return out
 
 
-def _requested_stops(seeds: list[int], strides: int, bar: tqdm) -> dict:
-    out: dict = {}
-    for name, extra in (("nominal", ()), ("randomized", ("randomize=true",))):
-        rs, stop_times = [], []
-        for s in seeds:
-            phase = (0.6180339887 * (s - seeds[0])) % 1.0  # spread over the stride (golden-ratio sequence)
-            t_stop = CLOSED_LOOP_T0_S + 0.345 * phase
-            r = closed_loop_fault_run(None, s, strides=strides, overrides=(f"stop_at_s={t_stop:.4f}", *extra))
-            rs.append(r)
-            if r.stopped_time_s is not None:
-                stop_times.append(r.stopped_time_s - t_stop)
-            bar.update(1)
-        out[name] = {
-            **{k: sum(r.outcome == k for r in rs) for k in ("completed", "stopped_safely", "fell")},
-            "falls": [
-                {"seed": r.seed, "stride": r.strides_completed, "cause": r.failure_cause}
-                for r in rs
-                if r.outcome == "fell"
-            ],
-            "request_to_rest_s_median": float(np.median(stop_times)) if stop_times else math.nan,
-            "request_to_rest_s_worst": float(max(stop_times)) if stop_times else math.nan,
-        }
-    return out
-
-
 def _sum_counts(dicts: list[dict[str, int]]) -> dict[str, int]:
     total: dict[str, int] = {}
     for d in dicts:
@@ -174,20 +148,17 @@ def main() -> None:
     seeds = list(range(args.first_seed, args.first_seed + n_seeds))
     n_cases = len(fault_catalogue(0.0))
     total = n_seeds * ((n_cases + 1) * (1 if args.skip_closed_loop else 2) + len(WRONG_PITCH_DEG))
-    total += 0 if args.skip_closed_loop else 2 * n_seeds
     t0 = time.perf_counter()
     with tqdm(total=total, desc="fault runs", unit="run") as bar:
         synthetic = _synthetic(seeds, bar)
         recovery = _recovery(seeds, bar)
         closed = None if args.skip_closed_loop else _closed_loop(seeds, strides, bar)
-        stops = None if args.skip_closed_loop else _requested_stops(seeds, strides, bar)
     result = {
         "seeds": seeds,
         "late_window_s": LATE_WINDOW_S,
         "synthetic": synthetic,
         "recovery_from_a_wrong_start": recovery,
         "closed_loop": {"strides": strides, "fault_at_s": CLOSED_LOOP_T0_S, "cases": closed},
-        "requested_stop": stops,
         "targets": {
             "late_error_deg": 2.0,
             "synthetic_cases_meeting_target": sum(c["meets_target"] for c in synthetic["cases"].values()),

@@ -63,7 +63,8 @@ class SafeStopConfig:
         imu_missing_for_s: stop when the IMU has been missing (absent, refused or frozen) this long [s]; inf: never
             (the gait runs on through a short loss, docs/control.md has the measured trade-off).
         brake_beta_rad: landing angle of the braking touchdown [rad] (smaller than the gait's: the leg further
-            forward; the database's entry at the predicted speed and velocity angle is played).
+            forward): a braking flight from a lift-off plays the database's entry at the predicted speed and velocity
+            angle with this landing angle; one re-planned in flight swings the leg to its hip angle (body frame).
         sit_hip_rad: hip angle of the sitting posture [rad].
         sit_leg_max_rad: the legs' world-frame angle (hip angle + body pitch) is kept at or below this while
             sitting [rad]; negative: the legs' tips forward of the hips, the arcs' contact ahead of the COM.
@@ -119,6 +120,7 @@ class SafeStopConfig:
         check_range("safe_stop.sit_ramp_s", self.sit_ramp_s, 0.0, 10.0, "s")
         check_range("safe_stop.tail_ramp_s", self.tail_ramp_s, 0.0, 10.0, "s")
         check_range("safe_stop.tail_pitch_rate_gain_nms_per_rad", self.tail_pitch_rate_gain_nms_per_rad, 0.0, 100.0)
+        check_range("safe_stop.tail_down_below_pitch_rad", self.tail_down_below_pitch_rad, -0.5, 0.5, "rad")
         check_range("safe_stop.min_flight_left_s", self.min_flight_left_s, 0.0, 10.0, "s")
         check_range("safe_stop.brake_swing_s", self.brake_swing_s, 0.0, 10.0, "s", low_open=True)
 
