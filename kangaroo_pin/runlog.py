@@ -20,10 +20,15 @@ the log valid up to the last flush. The file is written with ``libver=("v108", "
 file can then not be opened without ``h5clear``; SWMR would avoid that but forbids adding channels after the
 start.
 
-Format versions: 2 (this writer): ``config_json`` holds the run's config as nested JSON objects (the experiment
-runner's ``ExperimentConfig`` with its ``controller``, ``plant`` and ``disturbances`` groups, written by
-:func:`kangaroo_pin.config_io.to_dict`). 1: the same layout, but the experiment runner stored its config flat with
-the controller's config as a Python ``repr`` string. This reader reads both (``RunLog.format_version`` says which).
+Format versions: 3 (this writer): what version 2 has, and the root attribute ``provenance_json`` (the writer's
+``metadata``: software versions, git commit, model hashes, the terrain's definition), a ``unit`` attribute on every
+field dataset (``columns`` and ``column_units`` where the writer described them; see
+:mod:`kangaroo_pin.runlog_columns`), and compressed datasets (deflate; the writer compresses the file when it
+closes, so the rows it flushes while running stay cheap to write). 2: ``config_json`` holds the run's config as
+nested JSON objects (the experiment runner's ``ExperimentConfig`` with its ``controller``, ``plant`` and
+``disturbances`` groups, written by :func:`kangaroo_pin.config_io.to_dict`). 1: the same layout, but the experiment
+runner stored its config flat with the controller's config as a Python ``repr`` string. This reader reads all three
+(``RunLog.format_version`` says which; units of a version 1-2 log come from its field names).
 """
 
 from __future__ import annotations
@@ -49,6 +54,7 @@ import numpy as np
 
 from kangaroo_pin import __version__
 from kangaroo_pin.errors import KangarooError
+from kangaroo_pin.runlog_columns import flat_table, unit_from_name
 
 __all__ = [
     "RunLogError",
@@ -62,12 +68,13 @@ __all__ = [
     "FORMAT_NAME",
     "FORMAT_VERSION",
     "STANDARD_CHANNELS",
+    "compress_log",
 ]
 
 LOG_FILE_NAME: str = "log.h5"
 """File name of the log inside a run directory (``runs/NAME/log.h5``)."""
 FORMAT_NAME: str = "kangaroo-pin run log"
-FORMAT_VERSION: int = 2
+FORMAT_VERSION: int = 3
 STANDARD_CHANNELS: tuple[str, ...] = ("truth", "sensors", "estimate", "command", "qp", "events")
 """The channels the experiment runner writes; any other name matching ``[A-Za-z][A-Za-z0-9_]*`` is allowed."""
 EVENTS_CHANNEL: str = "events"
@@ -134,6 +141,18 @@ def resolve_log_path(path: str | Path) -> Path:
     return p
 
 
+def _write_field_info(dataset: Any, name: str, info: Mapping[str, Any]) -> None:
+    """A field dataset's ``unit`` (the described one, else the name's suffix's), ``columns``, ``column_units`` (JSON
+    lists) and ``description`` attributes."""
+    unit = info.get("unit")
+    dataset.attrs["unit"] = unit_from_name(name) if unit is None else str(unit)
+    for key in ("columns", "column_units"):
+        if info.get(key) is not None:
+            dataset.attrs[key] = json.dumps(info[key])
+    if info.get("description"):
+        dataset.attrs["description"] = str(info["description"])
+
+
 @dataclass
 class _FieldSpec:
     kind: str  # "float", "int", "bool", "str"
@@ -166,7 +185,9 @@ def _field_spec(channel: str, name: str, value: Any) -> _FieldSpec:
 class _Channel:
     """One channel's datasets and pending rows."""
 
-    def __init__(self, group: Any, name: str, first: dict[str, Any], chunk_rows: int) -> None:
+    def __init__(
+        self, group: Any, name: str, first: dict[str, Any], chunk_rows: int, info: Mapping[str, Mapping[str, Any]]
+    ) -> None:
         self.name = name
         self.group = group
         self.specs: dict[str, _FieldSpec] = {k: _field_spec(name, k, v) for k, v in first.items()}
@@ -183,6 +204,7 @@ class _Channel:
                 chunks=(chunk_rows, *spec.shape) if spec.shape else (chunk_rows,),
             )
             self.datasets[k].attrs["kind"] = spec.kind
+            _write_field_info(self.datasets[k], k, info.get(k, {}))
         group.attrs["fields"] = json.dumps(list(self.specs))
         group.attrs["n_records"] = 0
         self.n_written = 0
@@ -289,6 +311,10 @@ class RunLogWriter:
         software_version: stored in ``software_version`` (default: ``kangaroo_pin.__version__``).
         overwrite: replace an existing file (default: refuse with RunLogExistsError). A file another process is
             writing is refused even so.
+        metadata: what the run was made with (software versions, git commit, model hashes, the terrain...), stored
+            as JSON in the root attribute ``provenance_json`` (its ``git_commit`` also as the attribute
+            ``git_commit``).
+        compression_level: deflate level (1-9) the file is compressed with when it closes (None: left as written).
         flush_every: write buffered records after this many appends (all channels together).
         flush_interval_s: ... or when this much wall time has passed since the last write [s].
         chunk_rows: HDF5 chunk length along time.
@@ -315,6 +341,8 @@ class RunLogWriter:
         config: dict[str, Any],
         *,
         software_version: str | None = None,
+        metadata: Mapping[str, Any] | None = None,
+        compression_level: int | None = 4,
         overwrite: bool = False,
         flush_every: int = 500,
         flush_interval_s: float = 1.0,
@@ -327,8 +355,14 @@ class RunLogWriter:
                 f"flush_every ({flush_every}) and chunk_rows ({chunk_rows}) must be >= 1 and "
                 f"flush_interval_s ({flush_interval_s}) > 0"
             )
+        if compression_level is not None and not 1 <= compression_level <= 9:
+            raise RunLogError(f"compression_level must be 1-9 (deflate) or None; got {compression_level!r}")
         if software_version is None:
             software_version = __version__
+        metadata = dict(metadata or {})
+        provenance_json = _to_json(metadata, "metadata")
+        self._compression_level = compression_level
+        self._field_info: dict[str, dict[str, dict[str, Any]]] = {}
         self.path = Path(path)
         self._overwrite = bool(overwrite)
         _check_target(self.path, self._overwrite)
@@ -347,6 +381,8 @@ class RunLogWriter:
         a["format_version"] = FORMAT_VERSION
         a["software_version"] = str(software_version)
         a["config_json"] = config_json
+        a["provenance_json"] = provenance_json
+        a["git_commit"] = str(metadata.get("git_commit", ""))
         a["summary_json"] = "null"
         a["status"] = "running"
         a["error"] = ""
@@ -394,7 +430,8 @@ class RunLogWriter:
                 if not isinstance(k, str) or not _NAME_RE.match(k):
                     raise RunLogSchemaError(f"channel {channel!r}: field name {k!r} is not valid (letters, digits, _)")
         if ch is None:
-            ch = _Channel(self._channels_group.create_group(channel), channel, record, self._chunk_rows)
+            group = self._channels_group.create_group(channel)
+            ch = _Channel(group, channel, record, self._chunk_rows, self._field_info.get(channel, {}))
             self._channels[channel] = ch
         ch.pending.append(ch.check(record))
         self._n_pending += 1
@@ -404,6 +441,27 @@ class RunLogWriter:
             or time.monotonic() - self._last_flush >= self._flush_interval_s
         ):
             self.flush()
+
+    def describe(
+        self,
+        channel: str,
+        field_name: str,
+        *,
+        unit: str | None = None,
+        columns: Sequence[str] | Sequence[Sequence[str]] | None = None,
+        column_units: Sequence[str] | None = None,
+        description: str = "",
+    ) -> None:
+        """Describe a field (before or after its channel's first record): its ``unit`` (default: the one its name's
+        suffix says), its ``columns``' names (one list for a vector, one per axis for a matrix), the unit of each
+        column of a vector whose columns differ (``column_units``), and a ``description``. Stored as attributes of
+        the field's dataset."""
+        self._require_open()
+        info = {"unit": unit, "columns": columns, "column_units": column_units, "description": description}
+        self._field_info.setdefault(channel, {})[field_name] = info
+        ch = self._channels.get(channel)
+        if ch is not None and field_name in ch.datasets:
+            _write_field_info(ch.datasets[field_name], field_name, info)
 
     def event(self, t_s: float, kind: str, detail: str = "") -> None:
         """Record a phase event or failure on the ``events`` channel (written at once).
@@ -545,6 +603,8 @@ class RunLogWriter:
             os.truncate(self._tmp or self.path, eoa)
         if self._tmp is not None:
             self._put_in_place()
+        if self._compression_level is not None:
+            compress_log(self.path, self._compression_level)
 
     def __enter__(self) -> RunLogWriter:
         return self
@@ -652,6 +712,66 @@ def _fsync_dir(directory: Path) -> None:
         os.close(fd)
 
 
+_COPY_ROWS = 65536
+"""Rows copied at a time when a log is compressed (bounded memory for a long run)."""
+
+
+def compress_log(path: str | Path, level: int = 4) -> bool:
+    """Rewrite a closed log with its committed rows deflate-compressed (``shuffle`` + gzip ``level``); True if done.
+
+    The compressed copy is written to a hidden temporary file beside ``path``, fsync'd and renamed over it, so the
+    log at ``path`` is always either the old or the new file. A failure to write the copy (a full disk, an HDF5
+    error) keeps the log as it was and returns False; an interruption (Ctrl-C) deletes the copy and raises.
+    """
+    p = Path(path)
+    tmp = p.with_name(f".{p.name}.{os.getpid()}-{secrets.token_hex(4)}.pack.tmp")
+    try:
+        with h5py.File(p, "r") as src, h5py.File(tmp, "x", libver=_LIBVER) as dst:
+            dst.attrs.update(src.attrs)
+            channels = dst.create_group("channels")
+            for name, group in src.get("channels", {}).items():
+                _copy_channel(group, channels.create_group(name), level)
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(tmp, p)
+    except (OSError, RuntimeError, ValueError, KeyError):
+        tmp.unlink(missing_ok=True)
+        return False
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    _fsync_dir(p.parent)
+    return True
+
+
+def _copy_channel(src: Any, dst: Any, level: int) -> None:
+    """Copy a channel group's committed rows (``n_records``) and attributes into ``dst``, compressed."""
+    dst.attrs.update(src.attrs)
+    n = int(src.attrs.get("n_records", 0))
+    for key, ds in src.items():
+        row_shape = ds.shape[1:]
+        m = min(n, ds.shape[0])
+        chunk_rows = ds.chunks[0] if ds.chunks else 1024
+        out = dst.create_dataset(
+            key,
+            shape=(m, *row_shape),
+            maxshape=(None, *row_shape),
+            dtype=ds.dtype,
+            chunks=(max(1, min(chunk_rows, m)), *row_shape),
+            compression="gzip",
+            compression_opts=level,
+            shuffle=True,
+        )
+        out.attrs.update(ds.attrs)
+        for start in range(0, m, _COPY_ROWS):
+            stop = min(m, start + _COPY_ROWS)
+            out[start:stop] = ds[start:stop]
+    dst.attrs["n_records"] = min([n, *(ds.shape[0] for ds in src.values())])
+
+
 # ---------------------------------------------------------------------------------------------------- reader
 @dataclass
 class RunLog:
@@ -667,6 +787,9 @@ class RunLog:
         created_utc: ISO time the log was opened.
         channels: per channel, per field, the committed rows (string fields: arrays of ``str``).
         format_version: the log format the file was written in (see the module docstring).
+        provenance: what the run was made with (the writer's ``metadata``; empty before format 3).
+        field_attrs: per channel, per field read, its ``unit`` and, where described, ``columns``, ``column_units``
+            and ``description`` (a format 1-2 log: the units its field names say).
     """
 
     path: Path
@@ -678,6 +801,8 @@ class RunLog:
     created_utc: str
     channels: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
     format_version: int = FORMAT_VERSION
+    provenance: dict[str, Any] = field(default_factory=dict)
+    field_attrs: dict[str, dict[str, dict[str, Any]]] = field(default_factory=dict)
 
     def has(self, channel: str, field_name: str | None = None) -> bool:
         ch = self.channels.get(channel)
@@ -700,6 +825,27 @@ class RunLog:
         if not ev:
             return []
         return [(float(t), str(k), str(d)) for t, k, d in zip(ev["t_s"], ev["kind"], ev["detail"])]
+
+    def unit(self, channel: str, field_name: str) -> str:
+        """The unit of a field (``""``: unitless; its name's suffix's if the log does not say)."""
+        return str(self.field_attrs.get(channel, {}).get(field_name, {}).get("unit", unit_from_name(field_name)))
+
+    def table(self, channel: str) -> dict[str, np.ndarray]:
+        """Channel ``name`` as flat 1-D columns: scalars by their field's name, array elements as
+        ``field_<column>`` (names from the ``columns`` attribute, else indices; :mod:`kangaroo_pin.runlog_columns`)."""
+        return flat_table(self.channel(channel), self.field_attrs.get(channel, {}))
+
+    def to_dataframe(self, channel: str) -> Any:
+        """Channel ``channel`` as a pandas DataFrame of :meth:`table`'s columns (RunLogError without pandas)."""
+        try:
+            # pandas is optional (the ``logs`` extra) and takes about 0.5 s to import: loaded only when asked for
+            import pandas as pd
+        except ImportError:
+            raise RunLogError(
+                "to_dataframe needs pandas: pip install 'kangaroo-pin[logs]' (or pandas); RunLog.table(channel) gives "
+                "the same columns as numpy arrays"
+            ) from None
+        return pd.DataFrame(self.table(channel))
 
     def __len__(self) -> int:
         return len(self.channels)
@@ -740,9 +886,10 @@ def read_run_log(
                     f"{p}: log format version {version} is newer than this reader ({FORMAT_VERSION}); "
                     f"upgrade kangaroo-pin"
                 )
-            data = _read_channels(f, fields, max_rows) if channels else {}
+            data, attrs = _read_channels(f, fields, max_rows) if channels else ({}, {})
             summary = json.loads(a.get("summary_json", "null"))
             config = json.loads(a.get("config_json", "{}"))
+            provenance = json.loads(a.get("provenance_json", "{}"))
         except (OSError, RuntimeError, KeyError, ValueError, TypeError) as exc:  # json.JSONDecodeError is a ValueError
             raise RunLogError(
                 f"{p}: the log is damaged (its root attributes or channels cannot be read: {exc}); the run that wrote "
@@ -758,6 +905,8 @@ def read_run_log(
             created_utc=str(a.get("created_utc", "")),
             channels=data,
             format_version=version,
+            provenance=provenance,
+            field_attrs=attrs,
         )
 
 
@@ -800,9 +949,11 @@ def _open_for_reading(p: Path) -> Any:
 
 def _read_channels(
     f: Any, select: Mapping[str, Sequence[str]] | None = None, max_rows: int | None = None
-) -> dict[str, dict[str, np.ndarray]]:
-    """The channels' committed rows (``n_records``) of an open log file (see :func:`read_run_log`)."""
+) -> tuple[dict[str, dict[str, np.ndarray]], dict[str, dict[str, dict[str, Any]]]]:
+    """The channels' committed rows (``n_records``) of an open log file (see :func:`read_run_log`), and their
+    fields' attributes (:func:`_field_attrs`)."""
     channels: dict[str, dict[str, np.ndarray]] = {}
+    attrs: dict[str, dict[str, dict[str, Any]]] = {}
     for name, group in f.get("channels", {}).items():
         if select is not None and name not in select:
             continue
@@ -816,10 +967,23 @@ def _read_channels(
             if k not in group:
                 raise KeyError(f"channel {name!r} lists the field {k!r} but has no dataset for it")
             ds = group[k]
+            attrs.setdefault(str(name), {})[k] = _field_attrs(ds, k)
             m = min(n, ds.shape[0])
             if ds.attrs.get("kind") == "str" or h5py.check_string_dtype(ds.dtype) is not None:
                 fields[k] = np.array(ds.asstr()[:m:step], dtype=object).astype(str) if m else np.array([], dtype=str)
             else:
                 fields[k] = ds[:m:step] if m else ds[:0]
         channels[str(name)] = fields
-    return channels
+    return channels, attrs
+
+
+def _field_attrs(ds: Any, name: str) -> dict[str, Any]:
+    """A field dataset's unit (its name's suffix's when the log has none), columns, column units, description."""
+    a = ds.attrs
+    out: dict[str, Any] = {"unit": str(a.get("unit", unit_from_name(name)))}
+    for key in ("columns", "column_units"):
+        if key in a:
+            out[key] = json.loads(a[key])
+    if "description" in a:
+        out["description"] = str(a["description"])
+    return out

@@ -93,7 +93,7 @@ def test_run_with_a_config_file_stores_it_and_config_show_prints_it_back(tmp_pat
     )
     assert summary["strides_requested"] == 2 and summary["seed"] == 1
     run = read_run_log(out, channels=False)
-    assert run.format_version == 2 and run.channels == {}
+    assert run.format_version == 3 and run.channels == {}
     assert isinstance(run.config["controller"]["qp"], dict)  # JSON objects, not a repr
     stored, note = experiment_config_from_log_dict(run.config, run.format_version)
     assert stored == expected and note == ""

@@ -64,7 +64,7 @@ def test_round_trip(tmp_path: Path) -> None:
         assert f["channels/truth"].attrs["n_records"] == 100
         assert f["channels/truth/q"].chunks is not None and f["channels/truth/q"].maxshape == (None, 8)
         assert list(f["channels/events/kind"].asstr()[:]) == ["touchdown", "liftoff"]
-        assert f.attrs["format_version"] == FORMAT_VERSION == 2
+        assert f.attrs["format_version"] == FORMAT_VERSION == 3
     assert run.format_version == FORMAT_VERSION
     meta = read_run_log(path, channels=False)  # the attributes only
     assert meta.channels == {} and meta.config == CONFIG and meta.summary == run.summary

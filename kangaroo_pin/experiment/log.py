@@ -1,35 +1,59 @@
-"""Logging a run: the experiment's config, the truth / estimate / command / qp channels and the events.
+"""Logging a run: the experiment's config and provenance, the truth / sensors / estimate / command / qp channels and
+the events.
 
 Channels (docs/runlog.md): ``truth`` (t_s, q, v, pitch_rad, com_m, contact_active, contact_points_m, in_stance,
-energy_j), ``estimate`` (the controller's pitch estimate and its health: 0 ok, 1 degraded, 2 lost), ``command``
+energy_j), ``sensors`` (every sample the controller received, :mod:`kangaroo_pin.experiment.sensor_record`),
+``estimate`` (the controller's pitch estimate and its health: 0 ok, 1 degraded, 2 lost), ``command``
 (the controller's tick record), ``qp`` (the pitch QP's result, on ticks it ran) and ``events`` (truth touchdowns and
 lift-offs, the controller's detected phases, the estimator's health changes, pushes, the failure). The config is
-stored as JSON objects (:func:`kangaroo_pin.config_io.to_dict`).
+stored as JSON objects (:func:`kangaroo_pin.config_io.to_dict`), what the run was made with as the log's
+provenance (:func:`kangaroo_pin.experiment.provenance.run_provenance`), the fields' columns and units as their
+attributes.
 """
 
 from __future__ import annotations
 
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from kangaroo_pin.config_io import to_dict
 from kangaroo_pin.control.controller import TickRecord
 from kangaroo_pin.estimation import PitchEstimate
 from kangaroo_pin.experiment.config import ExperimentConfig
 from kangaroo_pin.experiment.judge import StrideRow
+from kangaroo_pin.experiment.provenance import field_descriptions, run_provenance
+from kangaroo_pin.experiment.sensor_record import SENSORS_CHANNEL, sensor_record
+from kangaroo_pin.robot.samples import SensorSample
 from kangaroo_pin.runlog import RunLogWriter
 from kangaroo_pin.sim.truth import TruthDetail, TruthState
+
+if TYPE_CHECKING:
+    from kangaroo_pin.experiment.setup import Experiment
 
 __all__ = ["RunLogger"]
 
 
 class RunLogger:
-    """Writes one experiment's log (``path``, a ``.h5`` file); refuses an existing file unless ``overwrite``."""
+    """Writes one experiment's log (``path``, a ``.h5`` file); refuses an existing file unless ``overwrite``.
 
-    def __init__(self, path: Path, config: ExperimentConfig, *, overwrite: bool = False) -> None:
-        self._writer = RunLogWriter(path, to_dict(config), overwrite=overwrite)
+    With ``experiment`` (the built run) the log also holds its provenance (versions, git commit, model hashes, the
+    terrain) and the columns of the model-shaped fields (q, v, contacts).
+    """
+
+    def __init__(
+        self, path: Path, config: ExperimentConfig, *, overwrite: bool = False, experiment: Experiment | None = None
+    ) -> None:
+        metadata = run_provenance(experiment) if experiment is not None else {}
+        self._writer = RunLogWriter(path, to_dict(config), overwrite=overwrite, metadata=metadata)
+        for channel, fields in field_descriptions(experiment).items():
+            for name, info in fields.items():
+                self._writer.describe(channel, name, **info)
         self._events_seen = 0
+
+    def sensors(self, t_s: float, sample: SensorSample) -> None:
+        """The sensor sample the controller is about to receive, at the runner's time ``t_s`` [s]."""
+        self._writer.append(SENSORS_CHANNEL, sensor_record(t_s, sample))
 
     def event(self, t_s: float, kind: str, detail: str = "") -> None:
         self._writer.event(t_s, kind, detail)

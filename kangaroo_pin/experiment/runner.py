@@ -114,7 +114,11 @@ def run(
     viewer: Any = None,
 ) -> ExperimentResult:
     """Run an experiment that :func:`build_experiment` built (the arguments as for :func:`run_experiment`)."""
-    logger = RunLogger(Path(out_dir) / LOG_FILE_NAME, exp.config, overwrite=overwrite) if out_dir is not None else None
+    logger = (
+        RunLogger(Path(out_dir) / LOG_FILE_NAME, exp.config, overwrite=overwrite, experiment=exp)
+        if out_dir is not None
+        else None
+    )
     ctl, backend = exp.controller, exp.backend
     judge = Judge(backend.contact_names, ctl.nominal_entry.period_s)
     bar = (
@@ -173,6 +177,8 @@ def _loop(exp: Experiment, judge: Judge, logger: RunLogger | None, viewer: Any, 
         interrupts.check()  # a Ctrl-C / SIGTERM whose first raise Python swallowed (kangaroo_pin.interrupts)
         if stop_at is not None and state.t_s >= stop_at:
             ctl.request_stop(f"requested at {stop_at:g} s")
+        if logger:
+            logger.sensors(state.t_s, sample)  # every sample the controller receives (log_every_ticks or not)
         cmd = ctl.step(sample)
         if pushes is not None:
             _push_if_due(exp, state.t_s, logger)
