@@ -26,6 +26,7 @@ COMMAND_MODULES: list[str] = [
     "kangaroo_pin.commands.run",
     "kangaroo_pin.commands.config",
     "kangaroo_pin.commands.viz",
+    "kangaroo_pin.commands.estimate",
     "kangaroo_pin.commands.sweep",
 ]
 

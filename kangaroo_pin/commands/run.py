@@ -1,8 +1,10 @@
 """``kangaroo run``: one scripted experiment (the project's main job with no arguments).
 
 The experiment is ``--config FILE`` (TOML or JSON, any field of ExperimentConfig and its controller; see
-``kangaroo config defaults``), then each ``--set DOTTED.NAME=VALUE``, then the named flags given (angles in
-degrees at the flags, radians in files and ``--set``).
+``kangaroo config defaults``) or ``--from-log RUN`` (a logged run's config), then each ``--set DOTTED.NAME=VALUE``,
+then the named flags given (angles in degrees at the flags, radians in files and ``--set``). ``--from-log`` alone
+reruns the logged experiment and says whether its summary came out the same; with ``--replay`` the onboard stack
+runs on the log's sensor samples instead of the simulator (kangaroo_pin.experiment.backend_replay).
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from kangaroo_pin.commands._common import (
     print_json,
     print_table,
 )
+from kangaroo_pin.commands._from_log import from_log_source
 from kangaroo_pin.config_io import apply_overrides, load_config
 from kangaroo_pin.errors import KangarooError
 from kangaroo_pin.runlog import LOG_FILE_NAME, RunLogError, read_run_log
@@ -45,7 +48,19 @@ def register(sub: argparse._SubParsersAction) -> None:
         epilog="examples:\n"
         "  kangaroo run --strides 30 --seed 2\n"
         "  kangaroo config defaults > exp.toml   # edit, then\n"
-        "  kangaroo run --config exp.toml --set controller.qp.w_tail=2 --pushes\n",
+        "  kangaroo run --config exp.toml --set controller.qp.w_tail=2 --pushes\n"
+        "  kangaroo run --from-log runs/NAME --out runs/NAME-again   # the same summary\n",
+    )
+    p.add_argument(
+        "--from-log",
+        default=None,
+        metavar="RUN",
+        help="start from a logged run's config (its directory or log.h5) instead of --config; alone: rerun it",
+    )
+    p.add_argument(
+        "--replay",
+        action="store_true",
+        help="with --from-log: feed the log's sensor samples to the controller instead of simulating (no simulator)",
     )
     p.add_argument(
         "--config",
@@ -147,7 +162,14 @@ def experiment_config_from_args(args: argparse.Namespace) -> ExperimentConfig:
     # module to build its parser, so a top-level import would slow every `kangaroo` command
     from kangaroo_pin.experiment import ExperimentConfig
 
-    cfg = load_config(ExperimentConfig, args.config) if args.config else ExperimentConfig()
+    if getattr(args, "from_log", None):
+        if args.config:
+            raise KangarooError("--config and --from-log both give the experiment: pass one of them")
+        from kangaroo_pin.experiment.rebuild import logged_config
+
+        cfg = logged_config(read_run_log(args.from_log, channels=False))
+    else:
+        cfg = load_config(ExperimentConfig, args.config) if args.config else ExperimentConfig()
     cfg = apply_overrides(cfg, args.overrides)
     flags = {
         name: conv(getattr(args, attr)) for attr, (name, conv) in _FLAGS.items() if getattr(args, attr) is not None
@@ -219,6 +241,8 @@ def _run(args: argparse.Namespace) -> int:
     from kangaroo_pin.experiment import run_experiment  # see experiment_config_from_args
 
     cfg = experiment_config_from_args(args)
+    source = from_log_source(args)
+    urdf = source.urdf if source is not None and not args.urdf else args.urdf
     mode = cfg.controller.mode
     db = _database(args.database)
     check_condition(cfg, db)
@@ -239,7 +263,14 @@ def _run(args: argparse.Namespace) -> int:
         print(f"meshcat: {viewer.url}")
     try:
         result = run_experiment(
-            cfg, out, progress=not args.json, overwrite=args.overwrite, viewer=viewer, urdf=args.urdf, database=db
+            cfg,
+            out,
+            progress=not args.json,
+            overwrite=args.overwrite,
+            viewer=viewer,
+            urdf=urdf,
+            database=db,
+            backend_factory=source.backend_factory() if source is not None else None,
         )
     except KeyboardInterrupt:
         _report_interrupted(out / LOG_FILE_NAME)
@@ -259,6 +290,8 @@ def _run(args: argparse.Namespace) -> int:
     s = result.summary()
     s["log"] = str(out / "log.h5")
     s["plots"] = plots
+    if source is not None:
+        s.update(source.report(result.summary()))
     if args.json:
         print_json(s)
         return 1 if (args.strict and result.failure_cause is not None) else 0
@@ -297,5 +330,7 @@ def _run(args: argparse.Namespace) -> int:
     print(f"log: {s['log']}")
     for p in plots:
         print(f"plot: {p}")
+    if source is not None:
+        source.print_report()
     # a run the robot failed is still a complete, judged experiment (exit 0); --strict makes it exit 1
     return 1 if (args.strict and result.failure_cause is not None) else 0
