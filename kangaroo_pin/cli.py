@@ -15,6 +15,7 @@ import sys
 from typing import NoReturn
 
 from kangaroo_pin import __version__, interrupts
+from kangaroo_pin.commands._common import begin_command
 from kangaroo_pin.errors import KangarooError
 from kangaroo_pin.interrupts import Terminated
 
@@ -67,6 +68,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     previous = signal.signal(signal.SIGTERM, interrupts.handle)
     previous_int = signal.signal(signal.SIGINT, interrupts.handle)
+    begin_command(args)  # --json output names its schema after the command
     try:
         return int(args.func(args) or 0)
     except KangarooError as exc:

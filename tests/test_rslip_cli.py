@@ -17,7 +17,7 @@ def test_stride_json(capsys):
     assert out["liftoff_angle_deg"] == pytest.approx(79.116, abs=2e-3)
     assert out["alpha_deg"] == pytest.approx(44.0)
     for key in out:
-        if key not in ("ok", "failure_cause"):
+        if key not in ("schema", "ok", "failure_cause"):
             assert key.endswith(("_s", "_deg", "_m", "_m_per_s", "_n")), key
 
 

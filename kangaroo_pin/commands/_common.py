@@ -72,9 +72,24 @@ def check_writable_dir(directory: Path, what: str) -> None:
         raise KangarooError(f"cannot write the {what} to {directory}: {exc.strerror or exc}") from None
 
 
+JSON_SCHEMA_VERSION: int = 1
+"""The version in every ``--json`` object's ``schema`` key (``kangaroo.<noun>[.<verb>]/1``)."""
+_json_schema: str = "kangaroo/1"
+
+
+def begin_command(args: argparse.Namespace) -> None:
+    """Note the command being run (``args.noun``, ``args.verb``): :func:`print_json` names its schema after it."""
+    global _json_schema
+    parts = [p for p in (getattr(args, "noun", None), getattr(args, "verb", None)) if p]
+    _json_schema = f"kangaroo.{'.'.join(str(p).replace('-', '_') for p in parts)}/{JSON_SCHEMA_VERSION}"
+
+
 def print_json(obj: dict[str, Any]) -> None:
-    """Print one JSON object (keys carry their unit, e.g. ``stance_time_s``) on stdout."""
-    print(json.dumps(jsonable(obj), indent=2, sort_keys=False))
+    """Print one JSON object on stdout, and nothing else there: keys carry their unit (``stance_time_s``), no
+    failure is ``null``, and the first key, ``schema``, names the command and the version of its output
+    (``kangaroo.rslip.stride/1``; an object that has a ``schema`` keeps it)."""
+    out = {"schema": obj.get("schema", _json_schema), **{k: v for k, v in obj.items() if k != "schema"}}
+    print(json.dumps(jsonable(out), indent=2, sort_keys=False))
 
 
 def add_json_flag(parser: Any) -> None:

@@ -14,6 +14,7 @@ import math
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import asdict
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -260,7 +261,7 @@ def _run(args: argparse.Namespace) -> int:
         from kangaroo_pin.viz import LiveViewer
 
         viewer = LiveViewer(load_robot(), open_browser=False)
-        print(f"meshcat: {viewer.url}")
+        print(f"meshcat: {viewer.url}", file=sys.stderr if args.json else sys.stdout)  # stdout: only the JSON
     try:
         result = run_experiment(
             cfg,
@@ -290,8 +291,9 @@ def _run(args: argparse.Namespace) -> int:
     s = result.summary()
     s["log"] = str(out / "log.h5")
     s["plots"] = plots
+    s["per_stride"] = [asdict(r) for r in result.rows]  # as the log's summary_json has them
     if source is not None:
-        s.update(source.report(result.summary()))
+        s.update(source.report(result.summary() | {"per_stride": s["per_stride"]}))
     if args.json:
         print_json(s)
         return 1 if (args.strict and result.failure_cause is not None) else 0

@@ -141,7 +141,7 @@ class StrideResult:
         deg = math.degrees
         return {
             "ok": self.ok,
-            "failure_cause": self.cause.value,
+            "failure_cause": None if self.cause is FailureCause.NONE else self.cause.value,  # null: no failure
             "speed_m_per_s": self.speed_m_per_s,
             "alpha_deg": deg(self.alpha_rad),
             "beta_deg": deg(self.beta_rad),
