@@ -29,6 +29,7 @@ COMMAND_MODULES: list[str] = [
     "kangaroo_pin.commands.viz",
     "kangaroo_pin.commands.estimate",
     "kangaroo_pin.commands.export",
+    "kangaroo_pin.commands.compare",
     "kangaroo_pin.commands.sweep",
 ]
 

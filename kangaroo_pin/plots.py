@@ -36,7 +36,7 @@ from kangaroo_pin.errors import KangarooError
 from kangaroo_pin.model import KangarooModel, load_robot
 from kangaroo_pin.runlog import RunLog, read_run_log
 
-__all__ = ["plot_run", "stance_intervals", "FIGURES", "PlotError", "MAX_PLOT_ROWS"]
+__all__ = ["plot_run", "stance_intervals", "FIGURES", "PlotError", "MAX_PLOT_ROWS", "new_figure", "save_png"]
 
 FIGURES: tuple[str, ...] = ("pitch.png", "joints.png", "com_path.png")
 MAX_PLOT_ROWS: int = 20_000
@@ -181,7 +181,7 @@ def _plot_pitch(r: _Run) -> Path | None:
     if pitch_true is None and not has_est:
         r.note("pitch.png skipped: neither truth/pitch_rad (or a sagittal truth/q) nor estimate/pitch_rad")
     else:
-        fig = _figure((8, 5.5))
+        fig = new_figure((8, 5.5))
         axes = fig.subplots(2 if (pitch_true is not None and has_est) else 1, 1, sharex=True, squeeze=False)
         ax = axes[0, 0]
         _shade(ax, r.stance, r.failures)
@@ -205,7 +205,7 @@ def _plot_pitch(r: _Run) -> Path | None:
             ax2.grid(alpha=0.3)
         axes[-1, 0].set_xlabel("time [s]")
         fig.tight_layout()
-        return _save(fig, r.out / "pitch.png", r.dpi)
+        return save_png(fig, r.out / "pitch.png", r.dpi)
     return None
 
 
@@ -215,7 +215,7 @@ def _plot_joints(r: _Run) -> Path | None:
     if r.q is None or r.rb is None or len(r.t_truth) == 0:
         r.note("joints.png skipped: no usable truth/q")
     else:
-        fig = _figure((8, 6))
+        fig = new_figure((8, 6))
         ax_t, ax_l = fig.subplots(2, 1, sharex=True)
         _shade(ax_t, r.stance, r.failures)
         _shade(ax_l, r.stance, r.failures)
@@ -251,7 +251,7 @@ def _plot_joints(r: _Run) -> Path | None:
         ax_l.legend(loc="best", fontsize=7, ncol=3)
         ax_l.grid(alpha=0.3)
         fig.tight_layout()
-        return _save(fig, r.out / "joints.png", r.dpi)
+        return save_png(fig, r.out / "joints.png", r.dpi)
     return None
 
 
@@ -266,7 +266,7 @@ def _plot_com_path(r: _Run) -> Path | None:
     if com is None:
         r.note("com_path.png skipped: neither truth/com_m nor a usable truth/q")
     else:
-        fig = _figure((9, 3.8))
+        fig = new_figure((9, 3.8))
         ax = fig.subplots()
         ax.plot(com[:, 0], com[:, 2], color="0.5", lw=1.0, label="COM (flight)")
         in_st = np.zeros(len(r.t_truth), dtype=bool)
@@ -288,18 +288,18 @@ def _plot_com_path(r: _Run) -> Path | None:
         ax.legend(loc="best", fontsize=8)
         ax.grid(alpha=0.3)
         fig.tight_layout()
-        return _save(fig, r.out / "com_path.png", r.dpi)
+        return save_png(fig, r.out / "com_path.png", r.dpi)
     return None
 
 
-def _figure(size: tuple[float, float]) -> Any:
+def new_figure(size: tuple[float, float]) -> Any:
     """A figure on the Agg canvas, outside pyplot (no global state, no display needed)."""
     fig = Figure(figsize=size)
     FigureCanvasAgg(fig)
     return fig
 
 
-def _save(fig: Any, path: Path, dpi: int) -> Path:
+def save_png(fig: Any, path: Path, dpi: int) -> Path:
     tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.png")  # a new file renamed into place: never half a PNG
     try:
         fig.savefig(tmp, dpi=dpi)
