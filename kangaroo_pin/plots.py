@@ -14,6 +14,10 @@ Figures (each skipped, with a note, when the log lacks what it needs):
 * ``com_path.png``: the centre-of-mass path in the sagittal x-z plane as in the paper's Fig. 10, stance
   portions drawn heavier, touchdowns and lift-offs marked. Uses ``truth/com_m`` or computes the COM from q.
 
+The detail figures of an experiment's log (``estimator.png``, ``actuators.png``, ``strides.png``: the estimator
+against the truth with its 2-sigma band, the drives and the QP, the per-stride trends) are drawn by
+:mod:`kangaroo_pin.plots_detail` when the log has their channels.
+
 Phase bands: stance intervals (first touchdown -> next lift-off from the ``events`` channel, else from
 ``truth/in_stance``) are shaded on the time plots; ``failure`` events are red dash-dotted lines. Degrees appear
 only here, at the edge, as the design notes ask.
@@ -21,7 +25,6 @@ only here, at the edge, as the design notes ask.
 
 from __future__ import annotations
 
-import os
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -29,30 +32,35 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
-from kangaroo_pin.errors import KangarooError
 from kangaroo_pin.model import KangarooModel, load_robot
+from kangaroo_pin.plots_base import PlotError, new_figure, save_png
+from kangaroo_pin.plots_detail import DETAIL_FIELDS, DETAIL_FIGURES, Detail, plot_details
 from kangaroo_pin.runlog import RunLog, read_run_log
 
-__all__ = ["plot_run", "stance_intervals", "FIGURES", "PlotError", "MAX_PLOT_ROWS", "new_figure", "save_png"]
+__all__ = [
+    "plot_run",
+    "stance_intervals",
+    "FIGURES",
+    "DETAIL_FIGURES",
+    "PlotError",
+    "MAX_PLOT_ROWS",
+    "new_figure",
+    "save_png",
+]
 
 FIGURES: tuple[str, ...] = ("pitch.png", "joints.png", "com_path.png")
 MAX_PLOT_ROWS: int = 20_000
 """A log is read with at most this many rows per channel (every k-th row of a longer run; the events whole): a
 figure 1,000 pixels wide shows no more, and memory stays bounded however long the run."""
 PLOT_FIELDS: dict[str, tuple[str, ...]] = {
-    "truth": ("q", "pitch_rad", "in_stance", "com_m"),
-    "estimate": ("pitch_rad",),
-    "command": ("tail_ref_rad", "hip_ref_rad", "hip_left_ref_rad", "hip_right_ref_rad"),
+    "truth": ("q", "pitch_rad", "in_stance", "com_m", *DETAIL_FIELDS["truth"]),
+    "estimate": ("pitch_rad", *DETAIL_FIELDS["estimate"]),
+    "command": ("tail_ref_rad", "hip_ref_rad", "hip_left_ref_rad", "hip_right_ref_rad", *DETAIL_FIELDS["command"]),
+    "qp": DETAIL_FIELDS["qp"],
     "events": ("kind", "detail"),
 }
 """What the figures draw from: the only channels and fields plot_run reads."""
-
-
-class PlotError(KangarooError):
-    """The figures cannot be written where asked."""
 
 
 _STANCE_COLOUR = "#f4c27a"
@@ -160,12 +168,14 @@ def plot_run(
     title = f"{run.path.parent.name}/{run.path.name}" if run.path.name == "log.h5" else run.path.name
 
     r = _Run(out, title, stance, failures, truth, est, cmd, t_truth, q, rb, note, dpi)
-    drawn = (_plot_pitch(r), _plot_joints(r), _plot_com_path(r))
-    for name, path in zip(FIGURES, drawn):
+    drawn = (_plot_pitch(r), _plot_joints(r), _plot_com_path(r), *plot_details(Detail(run, rb, out, title, dpi)))
+    for name, path in zip(FIGURES + DETAIL_FIGURES, drawn):
         stale = out / name
         if path is None and stale.is_file():  # an earlier figure of this name would pass for this run's
             stale.unlink()
             note(f"{name}: removed the earlier file of that name (it did not show this log)")
+    # the standard figures are noted when skipped; the detail figures (DETAIL_FIGURES) are drawn for the logs that
+    # have their channels (an experiment's) and left out silently for the others
     return [path for path in drawn if path is not None]
 
 
@@ -281,30 +291,12 @@ def _plot_com_path(r: _Run) -> Path | None:
             ax.plot(com[ia, 0], com[ia, 2], "v", color="tab:blue", ms=6, label="touchdown" if i == 0 else None)
             ax.plot(com[ib, 0], com[ib, 2], "^", color="tab:red", ms=6, label="lift-off" if i == 0 else None)
         ax.axhline(0.0, color="k", lw=0.8)
-        ax.set_aspect("equal", adjustable="datalim")
+        # not to scale: over a run of metres the hop's 10 cm would be a flat line at equal aspect
         ax.set_xlabel("x [m] (forward)")
         ax.set_ylabel("z [m] (up)")
-        ax.set_title(f"COM path in the sagittal plane: {r.title}")
+        ax.set_title(f"COM path in the sagittal plane (height exaggerated): {r.title}")
         ax.legend(loc="best", fontsize=8)
         ax.grid(alpha=0.3)
         fig.tight_layout()
         return save_png(fig, r.out / "com_path.png", r.dpi)
     return None
-
-
-def new_figure(size: tuple[float, float]) -> Any:
-    """A figure on the Agg canvas, outside pyplot (no global state, no display needed)."""
-    fig = Figure(figsize=size)
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def save_png(fig: Any, path: Path, dpi: int) -> Path:
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.png")  # a new file renamed into place: never half a PNG
-    try:
-        fig.savefig(tmp, dpi=dpi)
-        tmp.replace(path)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise PlotError(f"cannot write the figure {path}: {exc.strerror or exc}") from None
-    return path

@@ -7,7 +7,6 @@ the attributes ``columns`` / ``column_units`` / ``description`` of the fields it
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import importlib.metadata
 import platform
@@ -19,12 +18,18 @@ from kangaroo_pin import __version__
 from kangaroo_pin.experiment.sensor_record import SENSOR_FIELD_INFO, SENSORS_CHANNEL
 from kangaroo_pin.model import KangarooModel
 from kangaroo_pin.robot.conventions import ACTUATED_JOINTS
-from kangaroo_pin.sim.terrain import Terrain
+from kangaroo_pin.terrain_io import terrain_definition
 
 if TYPE_CHECKING:
     from kangaroo_pin.experiment.setup import Experiment
 
-__all__ = ["run_provenance", "field_descriptions", "git_commit", "file_sha256", "terrain_definition", "PACKAGES"]
+__all__ = [
+    "run_provenance",
+    "field_descriptions",
+    "git_commit",
+    "file_sha256",
+    "PACKAGES",
+]
 
 PACKAGES: tuple[str, ...] = ("pin", "numpy", "scipy", "osqp", "numba", "h5py")
 """The distributions whose versions a log records (besides Python and kangaroo-pin)."""
@@ -58,24 +63,6 @@ def file_sha256(path: str | Path) -> str:
         return hashlib.sha256(Path(path).read_bytes()).hexdigest()
     except OSError:
         return ""
-
-
-def terrain_definition(terrain: Terrain | None) -> dict[str, Any]:
-    """The ground as data: its class and fields (``{"type": "FlatGround", "height": 0.0}``, the sines' amplitude,
-    wavenumbers [rad/m], phases [rad], ramp and slope); a ground defined by a Python function says so."""
-    if terrain is None:
-        return {"type": "unknown"}
-    out: dict[str, Any] = {"type": type(terrain).__name__}
-    if dataclasses.is_dataclass(terrain):
-        for f in dataclasses.fields(terrain):
-            value = getattr(terrain, f.name)
-            if callable(value):
-                out[f.name] = f"a Python function ({getattr(value, '__qualname__', type(value).__name__)})"
-            elif isinstance(value, tuple):
-                out[f.name] = list(value)
-            else:
-                out[f.name] = value
-    return out
 
 
 def _model(robot: KangarooModel | None) -> dict[str, Any]:

@@ -1,0 +1,60 @@
+"""The detail figures of an experiment's log: the estimator against the truth, the drives and QP, the strides."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from kangaroo_pin.experiment import ExperimentConfig, run_experiment
+from kangaroo_pin.experiment.config import PlantSetup
+from kangaroo_pin.experiment.setup import terrain
+from kangaroo_pin.model import load_robot
+from kangaroo_pin.plots import DETAIL_FIGURES, FIGURES, plot_run
+from kangaroo_pin.plots_detail import imu_truth, robust_limit, touchdown_delays_s
+from kangaroo_pin.runlog import read_run_log
+from kangaroo_pin.terrain_io import terrain_definition, terrain_from_definition
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("plots") / "run"
+    run_experiment(ExperimentConfig(strides=2, seed=4, plant=PlantSetup(terrain_amplitude_m=0.01)), out, progress=False)
+    return out
+
+
+def test_an_experiment_log_gets_every_figure(run_dir: Path, tmp_path: Path) -> None:
+    notes: list[str] = []
+    paths = plot_run(run_dir, tmp_path, notes=notes)
+    assert [p.name for p in paths] == list(FIGURES + DETAIL_FIGURES) and notes == []
+    for p in paths:
+        assert p.read_bytes()[:4] == b"\x89PNG" and p.stat().st_size > 20_000
+
+
+def test_the_true_imu_height_is_what_the_ekf_estimates(run_dir: Path) -> None:
+    run = read_run_log(run_dir)
+    tr, est = run.channel("truth"), run.channel("estimate")
+    height, vz = imu_truth(load_robot(), tr["q"], tr["v"], run)
+    late = tr["t_s"] > 0.3  # after the filter's start (its first IR updates)
+    # on 1 cm uneven ground (the logged terrain): the estimate follows the kinematics' IMU height within millimetres
+    assert np.median(np.abs(height[late] - est["height_m"][late])) < 0.008
+    assert np.median(np.abs(vz[late] - est["vertical_velocity_m_per_s"][late])) < 0.05
+    assert 0.10 < height.min() < height.max() < 0.35
+
+
+def test_terrain_definition_round_trip() -> None:
+    cfg = ExperimentConfig(seed=9, plant=PlantSetup(terrain_amplitude_m=0.02))
+    ground = terrain(cfg.plant, cfg.seed)
+    again = terrain_from_definition(terrain_definition(ground))
+    assert again == ground
+    assert terrain_from_definition({"type": "FlatGround", "height": 0.0, "is_flat": True}) is not None
+    assert terrain_from_definition({"type": "HeightProfile"}) is None and terrain_from_definition(None) is None
+
+
+def test_touchdown_delays_and_robust_scale() -> None:
+    events = [(0.10, "touchdown", "truth"), (0.108, "detected_touchdown", ""), (0.5, "touchdown", "truth")]
+    delays = touchdown_delays_s(events)
+    assert delays[0] == pytest.approx(0.008) and np.isnan(delays[1])
+    values = np.r_[np.linspace(-0.5, 0.5, 999), -2.3]  # the first IR update's jump
+    assert 0.5 < robust_limit(values, 0.1) < 1.0 and robust_limit(np.array([np.nan]), 0.2) == 0.2
