@@ -34,7 +34,15 @@ if TYPE_CHECKING:
     from kangaroo_pin.control.database import GaitDatabase
     from kangaroo_pin.experiment import ExperimentConfig
 
-FIGURE_FILES: tuple[str, ...] = ("pitch.png", "joints.png", "com_path.png", "replay.html")
+FIGURE_FILES: tuple[str, ...] = (
+    "pitch.png",
+    "joints.png",
+    "com_path.png",
+    "estimator.png",
+    "actuators.png",
+    "strides.png",
+    "replay.html",
+)
 """What earlier commands may have left beside a log that --overwrite replaces (the run's figures, its replay)."""
 
 MODES: tuple[str, ...] = ("open-loop", "tail-feedforward", "closed-loop")  # ControllerConfig.mode's values
@@ -257,10 +265,13 @@ def _run(args: argparse.Namespace) -> int:
         out = default_run_dir(mode)
     viewer = None
     if args.view:
+        from kangaroo_pin.experiment.randomize import randomized_config
+        from kangaroo_pin.experiment.setup import terrain
         from kangaroo_pin.model import load_robot
         from kangaroo_pin.viz import LiveViewer
 
-        viewer = LiveViewer(load_robot(), open_browser=False)
+        ground = terrain((randomized_config(cfg) if cfg.randomize else cfg).plant, cfg.seed)  # the run's ground
+        viewer = LiveViewer(load_robot(), open_browser=False, terrain=ground)
         print(f"meshcat: {viewer.url}", file=sys.stderr if args.json else sys.stdout)  # stdout: only the JSON
     try:
         result = run_experiment(

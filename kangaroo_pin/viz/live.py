@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from kangaroo_pin.sim.terrain import Terrain
 from kangaroo_pin.viz._server import MeshcatServer, ViewerError
 from kangaroo_pin.viz.scene import RobotScene
 
@@ -35,6 +36,7 @@ class LiveViewer:
         camera_distance_m: distance of the camera from the sagittal plane [m].
         view_height_m: height at the centre of the view [m].
         n_contacts: most contact points shown at once.
+        terrain: the ground to draw (default flat; uneven ground and inclines as their profile).
     """
 
     def __init__(
@@ -47,6 +49,7 @@ class LiveViewer:
         camera_distance_m: float = 1.6,
         view_height_m: float = 0.2,
         n_contacts: int = 4,
+        terrain: Terrain | None = None,
     ) -> None:
         if not max_rate_hz > 0:
             raise ViewerError(f"max_rate_hz must be positive, got {max_rate_hz!r}")
@@ -59,7 +62,7 @@ class LiveViewer:
         self._server: MeshcatServer | None = MeshcatServer()
         try:
             self.scene = RobotScene(
-                self._server.visualizer, robot, ground_x_range_m=(-2.0, 20.0), n_contacts=n_contacts
+                self._server.visualizer, robot, ground_x_range_m=(-2.0, 20.0), n_contacts=n_contacts, terrain=terrain
             )
             self.scene.set_side_camera(camera_distance_m)
             self.scene.set_view_centre(0.0, self.view_height_m)

@@ -28,6 +28,8 @@ import pinocchio as pin
 
 from kangaroo_pin.model import ROOT_KINDS, load_robot
 from kangaroo_pin.runlog import RunLog, read_run_log
+from kangaroo_pin.sim.terrain import Terrain
+from kangaroo_pin.terrain_io import terrain_from_definition
 from kangaroo_pin.viz._server import MeshcatServer, ViewerError
 from kangaroo_pin.viz.scene import RobotScene, model_contact_points
 
@@ -70,6 +72,7 @@ class ReplayPage:
         camera_distance_m: camera distance from the sagittal plane (y = 0) [m].
         fov_deg: vertical field of view [deg].
         note: why the frame rate is lower than asked (a run longer than MAX_FRAMES frames), or "".
+        terrain: the ground drawn: ``"flat"``, or the class of the log's terrain (its profile drawn).
     """
 
     path: Path
@@ -82,6 +85,7 @@ class ReplayPage:
     camera_distance_m: float
     fov_deg: float
     note: str = ""
+    terrain: str = "flat"
 
 
 def _hook_script(duration_s: float, t0_s: float, synchronous: bool) -> str:
@@ -188,10 +192,11 @@ def write_replay_html(
     for i, k in enumerate(idx):
         pin.forwardKinematics(robot.model, data, q_log[k])
         base[i] = data.oMi[1].translation
+    ground = terrain_from_definition(run.provenance.get("terrain"))
     with MeshcatServer() as server:
         vis = server.visualizer
         scene, follow, z_mid = _framed_scene(
-            vis, robot, base, camera, n_contacts=2 if contacts is None else contacts[0].shape[1]
+            vis, robot, base, camera, n_contacts=2 if contacts is None else contacts[0].shape[1], terrain=ground
         )
         points = [_frame_contact_points(robot, data, q_log[k], k, contacts, scene) for k in idx]
         stage_x = base[:, 0] if follow else None
@@ -227,6 +232,7 @@ def write_replay_html(
         camera_distance_m=scene.camera_distance_m,
         fov_deg=scene.style.fov_deg,
         note=note,
+        terrain="flat" if ground is None or ground.is_flat else type(ground).__name__,
     )
 
 
@@ -295,13 +301,14 @@ def _logged_contacts(run: RunLog) -> tuple[np.ndarray, np.ndarray] | None:
 
 
 def _framed_scene(
-    vis: Any, robot: Any, base: np.ndarray, camera: str, n_contacts: int
+    vis: Any, robot: Any, base: np.ndarray, camera: str, n_contacts: int, terrain: Terrain | None = None
 ) -> tuple[RobotScene, bool, float]:
-    """The scene with its camera framing the base's path: (scene, follow, view height [m])."""
+    """The scene (on ``terrain``, default flat) with its camera framing the base's path: (scene, follow, view height
+    [m])."""
     x_lo, x_hi = float(base[:, 0].min()), float(base[:, 0].max())
     z_mid = float(np.clip((base[:, 2].min() + base[:, 2].max()) / 2.0, 0.12, None))
     follow = camera == "follow" or (camera == "auto" and x_hi - x_lo > FOLLOW_SPAN_M)
-    scene = RobotScene(vis, robot, ground_x_range_m=(x_lo - 1.5, x_hi + 1.5), n_contacts=n_contacts)
+    scene = RobotScene(vis, robot, ground_x_range_m=(x_lo - 1.5, x_hi + 1.5), n_contacts=n_contacts, terrain=terrain)
     fov = scene.style.fov_deg
     if follow:
         scene.set_side_camera(RobotScene.distance_to_fit(1.6, 0.7, fov))

@@ -4,7 +4,8 @@ Scene tree (meshcat paths)::
 
     /meshcat/stage                 display offset: translation (-x_view, 0, -z_view), so the view centre is at
       /kangaroo/visuals/<geom>     the origin, where meshcat's orbit camera looks (see below)
-      /ground                      grey slab, top face at z = 0, dark ticks every 0.1 m along x
+      /ground                      grey slab, top face at z = 0 (flat ground), or the terrain's profile h(x) as a
+                                   mesh (uneven ground, an incline), dark ticks every 0.1 m along x
       /contacts/<i>                small spheres at the contact points
     /Cameras/default               identity; the camera sits at (0, -d, 0) in the world: on -y, looking at +y,
                                    so x (forward) runs to the right and z up, side-on to the sagittal plane
@@ -25,7 +26,9 @@ import numpy as np
 import pinocchio as pin
 from pinocchio.visualize import MeshcatVisualizer
 
-__all__ = ["RobotScene", "model_contact_points", "SceneStyle"]
+from kangaroo_pin.sim.terrain import Terrain
+
+__all__ = ["RobotScene", "model_contact_points", "SceneStyle", "ground_profile_m"]
 
 _LEGS = ("left", "right")
 
@@ -43,6 +46,34 @@ class SceneStyle:
     ground_depth_m: float = 0.6
     tick_spacing_m: float = 0.1
     fov_deg: float = 40.0
+    profile_step_m: float = 0.01
+
+
+def ground_profile_m(terrain: Terrain, x_range_m: tuple[float, float], step_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """(x, h(x)) of the ground's surface over ``x_range_m`` every ``step_m`` [m] (both ends included)."""
+    x0, x1 = float(x_range_m[0]), float(x_range_m[1])
+    x = np.linspace(x0, x1, max(2, int(np.ceil((x1 - x0) / step_m)) + 1))
+    return x, np.array([terrain.height_m(float(xi)) for xi in x])
+
+
+def _profile_mesh(x: np.ndarray, h: np.ndarray, depth_m: float, bottom_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (4 per abscissa: front/back top, front/back bottom) and triangles of a ground slab whose top follows
+    h(x): the top surface and the front face (y = -depth/2, the one the side camera sees), wound to face out."""
+    n = len(x)
+    verts = np.empty((4 * n, 3))
+    for i, (xi, hi) in enumerate(zip(x, h)):
+        verts[4 * i : 4 * i + 4] = [
+            (xi, -depth_m / 2, hi),
+            (xi, depth_m / 2, hi),
+            (xi, -depth_m / 2, bottom_m),
+            (xi, depth_m / 2, bottom_m),
+        ]
+    faces = []
+    for i in range(n - 1):
+        a, b = 4 * i, 4 * (i + 1)
+        faces += [(a, b, b + 1), (a, b + 1, a + 1)]  # top, facing +z
+        faces += [(a, a + 2, b + 2), (a, b + 2, b)]  # front, facing -y
+    return verts, np.array(faces, dtype=np.uint32)
 
 
 def _rgb_int(rgb: tuple[float, float, float]) -> int:
@@ -76,6 +107,7 @@ class RobotScene:
         robot: a KangarooModel (``load_robot()``); its URDF's visual primitives are drawn.
         ground_x_range_m: x extent of the ground slab [m].
         n_contacts: contact-point spheres to create (hidden until used).
+        terrain: the ground to draw (default flat at z = 0; uneven ground and inclines as their profile).
         style: colours and sizes.
     """
 
@@ -89,6 +121,7 @@ class RobotScene:
         ground_x_range_m: tuple[float, float] = (-1.0, 3.0),
         n_contacts: int = 2,
         style: SceneStyle | None = None,
+        terrain: Terrain | None = None,
     ) -> None:
         self.vis = vis
         self.robot = robot
@@ -108,6 +141,7 @@ class RobotScene:
         self.geometry_paths = [
             self._pin_viz.getViewerNodeName(g, pin.GeometryType.VISUAL) for g in self.visual_model.geometryObjects
         ]
+        self.terrain = terrain
         self._setup_environment(ground_x_range_m)
         self.contact_paths = [f"{self.STAGE}/contacts/{i}" for i in range(n_contacts)]
         self._contact_visible = [False] * n_contacts
@@ -125,20 +159,32 @@ class RobotScene:
         v["/Background"].set_property("bottom_color", list(s.background_rgb))
         x0, x1 = float(x_range[0]), float(x_range[1])
         ground = v[f"{self.STAGE}/ground"]
-        ground["slab"].set_object(
-            mg.Box([x1 - x0, s.ground_depth_m, s.ground_thickness_m]),
-            mg.MeshLambertMaterial(color=_rgb_int(s.ground_rgb)),
-        )
-        ground["slab"].set_transform(tf.translation_matrix([(x0 + x1) / 2, 0.0, -s.ground_thickness_m / 2]))
+        surface = self.terrain if self.terrain is not None and not self.terrain.is_flat else None
+        if surface is None:
+            ground["slab"].set_object(
+                mg.Box([x1 - x0, s.ground_depth_m, s.ground_thickness_m]),
+                mg.MeshLambertMaterial(color=_rgb_int(s.ground_rgb)),
+            )
+            ground["slab"].set_transform(tf.translation_matrix([(x0 + x1) / 2, 0.0, -s.ground_thickness_m / 2]))
+        else:
+            xs, hs = ground_profile_m(surface, (x0, x1), s.profile_step_m)
+            verts, faces = _profile_mesh(xs, hs, s.ground_depth_m, float(hs.min()) - s.ground_thickness_m)
+            # unlit: the mesh carries no normals for a lit material to shade
+            ground["profile"].set_object(
+                mg.TriangularMeshGeometry(verts, faces), mg.MeshBasicMaterial(color=_rgb_int(s.ground_rgb))
+            )
         # ticks on the front face (seen by the side camera): motion cues and a length scale
         n = int(np.floor((x1 - x0) / s.tick_spacing_m)) + 1
         tick_geom = mg.Box([0.004, 0.002, s.ground_thickness_m])
         tick_mat = mg.MeshLambertMaterial(color=_rgb_int(s.tick_rgb))
         for i in range(n):
             x = x0 + i * s.tick_spacing_m
+            top = surface.height_m(x) if surface is not None else 0.0
             node = ground[f"ticks/{i}"]
             node.set_object(tick_geom, tick_mat)
-            node.set_transform(tf.translation_matrix([x, -s.ground_depth_m / 2 - 0.001, -s.ground_thickness_m / 2]))
+            node.set_transform(
+                tf.translation_matrix([x, -s.ground_depth_m / 2 - 0.001, top - s.ground_thickness_m / 2])
+            )
 
     def _make_contacts(self) -> None:
         mat = mg.MeshLambertMaterial(color=_rgb_int(self.style.contact_rgb))

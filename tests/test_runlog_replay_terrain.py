@@ -1,0 +1,46 @@
+"""The viewers draw the run's ground: the replay reads the terrain a log records, the scene draws its profile."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from kangaroo_pin.model import load_robot
+from kangaroo_pin.runlog import RunLogWriter
+from kangaroo_pin.sim.terrain import SumOfSinesGround
+from kangaroo_pin.terrain_io import terrain_definition
+from kangaroo_pin.viz import write_replay_html
+from kangaroo_pin.viz.scene import _profile_mesh, ground_profile_m
+
+GROUND = SumOfSinesGround(0.01, (17.0, 10.3), (0.4, 2.0), ramp_start_m=-0.2, ramp_length_m=1.0)
+
+
+def test_the_profile_follows_the_ground_and_faces_the_camera() -> None:
+    x, h = ground_profile_m(GROUND, (-1.0, 2.0), 0.01)
+    assert x[0] == -1.0 and x[-1] == 2.0 and np.diff(x).max() <= 0.01 + 1e-12
+    np.testing.assert_allclose(h, [GROUND.height_m(float(xi)) for xi in x])
+    assert np.all(h[x < -0.2] == 0.0) and np.ptp(h[x > 1.0]) > 0.01  # ramped in from 0.2 m behind the start
+    verts, faces = _profile_mesh(x, h, 0.6, float(h.min()) - 0.02)
+    assert verts.shape == (4 * len(x), 3) and faces.shape == (4 * (len(x) - 1), 3) and faces.max() < len(verts)
+    normals = np.cross(verts[faces[:, 1]] - verts[faces[:, 0]], verts[faces[:, 2]] - verts[faces[:, 0]])
+    top, front = normals[0::4], normals[2::4]
+    assert (top[:, 2] > 0).all() and (front[:, 1] < 0).all()  # up, and towards the camera on -y (wound to face out)
+
+
+def _log(path: Path, metadata: dict) -> Path:
+    robot = load_robot()
+    with RunLogWriter(path, {}, metadata=metadata) as log:
+        for i in range(20):
+            log.append("truth", {"t_s": 0.02 * i, "q": robot.nominal_configuration(x=0.02 * i)})
+    return path
+
+
+def test_the_replay_draws_the_logged_terrain(tmp_path: Path) -> None:
+    uneven = _log(tmp_path / "uneven.h5", {"terrain": terrain_definition(GROUND)})
+    flat = _log(tmp_path / "flat.h5", {})
+    page = write_replay_html(uneven, tmp_path / "uneven.html", fps=10)
+    assert page.terrain == "SumOfSinesGround"
+    plain = write_replay_html(flat, tmp_path / "flat.html", fps=10)
+    assert plain.terrain == "flat" and page.n_frames == plain.n_frames == 4
+    assert page.path.stat().st_size > plain.path.stat().st_size  # the profile mesh is in the page
