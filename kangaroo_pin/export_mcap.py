@@ -41,6 +41,7 @@ from mcap.writer import Writer
 from kangaroo_pin import __version__
 from kangaroo_pin.estimation.config import PitchEkfConfig
 from kangaroo_pin.experiment.config import experiment_config_from_log_dict
+from kangaroo_pin.experiment.sensor_record import READINGS, STAMP_COLUMNS
 from kangaroo_pin.robot.conventions import ACTUATED_JOINTS, IR_SENSORS
 from kangaroo_pin.robot.ir_sensor import ir_distance_from_code
 from kangaroo_pin.robot.sensor_specs import SensorSpecs
@@ -156,13 +157,23 @@ def _tf(truth: dict[str, np.ndarray]) -> Messages:
         )
 
 
+def _present(s: dict[str, np.ndarray], reading: str) -> np.ndarray:
+    """The rows of the sensors channel that hold a ``reading`` (``imu``, ``ir_front``, ``ir_rear``, ``encoders``)."""
+    return np.asarray(s["present"][:, READINGS.index(reading)], dtype=bool)
+
+
+def _reading_t_s(s: dict[str, np.ndarray], reading: str, k: int) -> float:
+    """The stamp of row ``k``'s ``reading`` [s]."""
+    return float(s["stamps_s"][k][STAMP_COLUMNS.index(reading)])
+
+
 def _imu(s: dict[str, np.ndarray]) -> Messages:
-    for k in np.flatnonzero(s["imu_present"]):
+    for k in np.flatnonzero(_present(s, "imu")):
         t = float(s["t_s"][k])
         yield (
             t,
             {
-                "header": {"stamp": _stamp(float(s["imu_t_s"][k])), "frame_id": "imu"},
+                "header": {"stamp": _stamp(_reading_t_s(s, "imu", k)), "frame_id": "imu"},
                 "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
                 "orientation_covariance": [-1.0] + [0.0] * 8,  # the ROS convention for "no orientation"
                 "angular_velocity": _vec3(s["gyro_rad_per_s"][k]),
@@ -175,12 +186,13 @@ def _imu(s: dict[str, np.ndarray]) -> Messages:
 
 def _ranges(s: dict[str, np.ndarray], name: str, specs: SensorSpecs) -> Messages:
     ir, adc = specs.ir, specs.adc
-    for k in np.flatnonzero(s[f"{name}_present"]):
-        code = int(s[f"{name}_adc_code"][k])
+    column = IR_SENSORS.index(name)
+    for k in np.flatnonzero(_present(s, name)):
+        code = int(s["ir_adc_code"][k][column])
         yield (
             float(s["t_s"][k]),
             {
-                "header": {"stamp": _stamp(float(s[f"{name}_t_s"][k])), "frame_id": name},
+                "header": {"stamp": _stamp(_reading_t_s(s, name, k)), "frame_id": name},
                 "radiation_type": 1,  # INFRARED
                 "field_of_view": 0.0,
                 "min_range": ir.range_min_m,
@@ -193,11 +205,11 @@ def _ranges(s: dict[str, np.ndarray], name: str, specs: SensorSpecs) -> Messages
 
 def _encoders(s: dict[str, np.ndarray]) -> Messages:
     names = list(ACTUATED_JOINTS)
-    for k in np.flatnonzero(s["encoders_present"]):
+    for k in np.flatnonzero(_present(s, "encoders")):
         yield (
             float(s["t_s"][k]),
             {
-                "header": {"stamp": _stamp(float(s["encoders_t_s"][k])), "frame_id": ""},
+                "header": {"stamp": _stamp(_reading_t_s(s, "encoders", k)), "frame_id": ""},
                 "name": names,
                 "position": [_finite(x) for x in s["encoders_rad"][k]],
                 "velocity": [],

@@ -243,8 +243,10 @@ class _Channel:
             # values that already have the field's dtype and shape are kept as they are (np.stack takes scalars and
             # arrays alike at the flush): what np.asarray(v).astype(dtype, copy=False) below would give
             if not spec.shape:
-                if ((tv is float or tv is np.float64) and spec.kind == "float") or (
-                    (tv is bool or tv is np.bool_) and spec.kind == "bool"
+                if (
+                    ((tv is float or tv is np.float64) and spec.kind == "float")
+                    or ((tv is bool or tv is np.bool_) and spec.kind == "bool")
+                    or (tv is int and spec.kind == "int" and -(2**63) <= v < 2**63)
                 ):
                     out[k] = v
                     continue

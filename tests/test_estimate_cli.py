@@ -62,7 +62,7 @@ def test_a_replay_feeds_the_logged_samples_and_gets_the_logged_commands(
     assert isinstance(backend, Backend) and isinstance(backend, TruthBackend)
     assert backend.has_truth and backend.n_samples == len(run.channel("sensors")["t_s"])
     first = backend.reset(0)
-    assert first.t_s == run.channel("sensors")["sample_t_s"][0]
+    assert first.t_s == run.channel("sensors")["stamps_s"][0][0]
 
 
 def test_estimate_gives_the_runs_estimate_error_exactly(logged: Path, capsys: pytest.CaptureFixture[str]) -> None:

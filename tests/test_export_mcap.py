@@ -57,7 +57,9 @@ def test_the_export_reads_back_one_topic_per_signal(
     counts = {t: len(m) for t, m in topics.items()}
     assert counts == report["topics"]
     assert counts["/tf"] == counts["/truth"] == counts["/estimate"] == len(truth["t_s"])
-    assert counts["/imu"] == int(s["imu_present"].sum()) and counts["/ir_front"] == int(s["ir_front_present"].sum())
+    present = run.table("sensors")
+    assert counts["/imu"] == int(present["present_imu"].sum())
+    assert counts["/ir_front"] == int(present["present_ir_front"].sum())
     assert counts["/events"] == len(run.events()) and counts["/qp"] == len(run.channel("qp")["t_s"])
     # the pose: world -> base_link at the true x, z and a rotation of the true pitch about +y
     k = len(truth["t_s"]) // 2
@@ -68,13 +70,13 @@ def test_the_export_reads_back_one_topic_per_signal(
     r = tf["rotation"]
     assert 2 * math.atan2(r["y"], r["w"]) == pytest.approx(truth["q"][k][2], abs=1e-12) and r["x"] == r["z"] == 0.0
     # the raw samples: the IMU's values, the IR codes and their distances on the sensor's curve
-    i = np.flatnonzero(s["imu_present"])[5]
+    i = np.flatnonzero(present["present_imu"])[5]
     imu = topics["/imu"][5][1]
     assert imu["angular_velocity"]["y"] == s["gyro_rad_per_s"][i][1] and imu["orientation_covariance"][0] == -1.0
-    j = np.flatnonzero(s["ir_front_present"])[3]
+    j = np.flatnonzero(present["present_ir_front"])[3]
     ir = topics["/ir_front"][3][1]
     specs = SensorSpecs()
-    assert ir["adc_code"] == s["ir_front_adc_code"][j]
+    assert ir["adc_code"] == s["ir_adc_code"][j][0] == present["ir_adc_code_ir_front"][j]
     assert ir["range"] == pytest.approx(ir_distance_from_code(int(ir["adc_code"]), specs.ir, specs.adc), rel=1e-12)
     assert topics["/joint_states"][0][1]["name"] == ["hip_left", "hip_right", "tail"]
     assert topics["/truth/joint_states"][0][1]["name"][0] == "hip_left"

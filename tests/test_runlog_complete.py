@@ -38,14 +38,15 @@ def test_the_sensors_channel_holds_every_sample_the_controller_received(run_dir:
     # one row per tick (log_every_ticks 1: the truth's rows are the states after each tick's step, 2 ms later)
     assert len(s["t_s"]) == len(truth["t_s"]) > 300
     np.testing.assert_allclose(truth["t_s"] - s["t_s"], 0.002, atol=1e-12)
-    assert s["imu_present"].all() and s["encoders_present"].all()
+    table = run.table("sensors")  # the columns by name: present_imu, stamps_s_ir_front, ir_adc_code_ir_rear, ...
+    assert table["present_imu"].all() and table["present_encoders"].all()
     # the IR sensors run slower than the 500 Hz loop: readings on some ticks only, ADC codes in 12 bits
     for name in ("ir_front", "ir_rear"):
-        present = s[f"{name}_present"]
+        present = table[f"present_{name}"]
         assert 0.05 < present.mean() < 0.9
-        codes = s[f"{name}_adc_code"]
+        codes = table[f"ir_adc_code_{name}"]
         assert ((codes[present] >= 0) & (codes[present] <= 4095)).all() and (codes[~present] == -1).all()
-        assert np.isnan(s[f"{name}_t_s"][~present]).all()
+        assert np.isnan(table[f"stamps_s_{name}"][~present]).all()
     # at rest on the first tick the accelerometer reads about +1 g on z
     assert s["accel_m_per_s2"][0, 2] == pytest.approx(9.81, abs=0.5)
 
@@ -98,7 +99,7 @@ def test_fields_carry_units_and_column_names(run_dir: Path) -> None:
     assert len(q["columns"]) == run.channel("truth")["q"].shape[1] == 8
     assert run.unit("truth", "pitch_rad") == "rad" and run.unit("estimate", "pitch_rate_rad_per_s") == "rad/s"
     assert run.unit("command", "volts") == "V" and run.unit("command", "hip_torque_nm") == "N m"
-    assert run.unit("sensors", "ir_front_adc_code") == "" and run.unit("sensors", "accel_m_per_s2") == "m/s^2"
+    assert run.unit("sensors", "ir_adc_code") == "" and run.unit("sensors", "accel_m_per_s2") == "m/s^2"
     table = run.table("truth")
     assert "q_pitch_rad" in table and "contact_points_m_arc_left_z" in table and "contact_active_tail_tip" in table
     np.testing.assert_array_equal(table["q_pitch_rad"], run.channel("truth")["q"][:, 2])
@@ -112,7 +113,7 @@ def test_to_dataframe_gives_one_column_per_element(run_dir: Path) -> None:
         df = run.to_dataframe(name)
         assert len(df) == len(run.channel(name)["t_s"]) and "t_s" in df.columns
     df = run.to_dataframe("sensors")
-    assert list(df.columns[:4]) == ["t_s", "sample_t_s", "imu_present", "imu_t_s"]
+    assert list(df.columns[:3]) == ["t_s", "stamps_s_sample", "stamps_s_imu"]
     assert "encoders_rad_tail" in df.columns and df["gyro_rad_per_s_y"].dtype == np.float64
     assert {"touchdown", "liftoff", "detected_touchdown"} <= set(run.to_dataframe("events")["kind"])
 

@@ -31,7 +31,13 @@ from kangaroo_pin.sim.truth import TruthDetail, TruthState
 if TYPE_CHECKING:
     from kangaroo_pin.experiment.setup import Experiment
 
-__all__ = ["RunLogger"]
+__all__ = ["RunLogger", "FLUSH_EVERY_RECORDS"]
+
+FLUSH_EVERY_RECORDS: int = 625
+"""Records between the log's flushes (or 1 s of wall time): 125 ticks of the five per-tick channels, the cadence
+the log had with four. A flush ends with an fsync, milliseconds on a disk, so flushing more often would slow the run
+(measured on the sensors channel alone: 55 us per record flushing every 100 records, 39 us every 500, 12 us
+without flushes)."""
 
 
 class RunLogger:
@@ -45,7 +51,9 @@ class RunLogger:
         self, path: Path, config: ExperimentConfig, *, overwrite: bool = False, experiment: Experiment | None = None
     ) -> None:
         metadata = run_provenance(experiment) if experiment is not None else {}
-        self._writer = RunLogWriter(path, to_dict(config), overwrite=overwrite, metadata=metadata)
+        self._writer = RunLogWriter(
+            path, to_dict(config), overwrite=overwrite, metadata=metadata, flush_every=FLUSH_EVERY_RECORDS
+        )
         for channel, fields in field_descriptions(experiment).items():
             for name, info in fields.items():
                 self._writer.describe(channel, name, **info)
