@@ -162,7 +162,7 @@ def _present(s: dict[str, np.ndarray], reading: str) -> np.ndarray:
     return np.asarray(s["present"][:, READINGS.index(reading)], dtype=bool)
 
 
-def _reading_t_s(s: dict[str, np.ndarray], reading: str, k: int) -> float:
+def _reading_t_s(s: dict[str, np.ndarray], reading: str, k: Any) -> float:
     """The stamp of row ``k``'s ``reading`` [s]."""
     return float(s["stamps_s"][k][STAMP_COLUMNS.index(reading)])
 
