@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
+from kangaroo_pin.cli import main
 from kangaroo_pin.model import load_robot
 from kangaroo_pin.runlog import RunLogWriter
 from kangaroo_pin.sim.terrain import SumOfSinesGround
 from kangaroo_pin.terrain_io import terrain_definition
-from kangaroo_pin.viz import write_replay_html
+from kangaroo_pin.viz import ReplayError, write_replay_html
 from kangaroo_pin.viz.scene import _profile_mesh, ground_profile_m
 
 GROUND = SumOfSinesGround(0.01, (17.0, 10.3), (0.4, 2.0), ramp_start_m=-0.2, ramp_length_m=1.0)
@@ -44,3 +47,15 @@ def test_the_replay_draws_the_logged_terrain(tmp_path: Path) -> None:
     plain = write_replay_html(flat, tmp_path / "flat.html", fps=10)
     assert plain.terrain == "flat" and page.n_frames == plain.n_frames == 4
     assert page.path.stat().st_size > plain.path.stat().st_size  # the profile mesh is in the page
+
+
+def test_the_replay_of_a_window(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    log = _log(tmp_path / "run.h5", {})  # 0 .. 0.38 s
+    page = write_replay_html(log, tmp_path / "w.html", fps=10, start_s=0.1, end_s=0.3)
+    assert page.start_time_s == 0.1 and page.n_frames == 3 and page.duration_s == pytest.approx(0.2)
+    with pytest.raises(ReplayError, match="holds none of the run"):
+        write_replay_html(log, tmp_path / "x.html", start_s=2.0)
+    argv = ["replay", str(log), "--html", str(tmp_path / "c.html"), "--start", "0.2", "--fps", "10", "--json"]
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["start_time_s"] == 0.2 and out["frames"] == 2 and out["terrain"] == "flat"

@@ -8,7 +8,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from kangaroo_pin.commands._common import add_json_flag, bounded, check_writable_dir, print_json, print_table
+from kangaroo_pin.commands._common import (
+    add_json_flag,
+    bounded,
+    check_writable_dir,
+    finite_float,
+    print_json,
+    print_table,
+)
 from kangaroo_pin.errors import KangarooError
 from kangaroo_pin.runlog import LOG_FILE_NAME, RunLogError, read_run_log, resolve_log_path
 
@@ -57,13 +64,23 @@ def _replay(args: argparse.Namespace) -> int:
     resolve_log_path(args.run)  # a missing log is the error, before any folder for the page is made
     out = Path(args.html) if args.html else _default_html(args.run)
     check_writable_dir(out.parent, "replay page")
-    page = write_replay_html(args.run, out, fps=args.fps, camera=args.camera, autoplay=not args.no_autoplay)
+    page = write_replay_html(
+        args.run,
+        out,
+        fps=args.fps,
+        camera=args.camera,
+        autoplay=not args.no_autoplay,
+        start_s=args.start,
+        end_s=args.end,
+    )
     fig = {
         "html": str(page.path),
         "size_bytes": page.path.stat().st_size,
         "frames": page.n_frames,
         "fps": page.fps,
         "duration_s": page.duration_s,
+        "start_time_s": page.start_time_s,
+        "terrain": page.terrain,
         "camera": page.camera,
         "camera_distance_m": page.camera_distance_m,
         "note": page.note,
@@ -121,6 +138,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="fixed: whole run in view; follow: track the base; auto: follow long runs (default)",
     )
     r.add_argument("--no-autoplay", action="store_true", help="do not start playing when the page opens")
+    r.add_argument("--start", type=finite_float, default=None, metavar="T_S", help="replay from this time [s]")
+    r.add_argument("--end", type=finite_float, default=None, metavar="T_S", help="replay up to this time [s]")
     r.add_argument(
         "--demo",
         action="store_true",

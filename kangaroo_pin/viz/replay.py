@@ -147,6 +147,8 @@ def write_replay_html(
     autoplay: bool = True,
     title: str | None = None,
     max_frames: int = MAX_FRAMES,
+    start_s: float | None = None,
+    end_s: float | None = None,
 ) -> ReplayPage:
     """Write the replay of a run as a self-contained HTML page; returns a ReplayPage (``.path``, framing).
 
@@ -161,6 +163,8 @@ def write_replay_html(
         title: the page title (default: the log's file path).
         max_frames: the most frames the page holds; a longer run is played at the frame rate that fits (the
             page's ``note`` says so).
+        start_s, end_s: replay only this window of the log's time [s] (default: the whole run); the camera frames
+            the window.
     Raises:
         ReplayError: no ``truth`` channel, missing ``t_s``/``q``, or q does not fit the model.
         ViewerError: the meshcat server failed.
@@ -177,7 +181,7 @@ def write_replay_html(
         robot = _pick_robot(run, q_log.shape[1])
     elif q_log.shape[1] != robot.nq:
         raise ReplayError(f"{run.path}: truth/q has {q_log.shape[1]} columns but the robot has nq = {robot.nq}")
-    t0, t1 = float(t_log[0]), float(t_log[-1])
+    t0, t1 = _window(run, t_log, start_s, end_s)
     note = ""
     if (t1 - t0) * fps + 1 > max_frames:
         note = f"{fps:g} fps would take more than {max_frames} frames for this {t1 - t0:.1f} s run"
@@ -234,6 +238,20 @@ def write_replay_html(
         note=note,
         terrain="flat" if ground is None or ground.is_flat else type(ground).__name__,
     )
+
+
+def _window(run: RunLog, t_log: np.ndarray, start_s: float | None, end_s: float | None) -> tuple[float, float]:
+    """The replayed time window [s]: the log's span, cut to ``start_s`` .. ``end_s``; ReplayError if that leaves
+    nothing."""
+    lo, hi = float(t_log[0]), float(t_log[-1])
+    t0 = lo if start_s is None else max(lo, float(start_s))
+    t1 = hi if end_s is None else min(hi, float(end_s))
+    if not t0 <= t1:
+        raise ReplayError(
+            f"{run.path}: the window {start_s} .. {end_s} s holds none of the run; its truth covers {lo:.3f} .. "
+            f"{hi:.3f} s"
+        )
+    return t0, t1
 
 
 def _animation(
