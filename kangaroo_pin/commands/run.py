@@ -18,6 +18,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from kangaroo_pin import interrupts
 from kangaroo_pin.commands._common import (
     CommandFailed,
     add_json_flag,
@@ -140,7 +141,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="replace an existing log in --out once the new run has started (its old figures are removed)",
     )
     p.add_argument("--no-plots", action="store_true")
-    p.add_argument("--view", action="store_true", help="watch it live in meshcat")
+    p.add_argument("--view", action="store_true", help="watch it live in meshcat (in real time; kept open at the end)")
+    p.add_argument("--fast", action="store_true", help="with --view: as fast as the simulation, not in real time")
+    p.add_argument("--no-keep", action="store_true", help="with --view: close the viewer when the run ends")
     p.add_argument("--strict", action="store_true", help="exit 1 if the robot fails before the requested strides")
     add_json_flag(p)
     p.set_defaults(func=_run)
@@ -263,16 +266,7 @@ def _run(args: argparse.Namespace) -> int:
             )
     else:
         out = default_run_dir(mode)
-    viewer = None
-    if args.view:
-        from kangaroo_pin.experiment.randomize import randomized_config
-        from kangaroo_pin.experiment.setup import terrain
-        from kangaroo_pin.model import load_robot
-        from kangaroo_pin.viz import LiveViewer
-
-        ground = terrain((randomized_config(cfg) if cfg.randomize else cfg).plant, cfg.seed)  # the run's ground
-        viewer = LiveViewer(load_robot(), open_browser=False, terrain=ground)
-        print(f"meshcat: {viewer.url}", file=sys.stderr if args.json else sys.stdout)  # stdout: only the JSON
+    viewer = _live_viewer(args, cfg) if args.view else None
     try:
         result = run_experiment(
             cfg,
@@ -284,14 +278,57 @@ def _run(args: argparse.Namespace) -> int:
             database=db,
             backend_factory=source.backend_factory() if source is not None else None,
         )
-    except KeyboardInterrupt:
-        _report_interrupted(out / LOG_FILE_NAME)
-        raise
-    except RunLogError as exc:  # the log could not be written (a full disk, a name taken meanwhile)
-        raise CommandFailed(str(exc)) from None
-    finally:
+    except BaseException as exc:
         if viewer is not None:
             viewer.close()
+        if isinstance(exc, KeyboardInterrupt):
+            _report_interrupted(out / LOG_FILE_NAME)
+        if isinstance(exc, RunLogError):  # the log could not be written (a full disk, a name taken meanwhile)
+            raise CommandFailed(str(exc)) from None
+        raise
+    try:
+        status = _report(args, cfg, result, out, source)
+    except BaseException:
+        if viewer is not None:
+            viewer.close()
+        raise
+    if viewer is not None:
+        _hold(viewer, keep=not args.no_keep)
+    return status
+
+
+def _live_viewer(args: argparse.Namespace, cfg: ExperimentConfig) -> Any:
+    """The live viewer of ``--view``: the run's ground, paced to real time unless ``--fast``; its URL printed (on
+    stderr under ``--json``: stdout carries only the JSON)."""
+    from kangaroo_pin.experiment.randomize import randomized_config  # see experiment_config_from_args
+    from kangaroo_pin.experiment.setup import terrain
+    from kangaroo_pin.model import load_robot
+    from kangaroo_pin.viz import LiveViewer
+
+    ground = terrain((randomized_config(cfg) if cfg.randomize else cfg).plant, cfg.seed)  # the run's ground
+    period = None if args.fast else cfg.controller.control_period_s  # one show() per control tick
+    viewer = LiveViewer(load_robot(), open_browser=False, terrain=ground, real_time_step_s=period)
+    print(f"meshcat: {viewer.url}", file=sys.stderr if args.json else sys.stdout)
+    return viewer
+
+
+def _hold(viewer: Any, *, keep: bool) -> None:
+    """Keep the live viewer open until Ctrl-C (``keep``), then close it."""
+    try:
+        if keep:
+            print(f"kangaroo: the run has ended; the viewer stays open at {viewer.url} until Ctrl-C", file=sys.stderr)
+            while True:
+                time.sleep(0.2)
+                interrupts.check()
+    except KeyboardInterrupt:
+        interrupts.clear()  # the Ctrl-C that closes the viewer ends the command normally
+    finally:
+        viewer.close()
+
+
+def _report(args: argparse.Namespace, cfg: ExperimentConfig, result: Any, out: Path, source: Any) -> int:
+    """The run's figures, then its summary as JSON or a table (with the comparison to the log it came from); the exit
+    status: 1 with --strict for a run the robot failed, else 0."""
     if args.overwrite:
         _remove_stale_figures(out)
     plots = []
@@ -309,7 +346,7 @@ def _run(args: argparse.Namespace) -> int:
         print_json(s)
         return 1 if (args.strict and result.failure_cause is not None) else 0
     print(
-        f"{mode} run, seed {cfg.seed}: {result.strides_completed} of {cfg.strides} strides"
+        f"{cfg.controller.mode} run, seed {cfg.seed}: {result.strides_completed} of {cfg.strides} strides"
         + (
             ""
             if result.failure_cause is None

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import time
 import webbrowser
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -22,7 +23,39 @@ from kangaroo_pin.sim.terrain import Terrain
 from kangaroo_pin.viz._server import MeshcatServer, ViewerError
 from kangaroo_pin.viz.scene import RobotScene
 
-__all__ = ["LiveViewer"]
+__all__ = ["LiveViewer", "RealTimePacer"]
+
+
+class RealTimePacer:
+    """Holds a loop to real time: each :meth:`tick` stands for ``step_s`` of simulated time and waits until at least
+    that much wall time has passed since the first tick (a loop slower than real time is never waited on).
+
+    Args:
+        step_s: simulated time per tick [s] (the control period).
+        clock, sleep: the wall clock [s] and the wait (``time.monotonic``, ``time.sleep``; tests pass fakes).
+    """
+
+    def __init__(
+        self, step_s: float, *, clock: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] = time.sleep
+    ) -> None:
+        if not step_s > 0:
+            raise ViewerError(f"the real-time step must be a positive time [s], got {step_s!r}")
+        self.step_s = float(step_s)
+        self._clock, self._sleep = clock, sleep
+        self._start: float | None = None
+        self.ticks = 0
+        self.waited_s = 0.0
+
+    def tick(self) -> None:
+        """One step of simulated time: wait until the wall clock has caught up with it."""
+        now = self._clock()
+        if self._start is None:
+            self._start = now
+        self.ticks += 1
+        ahead = self._start + self.ticks * self.step_s - now
+        if ahead > 1e-4:  # waits shorter than the sleep's own resolution are not worth a call
+            self._sleep(ahead)
+            self.waited_s += ahead
 
 
 class LiveViewer:
@@ -37,6 +70,8 @@ class LiveViewer:
         view_height_m: height at the centre of the view [m].
         n_contacts: most contact points shown at once.
         terrain: the ground to draw (default flat; uneven ground and inclines as their profile).
+        real_time_step_s: simulated time per :meth:`show` call [s] (the control period): each call then waits so the
+            robot moves in real time; None (default): as fast as the caller runs.
     """
 
     def __init__(
@@ -50,6 +85,7 @@ class LiveViewer:
         view_height_m: float = 0.2,
         n_contacts: int = 4,
         terrain: Terrain | None = None,
+        real_time_step_s: float | None = None,
     ) -> None:
         if not max_rate_hz > 0:
             raise ViewerError(f"max_rate_hz must be positive, got {max_rate_hz!r}")
@@ -59,6 +95,7 @@ class LiveViewer:
         self.view_height_m = float(view_height_m)
         self._last_draw = -np.inf
         self.frames_drawn = 0
+        self.pacer = RealTimePacer(real_time_step_s) if real_time_step_s is not None else None
         self._server: MeshcatServer | None = MeshcatServer()
         try:
             self.scene = RobotScene(
@@ -94,6 +131,8 @@ class LiveViewer:
         1/max_rate_hz has passed since the last drawing (or ``force``). Returns True if it drew."""
         if self._server is None:
             raise ViewerError("the live viewer is closed")
+        if self.pacer is not None:
+            self.pacer.tick()
         now = time.monotonic()
         if not force and now - self._last_draw < 1.0 / self.max_rate_hz:
             return False
