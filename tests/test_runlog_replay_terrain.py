@@ -1,4 +1,5 @@
-"""The viewers draw the run's ground: the replay reads the terrain a log records, the scene draws its profile."""
+"""The replay: the run's ground (the terrain the log records, drawn as its profile), a window of the run, and the
+page's readout of time, phase, pitch and strides."""
 
 from __future__ import annotations
 
@@ -10,10 +11,11 @@ import pytest
 
 from kangaroo_pin.cli import main
 from kangaroo_pin.model import load_robot
-from kangaroo_pin.runlog import RunLogWriter
+from kangaroo_pin.runlog import RunLogWriter, read_run_log
 from kangaroo_pin.sim.terrain import SumOfSinesGround
 from kangaroo_pin.terrain_io import terrain_definition
 from kangaroo_pin.viz import ReplayError, write_replay_html
+from kangaroo_pin.viz.readout import readout_frames
 from kangaroo_pin.viz.scene import _profile_mesh, ground_profile_m
 
 GROUND = SumOfSinesGround(0.01, (17.0, 10.3), (0.4, 2.0), ramp_start_m=-0.2, ramp_length_m=1.0)
@@ -59,3 +61,26 @@ def test_the_replay_of_a_window(tmp_path: Path, capsys: pytest.CaptureFixture[st
     assert main(argv) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["start_time_s"] == 0.2 and out["frames"] == 2 and out["terrain"] == "flat"
+
+
+def test_the_page_reads_out_time_phase_pitch_and_strides(tmp_path: Path) -> None:
+    robot = load_robot()
+    path = tmp_path / "hop.h5"
+    with RunLogWriter(path, {}) as log:
+        for i in range(50):
+            t = 0.01 * i
+            stance = 0.1 <= t < 0.2 or 0.35 <= t
+            q = robot.nominal_configuration(x=0.01 * i, pitch=0.001 * i)
+            log.append("truth", {"t_s": t, "q": q, "pitch_rad": 0.001 * i, "in_stance": stance})
+            log.append("estimate", {"t_s": t, "pitch_rad": 0.001 * i + 0.0002})
+        for t in (0.1, 0.35):
+            log.event(t, "touchdown", "truth")
+    run = read_run_log(path)
+    frames = readout_frames(run, np.array([0.0, 0.15, 0.3, 0.4]))
+    assert frames["phase"] == ["flight", "stance", "flight", "stance"] and frames["strides"] == [0, 0, 0, 1]
+    assert frames["pitch_deg"][1] == pytest.approx(np.degrees(0.015), abs=0.01)
+    assert frames["pitch_est_deg"][1] == pytest.approx(np.degrees(0.0152), abs=0.01)
+    page = write_replay_html(path, tmp_path / "hop.html", fps=20)
+    html = page.path.read_text()
+    assert 'box.id = "kangaroo-readout"' in html and html.count('"stance"') >= 1
+    assert '"strides":[0,0,0' in html

@@ -31,6 +31,7 @@ from kangaroo_pin.runlog import RunLog, read_run_log
 from kangaroo_pin.sim.terrain import Terrain
 from kangaroo_pin.terrain_io import terrain_from_definition
 from kangaroo_pin.viz._server import MeshcatServer, ViewerError
+from kangaroo_pin.viz.readout import READOUT_FIELDS, readout_frames, readout_script
 from kangaroo_pin.viz.scene import RobotScene, model_contact_points
 
 __all__ = ["write_replay_html", "ReplayPage", "ReplayError", "FOLLOW_SPAN_M", "MAX_FRAMES"]
@@ -40,8 +41,12 @@ FOLLOW_SPAN_M: float = 1.5
 MAX_FRAMES: int = 6000
 """The most frames a page holds (2 min at 50 fps): a longer run is replayed at a lower frame rate, so the page and
 the memory that builds it stay bounded (about 0.1 MB of page per frame)."""
-REPLAY_FIELDS: dict[str, tuple[str, ...]] = {"truth": ("q", "contact_points_m", "contact_active")}
-"""The only channel and fields a replay reads."""
+REPLAY_FIELDS: dict[str, tuple[str, ...]] = {
+    "truth": ("q", "contact_points_m", "contact_active", *READOUT_FIELDS["truth"]),
+    "estimate": READOUT_FIELDS["estimate"],
+    "events": READOUT_FIELDS["events"],
+}
+"""The only channels and fields a replay reads (the robot's motion, the contacts, the readout's values)."""
 
 _FETCH_RE = re.compile(
     r'fetch\("data:application/octet-binary;base64,([A-Za-z0-9+/=]*)"\)\s*'
@@ -109,7 +114,7 @@ def _hook_script(duration_s: float, t0_s: float, synchronous: bool) -> str:
     return f"<script>{body}\n</script>\n"
 
 
-def _postprocess(html: str, *, title: str, duration_s: float, t0_s: float) -> str:
+def _postprocess(html: str, *, title: str, duration_s: float, t0_s: float, extra: str = "") -> str:
     """Run meshcat's drawing commands synchronously and in order (its page fetch()es each one from a data:
     URL), then add the seek hook; set the page title."""
     html, n = _FETCH_RE.subn(lambda m: f'viewer.handle_command_bytearray(_kpB64("{m.group(1)}"));', html)
@@ -118,7 +123,7 @@ def _postprocess(html: str, *, title: str, duration_s: float, t0_s: float) -> st
         html = html.replace(_VIEWER_INIT, _B64_FN + _VIEWER_INIT, 1)
     html = html.replace("<title>MeshCat</title>", f"<title>{title}</title>", 1)
     marker = '<script id="embedded-json"></script>'
-    hook = _hook_script(duration_s, t0_s, synchronous)
+    hook = _hook_script(duration_s, t0_s, synchronous) + extra
     if marker in html:
         return html.replace(marker, hook + marker, 1)
     return html.replace("</body>", hook + "</body>", 1)
@@ -216,7 +221,10 @@ def write_replay_html(
         html = vis.static_html()
         view_centre = scene.view_centre_m
     duration = float((n_frames - 1) / fps)
-    page = _postprocess(html, title=title or f"kangaroo-pin replay: {run.path}", duration_s=duration, t0_s=t0)
+    readout = readout_script(readout_frames(run, t_frames), float(fps))
+    page = _postprocess(
+        html, title=title or f"kangaroo-pin replay: {run.path}", duration_s=duration, t0_s=t0, extra=readout
+    )
     out = Path(out_html)
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
