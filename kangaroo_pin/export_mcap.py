@@ -239,9 +239,12 @@ def _rows(channel: dict[str, np.ndarray], keep: tuple[str, ...] | None = None) -
 
 
 def _events(ev: dict[str, np.ndarray]) -> Messages:
-    for t, kind, detail in zip(ev["t_s"], ev["kind"], ev["detail"]):
+    values = ev["value"] if "value" in ev else np.full(len(ev["t_s"]), np.nan)
+    for t, kind, detail, value in zip(ev["t_s"], ev["kind"], ev["detail"], values):
         level = 4 if kind == "failure" else 2  # foxglove.Log levels: 2 INFO, 4 ERROR
         message = f"{kind}: {detail}" if detail else str(kind)
+        if math.isfinite(value):
+            message += f" (value {value:.6g})"
         yield (
             float(t),
             {

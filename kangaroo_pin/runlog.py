@@ -465,13 +465,16 @@ class RunLogWriter:
         if ch is not None and field_name in ch.datasets:
             _write_field_info(ch.datasets[field_name], field_name, info)
 
-    def event(self, t_s: float, kind: str, detail: str = "") -> None:
-        """Record a phase event or failure on the ``events`` channel (written at once).
+    def event(self, t_s: float, kind: str, detail: str = "", value: float = math.nan) -> None:
+        """Record a phase event or failure on the ``events`` channel (written at once), with the number it carries
+        as ``value`` (NaN: none; its meaning and unit depend on the kind, e.g. a detection's estimated time [s]).
 
         Conventional kinds: ``touchdown``, ``liftoff`` (detail: ``left``/``right``/``both``), ``failure``
         (detail: the cause), ``note``.
         """
-        self.append(EVENTS_CHANNEL, {"t_s": float(t_s), "kind": str(kind), "detail": str(detail)})
+        self.append(
+            EVENTS_CHANNEL, {"t_s": float(t_s), "kind": str(kind), "detail": str(detail), "value": float(value)}
+        )
 
     def set_summary(self, summary: dict[str, Any]) -> None:
         """Store the run's summary (JSON in the root attribute ``summary_json``); may be called again."""
@@ -827,6 +830,15 @@ class RunLog:
         if not ev:
             return []
         return [(float(t), str(k), str(d)) for t, k, d in zip(ev["t_s"], ev["kind"], ev["detail"])]
+
+    def event_values(self) -> list[tuple[float, str, str, float]]:
+        """The events as (t_s, kind, detail, value) tuples: ``value`` the number the event carries (NaN: none, and for
+        every event of a log written before format 3)."""
+        ev = self.channels.get(EVENTS_CHANNEL)
+        if not ev:
+            return []
+        values = ev["value"] if "value" in ev else np.full(len(ev["t_s"]), math.nan)
+        return [(t, k, d, float(v)) for (t, k, d), v in zip(self.events(), values)]
 
     def unit(self, channel: str, field_name: str) -> str:
         """The unit of a field (``""``: unitless; its name's suffix's if the log does not say)."""

@@ -165,3 +165,16 @@ def test_units_and_columns_from_names() -> None:
     names = flat_columns("p", (2, 3), {"columns": [["a", "b"], ["x", "y", "z"]]})
     assert names[:4] == ["p_a_x", "p_a_y", "p_a_z", "p_b_x"]
     assert flat_columns("v", (3,), {"columns": ["a", "b"]}) == ["v_0", "v_1", "v_2"]  # names that do not fit: indices
+
+
+def test_events_carry_their_numbers_as_values(run_dir: Path) -> None:
+    run = read_run_log(run_dir)
+    detected = [(t, v) for t, kind, detail, v in run.event_values() if kind == "detected_touchdown"]
+    assert detected and all(
+        detail == "controller" for _, kind, detail, _ in run.event_values() if kind == "detected_touchdown"
+    )
+    for t, estimated in detected:  # a detection is confirmed after the moment it estimates, within a stance
+        assert t - 0.15 < estimated <= t
+    assert all(math.isnan(v) for _, kind, _, v in run.event_values() if kind == "touchdown")
+    old = read_run_log(V2_FIXTURE)
+    assert len(old.event_values()) == len(old.events()) and all(math.isnan(v) for *_, v in old.event_values())

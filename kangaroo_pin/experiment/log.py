@@ -13,6 +13,7 @@ attributes.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -63,15 +64,16 @@ class RunLogger:
         """The sensor sample the controller is about to receive, at the runner's time ``t_s`` [s]."""
         self._writer.append(SENSORS_CHANNEL, sensor_record(t_s, sample))
 
-    def event(self, t_s: float, kind: str, detail: str = "") -> None:
-        self._writer.event(t_s, kind, detail)
+    def event(self, t_s: float, kind: str, detail: str = "", value: float = math.nan) -> None:
+        """An event at ``t_s`` [s], with the number it carries as ``value`` (RunLogWriter.event)."""
+        self._writer.event(t_s, kind, detail, value)
 
     def controller_events(self, t_s: float, events: list[tuple[float, str]]) -> None:
         """Log the controller's phase events not logged yet, at the tick's time ``t_s``."""
         while self._events_seen < len(events):
             te, kind = events[self._events_seen]
             self._events_seen += 1
-            self._writer.event(t_s, f"detected_{kind}", f"controller; estimated at {te:.4f} s")
+            self._writer.event(t_s, f"detected_{kind}", "controller", value=te)  # value: its estimated time [s]
 
     def tick(
         self, state: TruthState, detail: TruthDetail, in_stance: bool, estimate: PitchEstimate, record: TickRecord
