@@ -47,7 +47,7 @@ def test_the_export_reads_back_one_topic_per_signal(
     out = tmp_path / "run.mcap"
     assert main(["export", str(run_dir), "--mcap", str(out), "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
-    assert report["schema"] == "kangaroo.export/1" and report["bytes"] == out.stat().st_size
+    assert report["schema"] == "kangaroo.export/1" and report["size_bytes"] == out.stat().st_size
     topics, schemas, metadata = _read(out)
     run = read_run_log(run_dir)
     s, truth = run.channel("sensors"), run.channel("truth")

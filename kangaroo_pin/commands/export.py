@@ -61,13 +61,12 @@ def _export(args: argparse.Namespace) -> int:
         "mcap": str(out),
         "messages": sum(counts.values()),
         "topics": counts,
-        "bytes": out.stat().st_size,
+        "size_bytes": out.stat().st_size,
     }
     if args.json:
         print_json(result)
         return 0
-    print(
-        f"{out}: {result['messages']} messages on {len(counts)} topics ({result['bytes'] / 1e6:.2f} MB) from {run.path}"
-    )
+    size_mb = result["size_bytes"] / 1e6
+    print(f"{out}: {result['messages']} messages on {len(counts)} topics ({size_mb:.2f} MB) from {run.path}")
     print_table([{"topic": t, "messages": n} for t, n in counts.items()])
     return 0
