@@ -8,7 +8,8 @@ Drawn on matplotlib's Agg canvas without pyplot, so it runs headless and leaves 
 Figures (each skipped, with a note, when the log lacks what it needs):
 
 * ``pitch.png``: body pitch, true (``truth/pitch_rad``, or q's pitch) vs estimated (``estimate/pitch_rad``), and
-  the estimation error, in degrees.
+  the estimation error, in degrees (its scale set by the bulk of the run: the first IR update's jump is counted, not
+  drawn to scale).
 * ``joints.png``: tail angle and leg angles (hips, spring deflections) from ``truth/q``, with the commanded
   references (``command/*_ref_rad``) dashed when logged, in degrees.
 * ``com_path.png``: the centre-of-mass path in the sagittal x-z plane as in the paper's Fig. 10, stance
@@ -35,7 +36,7 @@ import numpy as np
 
 from kangaroo_pin.model import KangarooModel, load_robot
 from kangaroo_pin.plots_base import PlotError, new_figure, save_png
-from kangaroo_pin.plots_detail import DETAIL_FIELDS, DETAIL_FIGURES, Detail, plot_details
+from kangaroo_pin.plots_detail import DETAIL_FIELDS, DETAIL_FIGURES, Detail, plot_details, robust_limit
 from kangaroo_pin.runlog import RunLog, read_run_log
 
 __all__ = [
@@ -208,10 +209,13 @@ def _plot_pitch(r: _Run) -> Path | None:
         if pitch_true is not None and has_est:
             ax2 = axes[1, 0]
             _shade(ax2, r.stance, r.failures)
-            err = np.asarray(r.est["pitch_rad"]) - np.interp(r.est["t_s"], r.t_truth, pitch_true)
-            ax2.plot(r.est["t_s"], deg(err), color="tab:purple", lw=1.0)
+            err = deg(np.asarray(r.est["pitch_rad"]) - np.interp(r.est["t_s"], r.t_truth, pitch_true))
+            ax2.plot(r.est["t_s"], err, color="tab:purple", lw=1.0)
             ax2.axhline(0.0, color="k", lw=0.5)
-            ax2.set_ylabel("estimate - true [deg]")
+            lim = robust_limit(err, 0.1)  # the bulk of the run sets the scale, not the first IR update's jump
+            ax2.set_ylim(-lim, lim)
+            clipped = int(np.count_nonzero(np.abs(err) > lim))
+            ax2.set_ylabel("estimate - true [deg]" + (f"\n({clipped} ticks beyond)" if clipped else ""))
             ax2.grid(alpha=0.3)
         axes[-1, 0].set_xlabel("time [s]")
         fig.tight_layout()
