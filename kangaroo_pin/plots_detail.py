@@ -7,8 +7,9 @@ needs (an experiment's log has them; a synthetic or hand-written log does not, a
   by the bulk of the run (the first IR update's jump would set it otherwise; clipped points are counted in the
   title); the IMU's height above the ground and its vertical velocity, estimated against the truth (from ``truth/q``
   and ``truth/v`` through the model's ``imu`` frame, Pinocchio, and the logged terrain); the estimate's health.
-* ``actuators.png``: the three drives' voltages with the supply limits and the share of ticks at the limit, the
-  hip and tail torques, and the pitch QP's solve times (failed solves in red).
+* ``actuators.png``: the three drives' voltages with the supply limits and the share of ticks at the limit, their
+  currents (the drive model's, from the logged voltage and the true joint rate) with the driver's current limit and
+  the share of ticks at it, the hip and tail torques, and the pitch QP's solve times (failed solves in red).
 * ``strides.png``: per stride, the stance and flight times, the pitch at touchdown, the apex height, the forward
   speed against the R-SLIP's, and the delay from each true touchdown to the controller's detection of it.
 """
@@ -17,17 +18,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
 from kangaroo_pin.model import KangarooModel
 from kangaroo_pin.plots_base import new_figure, save_png
-from kangaroo_pin.robot.drives import HIP_MOTOR, TAIL_MOTOR
+from kangaroo_pin.robot.drives import HIP_MOTOR, TAIL_MOTOR, MotorParams
 from kangaroo_pin.runlog import RunLog
 from kangaroo_pin.terrain_io import terrain_from_definition
 
-__all__ = ["DETAIL_FIGURES", "DETAIL_FIELDS", "plot_details", "imu_truth", "robust_limit"]
+__all__ = ["DETAIL_FIGURES", "DETAIL_FIELDS", "plot_details", "imu_truth", "robust_limit", "drive_currents_a"]
 
 DETAIL_FIGURES: tuple[str, ...] = ("estimator.png", "actuators.png", "strides.png")
 DETAIL_FIELDS: dict[str, tuple[str, ...]] = {
@@ -73,6 +75,41 @@ def imu_truth(robot: KangarooModel, q: np.ndarray, v: np.ndarray, run: RunLog) -
     return height, vz
 
 
+_DRIVES: tuple[tuple[str, str, MotorParams, str], ...] = (
+    ("hip left", "hip_left", HIP_MOTOR, "tab:orange"),
+    ("hip right", "hip_right", HIP_MOTOR, "tab:brown"),
+    ("tail", "tail", TAIL_MOTOR, "tab:green"),
+)
+
+
+def drive_currents_a(volts: np.ndarray, rates_rad_per_s: np.ndarray, motors: tuple[MotorParams, ...]) -> np.ndarray:
+    """(n, 3) drive currents [A]: the drive model (``MotorParams.torque_nm``: the voltage clipped at the supply, the
+    current at the driver's limit) for the commanded voltages (n, 3) [V] at the joints' rates (n, 3) [rad/s]."""
+    out = np.empty_like(np.asarray(volts, dtype=float))
+    for j, motor in enumerate(motors):
+        for k in range(len(out)):
+            out[k, j] = motor.torque_nm(float(volts[k, j]), float(rates_rad_per_s[k, j]))[1]
+    return out
+
+
+def _current_panel(ax: Any, d: Detail, t: np.ndarray, volts: np.ndarray) -> None:
+    """The drives' currents against the driver's limit (needs the truth's joint rates and the model)."""
+    tr = d.run.channels.get("truth", {})
+    if d.robot is None or "v" not in tr or not len(tr.get("t_s", [])) or tr["v"].shape[1] != d.robot.model.nv:
+        ax.text(0.5, 0.5, "no truth/v to compute the currents from", ha="center", transform=ax.transAxes)
+        return
+    idx = np.clip(np.searchsorted(tr["t_s"], t, side="right") - 1, 0, len(tr["t_s"]) - 1)
+    rates = np.stack([tr["v"][idx, d.robot.v_index(joint)] for _, joint, _, _ in _DRIVES], axis=1)
+    currents = drive_currents_a(volts, rates, tuple(m for _, _, m, _ in _DRIVES))
+    for j, (name, _, motor, colour) in enumerate(_DRIVES):
+        at_limit = 100.0 * float(np.mean(np.abs(currents[:, j]) >= motor.current_limit_a - 1e-9))
+        ax.plot(t, currents[:, j], color=colour, lw=0.9, label=f"{name} ({at_limit:.1f} % at the limit)")
+    for limit in {m.current_limit_a for _, _, m, _ in _DRIVES}:
+        ax.axhline(limit, color="red", lw=0.8, ls="--")
+        ax.axhline(-limit, color="red", lw=0.8, ls="--")
+    ax.legend(loc="upper right", fontsize=7)
+
+
 def _estimator(d: Detail) -> Path | None:
     tr, est = d.run.channels.get("truth", {}), d.run.channels.get("estimate", {})
     if "pitch_std_rad" not in est or "pitch_rad" not in tr or not len(est.get("t_s", [])):
@@ -112,15 +149,10 @@ def _actuators(d: Detail) -> Path | None:
     cmd, qp = d.run.channels.get("command", {}), d.run.channels.get("qp", {})
     if "volts" not in cmd or not len(cmd.get("t_s", [])):
         return None
-    fig = new_figure((8, 7))
-    ax_v, ax_t, ax_q = fig.subplots(3, 1, sharex=True)
+    fig = new_figure((8, 9))
+    ax_v, ax_i, ax_t, ax_q = fig.subplots(4, 1, sharex=True)
     t, volts = cmd["t_s"], cmd["volts"]
-    drives = (
-        ("hip left", HIP_MOTOR, "tab:orange"),
-        ("hip right", HIP_MOTOR, "tab:brown"),
-        ("tail", TAIL_MOTOR, "tab:green"),
-    )
-    for i, (name, motor, colour) in enumerate(drives):
+    for i, (name, _, motor, colour) in enumerate(_DRIVES):
         at_limit = 100.0 * float(np.mean(np.abs(volts[:, i]) >= motor.supply_voltage_v - 1e-9))
         ax_v.plot(t, volts[:, i], color=colour, lw=0.9, label=f"{name} ({at_limit:.1f} % at the limit)")
     for limit in {HIP_MOTOR.supply_voltage_v, TAIL_MOTOR.supply_voltage_v}:
@@ -129,6 +161,8 @@ def _actuators(d: Detail) -> Path | None:
     ax_v.set_ylabel("voltage [V]")
     ax_v.set_title(f"Drives and QP: {d.title}")
     ax_v.legend(loc="upper right", fontsize=7)
+    _current_panel(ax_i, d, t, volts)
+    ax_i.set_ylabel("current [A]\n(drive model)")
     ax_t.plot(t, cmd["hip_torque_nm"], color="tab:orange", lw=0.9, label="hips (mean)")
     ax_t.plot(t, cmd["tail_torque_nm"], color="tab:green", lw=0.9, label="tail")
     ax_t.set_ylabel("torque [N m]")
@@ -141,7 +175,7 @@ def _actuators(d: Detail) -> Path | None:
         ax_q.legend(loc="upper right", fontsize=7)
     ax_q.set_ylabel("QP solve time [ms]")
     ax_q.set_xlabel("time [s]")
-    for ax in (ax_v, ax_t, ax_q):
+    for ax in (ax_v, ax_i, ax_t, ax_q):
         ax.grid(alpha=0.3)
     fig.tight_layout()
     return save_png(fig, d.out / "actuators.png", d.dpi)

@@ -12,7 +12,8 @@ from kangaroo_pin.experiment.config import PlantSetup
 from kangaroo_pin.experiment.setup import terrain
 from kangaroo_pin.model import load_robot
 from kangaroo_pin.plots import DETAIL_FIGURES, FIGURES, plot_run
-from kangaroo_pin.plots_detail import imu_truth, robust_limit, touchdown_delays_s
+from kangaroo_pin.plots_detail import drive_currents_a, imu_truth, robust_limit, touchdown_delays_s
+from kangaroo_pin.robot.drives import HIP_MOTOR, TAIL_MOTOR
 from kangaroo_pin.runlog import read_run_log
 from kangaroo_pin.terrain_io import terrain_definition, terrain_from_definition
 
@@ -58,3 +59,13 @@ def test_touchdown_delays_and_robust_scale() -> None:
     assert delays[0] == pytest.approx(0.008) and np.isnan(delays[1])
     values = np.r_[np.linspace(-0.5, 0.5, 999), -2.3]  # the first IR update's jump
     assert 0.5 < robust_limit(values, 0.1) < 1.0 and robust_limit(np.array([np.nan]), 0.2) == 0.2
+
+
+def test_drive_currents_follow_the_drive_model() -> None:
+    volts = np.array([[0.0, 12.0, -30.0], [24.0, 24.0, 24.0]])
+    rates = np.array([[0.0, 0.0, 0.0], [0.0, 25.0, -5.0]])
+    currents = drive_currents_a(volts, rates, (HIP_MOTOR, HIP_MOTOR, TAIL_MOTOR))
+    assert currents[0, 0] == 0.0 and currents[0, 1] == pytest.approx(10.0)  # 12 V / 0.611 ohm: at the 10 A limit
+    assert currents[0, 2] == pytest.approx(-10.0)  # -30 V clipped at the supply, then at the limit
+    back_emf_v = HIP_MOTOR.torque_constant_nm_per_a * HIP_MOTOR.gear_ratio * 25.0  # 21.4 V at 25 rad/s: 4.3 A
+    assert currents[1, 1] == pytest.approx((24.0 - back_emf_v) / HIP_MOTOR.terminal_resistance_ohm)
