@@ -15,6 +15,7 @@ import sys
 from typing import NoReturn
 
 from kangaroo_pin import __version__, interrupts
+from kangaroo_pin.commands._common import begin_command
 from kangaroo_pin.errors import KangarooError
 from kangaroo_pin.interrupts import Terminated
 
@@ -26,6 +27,9 @@ COMMAND_MODULES: list[str] = [
     "kangaroo_pin.commands.run",
     "kangaroo_pin.commands.config",
     "kangaroo_pin.commands.viz",
+    "kangaroo_pin.commands.estimate",
+    "kangaroo_pin.commands.export",
+    "kangaroo_pin.commands.compare",
     "kangaroo_pin.commands.sweep",
 ]
 
@@ -65,6 +69,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     previous = signal.signal(signal.SIGTERM, interrupts.handle)
     previous_int = signal.signal(signal.SIGINT, interrupts.handle)
+    begin_command(args)  # --json output names its schema after the command
     try:
         return int(args.func(args) or 0)
     except KangarooError as exc:

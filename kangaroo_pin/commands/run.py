@@ -1,8 +1,10 @@
 """``kangaroo run``: one scripted experiment (the project's main job with no arguments).
 
 The experiment is ``--config FILE`` (TOML or JSON, any field of ExperimentConfig and its controller; see
-``kangaroo config defaults``), then each ``--set DOTTED.NAME=VALUE``, then the named flags given (angles in
-degrees at the flags, radians in files and ``--set``).
+``kangaroo config defaults``) or ``--from-log RUN`` (a logged run's config), then each ``--set DOTTED.NAME=VALUE``,
+then the named flags given (angles in degrees at the flags, radians in files and ``--set``). ``--from-log`` alone
+reruns the logged experiment and says whether its summary came out the same; with ``--replay`` the onboard stack
+runs on the log's sensor samples instead of the simulator (kangaroo_pin.experiment.backend_replay).
 """
 
 from __future__ import annotations
@@ -12,9 +14,11 @@ import math
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import asdict
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from kangaroo_pin import interrupts
 from kangaroo_pin.commands._common import (
     CommandFailed,
     add_json_flag,
@@ -22,6 +26,7 @@ from kangaroo_pin.commands._common import (
     print_json,
     print_table,
 )
+from kangaroo_pin.commands._from_log import from_log_source
 from kangaroo_pin.config_io import apply_overrides, load_config
 from kangaroo_pin.errors import KangarooError
 from kangaroo_pin.runlog import LOG_FILE_NAME, RunLogError, read_run_log
@@ -30,7 +35,15 @@ if TYPE_CHECKING:
     from kangaroo_pin.control.database import GaitDatabase
     from kangaroo_pin.experiment import ExperimentConfig
 
-FIGURE_FILES: tuple[str, ...] = ("pitch.png", "joints.png", "com_path.png", "replay.html")
+FIGURE_FILES: tuple[str, ...] = (
+    "pitch.png",
+    "joints.png",
+    "com_path.png",
+    "estimator.png",
+    "actuators.png",
+    "strides.png",
+    "replay.html",
+)
 """What earlier commands may have left beside a log that --overwrite replaces (the run's figures, its replay)."""
 
 MODES: tuple[str, ...] = ("open-loop", "tail-feedforward", "closed-loop")  # ControllerConfig.mode's values
@@ -45,7 +58,19 @@ def register(sub: argparse._SubParsersAction) -> None:
         epilog="examples:\n"
         "  kangaroo run --strides 30 --seed 2\n"
         "  kangaroo config defaults > exp.toml   # edit, then\n"
-        "  kangaroo run --config exp.toml --set controller.qp.w_tail=2 --pushes\n",
+        "  kangaroo run --config exp.toml --set controller.qp.w_tail=2 --pushes\n"
+        "  kangaroo run --from-log runs/NAME --out runs/NAME-again   # the same summary\n",
+    )
+    p.add_argument(
+        "--from-log",
+        default=None,
+        metavar="RUN",
+        help="start from a logged run's config (its directory or log.h5) instead of --config; alone: rerun it",
+    )
+    p.add_argument(
+        "--replay",
+        action="store_true",
+        help="with --from-log: feed the log's sensor samples to the controller instead of simulating (no simulator)",
     )
     p.add_argument(
         "--config",
@@ -116,7 +141,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="replace an existing log in --out once the new run has started (its old figures are removed)",
     )
     p.add_argument("--no-plots", action="store_true")
-    p.add_argument("--view", action="store_true", help="watch it live in meshcat")
+    p.add_argument("--view", action="store_true", help="watch it live in meshcat (in real time; kept open at the end)")
+    p.add_argument("--fast", action="store_true", help="with --view: as fast as the simulation, not in real time")
+    p.add_argument("--no-keep", action="store_true", help="with --view: close the viewer when the run ends")
     p.add_argument("--strict", action="store_true", help="exit 1 if the robot fails before the requested strides")
     add_json_flag(p)
     p.set_defaults(func=_run)
@@ -147,7 +174,14 @@ def experiment_config_from_args(args: argparse.Namespace) -> ExperimentConfig:
     # module to build its parser, so a top-level import would slow every `kangaroo` command
     from kangaroo_pin.experiment import ExperimentConfig
 
-    cfg = load_config(ExperimentConfig, args.config) if args.config else ExperimentConfig()
+    if getattr(args, "from_log", None):
+        if args.config:
+            raise KangarooError("--config and --from-log both give the experiment: pass one of them")
+        from kangaroo_pin.experiment.rebuild import logged_config
+
+        cfg = logged_config(read_run_log(args.from_log, channels=False))
+    else:
+        cfg = load_config(ExperimentConfig, args.config) if args.config else ExperimentConfig()
     cfg = apply_overrides(cfg, args.overrides)
     flags = {
         name: conv(getattr(args, attr)) for attr, (name, conv) in _FLAGS.items() if getattr(args, attr) is not None
@@ -219,6 +253,8 @@ def _run(args: argparse.Namespace) -> int:
     from kangaroo_pin.experiment import run_experiment  # see experiment_config_from_args
 
     cfg = experiment_config_from_args(args)
+    source = from_log_source(args)
+    urdf = source.urdf if source is not None and not args.urdf else args.urdf
     mode = cfg.controller.mode
     db = _database(args.database)
     check_condition(cfg, db)
@@ -230,25 +266,69 @@ def _run(args: argparse.Namespace) -> int:
             )
     else:
         out = default_run_dir(mode)
-    viewer = None
-    if args.view:
-        from kangaroo_pin.model import load_robot
-        from kangaroo_pin.viz import LiveViewer
-
-        viewer = LiveViewer(load_robot(), open_browser=False)
-        print(f"meshcat: {viewer.url}")
+    viewer = _live_viewer(args, cfg) if args.view else None
     try:
         result = run_experiment(
-            cfg, out, progress=not args.json, overwrite=args.overwrite, viewer=viewer, urdf=args.urdf, database=db
+            cfg,
+            out,
+            progress=not args.json,
+            overwrite=args.overwrite,
+            viewer=viewer,
+            urdf=urdf,
+            database=db,
+            backend_factory=source.backend_factory() if source is not None else None,
         )
-    except KeyboardInterrupt:
-        _report_interrupted(out / LOG_FILE_NAME)
-        raise
-    except RunLogError as exc:  # the log could not be written (a full disk, a name taken meanwhile)
-        raise CommandFailed(str(exc)) from None
-    finally:
+    except BaseException as exc:
         if viewer is not None:
             viewer.close()
+        if isinstance(exc, KeyboardInterrupt):
+            _report_interrupted(out / LOG_FILE_NAME)
+        if isinstance(exc, RunLogError):  # the log could not be written (a full disk, a name taken meanwhile)
+            raise CommandFailed(str(exc)) from None
+        raise
+    try:
+        status = _report(args, cfg, result, out, source)
+    except BaseException:
+        if viewer is not None:
+            viewer.close()
+        raise
+    if viewer is not None:
+        _hold(viewer, keep=not args.no_keep)
+    return status
+
+
+def _live_viewer(args: argparse.Namespace, cfg: ExperimentConfig) -> Any:
+    """The live viewer of ``--view``: the run's ground, paced to real time unless ``--fast``; its URL printed (on
+    stderr under ``--json``: stdout carries only the JSON)."""
+    from kangaroo_pin.experiment.randomize import randomized_config  # see experiment_config_from_args
+    from kangaroo_pin.experiment.setup import terrain
+    from kangaroo_pin.model import load_robot
+    from kangaroo_pin.viz import LiveViewer
+
+    ground = terrain((randomized_config(cfg) if cfg.randomize else cfg).plant, cfg.seed)  # the run's ground
+    period = None if args.fast else cfg.controller.control_period_s  # one show() per control tick
+    viewer = LiveViewer(load_robot(), open_browser=False, terrain=ground, real_time_step_s=period)
+    print(f"meshcat: {viewer.url}", file=sys.stderr if args.json else sys.stdout)
+    return viewer
+
+
+def _hold(viewer: Any, *, keep: bool) -> None:
+    """Keep the live viewer open until Ctrl-C (``keep``), then close it."""
+    try:
+        if keep:
+            print(f"kangaroo: the run has ended; the viewer stays open at {viewer.url} until Ctrl-C", file=sys.stderr)
+            while True:
+                time.sleep(0.2)
+                interrupts.check()
+    except KeyboardInterrupt:
+        interrupts.clear()  # the Ctrl-C that closes the viewer ends the command normally
+    finally:
+        viewer.close()
+
+
+def _report(args: argparse.Namespace, cfg: ExperimentConfig, result: Any, out: Path, source: Any) -> int:
+    """The run's figures, then its summary as JSON or a table (with the comparison to the log it came from); the exit
+    status: 1 with --strict for a run the robot failed, else 0."""
     if args.overwrite:
         _remove_stale_figures(out)
     plots = []
@@ -259,11 +339,14 @@ def _run(args: argparse.Namespace) -> int:
     s = result.summary()
     s["log"] = str(out / "log.h5")
     s["plots"] = plots
+    s["per_stride"] = [asdict(r) for r in result.rows]  # as the log's summary_json has them
+    if source is not None:
+        s.update(source.report(result.summary() | {"per_stride": s["per_stride"]}))
     if args.json:
         print_json(s)
         return 1 if (args.strict and result.failure_cause is not None) else 0
     print(
-        f"{mode} run, seed {cfg.seed}: {result.strides_completed} of {cfg.strides} strides"
+        f"{cfg.controller.mode} run, seed {cfg.seed}: {result.strides_completed} of {cfg.strides} strides"
         + (
             ""
             if result.failure_cause is None
@@ -297,5 +380,7 @@ def _run(args: argparse.Namespace) -> int:
     print(f"log: {s['log']}")
     for p in plots:
         print(f"plot: {p}")
+    if source is not None:
+        source.print_report()
     # a run the robot failed is still a complete, judged experiment (exit 0); --strict makes it exit 1
     return 1 if (args.strict and result.failure_cause is not None) else 0

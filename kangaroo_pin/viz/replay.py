@@ -28,7 +28,10 @@ import pinocchio as pin
 
 from kangaroo_pin.model import ROOT_KINDS, load_robot
 from kangaroo_pin.runlog import RunLog, read_run_log
+from kangaroo_pin.sim.terrain import Terrain
+from kangaroo_pin.terrain_io import terrain_from_definition
 from kangaroo_pin.viz._server import MeshcatServer, ViewerError
+from kangaroo_pin.viz.readout import READOUT_FIELDS, readout_frames, readout_script
 from kangaroo_pin.viz.scene import RobotScene, model_contact_points
 
 __all__ = ["write_replay_html", "ReplayPage", "ReplayError", "FOLLOW_SPAN_M", "MAX_FRAMES"]
@@ -38,8 +41,12 @@ FOLLOW_SPAN_M: float = 1.5
 MAX_FRAMES: int = 6000
 """The most frames a page holds (2 min at 50 fps): a longer run is replayed at a lower frame rate, so the page and
 the memory that builds it stay bounded (about 0.1 MB of page per frame)."""
-REPLAY_FIELDS: dict[str, tuple[str, ...]] = {"truth": ("q", "contact_points_m", "contact_active")}
-"""The only channel and fields a replay reads."""
+REPLAY_FIELDS: dict[str, tuple[str, ...]] = {
+    "truth": ("q", "contact_points_m", "contact_active", *READOUT_FIELDS["truth"]),
+    "estimate": READOUT_FIELDS["estimate"],
+    "events": READOUT_FIELDS["events"],
+}
+"""The only channels and fields a replay reads (the robot's motion, the contacts, the readout's values)."""
 
 _FETCH_RE = re.compile(
     r'fetch\("data:application/octet-binary;base64,([A-Za-z0-9+/=]*)"\)\s*'
@@ -70,6 +77,7 @@ class ReplayPage:
         camera_distance_m: camera distance from the sagittal plane (y = 0) [m].
         fov_deg: vertical field of view [deg].
         note: why the frame rate is lower than asked (a run longer than MAX_FRAMES frames), or "".
+        terrain: the ground drawn: ``"flat"``, or the class of the log's terrain (its profile drawn).
     """
 
     path: Path
@@ -82,6 +90,7 @@ class ReplayPage:
     camera_distance_m: float
     fov_deg: float
     note: str = ""
+    terrain: str = "flat"
 
 
 def _hook_script(duration_s: float, t0_s: float, synchronous: bool) -> str:
@@ -105,7 +114,7 @@ def _hook_script(duration_s: float, t0_s: float, synchronous: bool) -> str:
     return f"<script>{body}\n</script>\n"
 
 
-def _postprocess(html: str, *, title: str, duration_s: float, t0_s: float) -> str:
+def _postprocess(html: str, *, title: str, duration_s: float, t0_s: float, extra: str = "") -> str:
     """Run meshcat's drawing commands synchronously and in order (its page fetch()es each one from a data:
     URL), then add the seek hook; set the page title."""
     html, n = _FETCH_RE.subn(lambda m: f'viewer.handle_command_bytearray(_kpB64("{m.group(1)}"));', html)
@@ -114,7 +123,7 @@ def _postprocess(html: str, *, title: str, duration_s: float, t0_s: float) -> st
         html = html.replace(_VIEWER_INIT, _B64_FN + _VIEWER_INIT, 1)
     html = html.replace("<title>MeshCat</title>", f"<title>{title}</title>", 1)
     marker = '<script id="embedded-json"></script>'
-    hook = _hook_script(duration_s, t0_s, synchronous)
+    hook = _hook_script(duration_s, t0_s, synchronous) + extra
     if marker in html:
         return html.replace(marker, hook + marker, 1)
     return html.replace("</body>", hook + "</body>", 1)
@@ -143,6 +152,8 @@ def write_replay_html(
     autoplay: bool = True,
     title: str | None = None,
     max_frames: int = MAX_FRAMES,
+    start_s: float | None = None,
+    end_s: float | None = None,
 ) -> ReplayPage:
     """Write the replay of a run as a self-contained HTML page; returns a ReplayPage (``.path``, framing).
 
@@ -157,6 +168,8 @@ def write_replay_html(
         title: the page title (default: the log's file path).
         max_frames: the most frames the page holds; a longer run is played at the frame rate that fits (the
             page's ``note`` says so).
+        start_s, end_s: replay only this window of the log's time [s] (default: the whole run); the camera frames
+            the window.
     Raises:
         ReplayError: no ``truth`` channel, missing ``t_s``/``q``, or q does not fit the model.
         ViewerError: the meshcat server failed.
@@ -173,7 +186,7 @@ def write_replay_html(
         robot = _pick_robot(run, q_log.shape[1])
     elif q_log.shape[1] != robot.nq:
         raise ReplayError(f"{run.path}: truth/q has {q_log.shape[1]} columns but the robot has nq = {robot.nq}")
-    t0, t1 = float(t_log[0]), float(t_log[-1])
+    t0, t1 = _window(run, t_log, start_s, end_s)
     note = ""
     if (t1 - t0) * fps + 1 > max_frames:
         note = f"{fps:g} fps would take more than {max_frames} frames for this {t1 - t0:.1f} s run"
@@ -188,10 +201,11 @@ def write_replay_html(
     for i, k in enumerate(idx):
         pin.forwardKinematics(robot.model, data, q_log[k])
         base[i] = data.oMi[1].translation
+    ground = terrain_from_definition(run.provenance.get("terrain"))
     with MeshcatServer() as server:
         vis = server.visualizer
         scene, follow, z_mid = _framed_scene(
-            vis, robot, base, camera, n_contacts=2 if contacts is None else contacts[0].shape[1]
+            vis, robot, base, camera, n_contacts=2 if contacts is None else contacts[0].shape[1], terrain=ground
         )
         points = [_frame_contact_points(robot, data, q_log[k], k, contacts, scene) for k in idx]
         stage_x = base[:, 0] if follow else None
@@ -207,7 +221,10 @@ def write_replay_html(
         html = vis.static_html()
         view_centre = scene.view_centre_m
     duration = float((n_frames - 1) / fps)
-    page = _postprocess(html, title=title or f"kangaroo-pin replay: {run.path}", duration_s=duration, t0_s=t0)
+    readout = readout_script(readout_frames(run, t_frames), float(fps))
+    page = _postprocess(
+        html, title=title or f"kangaroo-pin replay: {run.path}", duration_s=duration, t0_s=t0, extra=readout
+    )
     out = Path(out_html)
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
@@ -227,7 +244,22 @@ def write_replay_html(
         camera_distance_m=scene.camera_distance_m,
         fov_deg=scene.style.fov_deg,
         note=note,
+        terrain="flat" if ground is None or ground.is_flat else type(ground).__name__,
     )
+
+
+def _window(run: RunLog, t_log: np.ndarray, start_s: float | None, end_s: float | None) -> tuple[float, float]:
+    """The replayed time window [s]: the log's span, cut to ``start_s`` .. ``end_s``; ReplayError if that leaves
+    nothing."""
+    lo, hi = float(t_log[0]), float(t_log[-1])
+    t0 = lo if start_s is None else max(lo, float(start_s))
+    t1 = hi if end_s is None else min(hi, float(end_s))
+    if not t0 <= t1:
+        raise ReplayError(
+            f"{run.path}: the window {start_s} .. {end_s} s holds none of the run; its truth covers {lo:.3f} .. "
+            f"{hi:.3f} s"
+        )
+    return t0, t1
 
 
 def _animation(
@@ -295,13 +327,14 @@ def _logged_contacts(run: RunLog) -> tuple[np.ndarray, np.ndarray] | None:
 
 
 def _framed_scene(
-    vis: Any, robot: Any, base: np.ndarray, camera: str, n_contacts: int
+    vis: Any, robot: Any, base: np.ndarray, camera: str, n_contacts: int, terrain: Terrain | None = None
 ) -> tuple[RobotScene, bool, float]:
-    """The scene with its camera framing the base's path: (scene, follow, view height [m])."""
+    """The scene (on ``terrain``, default flat) with its camera framing the base's path: (scene, follow, view height
+    [m])."""
     x_lo, x_hi = float(base[:, 0].min()), float(base[:, 0].max())
     z_mid = float(np.clip((base[:, 2].min() + base[:, 2].max()) / 2.0, 0.12, None))
     follow = camera == "follow" or (camera == "auto" and x_hi - x_lo > FOLLOW_SPAN_M)
-    scene = RobotScene(vis, robot, ground_x_range_m=(x_lo - 1.5, x_hi + 1.5), n_contacts=n_contacts)
+    scene = RobotScene(vis, robot, ground_x_range_m=(x_lo - 1.5, x_hi + 1.5), n_contacts=n_contacts, terrain=terrain)
     fov = scene.style.fov_deg
     if follow:
         scene.set_side_camera(RobotScene.distance_to_fit(1.6, 0.7, fov))
