@@ -73,6 +73,22 @@ class ControlError(KangarooError):
     """Bad configuration of the controller (e.g. a commanded condition outside the database)."""
 
 
+class LinkError(KangarooError):
+    """The link to the robot's I/O board failed: no answer in time, or a socket that cannot be used."""
+
+
+class ProtocolError(LinkError):
+    """A packet that does not follow the wire protocol (bad checksum, another version, wrong length or kind).
+
+    Attributes:
+        reason: one word for counting refusals: truncated, magic, length, checksum, version, kind, payload.
+    """
+
+    def __init__(self, message: str, reason: str = "payload") -> None:
+        super().__init__(message)
+        self.reason = reason
+
+
 def check_range(
     name: str, value: float, low: float, high: float, unit: str = "", *, low_open: bool = False, high_open: bool = False
 ) -> float:
