@@ -24,6 +24,7 @@ COMMAND_MODULES: list[str] = [
     "kangaroo_pin.commands.database",
     "kangaroo_pin.commands.sim",
     "kangaroo_pin.commands.run",
+    "kangaroo_pin.commands.robot_sim",
     "kangaroo_pin.commands.config",
     "kangaroo_pin.commands.viz",
     "kangaroo_pin.commands.sweep",

@@ -24,6 +24,7 @@ from kangaroo_pin.commands._common import (
 )
 from kangaroo_pin.config_io import apply_overrides, load_config
 from kangaroo_pin.errors import KangarooError
+from kangaroo_pin.robot.network_backend import parse_udp_url
 from kangaroo_pin.runlog import LOG_FILE_NAME, RunLogError, read_run_log
 
 if TYPE_CHECKING:
@@ -118,8 +119,26 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("--view", action="store_true", help="watch it live in meshcat")
     p.add_argument("--strict", action="store_true", help="exit 1 if the robot fails before the requested strides")
+    p.add_argument(
+        "--backend",
+        type=_backend,
+        default="sim",
+        metavar="sim|udp://HOST:PORT",
+        help="the in-process simulation (default), or a board over UDP on the real-time clock (kangaroo robot-sim)",
+    )
     add_json_flag(p)
     p.set_defaults(func=_run)
+
+
+def _backend(text: str) -> str:
+    """An argparse ``type``: ``sim`` or ``udp://HOST:PORT``."""
+    if text == "sim":
+        return text
+    try:
+        parse_udp_url(text)
+    except KangarooError as exc:
+        raise argparse.ArgumentTypeError(f"{exc}; or sim (the in-process simulation)") from None
+    return text
 
 
 # flag -> (dotted field, conversion from the flag's unit)
@@ -238,9 +257,17 @@ def _run(args: argparse.Namespace) -> int:
         viewer = LiveViewer(load_robot(), open_browser=False)
         print(f"meshcat: {viewer.url}")
     try:
-        result = run_experiment(
-            cfg, out, progress=not args.json, overwrite=args.overwrite, viewer=viewer, urdf=args.urdf, database=db
-        )
+        if args.backend == "sim":
+            result = run_experiment(
+                cfg, out, progress=not args.json, overwrite=args.overwrite, viewer=viewer, urdf=args.urdf, database=db
+            )
+        else:
+            from kangaroo_pin.experiment.realtime import run_realtime_experiment  # see experiment_config_from_args
+
+            result = run_realtime_experiment(
+                cfg, args.backend, out, progress=not args.json, overwrite=args.overwrite, viewer=viewer, urdf=args.urdf,
+                database=db,
+            )  # fmt: skip
     except KeyboardInterrupt:
         _report_interrupted(out / LOG_FILE_NAME)
         raise
@@ -294,6 +321,13 @@ def _run(args: argparse.Namespace) -> int:
         f"forward speed {s['forward_speed_m_per_s']:.3f} m/s (R-SLIP {s['rslip_forward_speed_m_per_s']:.3f} m/s); "
         f"real-time factor {s['real_time_factor']:.1f}x; QP failures {s['qp_failures']} of {s['qp_solves']}"
     )
+    if result.realtime:
+        rt = result.realtime
+        print(
+            f"real time ({args.backend}): {rt['deadline_misses']} deadline misses in {rt['ticks']} ticks, tick start "
+            f"late {rt['tick_start_late_mean_us']:.0f} us mean ({rt['tick_start_late_max_us']:.0f} max); sensor "
+            f"packets lost {rt['packets_lost']}, late {rt['packets_late']}; {rt['ticks_held']} ticks held"
+        )
     print(f"log: {s['log']}")
     for p in plots:
         print(f"plot: {p}")

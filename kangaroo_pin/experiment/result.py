@@ -20,7 +20,8 @@ class ExperimentResult:
     (time [s], true pitch [rad], the estimate's error [rad]) for studies that judge a stretch of the run.
 
     ``stopped``: "stopped safely: <reason>" when the controller's safe stop ended the run (the robot sat down and
-    came to rest, at ``stopped_time_s``): not a failure, and not a completed run either."""
+    came to rest, at ``stopped_time_s``): not a failure, and not a completed run either. ``realtime``: a real-time
+    run's clock and link figures (:mod:`kangaroo_pin.experiment.realtime`; empty for a simulated run)."""
 
     config: ExperimentConfig
     strides_completed: int
@@ -43,6 +44,7 @@ class ExperimentResult:
     estimator: dict[str, Any] = field(default_factory=dict)
     stopped: str | None = None
     stopped_time_s: float | None = None
+    realtime: dict[str, Any] = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -92,7 +94,7 @@ class ExperimentResult:
             },
             "estimator": self.estimator,
             "out_dir": self.out_dir,
-        }
+        } | ({"realtime": self.realtime} if self.realtime else {})
 
 
 def result_from_judge(

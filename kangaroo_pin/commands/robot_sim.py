@@ -1,0 +1,64 @@
+"""``kangaroo robot-sim``: the simulation served as the robot's I/O board over UDP (the wire protocol of
+docs/hardware.md), paced to the wall clock, with an impaired link (latency, jitter, loss).
+
+The stack drives it with ``kangaroo run --backend udp://HOST:PORT``; each reset carries the experiment, so the plant
+is the one the runner asks for. It prints ``robot-sim: serving on udp://HOST:PORT`` once it listens, and one line
+per finished episode on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from kangaroo_pin.commands._common import add_json_flag, bounded, print_json
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "robot-sim",
+        help="serve the simulated robot over UDP (the robot's wire protocol), paced to the wall clock",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="examples:\n"
+        "  kangaroo robot-sim --port 9750 --latency-ms 1 --loss 0.01 &\n"
+        "  kangaroo run --backend udp://127.0.0.1:9750 --strides 20\n",
+    )
+    p.add_argument("--port", type=bounded(int, 0, 65535), required=True, help="UDP port (0: a free one, printed)")
+    p.add_argument("--host", default="127.0.0.1", help="address to listen on (default loopback only)")
+    p.add_argument(
+        "--latency-ms", type=bounded(float, 0.0, 1000.0, "ms"), default=0.0, help="one-way delay of each packet [ms]"
+    )
+    p.add_argument(
+        "--jitter-ms",
+        type=bounded(float, 0.0, 1000.0, "ms"),
+        default=0.0,
+        help="a further uniform random delay in [0, J] per packet [ms]",
+    )
+    p.add_argument(
+        "--loss", type=bounded(float, 0.0, 1.0), default=0.0, help="probability a sensor or command packet is lost"
+    )
+    p.add_argument("--link-seed", type=bounded(int, 0, 2**32 - 1), default=0, help="seed of the link's draws")
+    p.add_argument(
+        "--episodes", type=bounded(int, 1, 10**9), default=None, help="exit after this many episodes (default: never)"
+    )
+    p.add_argument("--urdf", default=None, metavar="FILE", help="robot description for the plant")
+    add_json_flag(p)
+    p.set_defaults(func=_serve)
+
+
+def _serve(args: argparse.Namespace) -> int:
+    # imported when the command runs: the experiment loads the simulator and the controller (about 2 s), and cli.py
+    # imports every command module to build its parser
+    from kangaroo_pin.experiment.robot_sim import LinkImpairment, RobotSimServer
+
+    impairment = LinkImpairment(args.latency_ms * 1e-3, args.jitter_ms * 1e-3, args.loss, args.link_seed)
+    server = RobotSimServer(args.port, args.host, impairment=impairment, urdf=args.urdf, log=sys.stderr)
+    print(f"robot-sim: serving on udp://{server.host}:{server.port}", flush=True)
+    try:
+        reports = server.serve(args.episodes)
+    finally:
+        server.close()
+    if args.json:
+        print_json({"episodes": [vars(r) for r in reports]})
+    return 0

@@ -1,0 +1,214 @@
+"""The real-time runner: a lost or late sensor packet holds the last command, a longer loss requests the safe stop,
+a dead link ends the run; and the loopback acceptance: 20 strides against `kangaroo robot-sim` across a real UDP
+socket with 1 ms latency and 1 % packet loss.
+
+The unit tests drive the loop with a clock that does not sleep and an in-process link that drops chosen samples, so
+they are deterministic and independent of the machine's speed. The loopback test runs at real time; it judges the
+behaviour (strides, failure, the link's counts as the board reports them), never a timing figure.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from kangaroo_pin.cli import main
+from kangaroo_pin.errors import ParameterError
+from kangaroo_pin.experiment import ExperimentConfig, build_experiment
+from kangaroo_pin.experiment.realtime import RealtimeSettings, TickClock, run_realtime
+from kangaroo_pin.robot.network_backend import LinkStats
+from kangaroo_pin.robot.samples import MotorCommand, SensorSample
+from kangaroo_pin.sim.backend_sim import SimBackend
+from kangaroo_pin.sim.truth import TruthDetail, TruthState
+
+
+class _NoSleepClock(TickClock):
+    """A tick clock that neither sleeps nor measures (each tick: on time, no work)."""
+
+    def wait(self) -> None:
+        self.late_s.append(0.0)
+
+    def done(self) -> None:
+        self.work_s.append(0.0)
+        self.ticks += 1
+
+
+class _DroppingLink:
+    """A RealtimeBackend over an in-process SimBackend: each poll is one board tick (the newest command applied);
+    the sample of a tick for which ``drop(tick)`` is true never arrives (with ``silent``, nothing does: the truth
+    stops too, as when the board or the wire is gone)."""
+
+    drop: Callable[[int], bool] = staticmethod(lambda tick: False)
+    silent = False
+
+    def __init__(self, sim_config, robot=None, terrain=None) -> None:
+        self.sim = SimBackend(sim_config, robot=robot, terrain=terrain)
+        self.stats = LinkStats()
+        self.truth_diverged = False
+        self.sent: list[MotorCommand] = []
+        self.tick = 0
+
+    control_period_s = property(lambda self: self.sim.control_period_s)
+    contact_names = property(lambda self: self.sim.contact_names)
+
+    def reset(self, seed: int) -> SensorSample:
+        return self.sim.reset(seed)
+
+    def send(self, command: MotorCommand, *, enable: bool = True) -> None:
+        self.sent.append(command)
+
+    def poll(self) -> SensorSample | None:
+        self.tick += 1
+        if self.silent and self.drop(self.tick):
+            return None
+        sample = self.sim.step(self.sent[-1])
+        if self.drop(self.tick):
+            self.stats.sensor_lost += 1
+            return None
+        return sample
+
+    def step(self, command: MotorCommand) -> SensorSample:
+        raise AssertionError("the real-time runner sends and polls; it never steps")
+
+    def truth_state(self) -> TruthState:
+        return self.sim.truth_state()
+
+    def truth_detail(self) -> TruthDetail:
+        return self.sim.truth_detail()
+
+    def apply_impulse(self, impulse_world_ns: np.ndarray) -> None:
+        self.sim.apply_impulse(impulse_world_ns)
+
+    def close(self) -> None:
+        self.sim.close()
+
+
+def _run(
+    drop: Callable[[int], bool], strides: int = 4, settings: RealtimeSettings | None = None, *, silent: bool = False
+):
+    link_cls = type("Link", (_DroppingLink,), {"drop": staticmethod(drop), "silent": silent})
+    exp = build_experiment(ExperimentConfig(strides=strides, seed=3), link_cls)
+    settings = settings or RealtimeSettings()
+    result = run_realtime(exp, settings=settings, clock=_NoSleepClock(settings.period_s, 0.0), progress=False)
+    return result, exp.backend, exp.controller
+
+
+def test_without_loss_the_loop_matches_its_strides():
+    result, link, _ = _run(lambda tick: False)
+    assert result.ok and result.strides_completed == 4
+    rt = result.realtime
+    assert rt["ticks_held"] == 0 and rt["deadline_misses"] == 0 and rt["link_stop_requested_s"] is None
+    assert len(link.sent) == rt["ticks"] + 1  # one command per tick, and the reset's
+
+
+def test_a_short_loss_holds_the_last_command_and_the_run_goes_on():
+    lost = range(150, 160)  # 20 ms, shorter than hold_for_s
+    result, link, ctl = _run(lambda tick: tick in lost)
+    assert result.ok, result.failure_cause
+    held = link.sent[150:160]  # sent on the ticks polled in 150..159 (sent[0] is the reset's command)
+    assert all(c == link.sent[149] for c in held)  # the command before the loss, held
+    assert link.sent[160] != link.sent[149]  # the controller runs again on the next sample
+    assert result.realtime["ticks_held"] == 10 and result.realtime["longest_gap_ticks"] == 10
+    assert result.realtime["link_stop_requested_s"] is None
+    assert ctl.safe_stop.reason is None or "link" not in ctl.safe_stop.reason
+
+
+def test_a_loss_beyond_the_hold_time_requests_the_safe_stop_which_runs_when_samples_return():
+    lost = range(250, 285)  # 70 ms: the stop is requested after hold_for_s (50 ms)
+    result, link, ctl = _run(lambda tick: tick in lost, strides=20)
+    rt = result.realtime
+    assert rt["link_stop_requested_s"] == pytest.approx(0.002 * (250 + 25), abs=0.005)
+    assert "sensor link lost" in (ctl.safe_stop.reason or "")
+    assert result.failure_cause is None, result.failure_cause
+    assert result.stopped is not None and result.stopped.startswith("stopped safely: sensor link lost")
+    assert result.strides_completed < 20
+
+
+def test_a_dead_link_ends_the_run_as_failed_after_give_up():
+    settings = RealtimeSettings(hold_for_s=0.05, give_up_s=0.2)
+    result, link, ctl = _run(lambda tick: tick >= 150, settings=settings, silent=True)
+    assert result.failure_cause == "link lost: no sensor packet for 0.2 s"
+    assert result.realtime["ticks_held"] == 100
+    assert result.realtime["link_stop_requested_s"] is not None
+    assert len(link.sent) == 250 and all(c == link.sent[149] for c in link.sent[149:])  # reset + 249 ticks
+
+
+def test_run_realtime_refuses_a_backend_that_cannot_poll():
+    exp = build_experiment(ExperimentConfig(strides=1))
+    with pytest.raises(ParameterError, match="RealtimeBackend"):
+        run_realtime(exp, progress=False)
+
+
+def test_tick_clock_counts_an_overrun_and_the_ticks_it_skips():
+    clock = TickClock(0.001, time.perf_counter())
+    clock.wait()
+    time.sleep(0.005)  # the tick's work takes at least five periods
+    clock.done()
+    clock.wait()
+    clock.done()
+    rep = clock.report()
+    assert rep["deadline_overruns"] >= 1 and rep["deadline_skipped_ticks"] >= 3
+    assert rep["deadline_misses"] == rep["deadline_overruns"] + rep["deadline_skipped_ticks"]
+    assert rep["ticks"] == 2
+
+
+def test_settings_refuse_a_give_up_shorter_than_the_hold():
+    with pytest.raises(ParameterError, match="give_up_s"):
+        RealtimeSettings(hold_for_s=0.5, give_up_s=0.1)
+
+
+def test_run_backend_flag_refuses_a_malformed_url(capsys):
+    assert main(["run", "--backend", "udp://localhost", "--strides", "1"]) == 2
+    assert "udp://HOST:PORT" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------- loopback acceptance
+@pytest.fixture
+def robot_sim():
+    """`kangaroo robot-sim` in a subprocess on a free port, 1 ms latency, 1 % loss, one episode."""
+    cmd = [sys.executable, "-m", "kangaroo_pin.cli", "robot-sim", "--port", "0", "--episodes", "1"]
+    cmd += ["--latency-ms", "1", "--loss", "0.01", "--json"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ.copy())
+    try:
+        line = proc.stdout.readline()  # blocks until it listens (or exits)
+        assert line.startswith("robot-sim: serving on udp://"), (line, proc.stderr.read() if proc.poll() else "")
+        yield proc, line.split()[-1]
+    finally:
+        if proc.poll() is None:
+            proc.terminate()
+        proc.wait(timeout=30)
+
+
+def test_loopback_closed_loop_completes_20_strides_with_latency_and_loss(robot_sim, tmp_path: Path, capsys):
+    proc, url = robot_sim
+    argv = ["run", "--backend", url, "--strides", "20", "--out", str(tmp_path), "--no-plots", "--json"]
+    assert main(argv) == 0
+    s = json.loads(capsys.readouterr().out)
+    rt = s["realtime"]
+    out, _ = proc.communicate(timeout=60)  # the episode ended on the runner's bye: robot-sim reports and exits
+    (episode,) = json.loads(out)["episodes"]
+    assert episode["end"] == "bye"
+    n = episode["ticks"]
+    kept_time = episode["schedule_slips"] <= 0.01 * n and rt["deadline_skipped_ticks"] <= 0.05 * rt["ticks"]
+    if not s["completed"] and not kept_time:
+        pytest.skip(
+            f"this machine could not keep the 2 ms clocks (the board slipped {episode['schedule_slips']} times in {n} "
+            f"ticks, the runner skipped {rt['deadline_skipped_ticks']} of {rt['ticks']}): the test's premise, a "
+            "500 Hz board and stack, was not met"
+        )
+    assert s["failure_cause"] is None and s["stopped"] is None, rt
+    assert s["strides_completed"] == 20 and s["completed"]
+    assert {"deadline_misses", "deadline_overruns", "deadline_skipped_ticks"} <= set(rt)
+    assert rt["ticks"] > 3000  # about 7 s of hopping at 500 Hz
+    assert rt["packets_received"] > 0.9 * rt["ticks"]
+    assert 0.003 * n < episode["sensor_dropped"] < 0.03 * n  # 1 % of the sensor packets lost on the way
+    assert 0.003 * n < episode["commands_dropped"] < 0.03 * n
+    assert rt["packets_lost"] >= 1
