@@ -10,7 +10,10 @@ import time
 import numpy as np
 import pytest
 
+from kangaroo_pin.config_io import to_json
 from kangaroo_pin.errors import LinkError, ParameterError
+from kangaroo_pin.experiment import ExperimentConfig, build_experiment
+from kangaroo_pin.experiment.robot_sim import RobotSimServer
 from kangaroo_pin.robot import protocol
 from kangaroo_pin.robot.backend import Backend
 from kangaroo_pin.robot.network_backend import NetworkBackend, parse_udp_url
@@ -159,3 +162,33 @@ def test_reset_without_a_board_fails_with_link_error_and_close_is_idempotent():
     backend.close()
     with pytest.raises(LinkError, match="closed"):
         backend.poll()
+
+
+# ---------------------------------------------------------------- against the simulated board
+def test_against_robot_sim_first_sample_is_the_simulations_and_the_board_keeps_its_rules():
+    """The board in a thread: its reset answer is the in-process simulation's first sample bit for bit; commands
+    are applied, a corrupt datagram is refused, the watchdog fires without commands, a bye ends the episode."""
+    config = ExperimentConfig(strides=2, seed=4)
+    server = RobotSimServer(0, command_timeout_s=0.05)
+    thread = threading.Thread(target=server.serve, args=(1,), daemon=True)
+    thread.start()
+    backend = NetworkBackend("127.0.0.1", server.port, config_json=to_json(config), step_timeout_s=1.0)
+    try:
+        first = backend.reset(4)
+        expected = build_experiment(config).backend.reset(4)
+        assert first.t_s == expected.t_s and first.encoders == expected.encoders
+        assert first.imu is not None and expected.imu is not None
+        np.testing.assert_array_equal(first.imu.gyro_rad_per_s, expected.imu.gyro_rad_per_s)
+        times = [backend.step(MotorCommand(1.0, 1.0, 0.0)).t_s for _ in range(50)]
+        assert np.all(np.diff(times) > 0)  # each step returns a newer sample
+        backend._sock.send(b"KP\x01garbage-of-the-wrong-size")
+        time.sleep(0.2)  # no command for 0.2 s: the watchdog (0.05 s) puts 0 V on the motors
+        backend.poll()
+    finally:
+        backend.close()
+    thread.join(timeout=10)
+    assert not thread.is_alive()
+    (report,) = server.reports
+    server.close()
+    assert report.end == "bye"
+    assert report.commands_applied >= 45 and report.corrupt == 1 and report.watchdog_ticks > 0
