@@ -74,7 +74,10 @@ class ControlError(KangarooError):
 
 
 class LinkError(KangarooError):
-    """The link to the robot's I/O board failed: no answer in time, or a socket that cannot be used."""
+    """The link to the robot's I/O board failed: no answer in time, or a socket that cannot be used (the CLI exits 1:
+    the input was valid, the robot did not answer)."""
+
+    exit_code = 1
 
 
 class ProtocolError(LinkError):

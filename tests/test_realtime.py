@@ -10,7 +10,9 @@ behaviour (strides, failure, the link's counts as the board reports them), never
 from __future__ import annotations
 
 import json
+import math
 import os
+import socket
 import subprocess
 import sys
 import time
@@ -24,6 +26,7 @@ from kangaroo_pin.cli import main
 from kangaroo_pin.errors import ParameterError
 from kangaroo_pin.experiment import ExperimentConfig, build_experiment
 from kangaroo_pin.experiment.realtime import RealtimeSettings, TickClock, run_realtime
+from kangaroo_pin.experiment.robot_sim import LinkImpairment, _DelayLine
 from kangaroo_pin.robot.network_backend import LinkStats
 from kangaroo_pin.robot.samples import MotorCommand, SensorSample
 from kangaroo_pin.sim.backend_sim import SimBackend
@@ -212,3 +215,25 @@ def test_loopback_closed_loop_completes_20_strides_with_latency_and_loss(robot_s
     assert 0.003 * n < episode["sensor_dropped"] < 0.03 * n  # 1 % of the sensor packets lost on the way
     assert 0.003 * n < episode["commands_dropped"] < 0.03 * n
     assert rt["packets_lost"] >= 1
+
+
+def test_link_impairment_validates_and_the_delay_line_keeps_due_order():
+    with pytest.raises(ParameterError, match="loss"):
+        LinkImpairment(loss=1.5)
+    with pytest.raises(ParameterError, match="latency_s"):
+        LinkImpairment(latency_s=-0.001)
+    line = _DelayLine()
+    for due, data in ((3.0, b"c"), (1.0, b"a"), (2.0, b"b"), (1.0, b"a2")):
+        line.put(due, data)
+    assert line.next_due() == 1.0
+    assert line.pop_due(1.5) == [b"a", b"a2"]  # equal due times keep their order
+    assert line.pop_due(10.0) == [b"b", b"c"] and line.next_due() == math.inf
+
+
+def test_run_against_a_silent_port_fails_with_exit_1_and_says_what_to_start(tmp_path: Path, capsys):
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))  # bound, so nothing else takes the port, and silent
+        url = f"udp://127.0.0.1:{s.getsockname()[1]}"
+        assert main(["run", "--backend", url, "--strides", "1", "--out", str(tmp_path), "--no-plots"]) == 1
+    err = capsys.readouterr().err
+    assert "no answer from the board" in err and "kangaroo robot-sim --port" in err
