@@ -25,7 +25,7 @@ import pytest
 from kangaroo_pin.cli import main
 from kangaroo_pin.errors import ParameterError
 from kangaroo_pin.experiment import ExperimentConfig, build_experiment
-from kangaroo_pin.experiment.realtime import RealtimeSettings, TickClock, run_realtime
+from kangaroo_pin.experiment.realtime import RealtimeSettings, TickClock, run_realtime, run_realtime_experiment
 from kangaroo_pin.experiment.robot_sim import LinkImpairment, _DelayLine
 from kangaroo_pin.robot.network_backend import LinkStats
 from kangaroo_pin.robot.samples import MotorCommand, SensorSample
@@ -190,12 +190,10 @@ def robot_sim():
         proc.wait(timeout=30)
 
 
-def test_loopback_closed_loop_completes_20_strides_with_latency_and_loss(robot_sim, tmp_path: Path, capsys):
+def test_loopback_closed_loop_completes_20_strides_with_latency_and_loss(robot_sim):
     proc, url = robot_sim
-    argv = ["run", "--backend", url, "--strides", "20", "--out", str(tmp_path), "--no-plots", "--json"]
-    assert main(argv) == 0
-    s = json.loads(capsys.readouterr().out)
-    rt = s["realtime"]
+    result = run_realtime_experiment(ExperimentConfig(strides=20), url, progress=False)  # no log: less work per tick
+    s, rt = result.summary(), result.realtime
     out, _ = proc.communicate(timeout=60)  # the episode ended on the runner's bye: robot-sim reports and exits
     (episode,) = json.loads(out)["episodes"]
     assert episode["end"] == "bye"

@@ -287,7 +287,8 @@ class RobotSimServer:
                 ep.report.end = "a new reset"
             return
         if peer != ep.peer:
-            ep.report.notes.append(f"a packet from {peer} ignored (the episode is {ep.peer}'s)")
+            if len(ep.report.notes) < 10:  # the first few are news; a flood of them is not
+                ep.report.notes.append(f"a packet from {peer} ignored (the episode is {ep.peer}'s)")
             return
         if pkt.kind == protocol.BYE:
             ep.report.end = "bye"
