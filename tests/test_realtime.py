@@ -29,6 +29,7 @@ from kangaroo_pin.experiment.realtime import RealtimeSettings, TickClock, run_re
 from kangaroo_pin.experiment.robot_sim import LinkImpairment, _DelayLine
 from kangaroo_pin.robot.network_backend import LinkStats
 from kangaroo_pin.robot.samples import MotorCommand, SensorSample
+from kangaroo_pin.runlog import read_run_log
 from kangaroo_pin.sim.backend_sim import SimBackend
 from kangaroo_pin.sim.truth import TruthDetail, TruthState
 
@@ -95,12 +96,18 @@ class _DroppingLink:
 
 
 def _run(
-    drop: Callable[[int], bool], strides: int = 4, settings: RealtimeSettings | None = None, *, silent: bool = False
+    drop: Callable[[int], bool],
+    strides: int = 4,
+    settings: RealtimeSettings | None = None,
+    *,
+    silent: bool = False,
+    out_dir: Path | None = None,
 ):
     link_cls = type("Link", (_DroppingLink,), {"drop": staticmethod(drop), "silent": silent})
     exp = build_experiment(ExperimentConfig(strides=strides, seed=3), link_cls)
     settings = settings or RealtimeSettings()
-    result = run_realtime(exp, settings=settings, clock=_NoSleepClock(settings.period_s, 0.0), progress=False)
+    clock = _NoSleepClock(settings.period_s, 0.0)
+    result = run_realtime(exp, out_dir, settings=settings, clock=clock, progress=False)
     return result, exp.backend, exp.controller
 
 
@@ -124,15 +131,19 @@ def test_a_short_loss_holds_the_last_command_and_the_run_goes_on():
     assert ctl.safe_stop.reason is None or "link" not in ctl.safe_stop.reason
 
 
-def test_a_loss_beyond_the_hold_time_requests_the_safe_stop_which_runs_when_samples_return():
+def test_a_loss_beyond_the_hold_time_requests_the_safe_stop_which_runs_when_samples_return(tmp_path: Path):
     lost = range(250, 285)  # 70 ms: the stop is requested after hold_for_s (50 ms)
-    result, link, ctl = _run(lambda tick: tick in lost, strides=20)
+    result, link, ctl = _run(lambda tick: tick in lost, strides=20, out_dir=tmp_path)
     rt = result.realtime
     assert rt["link_stop_requested_s"] == pytest.approx(0.002 * (250 + 25), abs=0.005)
     assert "sensor link lost" in (ctl.safe_stop.reason or "")
     assert result.failure_cause is None, result.failure_cause
     assert result.stopped is not None and result.stopped.startswith("stopped safely: sensor link lost")
     assert result.strides_completed < 20
+    log = read_run_log(tmp_path / "log.h5")
+    stages = [detail for _, kind, detail in log.events() if kind == "safe_stop"]
+    assert [d.split(":")[0] for d in stages] == ["requested", "flight", "sitting", "stopped"], stages
+    assert log.summary is not None and log.summary["realtime"]["link_stop_requested_s"] == rt["link_stop_requested_s"]
 
 
 def test_a_dead_link_ends_the_run_as_failed_after_give_up():

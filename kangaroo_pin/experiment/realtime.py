@@ -230,6 +230,7 @@ class _Link:
     held_ticks: int = 0
     longest_gap_ticks: int = 0
     stop_requested_s: float | None = None
+    stop_stage: str = STOP_IDLE  # the safe stop's stage last logged
 
 
 @dataclass
@@ -375,7 +376,7 @@ def _loop(
             return _Outcome(tick, "simulation diverged (on the board)", state.t_s), clock
         if state.t_s > t_judged:  # each new truth once (on a held tick, against the controller's last estimate)
             t_judged = state.t_s
-            outcome = _judge_tick(exp, judge, logger, viewer, bar, state, tick % exp.config.log_every_ticks == 0)
+            outcome = _judge_tick(exp, judge, logger, viewer, bar, state, tick % exp.config.log_every_ticks == 0, link)
             if outcome is not None:
                 clock.done()
                 return replace(outcome, ticks=tick), clock
@@ -401,9 +402,17 @@ def _on_tick(ctl: Any, backend: Any, fresh: SensorSample | None, link: _Link, ti
 
 
 def _judge_tick(
-    exp: Experiment, judge: Judge, logger: RunLogger | None, viewer: Any, bar: Any, state: TruthState, channels: bool
+    exp: Experiment,
+    judge: Judge,
+    logger: RunLogger | None,
+    viewer: Any,
+    bar: Any,
+    state: TruthState,
+    channels: bool,
+    link: _Link,
 ) -> _Outcome | None:
-    """Judge and log (its channels if ``channels``) one new truth; the run's end if it came."""
+    """Judge and log (its channels if ``channels``, the safe stop's stages as the in-process runner does) one new
+    truth; the run's end if it came."""
     ctl, backend = exp.controller, exp.backend
     strides_before = judge.strides
     touchdown, liftoff = judge.observe(state, controller_record(ctl).pitch_est_rad)
@@ -411,6 +420,9 @@ def _judge_tick(
         bar.update(1)
     if logger:
         _log_tick(logger, exp, judge, state, touchdown, liftoff, channels)
+        if ctl.safe_stop.stage != link.stop_stage:  # the safe stop moved on (kangaroo_pin.control.safe_stop)
+            link.stop_stage = ctl.safe_stop.stage
+            logger.event(state.t_s, "safe_stop", f"{link.stop_stage}: {ctl.safe_stop.reason}")
     if viewer is not None:
         viewer.show(state.q.copy(), backend.truth_detail().contact_points_m[state.contact_active])
     stop = ctl.safe_stop
