@@ -209,12 +209,14 @@ def test_loopback_closed_loop_completes_20_strides_with_latency_and_loss(robot_s
     (episode,) = json.loads(out)["episodes"]
     assert episode["end"] == "bye"
     n = episode["ticks"]
-    kept_time = episode["schedule_slips"] <= 0.01 * n and rt["deadline_skipped_ticks"] <= 0.05 * rt["ticks"]
+    # the premise: the link loses about 1 % of the samples; a busy machine makes the stack miss many more (ticks
+    # held) or the board slip its clock, and then the run tests the machine, not the stack
+    kept_time = episode["schedule_slips"] <= 0.01 * n and rt["ticks_held"] <= 0.1 * rt["ticks"]
     if not s["completed"] and not kept_time:
         pytest.skip(
             f"this machine could not keep the 2 ms clocks (the board slipped {episode['schedule_slips']} times in {n} "
-            f"ticks, the runner skipped {rt['deadline_skipped_ticks']} of {rt['ticks']}): the test's premise, a "
-            "500 Hz board and stack, was not met"
+            f"ticks, the stack held {rt['ticks_held']} of {rt['ticks']} ticks without a fresh sample, "
+            f"{rt['deadline_misses']} deadline misses): the test's premise, a 500 Hz board and stack, was not met"
         )
     assert s["failure_cause"] is None and s["stopped"] is None, rt
     assert s["strides_completed"] == 20 and s["completed"]
