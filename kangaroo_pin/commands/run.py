@@ -29,6 +29,7 @@ from kangaroo_pin.commands._common import (
 from kangaroo_pin.commands._from_log import from_log_source
 from kangaroo_pin.config_io import apply_overrides, load_config
 from kangaroo_pin.errors import KangarooError
+from kangaroo_pin.robot.network_backend import parse_udp_url
 from kangaroo_pin.runlog import LOG_FILE_NAME, RunLogError, read_run_log
 
 if TYPE_CHECKING:
@@ -145,8 +146,26 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--fast", action="store_true", help="with --view: as fast as the simulation, not in real time")
     p.add_argument("--no-keep", action="store_true", help="with --view: close the viewer when the run ends")
     p.add_argument("--strict", action="store_true", help="exit 1 if the robot fails before the requested strides")
+    p.add_argument(
+        "--backend",
+        type=_backend,
+        default="sim",
+        metavar="sim|udp://HOST:PORT",
+        help="the in-process simulation (default), or a board over UDP on the real-time clock (kangaroo robot-sim)",
+    )
     add_json_flag(p)
     p.set_defaults(func=_run)
+
+
+def _backend(text: str) -> str:
+    """An argparse ``type``: ``sim`` or ``udp://HOST:PORT``."""
+    if text == "sim":
+        return text
+    try:
+        parse_udp_url(text)
+    except KangarooError as exc:
+        raise argparse.ArgumentTypeError(f"{exc}; or sim (the in-process simulation)") from None
+    return text
 
 
 # flag -> (dotted field, conversion from the flag's unit)
@@ -254,6 +273,8 @@ def _run(args: argparse.Namespace) -> int:
 
     cfg = experiment_config_from_args(args)
     source = from_log_source(args)
+    if args.replay and args.backend != "sim":
+        raise KangarooError(f"--replay runs the stack in-process on a log; not with --backend {args.backend}")
     urdf = source.urdf if source is not None and not args.urdf else args.urdf
     mode = cfg.controller.mode
     db = _database(args.database)
@@ -268,16 +289,24 @@ def _run(args: argparse.Namespace) -> int:
         out = default_run_dir(mode)
     viewer = _live_viewer(args, cfg) if args.view else None
     try:
-        result = run_experiment(
-            cfg,
-            out,
-            progress=not args.json,
-            overwrite=args.overwrite,
-            viewer=viewer,
-            urdf=urdf,
-            database=db,
-            backend_factory=source.backend_factory() if source is not None else None,
-        )
+        if args.backend == "sim":
+            result = run_experiment(
+                cfg,
+                out,
+                progress=not args.json,
+                overwrite=args.overwrite,
+                viewer=viewer,
+                urdf=urdf,
+                database=db,
+                backend_factory=source.backend_factory() if source is not None else None,
+            )
+        else:
+            from kangaroo_pin.experiment.realtime import run_realtime_experiment  # see experiment_config_from_args
+
+            result = run_realtime_experiment(
+                cfg, args.backend, out, progress=not args.json, overwrite=args.overwrite, viewer=viewer, urdf=urdf,
+                database=db,
+            )  # fmt: skip
     except BaseException as exc:
         if viewer is not None:
             viewer.close()
@@ -377,6 +406,13 @@ def _report(args: argparse.Namespace, cfg: ExperimentConfig, result: Any, out: P
         f"forward speed {s['forward_speed_m_per_s']:.3f} m/s (R-SLIP {s['rslip_forward_speed_m_per_s']:.3f} m/s); "
         f"real-time factor {s['real_time_factor']:.1f}x; QP failures {s['qp_failures']} of {s['qp_solves']}"
     )
+    if result.realtime:
+        rt = result.realtime
+        print(
+            f"real time ({args.backend}): {rt['deadline_misses']} deadline misses in {rt['ticks']} ticks, tick start "
+            f"late {rt['tick_start_late_mean_us']:.0f} us mean ({rt['tick_start_late_max_us']:.0f} max); sensor "
+            f"packets lost {rt['packets_lost']}, late {rt['packets_late']}; {rt['ticks_held']} ticks held"
+        )
     print(f"log: {s['log']}")
     for p in plots:
         print(f"plot: {p}")
