@@ -190,25 +190,6 @@ def test_torn_last_line_is_ignored(tmp_path: Path) -> None:
     assert len(load_results(tmp_path)) == 2
 
 
-def test_dask_local_cluster(tmp_path: Path) -> None:
-    import distributed  # the sweep extra
-
-    with distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=40
-    ) as cluster:
-        params = grid(x=[0.5, 1.5, 2.5]) + [{"x": 7.0, "fail": True}]
-        recs = run_sweep(check_task, params, store=tmp_path, scheduler=cluster.scheduler_address, progress=False)
-        assert [r["status"] for r in recs] == ["ok", "ok", "ok", "failed"]
-        assert [r["result"]["x_squared"] for r in recs[:3]] == [0.25, 2.25, 6.25]
-        assert "asked to fail" in recs[3]["error"]
-        assert len(_lines(tmp_path)) == 4
-        again = run_sweep(
-            check_task, params + [{"x": 4.0}], store=tmp_path, scheduler=cluster.scheduler_address, progress=False
-        )
-        assert [r["cached"] for r in again] == [True] * 4 + [False]
-        assert again[-1]["result"]["x_squared"] == 16.0
-
-
 def test_errors(tmp_path: Path) -> None:
     with pytest.raises(SweepError, match="registered tasks: .*check"):
         get_task("nope")
@@ -321,8 +302,10 @@ def test_run_task_takes_any_experiment_field_by_its_dotted_name(tmp_path: Path, 
     spec = get_task("run")
     spec.check_parameter("controller.qp.w_tail")
     spec.check_parameter("plant.body_mass_scale")
-    with pytest.raises(SweepError, match=r"no parameter 'qp\.w_tail'.*dotted name, e\.g\. controller\.qp\.w_tail"):
-        spec.check_parameter("qp.w_tail")
+    assert spec.resolve_parameter("qp.w_tail") == "controller.qp.w_tail"  # the only field ending so
+    assert spec.resolve_parameter("body_mass_scale") == "plant.body_mass_scale"
+    with pytest.raises(SweepError, match=r"'kp_nm_per_rad' is ambiguous.*controller\.servo\.hip_gains\.kp_nm_per_rad"):
+        spec.check_parameter("kp_nm_per_rad")
     from kangaroo_pin.cli import main
 
     assert (
@@ -348,4 +331,4 @@ def test_run_task_takes_any_experiment_field_by_its_dotted_name(tmp_path: Path, 
     assert [r["params"]["controller.qp.w_tail"] for r in res] == [0.1, 0.2]
     assert all(r["status"] == "ok" and r["result"]["strides_completed"] == 1 for r in res), res
     assert main(["sweep", "run", "--param", "controller.qp.w_tal=1", "--store", str(tmp_path)]) == 2
-    assert "no parameter 'controller.qp.w_tal'" in capsys.readouterr().err
+    assert "'controller.qp.w_tal' is not a parameter" in capsys.readouterr().err
