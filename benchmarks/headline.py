@@ -5,10 +5,16 @@ with +-10 % body mass and leg stiffness between controller and plant, 1 cm groun
 pushes, and the plant's sensor faults. Each run stops at its first failure (the cause is recorded).
 
     python benchmarks/headline.py [--seeds 20] [--strides 300] [--workers 2] [--cases "NAME|NAME"]
+    python benchmarks/headline.py --scheduler local --workers 2          # a Dask LocalCluster (dashboard)
+    python benchmarks/headline.py --scheduler slurm --jobs 4             # batch jobs (docs/sweep.md)
+    python benchmarks/headline.py --scheduler tcp://HOST:8786            # a running Dask cluster
 
-Writes benchmarks/results/headline.json (one row per case, with every seed's figures) and prints the table.
-``--cases`` re-measures only the named cases and replaces their rows and runs in the existing file (for a
-change that can only affect those cases, e.g. the terrain's code); the others are kept as they were measured.
+Every run is one item of the sweep task ``run`` (``kangaroo_pin.sweep``), stored as it finishes in
+``--store`` (default sweeps/headline): a stopped headline resumes where it was, and runs stored by other code are
+run again (``--reuse-stale`` keeps them). Writes benchmarks/results/headline.json (one row per case, with every
+seed's figures) and prints the table. ``--cases`` re-measures only the named cases and replaces their rows and runs
+in the existing file (for a change that can only affect those cases, e.g. the terrain's code); the others are kept
+as they were measured.
 """
 
 from __future__ import annotations
@@ -17,12 +23,12 @@ import argparse
 import collections
 import json
 import os
-import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
+
+from kangaroo_pin.sweep import experiment_run_task, run_sweep, summarize
 
 OUT = Path(__file__).resolve().parent / "results" / "headline.json"
 
@@ -40,6 +46,23 @@ CASES: dict[str, dict] = {  # case -> ExperimentConfig fields by dotted name (ka
 }
 
 
+RUN_FIGURES: tuple[str, ...] = (
+    "strides_completed",
+    "completed",
+    "failure_cause",
+    "failure_time_s",
+    "pitch_rms_deg",
+    "pitch_max_deg",
+    "estimate_rms_error_deg",
+    "forward_speed_m_per_s",
+    "rslip_forward_speed_m_per_s",
+    "forward_speed_error_percent",
+    "qp_failures",
+    "real_time_factor",
+)
+"""The figures of each run kept in headline.json."""
+
+
 def case_config(case: str, seed: int, strides: int):
     """The ExperimentConfig of a headline case."""
     from kangaroo_pin.config_io import apply_overrides
@@ -48,63 +71,20 @@ def case_config(case: str, seed: int, strides: int):
     return apply_overrides(ExperimentConfig(seed=seed, strides=strides), CASES[case])
 
 
-def one(args: tuple[str, int, int]) -> dict:
-    case, seed, strides = args
-    from kangaroo_pin.experiment import run_experiment
-
-    r = run_experiment(case_config(case, seed, strides), None, progress=False)
-    s = r.summary()
-    return {
-        "case": case,
-        "seed": seed,
-        **{
-            k: s[k]
-            for k in (
-                "strides_completed",
-                "completed",
-                "failure_cause",
-                "failure_time_s",
-                "pitch_rms_deg",
-                "pitch_max_deg",
-                "estimate_rms_error_deg",
-                "forward_speed_m_per_s",
-                "rslip_forward_speed_m_per_s",
-                "forward_speed_error_percent",
-                "qp_failures",
-                "real_time_factor",
-            )
-        },
-    }
+def items(cases: list[str], seeds: list[int], strides: int) -> list[tuple[str, dict]]:
+    """(case, the ``run`` task's parameters) of every run: the case's fields, the seed, the strides."""
+    return [(c, {**CASES[c], "seed": s, "strides": strides}) for c in cases for s in seeds]
 
 
-def main(argv: list[str] | None = None) -> dict:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, default=20)
-    ap.add_argument("--strides", type=int, default=300)
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--cases", default=None, help="'|'-separated case names to re-measure (default: all)")
-    args = ap.parse_args(argv)
-    cases = list(CASES) if args.cases is None else args.cases.split("|")
-    unknown = [c for c in cases if c not in CASES]
-    if unknown:
-        ap.error(f"unknown case(s) {unknown}; valid: {list(CASES)}")
-    previous = json.loads(OUT.read_text()) if args.cases is not None and OUT.exists() else None
-    if args.cases is not None and previous is None:
-        ap.error(f"--cases updates {OUT}, which does not exist yet: run all cases first")
-    jobs = [(c, s, args.strides) for c in cases for s in range(args.seeds)]
-    t0 = time.perf_counter()
-    rows = []
-    from tqdm import tqdm
+def run_row(case: str, record: dict) -> dict:
+    """One run's row of headline.json from its sweep record."""
+    if record["status"] != "ok":
+        raise RuntimeError(f"{case}, seed {record['params']['seed']}: the run raised {record['error']}")
+    return {"case": case, "seed": record["params"]["seed"], **{k: record["result"][k] for k in RUN_FIGURES}}
 
-    with ProcessPoolExecutor(args.workers) as pool:
-        for row in tqdm(pool.map(one, jobs), total=len(jobs), file=sys.stderr, desc="runs"):
-            rows.append(row)
-    wall = time.perf_counter() - t0
-    updates = []
-    if previous is not None:  # keep the other cases' runs as they were measured
-        rows = [r for r in previous["runs"] if r["case"] not in cases] + rows
-        updates = previous.get("updates", []) + [{"cases": cases, "wall_time_s": wall}]
-        wall = previous["wall_time_s"]  # the full run's
+
+def case_table(rows: list[dict], strides: int) -> list[dict]:
+    """One row per case (in CASES order): runs completed, strides reached, pitch, speed, failure causes."""
     table = []
     for case in CASES:
         rs = [r for r in rows if r["case"] == case]
@@ -115,7 +95,7 @@ def main(argv: list[str] | None = None) -> dict:
             {
                 "case": case,
                 "seeds": len(rs),
-                "strides_requested": args.strides,
+                "strides_requested": strides,
                 "runs_completed": int(sum(r["completed"] for r in rs)),
                 "strides_min": int(n.min()),
                 "strides_median": float(np.median(n)),
@@ -129,16 +109,69 @@ def main(argv: list[str] | None = None) -> dict:
                 "failure_causes": dict(causes.most_common()),
             }
         )
+    return table
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--strides", type=int, default=300)
+    ap.add_argument("--workers", type=int, default=2, help="local worker processes, or LocalCluster workers")
+    ap.add_argument("--cases", default=None, help="'|'-separated case names to re-measure (default: all)")
+    ap.add_argument("--scheduler", default=None, help="Dask: local, tcp://HOST:PORT, or slurm/pbs/... (jobqueue)")
+    ap.add_argument("--scheduler-file", default=None, help="join the Dask scheduler that wrote this file")
+    ap.add_argument("--jobs", type=int, default=None, help="batch jobs to submit with --scheduler slurm/pbs/...")
+    ap.add_argument("--store", default="sweeps/headline", help="the sweep store (resume: run the same command)")
+    ap.add_argument("--reuse-stale", action="store_true", help="keep stored runs of other code")
+    ap.add_argument("--out", type=Path, default=OUT, help="the result file (default benchmarks/results/headline.json)")
+    ap.add_argument("--no-progress", action="store_true")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = _parser()
+    args = ap.parse_args(argv)
+    cases = list(CASES) if args.cases is None else args.cases.split("|")
+    unknown = [c for c in cases if c not in CASES]
+    if unknown:
+        ap.error(f"unknown case(s) {unknown}; valid: {list(CASES)}")
+    out: Path = args.out
+    previous = json.loads(out.read_text()) if args.cases is not None and out.exists() else None
+    if args.cases is not None and previous is None:
+        ap.error(f"--cases updates {out}, which does not exist yet: run all cases first")
+    jobs = items(cases, list(range(args.seeds)), args.strides)
+    t0 = time.perf_counter()
+    records = run_sweep(
+        experiment_run_task,
+        [p for _, p in jobs],
+        store=args.store,
+        scheduler=args.scheduler,
+        scheduler_file=args.scheduler_file,
+        workers=args.workers,
+        jobs=args.jobs,
+        progress=not args.no_progress,
+        reuse_stale=args.reuse_stale,
+    )
+    wall = time.perf_counter() - t0
+    sweep = {k: v for k, v in summarize(records).items() if k not in ("failures", "errors")}
+    rows = [run_row(case, rec) for (case, _), rec in zip(jobs, records)]
+    updates = []
+    if previous is not None:  # keep the other cases' runs as they were measured
+        rows = [r for r in previous["runs"] if r["case"] not in cases] + rows
+        updates = previous.get("updates", []) + [{"cases": cases, "wall_time_s": wall}]
+        wall = previous["wall_time_s"]  # the full run's
+    table = case_table(rows, args.strides)
     result = {
         "machine": {"cpus": os.cpu_count()},
         "wall_time_s": wall,
+        "sweep": {"store": args.store, "executor": args.scheduler or args.scheduler_file or "processes", **sweep},
         "condition": {"speed_m_per_s": 1.5, "alpha_deg": 44.0, "beta_deg": 58.0},
         "table": table,
         "runs": rows,
         **({"updates": updates} if updates else {}),
     }
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text(json.dumps(result, indent=2))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=2))
     for t in table:
         print(
             f"{t['case']:36s} completed {t['runs_completed']:2d}/{t['seeds']}  strides min/med/max "
