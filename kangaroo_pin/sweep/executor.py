@@ -251,7 +251,8 @@ def _plan(
         if k in seen:
             continue
         seen.add(k)
-        item = _Item(k, p, config_hash(task, p), str(st.log_dir(k)) if logs else "")
+        log_dir = str(st.log_dir(k).resolve()) if logs else ""  # absolute: a worker's working directory may differ
+        item = _Item(k, p, config_hash(task, p), log_dir)
         old = st.done.get(k)
         why = stale_reason(old, identity, item.config_hash) if old is not None else ""
         reuse = old is not None and (not why or reuse_stale) and (old.get("status") == "ok" or not retry_failed)
