@@ -166,30 +166,10 @@ def run_sweep(
     st = Store(store)
     try:
         records, todo = _plan(st, task, params_list, keys, identity, retry_failed, reuse_stale, logs)
-        bar = (
-            tqdm(
-                total=len(records) + len(todo),
-                initial=len(records),
-                desc=f"sweep {name}",
-                file=sys.stderr,
-                dynamic_ncols=True,
-                leave=False,
-                unit="item",
-            )
-            if progress
-            else None
-        )
         replaced = {it.key: stale_reason(st.done[it.key], identity, it.config_hash) for it in todo if it.key in st.done}
-
-        def arrived(rec: dict[str, Any], store_it: bool = True) -> None:
-            if store_it:
-                st.write(rec)
-            records[rec["key"]] = {**rec, "cached": False, "stale": "", "replaced_stale": replaced.get(rec["key"], "")}
-            if bar is not None:
-                bar.update(1)
-                bar.set_postfix(failed=sum(1 for r in records.values() if r.get("status") != "ok"), refresh=False)
-
+        bar = _progress_bar(name, len(records) + len(todo), len(records)) if progress else None
         try:
+            arrived = _arrival(st, records, replaced, bar)
             if not todo:
                 pass
             elif is_dask(scheduler, scheduler_file):
@@ -214,6 +194,32 @@ def run_sweep(
     finally:
         st.close()
     return [records[k] for k in keys]
+
+
+def _progress_bar(name: str, total: int, done: int) -> Any:
+    return tqdm(
+        total=total,
+        initial=done,
+        desc=f"sweep {name}",
+        file=sys.stderr,
+        dynamic_ncols=True,
+        leave=False,
+        unit="item",
+    )
+
+
+def _arrival(st: Store, records: dict[str, dict[str, Any]], replaced: dict[str, str], bar: Any) -> Callable[..., None]:
+    """What to do with each record as it arrives: store it (unless ``store_it`` is False), keep it, count it."""
+
+    def arrived(rec: dict[str, Any], store_it: bool = True) -> None:
+        if store_it:
+            st.write(rec)
+        records[rec["key"]] = {**rec, "cached": False, "stale": "", "replaced_stale": replaced.get(rec["key"], "")}
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(failed=sum(1 for r in records.values() if r.get("status") != "ok"), refresh=False)
+
+    return arrived
 
 
 def _quiet(message: str) -> None:
