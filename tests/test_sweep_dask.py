@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import subprocess
 import sys
 from pathlib import Path
 
@@ -153,9 +154,65 @@ def test_the_documented_slurm_recipe_gives_the_documented_job_script(capsys) -> 
     assert "--memory-limit 2.00GiB" in worker
 
 
-def test_batch_cluster_errors() -> None:
+def test_batch_cluster_errors(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.setenv("PATH", str(tmp_path))  # no sbatch here
+    with dask.config.set(_documented_jobqueue_recipe()):
+        with pytest.raises(SweepError, match="submits jobs with sbatch, which is not on this machine's PATH"):
+            run_sweep(check_task, [{"x": 1}], store=tmp_path / "s", scheduler="slurm", jobs=2, progress=False)
     with pytest.raises(SweepError, match="unknown batch system 'slurmm'; valid: slurm, pbs"):
         job_script("slurmm")
     with dask.config.set({"jobqueue.slurm.cores": None}):
         with pytest.raises(SweepError, match="set jobqueue.slurm.cores"):
             job_script("slurm")
+
+
+FAKE_SBATCH = """#!/usr/bin/env bash
+# sbatch stand-in: run (a copy of) the job script in a session of its own, print its id as SLURM does
+job="$(dirname "$0")/job-$$"
+cp "$1" "$job.sh"
+setsid bash "$job.sh" > "$job.log" 2>&1 < /dev/null &
+echo "Submitted batch job $!"
+"""
+FAKE_SCANCEL = """#!/usr/bin/env bash
+for id in "$@"; do kill -TERM -- "-$id" 2>/dev/null; done
+exit 0
+"""
+
+
+def test_a_sweep_on_slurm_runs_on_the_workers_its_jobs_start(tmp_path: Path) -> None:
+    """The whole batch path, from the CLI, with the documented jobqueue.yaml (as ~/.config/dask/jobqueue.yaml, the
+    job made small) and stand-ins for sbatch and scancel that run the job script on this machine: the job's worker
+    joins the sweep's scheduler, runs the items, and is cancelled when the sweep ends."""
+    bin_dir, dask_dir = tmp_path / "bin", tmp_path / "dask"
+    bin_dir.mkdir()
+    dask_dir.mkdir()
+    for name, text in (("sbatch", FAKE_SBATCH), ("scancel", FAKE_SCANCEL)):
+        (bin_dir / name).write_text(text)
+        (bin_dir / name).chmod(0o755)
+    yaml_text = re.search(r"```yaml\n(jobqueue:\n.*?)```", DOC.read_text(), re.S).group(1)
+    (dask_dir / "jobqueue.yaml").write_text(yaml_text)
+    env = {
+        **os.environ,
+        "PATH": f"{bin_dir}:{os.environ['PATH']}",
+        "DASK_CONFIG": str(dask_dir),
+        "DASK_JOBQUEUE__SLURM__CORES": "1",
+        "DASK_JOBQUEUE__SLURM__MEMORY": "2GiB",
+        "DASK_JOBQUEUE__SLURM__JOB_SCRIPT_PROLOGUE": "[]",
+    }
+    store = tmp_path / "s"
+    args = ["sweep", "check", "--param", "x=1,2,3", "--scheduler", "slurm", "--store", str(store), "--json"]
+    proc = subprocess.run(
+        [sys.executable, "-m", "kangaroo_pin.cli", *args, "--no-progress"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "submitted 1 slurm job(s)" in proc.stderr
+    assert [r["result"]["x_squared"] for r in json.loads(proc.stdout)["results"]] == [1.0, 4.0, 9.0]
+    [script] = bin_dir.glob("job-*.sh")
+    assert "#SBATCH -A myproject" in script.read_text() and "--cpus-per-task=1" in script.read_text()
+    [log] = bin_dir.glob("job-*.log")
+    assert "Start worker at" in log.read_text()  # the job's worker ran the items
+    assert len({r["pid"] for r in load_results(store).values()}) == 1

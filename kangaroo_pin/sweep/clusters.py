@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import importlib
 import os
+import shutil
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -21,16 +22,16 @@ from kangaroo_pin.sweep.keys import SweepError
 __all__ = ["JOBQUEUE_KINDS", "LOCAL", "check_executor", "is_dask", "jobqueue_cluster", "job_script", "open_client"]
 
 LOCAL: str = "local"
-JOBQUEUE_KINDS: dict[str, str] = {
-    "slurm": "SLURMCluster",
-    "pbs": "PBSCluster",
-    "sge": "SGECluster",
-    "lsf": "LSFCluster",
-    "htcondor": "HTCondorCluster",
-    "oar": "OARCluster",
-    "moab": "MoabCluster",
+JOBQUEUE_KINDS: dict[str, tuple[str, str]] = {
+    "slurm": ("SLURMCluster", "sbatch"),
+    "pbs": ("PBSCluster", "qsub"),
+    "sge": ("SGECluster", "qsub"),
+    "lsf": ("LSFCluster", "bsub"),
+    "htcondor": ("HTCondorCluster", "condor_submit"),
+    "oar": ("OARCluster", "oarsub"),
+    "moab": ("MoabCluster", "msub"),
 }
-"""``--scheduler`` names of the batch systems and their dask-jobqueue cluster classes."""
+"""``--scheduler`` names of the batch systems: their dask-jobqueue cluster class and job submission command."""
 WORKER_PROLOGUE: tuple[str, ...] = (
     "export OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 NUMBA_NUM_THREADS=1",
 )
@@ -88,7 +89,7 @@ def jobqueue_cluster(kind: str, **options: Any) -> Any:
     options.setdefault("job_script_prologue", [*WORKER_PROLOGUE, *prologue])
     options.setdefault("scheduler_options", {"dashboard_address": ":8787"})
     try:
-        return getattr(jobqueue, JOBQUEUE_KINDS[kind])(**options)
+        return getattr(jobqueue, JOBQUEUE_KINDS[kind][0])(**options)
     except (ValueError, TypeError, KeyError) as exc:
         raise SweepError(f"dask-jobqueue refused the {kind} settings: {exc}") from exc
 
@@ -139,6 +140,12 @@ def open_client(
             )
             address, kwargs = cluster, {}
         elif scheduler in JOBQUEUE_KINDS:
+            submit = JOBQUEUE_KINDS[scheduler][1]
+            if shutil.which(submit) is None:
+                raise SweepError(
+                    f"--scheduler {scheduler} submits jobs with {submit}, which is not on this machine's PATH: run the "
+                    f"sweep on the cluster's login node (--print-job-script shows the job script anywhere)"
+                )
             cluster = stack.enter_context(contextlib.closing(jobqueue_cluster(scheduler)))
             cluster.scale(jobs=jobs or 1)
             announce(f"submitted {jobs or 1} {scheduler} job(s); the sweep starts when the first worker joins")
