@@ -4,7 +4,7 @@ Cases: open-loop playback, tail feed-forward playback (the paper's robot), close
 with +-10 % body mass and leg stiffness between controller and plant, 1 cm ground height variation, random
 pushes, and the plant's sensor faults. Each run stops at its first failure (the cause is recorded).
 
-    python benchmarks/headline.py [--seeds 20] [--strides 300] [--workers 2] [--cases "NAME|NAME"]
+    python benchmarks/headline.py [--seeds 20] [--first-seed 0] [--strides 300] [--workers 2] [--cases "NAME|NAME"]
     python benchmarks/headline.py --scheduler local --workers 2          # a Dask LocalCluster (dashboard)
     python benchmarks/headline.py --scheduler slurm --jobs 4             # batch jobs (docs/sweep.md)
     python benchmarks/headline.py --scheduler tcp://HOST:8786            # a running Dask cluster
@@ -115,6 +115,9 @@ def case_table(rows: list[dict], strides: int) -> list[dict]:
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument(
+        "--first-seed", type=int, default=0, help="seeds FIRST..FIRST+N-1 (a headline figure: 10000, untuned seeds)"
+    )
     ap.add_argument("--strides", type=int, default=300)
     ap.add_argument("--workers", type=int, default=2, help="local worker processes, or LocalCluster workers")
     ap.add_argument("--cases", default=None, help="'|'-separated case names to re-measure (default: all)")
@@ -139,7 +142,7 @@ def main(argv: list[str] | None = None) -> dict:
     previous = json.loads(out.read_text()) if args.cases is not None and out.exists() else None
     if args.cases is not None and previous is None:
         ap.error(f"--cases updates {out}, which does not exist yet: run all cases first")
-    jobs = items(cases, list(range(args.seeds)), args.strides)
+    jobs = items(cases, list(range(args.first_seed, args.first_seed + args.seeds)), args.strides)
     t0 = time.perf_counter()
     records = run_sweep(
         experiment_run_task,
@@ -166,6 +169,7 @@ def main(argv: list[str] | None = None) -> dict:
         "wall_time_s": wall,
         "sweep": {"store": args.store, "executor": args.scheduler or args.scheduler_file or "processes", **sweep},
         "condition": {"speed_m_per_s": 1.5, "alpha_deg": 44.0, "beta_deg": 58.0},
+        "seeds": {"first": args.first_seed, "count": args.seeds},
         "table": table,
         "runs": rows,
         **({"updates": updates} if updates else {}),
