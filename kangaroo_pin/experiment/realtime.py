@@ -35,13 +35,21 @@ from tqdm import tqdm
 from kangaroo_pin import interrupts
 from kangaroo_pin.config_io import to_json
 from kangaroo_pin.control.database import GaitDatabase, load_database
-from kangaroo_pin.control.safe_stop import STOP_IDLE, STOP_STOPPED
+from kangaroo_pin.control.safe_stop import STOP_IDLE
 from kangaroo_pin.errors import LinkError, ParameterError, check_range
 from kangaroo_pin.experiment.config import ExperimentConfig
 from kangaroo_pin.experiment.judge import Judge
 from kangaroo_pin.experiment.log import RunLogger
-from kangaroo_pin.experiment.result import ExperimentResult, result_from_judge
-from kangaroo_pin.experiment.runner import _log_tick, _push_if_due, controller_record, estimator_report
+from kangaroo_pin.experiment.result import ExperimentResult
+from kangaroo_pin.experiment.runner import (
+    Outcome,
+    controller_record,
+    judged_result,
+    log_safe_stop_stage,
+    log_tick,
+    push_if_due,
+    run_end,
+)
 from kangaroo_pin.experiment.setup import BackendFactory, Experiment, build_experiment
 from kangaroo_pin.robot import protocol
 from kangaroo_pin.robot.network_backend import LinkStats, NetworkBackend, parse_udp_url
@@ -233,14 +241,6 @@ class _Link:
     stop_stage: str = STOP_IDLE  # the safe stop's stage last logged
 
 
-@dataclass
-class _Outcome:
-    ticks: int
-    failure: str | None
-    failure_t: float | None
-    stopped: str | None = None
-
-
 def run_realtime_experiment(
     config: ExperimentConfig | None,
     url: str,
@@ -300,21 +300,7 @@ def run_realtime(
         if bar:
             bar.close()
     wall = time.perf_counter() - t_wall
-    result = result_from_judge(
-        exp.config,
-        judge,
-        failure=outcome.failure,
-        failure_t=outcome.failure_t,
-        sim_time_s=backend.truth_state().t_s if outcome.ticks else 0.0,
-        wall_time_s=wall,
-        rslip_speed_m_per_s=ctl.nominal_entry.mean_forward_speed_m_per_s,
-        qp_failures=ctl.qp_failures,
-        qp_solves=ctl.qp_solves,
-        out_dir=str(out_dir) if out_dir is not None else None,
-        estimator=estimator_report(ctl),
-        stopped=outcome.stopped,
-        stopped_t=ctl.safe_stop.stopped_s,
-    )
+    result = judged_result(exp, judge, outcome, backend.truth_state().t_s if outcome.ticks else 0.0, wall, out_dir)
     result = replace(result, realtime=_report(clock, link, backend.stats, settings))
     if logger:
         logger.finish(result.summary(), result.rows, outcome.failure, outcome.failure_t)
@@ -345,7 +331,7 @@ def _loop(
     settings: RealtimeSettings,
     clock: TickClock | None,
     link: _Link,
-) -> tuple[_Outcome, TickClock]:
+) -> tuple[Outcome, TickClock]:
     """Tick on the clock until the requested strides, a failure, a safe stop, a lost link, or the time limit."""
     ctl, backend = exp.controller, cast(RealtimeBackend, exp.backend)
     sample = backend.reset(exp.config.seed)
@@ -365,15 +351,15 @@ def _loop(
         if stop_at is not None and state.t_s >= stop_at:
             ctl.request_stop(f"requested at {stop_at:g} s")
         if exp.pushes is not None:
-            _push_if_due(exp, state.t_s, logger)
+            push_if_due(exp, state.t_s, logger)
         fresh = backend.poll()
         gap = _on_tick(ctl, backend, fresh, link, tick, hold_ticks, state.t_s)
         if gap >= give_up_ticks:
             clock.done()
-            return _Outcome(tick, f"link lost: no sensor packet for {settings.give_up_s:g} s", state.t_s), clock
+            return Outcome(tick, f"link lost: no sensor packet for {settings.give_up_s:g} s", state.t_s), clock
         state = backend.truth_state()
         if backend.truth_diverged:
-            return _Outcome(tick, "simulation diverged (on the board)", state.t_s), clock
+            return Outcome(tick, "simulation diverged (on the board)", state.t_s), clock
         if state.t_s > t_judged:  # each new truth once (on a held tick, against the controller's last estimate)
             t_judged = state.t_s
             outcome = _judge_tick(exp, judge, logger, viewer, bar, state, tick % exp.config.log_every_ticks == 0, link)
@@ -381,7 +367,7 @@ def _loop(
                 clock.done()
                 return replace(outcome, ticks=tick), clock
         clock.done()
-    return _Outcome(exp.n_ticks, "time limit reached before the requested strides", state.t_s), clock
+    return Outcome(exp.n_ticks, "time limit reached before the requested strides", state.t_s), clock
 
 
 def _on_tick(ctl: Any, backend: Any, fresh: SensorSample | None, link: _Link, tick: int, hold: int, t_s: float) -> int:
@@ -410,7 +396,7 @@ def _judge_tick(
     state: TruthState,
     channels: bool,
     link: _Link,
-) -> _Outcome | None:
+) -> Outcome | None:
     """Judge and log (its channels if ``channels``, the safe stop's stages as the in-process runner does) one new
     truth; the run's end if it came."""
     ctl, backend = exp.controller, exp.backend
@@ -419,18 +405,8 @@ def _judge_tick(
     if bar and judge.strides > strides_before:
         bar.update(1)
     if logger:
-        _log_tick(logger, exp, judge, state, touchdown, liftoff, channels)
-        if ctl.safe_stop.stage != link.stop_stage:  # the safe stop moved on (kangaroo_pin.control.safe_stop)
-            link.stop_stage = ctl.safe_stop.stage
-            logger.event(state.t_s, "safe_stop", f"{link.stop_stage}: {ctl.safe_stop.reason}")
+        log_tick(logger, exp, judge, state, touchdown, liftoff, channels)
+        link.stop_stage = log_safe_stop_stage(logger, ctl, state.t_s, link.stop_stage)
     if viewer is not None:
         viewer.show(state.q.copy(), backend.truth_detail().contact_points_m[state.contact_active])
-    stop = ctl.safe_stop
-    failure = judge.failure(state, sitting=stop.in_control)
-    if failure:
-        return _Outcome(0, failure, state.t_s)
-    if stop.stage == STOP_STOPPED:
-        return _Outcome(0, None, None, f"stopped safely: {stop.reason}")
-    if judge.strides >= exp.config.strides:
-        return _Outcome(0, None, None)
-    return None
+    return run_end(exp, judge, state, 0)

@@ -34,7 +34,19 @@ from kangaroo_pin.experiment.setup import BackendFactory, Experiment, build_expe
 from kangaroo_pin.runlog import LOG_FILE_NAME
 from kangaroo_pin.sim.truth import TruthState
 
-__all__ = ["run_experiment", "run", "controller_estimate", "controller_record"]
+__all__ = [
+    "run_experiment",
+    "run",
+    "controller_estimate",
+    "controller_record",
+    "estimator_report",
+    "Outcome",
+    "run_end",
+    "judged_result",
+    "log_tick",
+    "log_safe_stop_stage",
+    "push_if_due",
+]
 
 
 # ---------------------------------------------------------------- the controller's state the runner reads
@@ -66,7 +78,10 @@ def estimator_report(ctl: Controller) -> dict[str, Any]:
 
 # ---------------------------------------------------------------- the loop
 @dataclass
-class _Outcome:
+class Outcome:
+    """How a run's loop ended: after ``ticks`` ticks, with the judge's failure (and its time [s]), or the safe stop
+    (``stopped``: "stopped safely: <reason>"), or neither (the requested strides)."""
+
     ticks: int
     failure: str | None
     failure_t: float | None
@@ -143,28 +158,14 @@ def run(
         if bar:
             bar.close()
     wall = time.perf_counter() - t_wall
-    result = result_from_judge(
-        exp.config,
-        judge,
-        failure=outcome.failure,
-        failure_t=outcome.failure_t,
-        sim_time_s=(outcome.ticks + 1) * backend.control_period_s,
-        wall_time_s=wall,
-        rslip_speed_m_per_s=ctl.nominal_entry.mean_forward_speed_m_per_s,
-        qp_failures=ctl.qp_failures,
-        qp_solves=ctl.qp_solves,
-        out_dir=str(out_dir) if out_dir is not None else None,
-        estimator=estimator_report(ctl),
-        stopped=outcome.stopped,
-        stopped_t=ctl.safe_stop.stopped_s,
-    )
+    result = judged_result(exp, judge, outcome, (outcome.ticks + 1) * backend.control_period_s, wall, out_dir)
     if logger:
         logger.finish(result.summary(), result.rows, outcome.failure, outcome.failure_t)
     backend.close()
     return result
 
 
-def _loop(exp: Experiment, judge: Judge, logger: RunLogger | None, viewer: Any, bar: Any) -> _Outcome:
+def _loop(exp: Experiment, judge: Judge, logger: RunLogger | None, viewer: Any, bar: Any) -> Outcome:
     """Tick until the requested strides, a failure, or the time limit."""
     ctl, backend, pushes = exp.controller, exp.backend, exp.pushes
     every = exp.config.log_every_ticks
@@ -181,11 +182,11 @@ def _loop(exp: Experiment, judge: Judge, logger: RunLogger | None, viewer: Any, 
             logger.sensors(state.t_s, sample)  # every sample the controller receives (log_every_ticks or not)
         cmd = ctl.step(sample)
         if pushes is not None:
-            _push_if_due(exp, state.t_s, logger)
+            push_if_due(exp, state.t_s, logger)
         try:
             sample = backend.step(cmd)
         except SimulationError as exc:
-            return _Outcome(tick, f"simulation diverged: {exc}", backend.truth_state().t_s)
+            return Outcome(tick, f"simulation diverged: {exc}", backend.truth_state().t_s)
         state = backend.truth_state()
         rec = controller_record(ctl)
         strides_before = judge.strides
@@ -193,24 +194,62 @@ def _loop(exp: Experiment, judge: Judge, logger: RunLogger | None, viewer: Any, 
         if bar and judge.strides > strides_before:
             bar.update(1)
         if logger:
-            _log_tick(logger, exp, judge, state, touchdown, liftoff, tick % every == 0)
-            if ctl.safe_stop.stage != stop_stage:  # the safe stop moved on (kangaroo_pin.control.safe_stop)
-                stop_stage = ctl.safe_stop.stage
-                logger.event(state.t_s, "safe_stop", f"{stop_stage}: {ctl.safe_stop.reason}")
+            log_tick(logger, exp, judge, state, touchdown, liftoff, tick % every == 0)
+            stop_stage = log_safe_stop_stage(logger, ctl, state.t_s, stop_stage)
         if viewer is not None:
             viewer.show(state.q.copy(), backend.truth_detail().contact_points_m[state.contact_active])
-        stop = ctl.safe_stop
-        failure = judge.failure(state, sitting=stop.in_control)
-        if failure:
-            return _Outcome(tick, failure, state.t_s)
-        if stop.stage == STOP_STOPPED:
-            return _Outcome(tick, None, None, f"stopped safely: {stop.reason}")
-        if judge.strides >= exp.config.strides:
-            return _Outcome(tick, None, None)
-    return _Outcome(tick, "time limit reached before the requested strides", state.t_s)
+        end = run_end(exp, judge, state, tick)
+        if end is not None:
+            return end
+    return Outcome(tick, "time limit reached before the requested strides", state.t_s)
 
 
-def _push_if_due(exp: Experiment, t_s: float, logger: RunLogger | None) -> None:
+def run_end(exp: Experiment, judge: Judge, state: TruthState, tick: int) -> Outcome | None:
+    """The run's end at this tick's truth, if it came: the judge's failure (the tail tip is a support while the
+    safe stop sits the robot down), the safe stop at rest, or the requested strides done."""
+    stop = exp.controller.safe_stop
+    failure = judge.failure(state, sitting=stop.in_control)
+    if failure:
+        return Outcome(tick, failure, state.t_s)
+    if stop.stage == STOP_STOPPED:
+        return Outcome(tick, None, None, f"stopped safely: {stop.reason}")
+    if judge.strides >= exp.config.strides:
+        return Outcome(tick, None, None)
+    return None
+
+
+def judged_result(
+    exp: Experiment, judge: Judge, outcome: Outcome, sim_time_s: float, wall_time_s: float, out_dir: str | Path | None
+) -> ExperimentResult:
+    """The result of a finished loop: the judge's figures and the controller's counts [s for the times]."""
+    ctl = exp.controller
+    return result_from_judge(
+        exp.config,
+        judge,
+        failure=outcome.failure,
+        failure_t=outcome.failure_t,
+        sim_time_s=sim_time_s,
+        wall_time_s=wall_time_s,
+        rslip_speed_m_per_s=ctl.nominal_entry.mean_forward_speed_m_per_s,
+        qp_failures=ctl.qp_failures,
+        qp_solves=ctl.qp_solves,
+        out_dir=str(out_dir) if out_dir is not None else None,
+        estimator=estimator_report(ctl),
+        stopped=outcome.stopped,
+        stopped_t=ctl.safe_stop.stopped_s,
+    )
+
+
+def log_safe_stop_stage(logger: RunLogger, ctl: Controller, t_s: float, last_stage: str) -> str:
+    """Log a ``safe_stop`` event if the safe stop moved on from ``last_stage`` (:mod:`kangaroo_pin.control.safe_stop`);
+    returns its stage now."""
+    stage = ctl.safe_stop.stage
+    if stage != last_stage:
+        logger.event(t_s, "safe_stop", f"{stage}: {ctl.safe_stop.reason}")
+    return stage
+
+
+def push_if_due(exp: Experiment, t_s: float, logger: RunLogger | None) -> None:
     """Give the backend the push that is due at ``t_s`` (the state before this tick's step), if any."""
     assert exp.pushes is not None
     push = exp.pushes.due(t_s)
@@ -222,7 +261,7 @@ def _push_if_due(exp: Experiment, t_s: float, logger: RunLogger | None) -> None:
         logger.event(t_s, "push", f"{exp.config.disturbances.push_impulse_ns} N s at {math.degrees(ang):.0f} deg")
 
 
-def _log_tick(
+def log_tick(
     logger: RunLogger, exp: Experiment, judge: Judge, state: TruthState, touchdown: bool, liftoff: bool, channels: bool
 ) -> None:
     """One tick's events (truth touchdown / lift-off, the controller's detections) and, if ``channels``, rows."""
