@@ -68,11 +68,10 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
-    previous = signal.signal(signal.SIGTERM, interrupts.handle)
-    previous_int = signal.signal(signal.SIGINT, interrupts.handle)
     begin_command(args)  # --json output names its schema after the command
     try:
-        return int(args.func(args) or 0)
+        with interrupts.install():  # Ctrl-C and SIGTERM close a run's log as interrupted (kangaroo_pin.interrupts)
+            return int(args.func(args) or 0)
     except KangarooError as exc:
         print(f"kangaroo: error: {exc}", file=sys.stderr)
         return int(getattr(exc, "exit_code", 2))
@@ -92,10 +91,6 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:  # the environment refused (a full disk, a permission): not a bug of the command
         print(f"kangaroo: error: {exc}", file=sys.stderr)
         return 1
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-        signal.signal(signal.SIGINT, previous_int)
-        interrupts.clear()
 
 
 if __name__ == "__main__":

@@ -4,15 +4,21 @@ A signal handler that raises (``KeyboardInterrupt`` for Ctrl-C, :class:`Terminat
 work at once. But when the signal lands while the interpreter runs a weakref callback or a ``__del__`` (garbage
 collection during numpy or numba work), Python prints "Exception ignored in ..." and carries on: the run would go on
 to its end. So the handler also records the signal here, and the experiment loop calls :func:`check` once per tick,
-which raises it again from a place where it cannot be ignored.
+which raises it again from a place where it cannot be ignored. :func:`install` sets the handlers together with an
+unraisable hook that keeps that swallowed first raise off stderr (its "Exception ignored ... Traceback" would read
+as a crash; the signal is not lost, :func:`check` delivers it). Every other unraisable exception still goes to
+Python's own hook.
 """
 
 from __future__ import annotations
 
 import signal
+import sys
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import Any
 
-__all__ = ["Terminated", "handle", "check", "clear", "pending"]
+__all__ = ["Terminated", "handle", "check", "clear", "pending", "install", "unraisable_hook"]
 
 _pending: int | None = None
 
@@ -51,3 +57,28 @@ def clear() -> None:
     """Forget a recorded signal (the command that handled it is done)."""
     global _pending
     _pending = None
+
+
+def unraisable_hook(unraisable: Any, *, fallback: Callable[[Any], None] | None = None) -> None:
+    """``sys.unraisablehook``: silent for a signal :func:`handle` raised and Python swallowed (it is recorded, and
+    :func:`check` raises it again); everything else is reported by ``fallback`` (Python's default hook)."""
+    exc = getattr(unraisable, "exc_value", None)
+    if isinstance(exc, KeyboardInterrupt) and _pending is not None:
+        return
+    (fallback or sys.__unraisablehook__)(unraisable)
+
+
+@contextmanager
+def install(signals: tuple[int, ...] = (signal.SIGINT, signal.SIGTERM)) -> Iterator[None]:
+    """Within the block, ``signals`` go to :func:`handle` and swallowed raises stay off stderr; on exit the
+    previous handlers and hook come back and the recorded signal is forgotten."""
+    previous = {signum: signal.signal(signum, handle) for signum in signals}
+    previous_hook = sys.unraisablehook
+    sys.unraisablehook = lambda unraisable: unraisable_hook(unraisable, fallback=previous_hook)
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+        sys.unraisablehook = previous_hook
+        clear()
