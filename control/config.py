@@ -8,6 +8,8 @@ Top level: the mode and the commanded touchdown condition (default: the paper's,
 * ``stance`` (:class:`StanceConfig`): the closed loop's stance: stiff part, stride-level pitch integral, tail
   return;
 * ``qp`` (:class:`~kangaroo_pin.control.pitch_qp.PitchQpConfig`): the pitch QP;
+* ``observer`` (:class:`~kangaroo_pin.control.pitch_observer.PitchObserverConfig`): the disturbance observer on
+  the QP's pitch model;
 * ``gait`` (:class:`~kangaroo_pin.control.gait.GaitStabilizerConfig`): the landing-angle and forward-speed law;
 * ``phase`` (:class:`~kangaroo_pin.control.phase.PhaseDetectorConfig`): stance / flight detection;
 * ``ekf`` (:class:`~kangaroo_pin.estimation.PitchEkfConfig`): the pitch EKF;
@@ -28,6 +30,7 @@ from typing import Literal
 
 from kangaroo_pin.control.gait import GaitStabilizerConfig
 from kangaroo_pin.control.phase import PhaseDetectorConfig
+from kangaroo_pin.control.pitch_observer import PitchObserverConfig
 from kangaroo_pin.control.pitch_qp import PitchQpConfig
 from kangaroo_pin.control.safe_stop import SafeStopConfig
 from kangaroo_pin.control.servo import ServoGains
@@ -135,7 +138,7 @@ class ControllerConfig:
         lookup: how the gait database is read at the commanded condition.
         control_period_s: the tick [s].
         pitch_target_rad: the body pitch the closed loop holds [rad].
-        servo, stance, qp, gait, phase, ekf, health, safe_stop: the groups (module docstring).
+        servo, stance, qp, observer, gait, phase, ekf, health, safe_stop: the groups (module docstring).
         hip_motor, tail_motor: the drives' figures as the controller knows them.
     """
 
@@ -149,6 +152,7 @@ class ControllerConfig:
     servo: ServoConfig = field(default_factory=ServoConfig)
     stance: StanceConfig = field(default_factory=StanceConfig)
     qp: PitchQpConfig = field(default_factory=PitchQpConfig)
+    observer: PitchObserverConfig = field(default_factory=PitchObserverConfig)
     gait: GaitStabilizerConfig = field(default_factory=GaitStabilizerConfig)
     phase: PhaseDetectorConfig = field(default_factory=PhaseDetectorConfig)
     ekf: PitchEkfConfig = field(default_factory=PitchEkfConfig)
@@ -171,6 +175,7 @@ class ControllerConfig:
             ("servo", ServoConfig),
             ("stance", StanceConfig),
             ("qp", PitchQpConfig),
+            ("observer", PitchObserverConfig),
             ("gait", GaitStabilizerConfig),
             ("phase", PhaseDetectorConfig),
             ("ekf", PitchEkfConfig),

@@ -16,12 +16,16 @@ per-run state except :class:`ClosedLoop`'s stance pitch integral (reset with the
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from kangaroo_pin.control.belief import BeliefModel, Estimate
 from kangaroo_pin.control.config import ControllerConfig, StanceConfig
+from kangaroo_pin.control.pitch_observer import PitchDisturbanceObserver
 from kangaroo_pin.control.pitch_qp import PitchQp, QpResult, build_problem
 from kangaroo_pin.errors import ParameterError
+from kangaroo_pin.estimation.imu_input import FLAG_IMU_MISSING
 
 Reference = tuple[float, float, float]  # (angle [rad], rate [rad/s], acceleration [rad/s^2])
 Bounds = tuple[float, float]  # (min, max) torque [N m]
@@ -139,9 +143,11 @@ class ClosedLoop(TailFeedforward):
         self.belief = belief
         self.qp = qp
         self.pitch_integral_rad = 0.0  # the stance pitch target's shift [rad]
+        self.observer = PitchDisturbanceObserver(config.observer, config.control_period_s)
 
     def reset(self) -> None:
         self.pitch_integral_rad = 0.0
+        self.observer.reset()
 
     def stance_tail_start(
         self, tail_rad: float, tail_rate_rad_per_s: float, tail_reference_rate_rad_per_s: float, tail_start_rad: float
@@ -215,6 +221,10 @@ class ClosedLoop(TailFeedforward):
             est, ctx.joint_angles_rad, ctx.joint_rates_rad_per_s, stance, ctx.spring_rad, ctx.forward_speed_m_per_s
         )
         model = b.pitch_model(q, v, tau_nominal, stance, ctx.spring_rad)
+        measured = FLAG_IMU_MISSING not in getattr(est, "flags", ())
+        d = self.observer.update(stance, float(est.pitch_rate_rad_per_s) if measured else None)
+        if d != 0.0:
+            model = replace(model, g0=model.g0 + d)
         # in flight the legs track their profile; in the stiff part of the stance the servo puts energy in
         lim = c.qp.hip_correction_limit_nm if (stance and hip_correction) else 0.0
         hip_lo = max(bounds[0][0] - tau_nominal[0], bounds[1][0] - tau_nominal[1], -lim)
@@ -241,7 +251,10 @@ class ClosedLoop(TailFeedforward):
             control_period_s=c.control_period_s,
             stance=stance,
         )
-        return self.qp.solve_problem(problem)
+        res = self.qp.solve_problem(problem)
+        # what the raw model predicts for the torques applied (the nominal ones when the QP failed)
+        self.observer.record((res.pitch_acc_predicted_rad_per_s2 if res.solved else model.g0) - d)
+        return res
 
 
 ModePolicy = TailFeedforward  # every mode's policy is one (OpenLoop and ClosedLoop derive from it)

@@ -1,0 +1,212 @@
+"""Issue 14's headline: the closed loop on plants that are not its model, on seeds nobody tuned on (10000 up).
+
+Cases (each case's seeds from ``--first-seed``, default 10000):
+
+* nominal: 1,000 strides x 50 seeds;
+* the widened single cases (body mass -+15 %, leg stiffness -+20 %, ground of 10 mm amplitude, a compliant ground
+  yielding 15 mm, 1 N s pushes, the sensor faults) and the combined case (mass +10 %, stiffness -10 %, 5 mm
+  amplitude, 0.5 N s pushes, faults): 300 strides x 20 seeds each;
+* the randomized plant (``--randomize``, every range of docs/sim.md at once): 300 strides x 100 draws;
+* speeds 1.2, 1.5, 1.8 and 2.0 m/s: 300 strides x 20 seeds each.
+
+Targets (issue 14): nominal 50/50 with pitch RMS <= 1 deg; every other case >= 19/20; randomized >= 95/100;
+median pitch RMS <= 2 deg everywhere; forward speed within 5 % of the commanded condition's R-SLIP speed. The
+table says, per case, which it meets and which it misses, with the figures.
+
+    python benchmarks/robustness.py [--workers 2] [--cases "NAME|NAME"] [--store sweeps/robustness]
+    python benchmarks/robustness.py --max-seeds 5 --max-strides 100      # a reduced run, labelled as such
+
+Every run is an item of the sweep task ``run`` (``kangaroo_pin.sweep``), stored as it finishes: a stopped run
+resumes where it was (same command), and the same executors as benchmarks/headline.py (``--scheduler local``,
+``tcp://``, ``slurm`` ...) take it to a cluster. The full set is 146,000 strides (about 3.6 h on one worker at
+11 strides/s). Writes benchmarks/results/robustness.json (``--out``) and prints the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from headline import RUN_FIGURES, run_row  # noqa: E402
+
+from kangaroo_pin.sweep import experiment_run_task, run_sweep, summarize  # noqa: E402
+
+OUT = Path(__file__).resolve().parent / "results" / "robustness.json"
+
+_FAULTS = {"disturbances.sensor_faults": True}
+#: case -> (ExperimentConfig fields by dotted name, seeds, strides)
+CASES: dict[str, tuple[dict[str, Any], int, int]] = {
+    "nominal": ({}, 50, 1000),
+    "body mass -15 %": ({"plant.body_mass_scale": 0.85}, 20, 300),
+    "body mass +15 %": ({"plant.body_mass_scale": 1.15}, 20, 300),
+    "leg stiffness -20 %": ({"plant.leg_stiffness_scale": 0.8}, 20, 300),
+    "leg stiffness +20 %": ({"plant.leg_stiffness_scale": 1.2}, 20, 300),
+    "ground 10 mm amplitude": ({"plant.terrain_amplitude_m": 0.01}, 20, 300),
+    "compliant ground 15 mm": ({"plant.ground_sinkage_m": 0.015}, 20, 300),
+    "pushes 1 N s": ({"disturbances.pushes": True, "disturbances.push_impulse_ns": 1.0}, 20, 300),
+    "sensor faults": (_FAULTS, 20, 300),
+    "combined": (
+        {
+            "plant.body_mass_scale": 1.1,
+            "plant.leg_stiffness_scale": 0.9,
+            "plant.terrain_amplitude_m": 0.005,
+            "disturbances.pushes": True,
+            "disturbances.push_impulse_ns": 0.5,
+            **_FAULTS,
+        },
+        20,
+        300,
+    ),
+    "randomized plant": ({"randomize": True}, 100, 300),
+    "speed 1.2 m/s": ({"controller.speed_m_per_s": 1.2}, 20, 300),
+    "speed 1.5 m/s": ({"controller.speed_m_per_s": 1.5}, 20, 300),
+    "speed 1.8 m/s": ({"controller.speed_m_per_s": 1.8}, 20, 300),
+    "speed 2.0 m/s": ({"controller.speed_m_per_s": 2.0}, 20, 300),
+}
+
+PITCH_RMS_MEDIAN_MAX_DEG = 2.0
+NOMINAL_PITCH_RMS_MAX_DEG = 1.0
+SPEED_ERROR_MAX_PERCENT = 5.0
+
+
+def completion_target(case: str, seeds: int) -> int:
+    """Runs that must complete: all of the nominal's, 95 % of the randomized draws, 19 of 20 elsewhere."""
+    if case == "nominal":
+        return seeds
+    return int(np.ceil(0.95 * seeds))
+
+
+def items(cases: list[str], first_seed: int, max_seeds: int | None, max_strides: int | None) -> list[tuple[str, dict]]:
+    """(case, the ``run`` task's parameters) of every run."""
+    out = []
+    for c in cases:
+        fields, seeds, strides = CASES[c]
+        n = min(seeds, max_seeds) if max_seeds else seeds
+        s = min(strides, max_strides) if max_strides else strides
+        out += [(c, {**fields, "seed": first_seed + i, "strides": s}) for i in range(n)]
+    return out
+
+
+def case_row(case: str, runs: list[dict], strides: int) -> dict[str, Any]:
+    """One case's figures and its targets met or missed."""
+    n = np.array([r["strides_completed"] for r in runs])
+    completed = int(sum(r["completed"] for r in runs))
+    pitch = float(np.median([r["pitch_rms_deg"] for r in runs]))
+    err = [r["forward_speed_error_percent"] for r in runs if r["forward_speed_error_percent"] is not None]
+    speed_err = float(np.median(err)) if err else None
+    need = completion_target(case, len(runs))
+    pitch_max = NOMINAL_PITCH_RMS_MAX_DEG if case == "nominal" else PITCH_RMS_MEDIAN_MAX_DEG
+    causes: dict[str, int] = {}
+    for r in runs:
+        key = (r["failure_cause"] or "none").split(" (")[0]
+        causes[key] = causes.get(key, 0) + 1
+    return {
+        "case": case,
+        "seeds": len(runs),
+        "strides_requested": strides,
+        "runs_completed": completed,
+        "runs_needed": need,
+        "strides_min": int(n.min()),
+        "strides_median": float(np.median(n)),
+        "pitch_rms_deg_median": pitch,
+        "forward_speed_error_percent_median": speed_err,
+        "failure_causes": causes,
+        "meets": {
+            "completion": completed >= need,
+            "pitch_rms": pitch <= pitch_max,
+            "forward_speed": speed_err is not None and abs(speed_err) <= SPEED_ERROR_MAX_PERCENT,
+        },
+    }
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--first-seed", type=int, default=10000, help="each case's first seed (headline: 10000 up)")
+    ap.add_argument("--cases", default=None, help="'|'-separated case names (default: all)")
+    ap.add_argument("--max-seeds", type=int, default=None, help="at most this many seeds a case (a reduced run)")
+    ap.add_argument("--max-strides", type=int, default=None, help="at most this many strides a run (reduced)")
+    ap.add_argument("--workers", type=int, default=2, help="local worker processes, or LocalCluster workers")
+    ap.add_argument("--scheduler", default=None, help="Dask: local, tcp://HOST:PORT, or slurm/pbs/... (jobqueue)")
+    ap.add_argument("--scheduler-file", default=None, help="join the Dask scheduler that wrote this file")
+    ap.add_argument("--jobs", type=int, default=None, help="batch jobs to submit with --scheduler slurm/pbs/...")
+    ap.add_argument("--store", default="sweeps/robustness", help="the sweep store (resume: run the same command)")
+    ap.add_argument("--reuse-stale", action="store_true", help="keep stored runs of other code")
+    ap.add_argument("--out", type=Path, default=OUT)
+    ap.add_argument("--no-progress", action="store_true")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    ap = _parser()
+    args = ap.parse_args(argv)
+    cases = list(CASES) if args.cases is None else args.cases.split("|")
+    unknown = [c for c in cases if c not in CASES]
+    if unknown:
+        ap.error(f"unknown case(s) {unknown}; valid: {list(CASES)}")
+    if args.first_seed < 10000:
+        print(
+            f"robustness: seeds from {args.first_seed} are tuning seeds; headline figures are on 10000 up",
+            file=sys.stderr,
+        )
+    jobs = items(cases, args.first_seed, args.max_seeds, args.max_strides)
+    t0 = time.perf_counter()
+    records = run_sweep(
+        experiment_run_task,
+        [p for _, p in jobs],
+        store=args.store,
+        scheduler=args.scheduler,
+        scheduler_file=args.scheduler_file,
+        workers=args.workers,
+        jobs=args.jobs,
+        progress=not args.no_progress,
+        reuse_stale=args.reuse_stale,
+    )
+    wall = time.perf_counter() - t0
+    rows = [run_row(case, rec) for (case, _), rec in zip(jobs, records)]
+    table = []
+    for c in cases:
+        runs = [r for r in rows if r["case"] == c]
+        strides = next(p["strides"] for case, p in jobs if case == c)
+        table.append(case_row(c, runs, strides))
+    reduced = bool(args.max_seeds or args.max_strides)
+    result = {
+        "machine": {"cpus": os.cpu_count(), "load_avg_1min": os.getloadavg()[0]},
+        "wall_time_s": wall,
+        "reduced": reduced,
+        "first_seed": args.first_seed,
+        "sweep": {
+            "store": args.store,
+            **{k: v for k, v in summarize(records).items() if k not in ("failures", "errors")},
+        },
+        "figures_per_run": list(RUN_FIGURES),
+        "table": table,
+        "runs": rows,
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = args.out.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(result, indent=2))
+    os.replace(tmp, args.out)  # a killed run never leaves half a file
+    if reduced:
+        print("robustness: a REDUCED run (--max-seeds / --max-strides): not the issue's headline")
+    for t in table:
+        miss = [k for k, ok in t["meets"].items() if not ok]
+        err = t["forward_speed_error_percent_median"]
+        print(
+            f"{t['case']:24s} completed {t['runs_completed']:3d}/{t['seeds']:<3d} (need {t['runs_needed']})  strides "
+            f"min/med {t['strides_min']}/{t['strides_median']:.0f} of {t['strides_requested']}  pitch RMS med "
+            f"{t['pitch_rms_deg_median']:.2f} deg  speed err med {'-' if err is None else f'{err:+.1f} %'}  "
+            f"misses {miss or 'none'}"
+        )
+    return result
+
+
+if __name__ == "__main__":
+    main()
