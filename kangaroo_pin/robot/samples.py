@@ -70,11 +70,35 @@ class EncoderSample:
 
 
 @dataclass(frozen=True)
+class SwitchSample:
+    """The homing switches' states, latched with the encoders (True: triggered).
+
+    Attributes:
+        t_s: time the states were latched [s].
+        hall_left, hall_right: the hall sensor of each leg (absolute leg orientation).
+        tail_photo: the photo interrupter at the tail's motion boundary.
+    """
+
+    t_s: float
+    hall_left: bool
+    hall_right: bool
+    tail_photo: bool
+
+    def state(self, name: str) -> bool:
+        """The state of switch ``name`` (``"hall_left"``, ``"hall_right"`` or ``"tail_photo"``)."""
+        return bool(getattr(self, name))
+
+
+@dataclass(frozen=True)
 class SensorSample:
-    """Everything the controller sees on one 500 Hz tick."""
+    """Everything the controller sees on one 500 Hz tick.
+
+    ``switches`` is None where the robot (or its simulation, or protocol version 1) reports no homing switches.
+    """
 
     t_s: float
     imu: ImuSample | None
     ir_front: IrSample | None
     ir_rear: IrSample | None
     encoders: EncoderSample | None
+    switches: SwitchSample | None = None

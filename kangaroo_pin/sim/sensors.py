@@ -32,6 +32,7 @@ from kangaroo_pin.robot.ir_sensor import (
 )
 from kangaroo_pin.robot.samples import EncoderSample, ImuSample, IrSample, SensorSample
 from kangaroo_pin.robot.sensor_specs import SensorSpecs
+from kangaroo_pin.sim.homing_sensors import HomingSensors, HomingSensorsConfig
 from kangaroo_pin.sim.sensor_truth import SensorTruth
 
 __all__ = ["FaultConfig", "SensorSuiteConfig", "SensorSuite"]
@@ -99,9 +100,12 @@ class SensorSuiteConfig(SensorSpecs):
     Attributes:
         imu, ir, adc, encoders: the sensors' specifications (:class:`~kangaroo_pin.robot.sensor_specs.SensorSpecs`).
         faults: scheduled faults (any number, any order).
+        homing: the homing switches and the encoders' power-up offsets (:mod:`kangaroo_pin.sim.homing_sensors`);
+            None (default): encoders read the true angles, no switches are reported.
     """
 
     faults: tuple[FaultConfig, ...] = ()
+    homing: HomingSensorsConfig | None = None
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -156,6 +160,7 @@ class SensorSuite:
         # the per-reading fault look-ups are skipped (adding the zero terms is kept as "+ 0.0": it turns a -0.0
         # reading into +0.0, as the full path does)
         self._no_faults = not config.faults
+        self._homing = HomingSensors(config.homing, rng) if config.homing is not None else None
 
     # ------------------------------------------------------------------ truth about the sensors
     @property
@@ -183,6 +188,9 @@ class SensorSuite:
         imu = self._sample_imu(t, dt, truth)
         ir = {name: self._sample_ir(t, name) for name in IR_SENSORS}
         enc = self._sample_encoders(t, truth)
+        if self._homing is not None:
+            enc, switches = self._homing.apply(t, truth.joint_angles_rad, enc)
+            return SensorSample(t, imu, ir["ir_front"], ir["ir_rear"], enc, switches)
         return SensorSample(t_s=t, imu=imu, ir_front=ir["ir_front"], ir_rear=ir["ir_rear"], encoders=enc)
 
     # ------------------------------------------------------------------ IMU
