@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import struct
 import zlib
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -12,7 +13,7 @@ import pytest
 from kangaroo_pin.errors import ProtocolError
 from kangaroo_pin.robot import protocol
 from kangaroo_pin.robot.protocol import CommandPacket, ResetPacket, SensorPacket, TruthPacket
-from kangaroo_pin.robot.samples import EncoderSample, ImuSample, IrSample, MotorCommand, SensorSample
+from kangaroo_pin.robot.samples import EncoderSample, ImuSample, IrSample, MotorCommand, SensorSample, SwitchSample
 
 
 def _sample(t: float = 1.234, *, imu: bool = True, ir_front: bool = True, ir_rear: bool = True, enc: bool = True):
@@ -104,8 +105,8 @@ def _reframed(data: bytes, **fields: int) -> bytes:
 
 def test_other_version_and_unknown_kind_are_refused():
     data = protocol.encode_sensor(1, SensorPacket(_sample()))
-    with pytest.raises(ProtocolError, match="version 2; this side speaks version 1"):
-        protocol.decode(_reframed(data, version=2))
+    with pytest.raises(ProtocolError, match=r"version 3; this side sends version 2 and reads \(1, 2\)"):
+        protocol.decode(_reframed(data, version=3))
     with pytest.raises(ProtocolError, match="unknown packet kind 99"):
         protocol.decode(_reframed(data, kind=99))
     with pytest.raises(ProtocolError, match="not a kangaroo packet"):
@@ -125,7 +126,7 @@ def test_padded_packet_and_a_payload_of_the_wrong_size_are_refused():
         protocol.decode(data + b"\0")
     # a well-framed command whose payload is a sensor's: the framing is sound, the payload is not a command's
     wrong = _reframed(protocol.encode_sensor(1, SensorPacket(_sample())), kind=protocol.COMMAND)
-    with pytest.raises(ProtocolError, match="command payload of 122 bytes; version 1 has 29"):
+    with pytest.raises(ProtocolError, match="command payload of 122 bytes; version 2 has 29"):
         protocol.decode(wrong)
 
 
@@ -138,7 +139,40 @@ def test_sequence_numbers_are_carried_and_wrap_to_32_bits():
 def test_layout_is_little_endian_as_documented():
     """The first bytes of a command, as docs/hardware.md lists them."""
     data = protocol.encode_command(0x01020304, CommandPacket(MotorCommand(1.0, 0.0, 0.0), 0x0A0B0C0D, True))
-    assert data[:10] == b"KP\x01\x02\x04\x03\x02\x01\x1d\x00"
+    assert data[:10] == b"KP\x02\x02\x04\x03\x02\x01\x1d\x00"
     assert data[10:15] == b"\x0d\x0c\x0b\x0a\x01"
     assert struct.unpack_from("<d", data, 15)[0] == 1.0
     assert struct.unpack_from("<I", data, len(data) - 4)[0] == zlib.crc32(data[:-4])
+
+
+@pytest.mark.parametrize(
+    "states", [(False, False, False), (True, False, True), (False, True, False), (True, True, True)]
+)
+def test_switches_round_trip_in_version_2(states):
+    sample = replace(_sample(), switches=SwitchSample(1.234, *states))
+    pkt = protocol.decode(protocol.encode_sensor(5, SensorPacket(sample, 4)))
+    assert isinstance(pkt.body, SensorPacket)
+    assert pkt.body.version == 2
+    assert pkt.body.sample.switches == SwitchSample(1.234, *states)
+    assert pkt.body.switches == sum(bit for bit, on in zip((1, 2, 4), states) if on)
+
+
+def test_version_1_packets_are_still_read_without_switches():
+    sample = replace(_sample(), switches=SwitchSample(1.234, True, True, True))
+    v1 = _reframed(protocol.encode_sensor(5, SensorPacket(sample, 4)), version=1)
+    pkt = protocol.decode(v1)
+    assert isinstance(pkt.body, SensorPacket)
+    assert pkt.body.version == 1
+    assert pkt.body.sample.switches is None  # version 1 reserved the byte: the switches are not read from it
+    _same_sample(sample, pkt.body.sample)
+    # a version-1 reset: seed and config, no flags byte
+    head = struct.pack("<2sBBIH", b"KP", 1, protocol.RESET, 7, 4 + 2)
+    body = struct.pack("<I", 99) + b"{}"
+    reset = protocol.decode(head + body + struct.pack("<I", zlib.crc32(head + body))).body
+    assert reset == ResetPacket(99, "{}", stand=False)
+
+
+def test_reset_carries_the_stand_flag():
+    for stand in (False, True):
+        reset = ResetPacket(3, '{"strides": 1}', stand=stand)
+        assert protocol.decode(protocol.encode(protocol.RESET, 1, reset)).body == reset

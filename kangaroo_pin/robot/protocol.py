@@ -1,4 +1,4 @@
-"""The wire protocol between the onboard stack and the robot's I/O board (version 1; docs/hardware.md byte by byte).
+"""The wire protocol between the onboard stack and the robot's I/O board (version 2; docs/hardware.md byte by byte).
 
 Every packet is one UDP datagram, little-endian, struct-packed::
 
@@ -16,6 +16,10 @@ Each side numbers the packets it sends with its own sequence (u32, wrapping is n
 99 days). A command names the sensor packet it answers; a sensor packet names the last command the board applied,
 so either side can tell what the other has seen. :func:`decode` refuses a packet with a bad checksum, another
 version, an unknown kind, or a length that does not match (truncated or padded) with :class:`ProtocolError`.
+
+Version 2 (this side sends it) carries the homing switches in the sensor packet (``present`` bit 4, the ``switches``
+byte) and a flags byte in the reset (bit 0: the episode is on the homing stand). Version 1 packets are still read:
+a version-1 sensor packet has no switches (``SensorSample.switches`` is None), a version-1 reset no flags.
 """
 
 from __future__ import annotations
@@ -27,10 +31,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from kangaroo_pin.errors import ProtocolError
-from kangaroo_pin.robot.samples import EncoderSample, ImuSample, IrSample, MotorCommand, SensorSample
+from kangaroo_pin.robot.samples import EncoderSample, ImuSample, IrSample, MotorCommand, SensorSample, SwitchSample
 
 __all__ = [
     "PROTOCOL_VERSION",
+    "READABLE_VERSIONS",
     "MAGIC",
     "SENSOR",
     "COMMAND",
@@ -53,7 +58,9 @@ __all__ = [
     "encode_command",
 ]
 
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
+READABLE_VERSIONS = (1, 2)
+"""The versions :func:`decode` reads (it sends :data:`PROTOCOL_VERSION` only)."""
 MAGIC = b"KP"
 
 SENSOR, COMMAND, RESET, BYE, TRUTH, PUSH = 1, 2, 3, 4, 5, 6
@@ -75,14 +82,17 @@ CRC_SIZE = _CRC.size  # 4
 # encoders t, hip_left, hip_right, tail
 _SENSOR = struct.Struct("<dIBB7ddHdHd3d")
 SENSOR_PAYLOAD_SIZE = _SENSOR.size  # 122
-_IMU, _IR_FRONT, _IR_REAR, _ENCODERS = 1, 2, 4, 8
+_IMU, _IR_FRONT, _IR_REAR, _ENCODERS, _SWITCHES = 1, 2, 4, 8, 16
+_HALL_LEFT, _HALL_RIGHT, _TAIL_PHOTO = 1, 2, 4
 
 # sensor_seq, enable flags, hip_left_v, hip_right_v, tail_v
 _COMMAND = struct.Struct("<IB3d")
 COMMAND_PAYLOAD_SIZE = _COMMAND.size  # 29
 _ENABLE = 1
 
-_RESET = struct.Struct("<I")  # seed, then the experiment config as UTF-8 JSON (simulation only; may be empty)
+_RESET_V1 = struct.Struct("<I")  # seed, then the experiment config as UTF-8 JSON (simulation only; may be empty)
+_RESET = struct.Struct("<IB")  # version 2: seed, flags, then the config
+RESET_STAND = 1
 _PUSH = struct.Struct("<3d")
 _TRUTH_HEAD = struct.Struct("<IBd4dHHH")  # sensor_seq, flags, t_s, x, z, pitch, vx, n_q, n_v, n_contacts
 TRUTH_DIVERGED = 1
@@ -95,13 +105,16 @@ class SensorPacket:
     Attributes:
         sample: the readings (a sensor absent on this tick is ``None``).
         command_seq: sequence number of the last command the board applied (0: none yet).
-        switches: bit 0 hall sensor of the left leg, bit 1 of the right leg, bit 2 the tail's photo interrupter
-            (1: triggered); reserved for homing, 0 from the simulated board.
+        switches: the ``switches`` byte as received (bit 0 hall sensor of the left leg, bit 1 of the right leg,
+            bit 2 the tail's photo interrupter; 1: triggered); when encoding, ``sample.switches`` (if not None)
+            sets it.
+        version: the protocol version the packet came in.
     """
 
     sample: SensorSample
     command_seq: int = 0
     switches: int = 0
+    version: int = PROTOCOL_VERSION
 
 
 @dataclass(frozen=True)
@@ -121,10 +134,12 @@ class CommandPacket:
 
 @dataclass(frozen=True)
 class ResetPacket:
-    """Start an episode from ``seed``; ``config_json`` is the experiment (read by the simulated board only)."""
+    """Start an episode from ``seed``; ``config_json`` is the experiment (read by the simulated board only);
+    ``stand``: the episode is on the homing stand (the simulated board holds the body; a real board ignores it)."""
 
     seed: int
     config_json: str = ""
+    stand: bool = False
 
 
 @dataclass(frozen=True)
@@ -171,13 +186,14 @@ class Packet:
 
 
 # ---------------------------------------------------------------- framing
-def _frame(kind: int, seq: int, payload: bytes) -> bytes:
-    head = _HEADER.pack(MAGIC, PROTOCOL_VERSION, kind, seq & 0xFFFFFFFF, len(payload))
+def _frame(kind: int, seq: int, payload: bytes, version: int = PROTOCOL_VERSION) -> bytes:
+    head = _HEADER.pack(MAGIC, version, kind, seq & 0xFFFFFFFF, len(payload))
     return head + payload + _CRC.pack(zlib.crc32(head + payload))
 
 
-def _unframe(data: bytes) -> tuple[int, int, bytes]:
-    """(kind, seq, payload) of a datagram whose framing is sound; ProtocolError saying what is wrong otherwise."""
+def _unframe(data: bytes) -> tuple[int, int, int, bytes]:
+    """(version, kind, seq, payload) of a datagram whose framing is sound; ProtocolError saying what is wrong
+    otherwise."""
     if len(data) < HEADER_SIZE + CRC_SIZE:
         raise ProtocolError(
             f"truncated packet: {len(data)} bytes, a packet has at least {HEADER_SIZE + CRC_SIZE}", "truncated"
@@ -194,23 +210,32 @@ def _unframe(data: bytes) -> tuple[int, int, bytes]:
     (crc,) = _CRC.unpack_from(data, HEADER_SIZE + length)
     if crc != zlib.crc32(data[: HEADER_SIZE + length]):
         raise ProtocolError(f"bad checksum on a packet of kind {kind}, seq {seq}: corrupted in transit", "checksum")
-    if version != PROTOCOL_VERSION:
-        raise ProtocolError(f"protocol version {version}; this side speaks version {PROTOCOL_VERSION}", "version")
+    if version not in READABLE_VERSIONS:
+        raise ProtocolError(
+            f"protocol version {version}; this side sends version {PROTOCOL_VERSION} and reads {READABLE_VERSIONS}",
+            "version",
+        )
     if kind not in KIND_NAMES:
         raise ProtocolError(f"unknown packet kind {kind}; known kinds: {KIND_NAMES}", "kind")
-    return kind, seq, data[HEADER_SIZE : HEADER_SIZE + length]
+    return version, kind, seq, data[HEADER_SIZE : HEADER_SIZE + length]
 
 
-def _expect_size(kind: int, payload: bytes, size: int) -> None:
+def _expect_size(kind: int, payload: bytes, size: int, version: int = PROTOCOL_VERSION) -> None:
     if len(payload) != size:
-        raise ProtocolError(f"{KIND_NAMES[kind]} payload of {len(payload)} bytes; version 1 has {size}")
+        raise ProtocolError(f"{KIND_NAMES[kind]} payload of {len(payload)} bytes; version {version} has {size}")
 
 
 # ---------------------------------------------------------------- sensor
 def encode_sensor(seq: int, packet: SensorPacket) -> bytes:
-    """A sensor packet's datagram."""
+    """A sensor packet's datagram (version 2)."""
     s = packet.sample
     flags = 0
+    switches = packet.switches
+    if s.switches is not None:
+        flags |= _SWITCHES
+        w = s.switches
+        switches = (_HALL_LEFT if w.hall_left else 0) | (_HALL_RIGHT if w.hall_right else 0)
+        switches |= _TAIL_PHOTO if w.tail_photo else 0
     imu = [0.0] * 7
     if s.imu is not None:
         flags |= _IMU
@@ -225,19 +250,22 @@ def encode_sensor(seq: int, packet: SensorPacket) -> bytes:
         flags |= _ENCODERS
         e = s.encoders
         enc = [e.t_s, e.hip_left_rad, e.hip_right_rad, e.tail_rad]
-    payload = _SENSOR.pack(s.t_s, packet.command_seq, flags, packet.switches, *imu, *ir, *enc)
+    payload = _SENSOR.pack(s.t_s, packet.command_seq, flags, switches, *imu, *ir, *enc)
     return _frame(SENSOR, seq, payload)
 
 
-def _decode_sensor(payload: bytes) -> SensorPacket:
-    _expect_size(SENSOR, payload, SENSOR_PAYLOAD_SIZE)
+def _decode_sensor(payload: bytes, version: int) -> SensorPacket:
+    _expect_size(SENSOR, payload, SENSOR_PAYLOAD_SIZE, version)
     f = _SENSOR.unpack(payload)
     t_s, command_seq, flags, switches = f[0], f[1], f[2], f[3]
     imu = ImuSample(f[4], np.array(f[5:8]), np.array(f[8:11])) if flags & _IMU else None
     ir_front = IrSample(f[11], f[12], "ir_front") if flags & _IR_FRONT else None
     ir_rear = IrSample(f[13], f[14], "ir_rear") if flags & _IR_REAR else None
     enc = EncoderSample(f[15], f[16], f[17], f[18]) if flags & _ENCODERS else None
-    return SensorPacket(SensorSample(t_s, imu, ir_front, ir_rear, enc), command_seq, switches)
+    sw = None
+    if version >= 2 and flags & _SWITCHES:  # version 1 reserved the byte: no switches
+        sw = SwitchSample(t_s, bool(switches & _HALL_LEFT), bool(switches & _HALL_RIGHT), bool(switches & _TAIL_PHOTO))
+    return SensorPacket(SensorSample(t_s, imu, ir_front, ir_rear, enc, sw), command_seq, switches, version)
 
 
 # ---------------------------------------------------------------- command, reset, push
@@ -248,25 +276,29 @@ def encode_command(seq: int, packet: CommandPacket) -> bytes:
     return _frame(COMMAND, seq, payload)
 
 
-def _decode_command(payload: bytes) -> CommandPacket:
-    _expect_size(COMMAND, payload, COMMAND_PAYLOAD_SIZE)
+def _decode_command(payload: bytes, version: int) -> CommandPacket:
+    _expect_size(COMMAND, payload, COMMAND_PAYLOAD_SIZE, version)
     sensor_seq, flags, hl, hr, tail = _COMMAND.unpack(payload)
     return CommandPacket(MotorCommand(hl, hr, tail), sensor_seq, bool(flags & _ENABLE))
 
 
-def _decode_reset(payload: bytes) -> ResetPacket:
-    if len(payload) < _RESET.size:
-        raise ProtocolError(f"reset payload of {len(payload)} bytes; it has at least {_RESET.size} (the seed)")
-    (seed,) = _RESET.unpack_from(payload)
+def _decode_reset(payload: bytes, version: int) -> ResetPacket:
+    head = _RESET if version >= 2 else _RESET_V1
+    if len(payload) < head.size:
+        fields = "seed, flags" if version >= 2 else "seed"
+        raise ProtocolError(
+            f"reset payload of {len(payload)} bytes; version {version} has at least {head.size} ({fields})"
+        )
+    seed, flags = (*_RESET.unpack_from(payload),) if version >= 2 else (_RESET_V1.unpack_from(payload)[0], 0)
     try:
-        text = payload[_RESET.size :].decode("utf-8")
+        text = payload[head.size :].decode("utf-8")
     except UnicodeDecodeError as exc:
         raise ProtocolError(f"reset packet's config is not UTF-8: {exc}") from None
-    return ResetPacket(seed, text)
+    return ResetPacket(seed, text, bool(flags & RESET_STAND))
 
 
-def _decode_push(payload: bytes) -> np.ndarray:
-    _expect_size(PUSH, payload, _PUSH.size)
+def _decode_push(payload: bytes, version: int) -> np.ndarray:
+    _expect_size(PUSH, payload, _PUSH.size, version)
     return np.array(_PUSH.unpack(payload))
 
 
@@ -291,12 +323,12 @@ def _encode_truth(t: TruthPacket) -> bytes:
     return head + q.tobytes() + v.tobytes() + contacts.tobytes() + tail.tobytes()
 
 
-def _decode_truth(payload: bytes) -> TruthPacket:
+def _decode_truth(payload: bytes, version: int) -> TruthPacket:
     if len(payload) < _TRUTH_HEAD.size:
         raise ProtocolError(f"truth payload of {len(payload)} bytes; its fixed part has {_TRUTH_HEAD.size}")
     seq, flags, t_s, x, z, pitch, vx, nq, nv, nc = _TRUTH_HEAD.unpack_from(payload)
     size = _TRUTH_HEAD.size + 8 * (nq + nv) + nc + 8 * (3 + 3 * nc + 1)
-    _expect_size(TRUTH, payload, size)
+    _expect_size(TRUTH, payload, size, version)
     o = _TRUTH_HEAD.size
     q = np.frombuffer(payload, "<f8", nq, o).copy()
     o += 8 * nq
@@ -330,7 +362,8 @@ def encode(kind: int, seq: int, body: Body = None) -> bytes:
     if kind == COMMAND and isinstance(body, CommandPacket):
         return encode_command(seq, body)
     if kind == RESET and isinstance(body, ResetPacket):
-        return _frame(RESET, seq, _RESET.pack(body.seed) + body.config_json.encode("utf-8"))
+        head = _RESET.pack(body.seed, RESET_STAND if body.stand else 0)
+        return _frame(RESET, seq, head + body.config_json.encode("utf-8"))
     if kind == BYE and body is None:
         return _frame(BYE, seq, b"")
     if kind == TRUTH and isinstance(body, TruthPacket):
@@ -341,17 +374,18 @@ def encode(kind: int, seq: int, body: Body = None) -> bytes:
 
 
 def decode(data: bytes) -> Packet:
-    """The packet in datagram ``data``; ProtocolError if its checksum, version, kind or length is wrong."""
-    kind, seq, payload = _unframe(data)
+    """The packet in datagram ``data`` (version 1 or 2); ProtocolError if its checksum, version, kind or length is
+    wrong."""
+    version, kind, seq, payload = _unframe(data)
     if kind == SENSOR:
-        return Packet(kind, seq, _decode_sensor(payload))
+        return Packet(kind, seq, _decode_sensor(payload, version))
     if kind == COMMAND:
-        return Packet(kind, seq, _decode_command(payload))
+        return Packet(kind, seq, _decode_command(payload, version))
     if kind == RESET:
-        return Packet(kind, seq, _decode_reset(payload))
+        return Packet(kind, seq, _decode_reset(payload, version))
     if kind == TRUTH:
-        return Packet(kind, seq, _decode_truth(payload))
+        return Packet(kind, seq, _decode_truth(payload, version))
     if kind == PUSH:
-        return Packet(kind, seq, _decode_push(payload))
-    _expect_size(kind, payload, 0)
+        return Packet(kind, seq, _decode_push(payload, version))
+    _expect_size(kind, payload, 0, version)
     return Packet(kind, seq, None)
