@@ -5,8 +5,9 @@ once through any :class:`~kangaroo_pin.robot.backend.Backend`, each with a PD se
 slowly from where the joint started:
 
 1. towards the switch's other state (a switch that is off moves the joint towards its on side, one that is on
-   towards its off side: each switch tells on which side of it the joint is), at most ``span`` from the start
-   (the safe range: the joint's absolute angle is not known yet, so the range is counted from the start);
+   towards its off side: each switch tells on which side of it the joint is), the target at most
+   ``span - overshoot_margin`` from the start, so that the joint stays within ``span`` (the safe range: the joint's
+   absolute angle is not known yet, so the range is counted from the start);
 2. once the switch changes state (the first edge, at encoder reading e1), back the other way until it changes
    back (the second edge, e2), at most ``edge_span`` past e1;
 3. the zero: with the switch's trigger (the middle of its hysteresis) at joint angle T,
@@ -37,6 +38,9 @@ from kangaroo_pin.robot.samples import MotorCommand, SensorSample
 
 __all__ = ["HomingConfig", "HomingError", "JointHoming", "HomingResult", "home"]
 
+_ARRIVED_RAD = 0.02
+"""A joint this close to (or past) the end of its search has arrived there [rad]."""
+
 
 class HomingError(ControlError):
     """Homing could not find a joint's zero (the message names the switch and the range searched)."""
@@ -55,7 +59,9 @@ class HomingConfig:
         hip_gains, tail_gains: the servos' PD gains.
         max_voltage_v: the drive voltage cap during homing [V].
         stall_rad: a tracking error beyond this is a blocked joint [rad].
-        settle_s: the joints are held where they are for this long first [s].
+        settle_s: the joints are held where they are for this long first [s] (and at the end).
+        overshoot_margin_rad: the target stops this short of the safe range's end, room for the servo's overshoot
+            when it stops (measured at most 0.07 rad across the wire with 2-3 ticks of delay) [rad].
     """
 
     hip_span_rad: float = 3.2
@@ -68,6 +74,7 @@ class HomingConfig:
     max_voltage_v: float = 6.0
     stall_rad: float = 0.15
     settle_s: float = 0.05
+    overshoot_margin_rad: float = 0.1
     switches: tuple[SwitchSpec, ...] = HOMING_SWITCHES
 
     def __post_init__(self) -> None:
@@ -79,6 +86,7 @@ class HomingConfig:
         check_range("max_voltage_v", self.max_voltage_v, 0.0, 24.0, "V", low_open=True)
         check_range("stall_rad", self.stall_rad, 0.0, 1.0, "rad", low_open=True)
         check_range("settle_s", self.settle_s, 0.0, 5.0, "s")
+        check_range("overshoot_margin_rad", self.overshoot_margin_rad, 0.0, min(self.hip_span_rad, self.tail_span_rad))
 
 
 @dataclass
@@ -164,11 +172,23 @@ def home(backend: Backend, seed: int = 0, config: HomingConfig | None = None) ->
             if elapsed >= cfg.settle_s:
                 _advance(s, enc[i], sample.switches.state(s.switch.name), elapsed, cfg, backend.control_period_s)
         if all(s.phase == "done" for s in searches):
-            backend.step(MotorCommand())
+            sample = _hold(backend, searches, sample, cfg)  # still at the end: a reading to check against
             offsets = EncoderOffsets(*(s.offset_rad for s in searches))
             return HomingResult(offsets, {s.joint: s for s in searches}, elapsed, tick + 1, sample)
     late = [s for s in searches if s.phase != "done"]
     raise HomingError(f"homing did not finish within {n_ticks} ticks: {', '.join(_where(s) for s in late)}")
+
+
+def _hold(backend: Backend, searches: list[JointHoming], sample: SensorSample, cfg: HomingConfig) -> SensorSample:
+    """Hold the joints at their last edges for ``settle_s``; the last sample with encoders."""
+    enc = prev = _angles(sample)
+    prev_t = sample.t_s
+    for _ in range(max(1, int(round(cfg.settle_s / backend.control_period_s)))):
+        command = _command(searches, sample, enc, prev, prev_t, cfg, backend.control_period_s)
+        new = backend.step(command)
+        if new.encoders is not None:
+            prev, prev_t, sample, enc = enc, sample.t_s, new, _angles(new)
+    return sample
 
 
 def _require_switches(sample: SensorSample, backend: Backend, cfg: HomingConfig) -> SensorSample:
@@ -234,9 +254,9 @@ def _advance(s: JointHoming, enc_rad: float, on: bool, elapsed_s: float, cfg: Ho
         )
     step = s.speed_rad_per_s * dt_s
     if s.phase == "first":
-        limit = s.start_rad + s.direction * s.span_rad
+        limit = s.start_rad + s.direction * (s.span_rad - cfg.overshoot_margin_rad)
         s.target_rad = _toward(s.target_rad, limit, step)
-        if s.target_rad == limit and abs(enc_rad - limit) < step:
+        if s.target_rad == limit and s.direction * (enc_rad - limit) > -_ARRIVED_RAD:
             raise HomingError(
                 f"{s.switch.name} never triggered: {s.joint} searched encoder [{s.lowest_rad:+.3f}, "
                 f"{s.highest_rad:+.3f}] rad, {s.span_rad:.3f} rad {'up' if s.direction > 0 else 'down'} from its "
@@ -245,7 +265,7 @@ def _advance(s: JointHoming, enc_rad: float, on: bool, elapsed_s: float, cfg: Ho
     else:
         limit = s.first_edge_rad - s.direction * cfg.edge_span_rad
         s.target_rad = _toward(s.target_rad, limit, step)
-        if s.target_rad == limit and abs(enc_rad - limit) < step:
+        if s.target_rad == limit and -s.direction * (enc_rad - limit) > -_ARRIVED_RAD:
             raise HomingError(
                 f"{s.switch.name} changed state at encoder {s.first_edge_rad:+.3f} rad but did not change back "
                 f"within {cfg.edge_span_rad:g} rad the other way (encoder [{s.lowest_rad:+.3f}, "

@@ -43,6 +43,22 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--episodes", type=bounded(int, 1, 10**9), default=None, help="exit after this many episodes (default: never)"
     )
     p.add_argument("--urdf", default=None, metavar="FILE", help="robot description for the plant")
+    p.add_argument(
+        "--homing-sensors",
+        action="store_true",
+        help="simulate the hall sensors and the tail's photo interrupter, and encoders that count from power-up "
+        "offsets (drawn from --homing-seed): the stack must home (kangaroo run --home) before it runs",
+    )
+    p.add_argument(
+        "--homing-seed", type=bounded(int, 0, 2**32 - 1), default=0, help="seed of the power-up joint angles"
+    )
+    p.add_argument(
+        "--dead-sensor",
+        action="append",
+        default=[],
+        choices=("hall_left", "hall_right", "tail_photo"),
+        help="a homing switch that never triggers (repeatable; with --homing-sensors)",
+    )
     add_json_flag(p)
     p.set_defaults(func=_serve)
 
@@ -50,10 +66,19 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _serve(args: argparse.Namespace) -> int:
     # imported when the command runs: the experiment loads the simulator and the controller (about 2 s), and cli.py
     # imports every command module to build its parser
+    import numpy as np
+
     from kangaroo_pin.experiment.robot_sim import LinkImpairment, RobotSimServer
+    from kangaroo_pin.sim.homing_sensors import HomingSensorsConfig, random_encoder_offsets
 
     impairment = LinkImpairment(args.latency_ms * 1e-3, args.jitter_ms * 1e-3, args.loss, args.link_seed)
-    server = RobotSimServer(args.port, args.host, impairment=impairment, urdf=args.urdf, log=sys.stderr)
+    homing = None
+    if args.homing_sensors:
+        offsets = random_encoder_offsets(np.random.default_rng(args.homing_seed))
+        homing = HomingSensorsConfig(encoder_offsets_rad=offsets, dead=tuple(args.dead_sensor))
+    server = RobotSimServer(
+        args.port, args.host, impairment=impairment, urdf=args.urdf, log=sys.stderr, homing_sensors=homing
+    )
     print(f"robot-sim: serving on udp://{server.host}:{server.port}", flush=True)
     try:
         reports = server.serve(args.episodes)

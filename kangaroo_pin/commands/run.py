@@ -153,6 +153,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="sim|udp://HOST:PORT",
         help="the in-process simulation (default), or a board over UDP on the real-time clock (kangaroo robot-sim)",
     )
+    p.add_argument(
+        "--home",
+        action="store_true",
+        help="home the joints on the stand first (hall sensors, tail photo interrupter; docs/hardware.md): in "
+        "process, the simulated encoders then count from random power-up angles drawn from --seed",
+    )
     add_json_flag(p)
     p.set_defaults(func=_run)
 
@@ -289,7 +295,14 @@ def _run(args: argparse.Namespace) -> int:
         out = default_run_dir(mode)
     viewer = _live_viewer(args, cfg) if args.view else None
     try:
-        if args.backend == "sim":
+        if args.home:
+            from kangaroo_pin.experiment.homing_run import run_homed_experiment  # see experiment_config_from_args
+
+            result = run_homed_experiment(
+                cfg, args.backend, out, progress=not args.json, overwrite=args.overwrite, viewer=viewer, urdf=urdf,
+                database=db,
+            )  # fmt: skip
+        elif args.backend == "sim":
             result = run_experiment(
                 cfg,
                 out,

@@ -52,6 +52,7 @@ from kangaroo_pin.experiment.runner import (
 )
 from kangaroo_pin.experiment.setup import BackendFactory, Experiment, build_experiment
 from kangaroo_pin.robot import protocol
+from kangaroo_pin.robot.homing_switches import EncoderOffsets
 from kangaroo_pin.robot.network_backend import LinkStats, NetworkBackend, parse_udp_url
 from kangaroo_pin.robot.protocol import Packet, TruthPacket
 from kangaroo_pin.robot.samples import MotorCommand, SensorSample
@@ -252,9 +253,13 @@ def run_realtime_experiment(
     viewer: Any = None,
     urdf: str | Path | None = None,
     database: GaitDatabase | str | Path | None = None,
+    encoder_offsets: EncoderOffsets | None = None,
+    homing_report: dict[str, Any] | None = None,
 ) -> ExperimentResult:
     """:func:`~kangaroo_pin.experiment.runner.run_experiment` against the board at ``url`` (``udp://HOST:PORT``) on
-    the real-time clock; the board's plant is built from the experiment the reset carries."""
+    the real-time clock; the board's plant is built from the experiment the reset carries. ``encoder_offsets``:
+    homing's, added to every encoder reading; ``homing_report``: the summary's ``homing`` group
+    (:func:`~kangaroo_pin.experiment.homing_run.run_homed_experiment`)."""
     config = config or ExperimentConfig()
     db = load_database(database) if isinstance(database, (str, Path)) else database
     settings = settings or RealtimeSettings()
@@ -262,6 +267,7 @@ def run_realtime_experiment(
     backend = exp.backend
     assert isinstance(backend, NetworkTruthBackend)
     backend.config_json = to_json(replace(exp.config, randomize=False), indent=None)  # the draw, not a new one
+    backend.encoder_offsets, backend.homing_report = encoder_offsets, homing_report
     return run_realtime(exp, out_dir, settings=settings, progress=progress, overwrite=overwrite, viewer=viewer)
 
 

@@ -21,7 +21,8 @@ class ExperimentResult:
 
     ``stopped``: "stopped safely: <reason>" when the controller's safe stop ended the run (the robot sat down and
     came to rest, at ``stopped_time_s``): not a failure, and not a completed run either. ``realtime``: a real-time
-    run's clock and link figures (:mod:`kangaroo_pin.experiment.realtime`; empty for a simulated run)."""
+    run's clock and link figures (:mod:`kangaroo_pin.experiment.realtime`; empty for a simulated run). ``homing``:
+    what the homing before the run found (:mod:`kangaroo_pin.experiment.homing_run`; empty without homing)."""
 
     config: ExperimentConfig
     strides_completed: int
@@ -45,6 +46,7 @@ class ExperimentResult:
     stopped: str | None = None
     stopped_time_s: float | None = None
     realtime: dict[str, Any] = field(default_factory=dict)
+    homing: dict[str, Any] = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -94,7 +96,7 @@ class ExperimentResult:
             },
             "estimator": self.estimator,
             "out_dir": self.out_dir,
-        } | ({"realtime": self.realtime} if self.realtime else {})
+        } | {key: group for key, group in (("realtime", self.realtime), ("homing", self.homing)) if group}
 
 
 def result_from_judge(
@@ -112,6 +114,7 @@ def result_from_judge(
     estimator: dict[str, Any] | None = None,
     stopped: str | None = None,
     stopped_t: float | None = None,
+    homing: dict[str, Any] | None = None,
 ) -> ExperimentResult:
     """The result of a judged run: pitch and estimate-error RMS over every tick, mean stride speed."""
     p = np.array(judge.pitches_rad) if judge.pitches_rad else np.zeros(1)
@@ -139,4 +142,5 @@ def result_from_judge(
         estimator=estimator or {},
         stopped=stopped,
         stopped_time_s=stopped_t if stopped is not None else None,
+        homing=homing or {},
     )

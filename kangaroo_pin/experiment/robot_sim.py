@@ -34,11 +34,13 @@ from kangaroo_pin import interrupts
 from kangaroo_pin.config_io import from_json
 from kangaroo_pin.errors import LinkError, ProtocolError, SimulationError, check_range
 from kangaroo_pin.experiment.config import ExperimentConfig
+from kangaroo_pin.experiment.homing_run import homing_sensors_factory, stand_backend
 from kangaroo_pin.experiment.setup import build_experiment
 from kangaroo_pin.robot import protocol
 from kangaroo_pin.robot.network_backend import MAX_DATAGRAM_BYTES
 from kangaroo_pin.robot.protocol import CommandPacket, ResetPacket, SensorPacket, TruthPacket
 from kangaroo_pin.robot.samples import MotorCommand
+from kangaroo_pin.sim.homing_sensors import HomingSensorsConfig
 from kangaroo_pin.sim.truth import TruthBackend
 
 __all__ = ["LinkImpairment", "RobotSimServer", "EpisodeReport"]
@@ -139,6 +141,9 @@ class RobotSimServer:
         max_lag_ticks: the simulation catches up at most this many ticks behind the wall clock.
         urdf, database: as for :func:`build_experiment` (None: the shipped ones).
         log: where to report episodes (None: nowhere).
+        homing_sensors: the board's homing switches and its encoders' power-up offsets, the same for every episode
+            (None: encoders read the true angles, no switches are reported). A reset with the stand flag starts an
+            episode on the homing stand, its joints at the power-up angles.
     """
 
     def __init__(
@@ -153,6 +158,7 @@ class RobotSimServer:
         max_lag_ticks: int = 2,
         urdf: str | Path | None = None,
         log: TextIO | None = None,
+        homing_sensors: HomingSensorsConfig | None = None,
     ) -> None:
         self.impairment = impairment or LinkImpairment()
         self._rng = np.random.default_rng(self.impairment.seed)
@@ -162,6 +168,7 @@ class RobotSimServer:
         self.max_lag_ticks = max_lag_ticks
         self.urdf = urdf
         self.log = log
+        self.homing_sensors = homing_sensors
         self.reports: list[EpisodeReport] = []
         try:
             self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -207,7 +214,11 @@ class RobotSimServer:
     def _run_episode(self, peer: Address, reset_seq: int, reset: ResetPacket) -> EpisodeReport:
         t0 = time.perf_counter()
         config = from_json(ExperimentConfig, reset.config_json) if reset.config_json.strip() else ExperimentConfig()
-        backend = build_experiment(replace(config, randomize=False), urdf=self.urdf).backend
+        if reset.stand:
+            backend: TruthBackend = stand_backend(config, self.homing_sensors, self.urdf)
+        else:
+            factory = homing_sensors_factory(self.homing_sensors)
+            backend = build_experiment(replace(config, randomize=False), factory, urdf=self.urdf).backend
         backend.reset(reset.seed)
         backend.step(MotorCommand())  # the plant's compiled kernels load on their first call (a few 100 ms)
         ep = _Episode(backend, peer, reset_seq, reset.seed)

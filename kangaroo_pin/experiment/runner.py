@@ -237,6 +237,7 @@ def judged_result(
         estimator=estimator_report(ctl),
         stopped=outcome.stopped,
         stopped_t=ctl.safe_stop.stopped_s,
+        homing=getattr(exp.backend, "homing_report", None),  # set by a homed backend (experiment.homing_run)
     )
 
 

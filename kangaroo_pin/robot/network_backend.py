@@ -21,12 +21,14 @@ import select
 import socket
 import time
 from dataclasses import dataclass, field
+from typing import Any
 from urllib.parse import urlsplit
 
 import numpy as np
 
 from kangaroo_pin.errors import LinkError, ParameterError, ProtocolError
 from kangaroo_pin.robot import protocol
+from kangaroo_pin.robot.homing_switches import EncoderOffsets
 from kangaroo_pin.robot.protocol import CommandPacket, Packet, ResetPacket, SensorPacket
 from kangaroo_pin.robot.samples import MotorCommand, SensorSample
 
@@ -85,6 +87,9 @@ class NetworkBackend:
         step_timeout_s: how long :meth:`step` waits for a fresh sensor packet [s].
         config_json: the experiment, sent with each reset (the simulated board builds its plant from it; a real
             board ignores it).
+        stand: the resets ask for an episode on the homing stand (the simulated board holds the body).
+        encoder_offsets: added to every encoder reading returned (what homing found: joint angle = encoder +
+            offset); None: the readings as the board sends them.
     """
 
     def __init__(
@@ -96,6 +101,8 @@ class NetworkBackend:
         reply_timeout_s: float = 2.0,
         step_timeout_s: float = 0.1,
         config_json: str = "",
+        stand: bool = False,
+        encoder_offsets: EncoderOffsets | None = None,
     ) -> None:
         if not 0.0 < control_period_s <= 1.0:
             raise ParameterError(f"control_period_s = {control_period_s!r} s must be in (0, 1] s")
@@ -103,6 +110,9 @@ class NetworkBackend:
         self.reply_timeout_s = reply_timeout_s
         self.step_timeout_s = step_timeout_s
         self.config_json = config_json
+        self.stand = stand
+        self.encoder_offsets = encoder_offsets
+        self.homing_report: dict[str, Any] | None = None  # what homing found, for the run's summary (set by the runner)
         try:
             self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             self._sock.connect((host, port))  # a connected UDP socket only receives from the board's address
@@ -129,7 +139,7 @@ class NetworkBackend:
         self.stats = LinkStats()
         self._newest_seq, self._pending = -1, None
         reset_seq = self._next_seq()
-        datagram = protocol.encode(protocol.RESET, reset_seq, ResetPacket(seed, self.config_json))
+        datagram = protocol.encode(protocol.RESET, reset_seq, ResetPacket(seed, self.config_json, self.stand))
         give_up = time.perf_counter() + self.reply_timeout_s
         while time.perf_counter() < give_up:
             self._send_datagram(datagram)
@@ -142,7 +152,7 @@ class NetworkBackend:
                             self._newest_seq = self.last_sensor_seq = 0
                             self.last_arrival_s = arrival
                             self.stats.sensor_received = 1
-                            return body.sample
+                            return self._homed(body.sample)
                     else:
                         self.on_packet(pkt)
         raise LinkError(
@@ -194,7 +204,7 @@ class NetworkBackend:
         if packet is None:
             return None
         self.last_sensor_seq = self._newest_seq
-        return packet.sample
+        return self._homed(packet.sample)
 
     def push(self, impulse_world_ns: np.ndarray) -> None:
         """Ask the simulated board for an impulsive push [N s, world axes] (a real board ignores it)."""
@@ -206,6 +216,9 @@ class NetworkBackend:
         """Called with each packet of this episode that is not a sensor packet (the base class ignores them)."""
 
     # ------------------------------------------------------------------ internals
+    def _homed(self, sample: SensorSample) -> SensorSample:
+        return sample if self.encoder_offsets is None else self.encoder_offsets.sample(sample)
+
     def _take(self, pkt: Packet, arrival_s: float) -> None:
         body = pkt.body
         if pkt.kind != protocol.SENSOR or not isinstance(body, SensorPacket):
