@@ -109,6 +109,8 @@ class Controller:
         except DatabaseError as exc:
             raise ControlError(f"the commanded condition cannot be played: {exc}") from exc
         self.nominal_entry = self.entry
+        self.landing_trim_rad = 0.0  # the operator's landing-angle trim (set_landing_trim) [rad]
+        self.speed_setpoint_m_per_s = c.speed_m_per_s  # the commanded touchdown speed (set_speed_setpoint) [m/s]
         self.belief = BeliefModel(self.robot, c.hip_motor, c.tail_motor)
         self.qp = PitchQp(c.qp)
         self.mode: ModePolicy = make_mode(c, self.belief, self.qp)
@@ -257,6 +259,39 @@ class Controller:
         when the robot is at rest. The estimator's loss requests it by itself (``config.safe_stop.on_lost``)."""
         t = self._estimate.t_s if self._estimate is not None else 0.0
         self.safe_stop.request(t, reason)
+
+    LANDING_TRIM_LIMIT_RAD = math.radians(5.0)
+    """The largest landing-angle trim an operator may set (|trim|) [rad]."""
+
+    def set_speed_setpoint(self, speed_m_per_s: float) -> None:
+        """Command a new touchdown speed [m/s] (the commanded alpha and beta kept); it is played from the next
+        lift-off through the database, and the gait law (if on) retargets to it. ControlError naming the reason if
+        the database cannot play it (outside its range, or not playable there): the old set-point stays."""
+        self._set_command(speed_m_per_s, self.landing_trim_rad)
+
+    def set_landing_trim(self, trim_rad: float) -> None:
+        """Offset the commanded landing angle by ``trim_rad`` [rad] (|trim| <= LANDING_TRIM_LIMIT_RAD), from the
+        next lift-off; ControlError with the reason if beyond the limit or not playable."""
+        if not (math.isfinite(trim_rad) and abs(trim_rad) <= self.LANDING_TRIM_LIMIT_RAD):
+            raise ControlError(
+                f"landing-angle trim {math.degrees(trim_rad):.2f} deg is beyond its limit of "
+                f"+-{math.degrees(self.LANDING_TRIM_LIMIT_RAD):.1f} deg"
+            )
+        self._set_command(self.speed_setpoint_m_per_s, trim_rad)
+
+    def _set_command(self, speed_m_per_s: float, trim_rad: float) -> None:
+        c = self.config
+        beta_rad = c.beta_rad + trim_rad
+        try:
+            entry = self.database.lookup(speed_m_per_s, c.alpha_rad, beta_rad, c.lookup)
+        except DatabaseError as exc:
+            raise ControlError(f"the set-point cannot be played: {exc}") from exc
+        if self.stabilizer is not None:
+            self.stabilizer = GaitStabilizer.from_rslip(
+                speed_m_per_s, c.alpha_rad, beta_rad, self.database.rslip_params, c.gait
+            )
+            self._speed_loop = ForwardSpeedLoop(self.stabilizer)
+        self.nominal_entry, self.speed_setpoint_m_per_s, self.landing_trim_rad = entry, speed_m_per_s, trim_rad
 
     def _stop_tick(self, t: float, sample: SensorSample, est: PitchEstimate, emf: np.ndarray) -> MotorCommand:
         """A tick of the safe stop: the joints on their encoders to the stop's references (:mod:`.safe_stop`)."""
