@@ -255,11 +255,13 @@ def run_realtime_experiment(
     database: GaitDatabase | str | Path | None = None,
     encoder_offsets: EncoderOffsets | None = None,
     homing_report: dict[str, Any] | None = None,
+    operator: OperatorTick | None = None,
 ) -> ExperimentResult:
     """:func:`~kangaroo_pin.experiment.runner.run_experiment` against the board at ``url`` (``udp://HOST:PORT``) on
     the real-time clock; the board's plant is built from the experiment the reset carries. ``encoder_offsets``:
     homing's, added to every encoder reading; ``homing_report``: the summary's ``homing`` group
-    (:func:`~kangaroo_pin.experiment.homing_run.run_homed_experiment`)."""
+    (:func:`~kangaroo_pin.experiment.homing_run.run_homed_experiment`); ``operator``: the operator link
+    (:class:`~kangaroo_pin.experiment.operator_link.OperatorLink`), bound to the controller and ticked each tick."""
     config = config or ExperimentConfig()
     db = load_database(database) if isinstance(database, (str, Path)) else database
     settings = settings or RealtimeSettings()
@@ -268,7 +270,37 @@ def run_realtime_experiment(
     assert isinstance(backend, NetworkTruthBackend)
     backend.config_json = to_json(replace(exp.config, randomize=False), indent=None)  # the draw, not a new one
     backend.encoder_offsets, backend.homing_report = encoder_offsets, homing_report
-    return run_realtime(exp, out_dir, settings=settings, progress=progress, overwrite=overwrite, viewer=viewer)
+    return run_realtime(
+        exp, out_dir, settings=settings, progress=progress, overwrite=overwrite, viewer=viewer, operator=operator
+    )
+
+
+class OperatorTick(Protocol):
+    """What the runner needs of an operator link: bound to the controller, then one call per tick."""
+
+    def bind(self, controller: Any) -> None: ...
+
+    def on_tick(self, t_s: float, telemetry: Any = None) -> None: ...
+
+
+def telemetry(ctl: Any, clock: TickClock | None, link: _Link) -> dict[str, Any]:
+    """The operator's telemetry now: time [s], pitch estimate [deg], phase, forward-speed estimate and set-point
+    [m/s], landing trim [deg], the estimator's health, the deadline statistics."""
+    rec, health = ctl.last, ctl.ekf.health
+    return {
+        "t_s": rec.t_s if rec is not None else 0.0,
+        "pitch_deg": math.degrees(rec.pitch_est_rad) if rec is not None else 0.0,
+        "phase": rec.phase if rec is not None else "",
+        "forward_speed_m_per_s": ctl.last_forward_speed_estimate,
+        "speed_setpoint_m_per_s": ctl.speed_setpoint_m_per_s,
+        "landing_trim_deg": math.degrees(ctl.landing_trim_rad),
+        "estimator_health": health.level,
+        "estimator_reasons": list(health.reasons),
+        "safe_stop": ctl.safe_stop.stage,
+        "deadline_misses": (clock.overruns + clock.skipped) if clock is not None else 0,
+        "ticks": clock.ticks if clock is not None else 0,
+        "ticks_held": link.held_ticks,
+    }
 
 
 def run_realtime(
@@ -280,6 +312,7 @@ def run_realtime(
     progress: bool = True,
     overwrite: bool = False,
     viewer: Any = None,
+    operator: OperatorTick | None = None,
 ) -> ExperimentResult:
     """Run a built experiment whose backend is a :class:`RealtimeBackend` on ``clock`` (default a TickClock of
     ``settings.period_s`` started ``settings.phase_s`` after the reset's answer; tests pass one that does not
@@ -297,7 +330,9 @@ def run_realtime(
     link = _Link()
     t_wall = time.perf_counter()
     try:
-        outcome, clock = _loop(exp, judge, logger, viewer, bar, settings, clock, link)
+        if operator is not None:
+            operator.bind(ctl)
+        outcome, clock = _loop(exp, judge, logger, viewer, bar, settings, clock, link, operator)
     except BaseException as exc:
         if logger:
             logger.abort(exc)
@@ -337,6 +372,7 @@ def _loop(
     settings: RealtimeSettings,
     clock: TickClock | None,
     link: _Link,
+    operator: OperatorTick | None = None,
 ) -> tuple[Outcome, TickClock]:
     """Tick on the clock until the requested strides, a failure, a safe stop, a lost link, or the time limit."""
     ctl, backend = exp.controller, cast(RealtimeBackend, exp.backend)
@@ -358,6 +394,8 @@ def _loop(
             ctl.request_stop(f"requested at {stop_at:g} s")
         if exp.pushes is not None:
             push_if_due(exp, state.t_s, logger)
+        if operator is not None:
+            operator.on_tick(state.t_s, lambda: telemetry(ctl, clock, link))
         fresh = backend.poll()
         gap = _on_tick(ctl, backend, fresh, link, tick, hold_ticks, state.t_s)
         if gap >= give_up_ticks:
