@@ -3,7 +3,7 @@
 ``kangaroo run --home`` (and ``--backend udp://... --home``) first runs an episode on the homing stand
 (:mod:`kangaroo_pin.sim.stand`; over the wire, a reset with the stand flag), where
 :func:`~kangaroo_pin.control.homing.home` finds the encoder offsets; the run then gets every encoder reading with
-those offsets added (:class:`HomedSimBackend`, or ``NetworkBackend.encoder_offsets``) and its summary a ``homing``
+those offsets added (:class:`HomedBackend`, or ``NetworkBackend.encoder_offsets``) and its summary a ``homing``
 group (offsets, edges, time; in simulation also the error against the true joint angles at the end of homing).
 
 The simulated robot's encoders count from a power-up offset only when its sensors have a homing part
@@ -39,7 +39,7 @@ from kangaroo_pin.sim.terrain import Terrain
 from kangaroo_pin.sim.truth import TruthBackend, TruthDetail, TruthState
 
 __all__ = [
-    "HomedSimBackend",
+    "HomedBackend",
     "homing_sensors_factory",
     "stand_backend",
     "home_in_process",
@@ -126,13 +126,13 @@ def homing_report(result: HomingResult) -> dict[str, Any]:
     return out
 
 
-class HomedSimBackend:
-    """A judged simulated backend whose encoder readings come with the homing's offsets added.
+class HomedBackend:
+    """A judged backend (the simulation) whose encoder readings come with the homing's offsets added.
 
     ``homing_report`` is the summary's ``homing`` group (the runner reads it into the result).
     """
 
-    def __init__(self, backend: SimBackend, offsets: EncoderOffsets, homing_report: dict[str, Any]) -> None:
+    def __init__(self, backend: TruthBackend, offsets: EncoderOffsets, homing_report: dict[str, Any]) -> None:
         self.backend = backend
         self.offsets = offsets
         self.homing_report = homing_report
@@ -170,7 +170,7 @@ def homed_factory(homing_sensors: HomingSensorsConfig | None, result: HomingResu
     report = homing_report(result)
 
     def factory(sim_config: SimConfig, *, robot: KangarooModel, terrain: Terrain) -> TruthBackend:
-        return HomedSimBackend(inner(sim_config, robot=robot, terrain=terrain), result.offsets, report)
+        return HomedBackend(inner(sim_config, robot=robot, terrain=terrain), result.offsets, report)
 
     return factory
 

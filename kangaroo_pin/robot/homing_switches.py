@@ -10,7 +10,7 @@ both edges in encoder counts and so the offset::
     angle_rad = encoder_rad + offset_rad,   offset_rad = trigger_rad - (edge_on_rad + edge_off_rad) / 2
 
 :class:`EncoderOffsets` turns encoder readings into joint angles; the stack applies it to every sample once homing
-is done (``NetworkBackend.encoder_offsets``, :class:`~kangaroo_pin.experiment.homing_run.HomedSimBackend`).
+is done (``NetworkBackend.encoder_offsets``, :class:`~kangaroo_pin.experiment.homing_run.HomedBackend`).
 """
 
 from __future__ import annotations
