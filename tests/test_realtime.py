@@ -185,11 +185,10 @@ def test_run_backend_flag_refuses_a_malformed_url(capsys):
 
 
 # ---------------------------------------------------------------- loopback acceptance
-@pytest.fixture
-def robot_sim():
+def _start_robot_sim(*extra: str):
     """`kangaroo robot-sim` in a subprocess on a free port, 1 ms latency, 1 % loss, one episode."""
     cmd = [sys.executable, "-m", "kangaroo_pin.cli", "robot-sim", "--port", "0", "--episodes", "1"]
-    cmd += ["--latency-ms", "1", "--loss", "0.01", "--json"]
+    cmd += ["--latency-ms", "1", "--loss", "0.01", "--json", *extra]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ.copy())
     try:
         line = proc.stdout.readline()  # blocks until it listens (or exits)
@@ -199,6 +198,16 @@ def robot_sim():
         if proc.poll() is None:
             proc.terminate()
         proc.wait(timeout=30)
+
+
+@pytest.fixture
+def robot_sim():
+    yield from _start_robot_sim()
+
+
+@pytest.fixture
+def robot_sim_lockstep():
+    yield from _start_robot_sim("--lockstep")
 
 
 def test_loopback_closed_loop_completes_20_strides_with_latency_and_loss(robot_sim):
@@ -226,6 +235,27 @@ def test_loopback_closed_loop_completes_20_strides_with_latency_and_loss(robot_s
     assert 0.003 * n < episode["sensor_dropped"] < 0.03 * n  # 1 % of the sensor packets lost on the way
     assert 0.003 * n < episode["commands_dropped"] < 0.03 * n
     assert rt["packets_lost"] >= 1
+
+
+def test_loopback_lockstep_completes_20_strides_with_latency_and_loss_on_any_machine(robot_sim_lockstep):
+    """The acceptance run in lock-step: the board steps once the stack has answered the sample two ticks back (the
+    delay the 2 ms loop with 1 ms latency has), so a loaded machine costs wall time, not robot time; the link still
+    loses 1 % of the packets each way. No skip: the run does not depend on how fast the machine is."""
+    proc, url = robot_sim_lockstep
+    settings = RealtimeSettings(lockstep=True)
+    result = run_realtime_experiment(ExperimentConfig(strides=20), url, settings=settings, progress=False)
+    s, rt = result.summary(), result.realtime
+    out, _ = proc.communicate(timeout=60)
+    (episode,) = json.loads(out)["episodes"]
+    assert episode["end"] == "bye"
+    n = episode["ticks"]
+    assert s["failure_cause"] is None and s["stopped"] is None, (rt, episode)
+    assert s["strides_completed"] == 20 and s["completed"]
+    assert 0.003 * n < episode["sensor_dropped"] < 0.03 * n  # 1 % of the sensor packets lost on the way
+    assert 0.003 * n < episode["commands_dropped"] < 0.03 * n
+    assert rt["packets_lost"] >= 1 and rt["ticks_held"] >= 1  # the stack saw the losses as held board ticks
+    assert rt["link_stop_requested_s"] is None
+    assert episode["schedule_slips"] == 0
 
 
 def test_link_impairment_validates_and_the_delay_line_keeps_due_order():

@@ -44,6 +44,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--urdf", default=None, metavar="FILE", help="robot description for the plant")
     p.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="simulation only, for tests on a loaded machine: step when the stack has answered the last sensor packet "
+        "(or after 20 ms), not on the wall clock, playing the command --lockstep-delay-ticks back (pair with the "
+        "runner's lock-step)",
+    )
+    p.add_argument(
+        "--lockstep-delay-ticks",
+        type=bounded(int, 0, 100),
+        default=2,
+        help="in lock-step, the sample-to-command delay in ticks (default 2: a 2 ms loop with 1 ms latency)",
+    )
+    p.add_argument(
         "--homing-sensors",
         action="store_true",
         help="simulate the hall sensors and the tail's photo interrupter, and encoders that count from power-up "
@@ -77,7 +90,13 @@ def _serve(args: argparse.Namespace) -> int:
         offsets = random_encoder_offsets(np.random.default_rng(args.homing_seed))
         homing = HomingSensorsConfig(encoder_offsets_rad=offsets, dead=tuple(args.dead_sensor))
     server = RobotSimServer(
-        args.port, args.host, impairment=impairment, urdf=args.urdf, log=sys.stderr, homing_sensors=homing
+        args.port,
+        args.host,
+        impairment=impairment,
+        urdf=args.urdf,
+        log=sys.stderr,
+        homing_sensors=homing,
+        lockstep_delay_ticks=args.lockstep_delay_ticks if args.lockstep else None,
     )
     print(f"robot-sim: serving on udp://{server.host}:{server.port}", flush=True)
     try:

@@ -65,6 +65,7 @@ __all__ = [
     "RealtimeBackend",
     "NetworkTruthBackend",
     "TickClock",
+    "LockstepClock",
     "network_backend_factory",
     "run_realtime",
     "run_realtime_experiment",
@@ -81,12 +82,16 @@ class RealtimeSettings:
         hold_for_s: the last command is held while no fresh sample has come for up to this; then the safe stop is
             requested.
         give_up_s: the run ends as failed after this long without a fresh sample.
+        lockstep: step on each fresh sample as it comes instead of on the clock, against a board in lock-step
+            (``kangaroo robot-sim --lockstep``; simulation only): the hold counts the board's ticks without a
+            fresh sample (sequence numbers skipped), not the wall's; ``give_up_s`` stays wall time (a board gone).
     """
 
     period_s: float = 0.002
     phase_s: float = 0.001
     hold_for_s: float = 0.05
     give_up_s: float = 1.0
+    lockstep: bool = False
 
     def __post_init__(self) -> None:
         check_range("period_s", self.period_s, 0.0, 1.0, "s", low_open=True)
@@ -229,6 +234,19 @@ class TickClock:
         }
 
 
+class LockstepClock(TickClock):
+    """The lock-step runner's clock: it does not sleep (the runner waits for samples instead); it counts ticks and
+    measures each tick's work from its start (``tick_start_late`` is 0, no deadline is missed)."""
+
+    def wait(self) -> None:
+        self._due_s = time.perf_counter()
+        self.late_s.append(0.0)
+
+    def done(self) -> None:
+        self.work_s.append(time.perf_counter() - self._due_s)
+        self.ticks += 1
+
+
 # ---------------------------------------------------------------- the run
 @dataclass
 class _Link:
@@ -240,6 +258,8 @@ class _Link:
     longest_gap_ticks: int = 0
     stop_requested_s: float | None = None
     stop_stage: str = STOP_IDLE  # the safe stop's stage last logged
+    last_fresh_seq: int = 0  # lock-step: the board's tick of the last fresh sample
+    wall_gap: int = 0  # lock-step: waits of a period without a fresh sample, in a row
 
 
 def run_realtime_experiment(
@@ -379,7 +399,8 @@ def _loop(
     sample = backend.reset(exp.config.seed)
     ctl.reset(sample.t_s)
     if clock is None:
-        clock = TickClock(settings.period_s, getattr(backend, "last_arrival_s", time.perf_counter()) + settings.phase_s)
+        start = getattr(backend, "last_arrival_s", time.perf_counter()) + settings.phase_s
+        clock = (LockstepClock if settings.lockstep else TickClock)(settings.period_s, start)
     link.command = ctl.step(sample)
     backend.send(link.command)
     state = backend.truth_state()
@@ -387,7 +408,8 @@ def _loop(
     hold_ticks = int(round(settings.hold_for_s / settings.period_s))
     give_up_ticks = int(round(settings.give_up_s / settings.period_s))
     stop_at = exp.config.stop_at_s
-    for tick in range(1, exp.n_ticks):
+    tick = 0
+    while _within_time(exp, settings, tick := tick + 1, state.t_s):
         interrupts.check()
         clock.wait()
         if stop_at is not None and state.t_s >= stop_at:
@@ -396,8 +418,12 @@ def _loop(
             push_if_due(exp, state.t_s, logger)
         if operator is not None:
             operator.on_tick(state.t_s, lambda: telemetry(ctl, clock, link))
-        fresh = backend.poll()
-        gap = _on_tick(ctl, backend, fresh, link, tick, hold_ticks, state.t_s)
+        if settings.lockstep:
+            fresh = backend.wait(settings.period_s)
+            gap = _on_lockstep_tick(ctl, backend, fresh, link, hold_ticks, state.t_s, settings.period_s)
+        else:
+            fresh = backend.poll()
+            gap = _on_tick(ctl, backend, fresh, link, tick, hold_ticks, state.t_s)
         if gap >= give_up_ticks:
             clock.done()
             return Outcome(tick, f"link lost: no sensor packet for {settings.give_up_s:g} s", state.t_s), clock
@@ -411,7 +437,13 @@ def _loop(
                 clock.done()
                 return replace(outcome, ticks=tick), clock
         clock.done()
-    return Outcome(exp.n_ticks, "time limit reached before the requested strides", state.t_s), clock
+    return Outcome(tick, "time limit reached before the requested strides", state.t_s), clock
+
+
+def _within_time(exp: Experiment, settings: RealtimeSettings, tick: int, t_s: float) -> bool:
+    """The run may go on: on the clock, fewer than the run's ticks; in lock-step, the board's time (the truth's)
+    within the run's time limit (a wait without a sample takes no robot time)."""
+    return t_s < exp.max_time_s if settings.lockstep else tick < exp.n_ticks
 
 
 def _on_tick(ctl: Any, backend: Any, fresh: SensorSample | None, link: _Link, tick: int, hold: int, t_s: float) -> int:
@@ -429,6 +461,28 @@ def _on_tick(ctl: Any, backend: Any, fresh: SensorSample | None, link: _Link, ti
         link.stop_requested_s = t_s
     backend.send(link.command)
     return gap
+
+
+def _on_lockstep_tick(
+    ctl: Any, backend: Any, fresh: SensorSample | None, link: _Link, hold: int, t_s: float, period_s: float
+) -> int:
+    """:func:`_on_tick` in lock-step: held ticks are the board's (sensor packets skipped), the stop is requested
+    after ``hold`` of them in a row; a wait without a sample re-sends the last command. The give-up count: periods
+    of wall time since the last fresh sample."""
+    if fresh is not None:
+        seq = backend.last_sensor_seq
+        skipped = seq - link.last_fresh_seq - 1
+        link.held_ticks += skipped
+        link.longest_gap_ticks = max(link.longest_gap_ticks, skipped)
+        link.last_fresh_seq, link.wall_gap = seq, 0
+        if skipped >= hold and link.stop_requested_s is None and ctl.safe_stop.stage == STOP_IDLE:
+            ctl.request_stop(f"sensor link lost: no sensor packet for {skipped * period_s * 1e3:.0f} ms")
+            link.stop_requested_s = t_s
+        link.command = ctl.step(fresh)
+    else:
+        link.wall_gap += 1
+    backend.send(link.command)
+    return link.wall_gap
 
 
 def _judge_tick(

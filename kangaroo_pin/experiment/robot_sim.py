@@ -14,6 +14,14 @@ never lost, a TRUTH packet (the plant's true state at that tick, for judging the
 
 If the simulation falls behind the wall clock it steps back-to-back to catch up; more than ``max_lag_ticks`` behind
 (a stalled machine) it drops the lag and counts a schedule slip: the board's time then runs slower than the wall's.
+
+Lock-step (``lockstep_delay_ticks`` D, ``kangaroo robot-sim --lockstep``; simulation only, for tests on a loaded
+machine): the board does not follow the wall clock. Before stepping from tick j it waits until a command answering
+sensor packet j has come, or ``lockstep_timeout_s`` of wall time has passed (the sample or its answer was lost, or
+the stack stalled), and it plays over the step the newest command that answers packet j - D or an earlier one: the
+sample-to-command delay is D ticks whatever the machine's speed (D = 2: what a 2 ms loop with 1 ms latency each way
+has). The link's latency, jitter and loss act as before; a slow or descheduled process costs wall time, not the
+robot's time.
 """
 
 from __future__ import annotations
@@ -24,6 +32,7 @@ import select
 import socket
 import sys
 import time
+from collections import deque
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TextIO
@@ -108,6 +117,7 @@ class EpisodeReport:
     schedule_slips: int = 0
     catch_up_ticks: int = 0
     pushes: int = 0
+    lockstep_timeouts: int = 0
     wall_s: float = 0.0
     notes: list[str] = field(default_factory=list)
 
@@ -126,6 +136,9 @@ class _Episode:
         self.outbound = _DelayLine()
         self.inbound = _DelayLine()
         self.last_command_s = time.perf_counter()
+        self.answered_seq = -1  # the newest sensor packet an applied command answers
+        self.last_command_tick = 0  # the tick at which the last command was applied
+        self.delayed: deque[tuple[int, MotorCommand]] = deque()  # lock-step: (sensor_seq, command) to be played
 
 
 class RobotSimServer:
@@ -141,6 +154,9 @@ class RobotSimServer:
         max_lag_ticks: the simulation catches up at most this many ticks behind the wall clock.
         urdf, database: as for :func:`build_experiment` (None: the shipped ones).
         log: where to report episodes (None: nowhere).
+        lockstep_delay_ticks: None (default): the board runs on the wall clock; D >= 0: lock-step (module
+            docstring), each step waits for the answer to the latest sensor packet and plays the one D ticks back.
+        lockstep_timeout_s: in lock-step, the longest wait for that answer [s].
         homing_sensors: the board's homing switches and its encoders' power-up offsets, the same for every episode
             (None: encoders read the true angles, no switches are reported). A reset with the stand flag starts an
             episode on the homing stand, its joints at the power-up angles.
@@ -159,6 +175,8 @@ class RobotSimServer:
         urdf: str | Path | None = None,
         log: TextIO | None = None,
         homing_sensors: HomingSensorsConfig | None = None,
+        lockstep_delay_ticks: int | None = None,
+        lockstep_timeout_s: float = 0.02,
     ) -> None:
         self.impairment = impairment or LinkImpairment()
         self._rng = np.random.default_rng(self.impairment.seed)
@@ -169,6 +187,11 @@ class RobotSimServer:
         self.urdf = urdf
         self.log = log
         self.homing_sensors = homing_sensors
+        if lockstep_delay_ticks is not None:
+            check_range("lockstep_delay_ticks", lockstep_delay_ticks, 0, 100)
+        check_range("lockstep_timeout_s", lockstep_timeout_s, 0.0, 10.0, "s", low_open=True)
+        self.lockstep_delay_ticks = lockstep_delay_ticks
+        self.lockstep_timeout_s = lockstep_timeout_s
         self.reports: list[EpisodeReport] = []
         try:
             self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -233,7 +256,10 @@ class RobotSimServer:
         return ep.report
 
     def _tick_loop(self, ep: _Episode) -> None:
-        """Tick on the wall clock until the episode ends (its reason in ``ep.report.end``)."""
+        """Tick on the wall clock (or in lock-step) until the episode ends (its reason in ``ep.report.end``)."""
+        if self.lockstep_delay_ticks is not None:
+            self._lockstep_loop(ep, self.lockstep_delay_ticks)
+            return
         period = self.period_s
         next_tick = time.perf_counter() + period
         while True:
@@ -255,10 +281,38 @@ class RobotSimServer:
             elif lag > 0:
                 ep.report.catch_up_ticks += 1
 
+    def _lockstep_loop(self, ep: _Episode, delay_ticks: int) -> None:
+        """Step from tick j once the answer to sensor packet j has come (or after the timeout), playing the newest
+        command that answers packet j - ``delay_ticks`` or an earlier one."""
+        while True:
+            interrupts.check()
+            give_up = time.perf_counter() + self.lockstep_timeout_s
+            while ep.answered_seq < ep.tick and not ep.report.end:
+                now = time.perf_counter()
+                if now >= give_up:
+                    ep.report.lockstep_timeouts += 1
+                    break
+                self._serve_until(ep, min(give_up, now + 0.0005))
+            self._serve_until(ep, time.perf_counter())  # deliver what is due now
+            if ep.report.end:
+                return
+            while ep.delayed and ep.delayed[0][0] <= ep.tick - delay_ticks:
+                ep.command = ep.delayed.popleft()[1]
+            now = time.perf_counter()
+            if now - ep.last_command_s > self.idle_timeout_s:
+                ep.report.end = f"no command for {self.idle_timeout_s:g} s"
+                return
+            if not self._step(ep, now):
+                return
+
     def _step(self, ep: _Episode, now_s: float) -> bool:
         """One tick: the newest command (0 V once the watchdog has fired), the plant's step, the packets out."""
         command = ep.command
-        if now_s - ep.last_command_s > self.command_timeout_s:
+        if self.lockstep_delay_ticks is not None:  # the watchdog on the board's time: it is not the wall's
+            silent = (ep.tick - ep.last_command_tick) * self.period_s > self.command_timeout_s
+        else:
+            silent = now_s - ep.last_command_s > self.command_timeout_s
+        if silent:
             command = MotorCommand()
             ep.report.watchdog_ticks += 1
         try:
@@ -320,8 +374,14 @@ class RobotSimServer:
         if pkt.seq <= ep.command_seq:  # overtaken by a newer command
             ep.report.commands_stale += 1
             return
-        ep.command = body.command if body.enable else MotorCommand()
+        command = body.command if body.enable else MotorCommand()
+        if self.lockstep_delay_ticks is None:
+            ep.command = command
+        else:  # held back until the tick that plays it (``_lockstep_loop``)
+            ep.delayed.append((body.sensor_seq, command))
         ep.command_seq = pkt.seq
+        ep.answered_seq = max(ep.answered_seq, body.sensor_seq)
+        ep.last_command_tick = ep.tick
         ep.last_command_s = now_s
         ep.report.commands_applied += 1
 
