@@ -12,6 +12,7 @@ import pytest
 from kangaroo_pin.control.homing import HomingConfig, HomingError
 from kangaroo_pin.experiment.config import ExperimentConfig
 from kangaroo_pin.experiment.homing_run import home_in_process, home_over_network, run_homed_experiment
+from kangaroo_pin.experiment.realtime import RealtimeSettings
 from kangaroo_pin.experiment.robot_sim import RobotSimServer
 from kangaroo_pin.robot.samples import EncoderSample
 from kangaroo_pin.sim.homing_sensors import HomingSensors, HomingSensorsConfig, random_encoder_offsets
@@ -85,18 +86,23 @@ def _server(homing: HomingSensorsConfig | None) -> tuple[RobotSimServer, threadi
     return server, thread
 
 
-def test_homing_over_the_wire_against_robot_sim():
+def test_homing_over_the_wire_against_robot_sim_then_the_homed_run_hops():
+    """Homing across the socket (a stand episode), then the run with the offsets (lock-step: no wall-clock
+    dependence), against one robot-sim whose encoders keep their power-up offsets across the two episodes."""
     offsets = random_encoder_offsets(np.random.default_rng(7))
-    server, thread = _server(HomingSensorsConfig(encoder_offsets_rad=offsets))
+    server = RobotSimServer(0, homing_sensors=HomingSensorsConfig(encoder_offsets_rad=offsets), lockstep_delay_ticks=2)
+    thread = threading.Thread(target=server.serve, args=(2,), daemon=True)
+    thread.start()
+    url = f"udp://127.0.0.1:{server.port}"
     try:
-        result = home_over_network(CONFIG, f"udp://127.0.0.1:{server.port}")
+        result = run_homed_experiment(CONFIG, url, settings=RealtimeSettings(lockstep=True), progress=False)
     finally:
         thread.join(timeout=10)
         server.close()
-    np.testing.assert_allclose(result.offsets.as_tuple(), offsets, atol=TOLERANCE_RAD)
-    assert max(abs(e) for e in result.error_rad.values()) < TOLERANCE_RAD
-    (report,) = server.reports
-    assert report.end == "bye"
+    assert result.ok, result.failure_cause
+    np.testing.assert_allclose(list(result.homing["offsets_rad"].values()), offsets, atol=TOLERANCE_RAD)
+    assert result.homing["max_abs_error_rad"] < TOLERANCE_RAD
+    assert [r.end for r in server.reports] == ["bye", "bye"]
 
 
 def test_homing_over_the_wire_fails_cleanly_with_a_dead_sensor():
