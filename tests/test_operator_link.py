@@ -8,6 +8,7 @@ import asyncio
 import json
 import math
 import struct
+import threading
 import time
 
 import pytest
@@ -16,7 +17,10 @@ pytest.importorskip("foxglove")
 websockets = pytest.importorskip("websockets")
 
 from kangaroo_pin.control.controller import Controller  # noqa: E402
+from kangaroo_pin.experiment.config import ExperimentConfig  # noqa: E402
 from kangaroo_pin.experiment.operator_link import TELEMETRY_TOPIC, OperatorLink, OperatorSettings  # noqa: E402
+from kangaroo_pin.experiment.realtime import RealtimeSettings, run_realtime_experiment  # noqa: E402
+from kangaroo_pin.experiment.robot_sim import RobotSimServer  # noqa: E402
 
 
 class Client:
@@ -156,3 +160,61 @@ def test_a_lost_heartbeat_brings_the_robot_to_a_safe_stop():
         assert ctl.safe_stop.stage != "idle"
     finally:
         link.close()
+
+
+def test_an_operator_starts_a_run_changes_its_speed_mid_run_and_stops_it():
+    """End to end on loopback: the real-time runner (lock-step, against robot-sim in a thread) waits for the
+    operator's start; the operator's speed set-point shows in the telemetry mid-run; its stop ends the run safely."""
+    server = RobotSimServer(0, lockstep_delay_ticks=2)
+    board = threading.Thread(target=server.serve, args=(1,), daemon=True)
+    board.start()
+    link = OperatorLink(OperatorSettings(port=0, telemetry_hz=20.0))
+    out: dict = {}
+
+    def run() -> None:
+        out["result"] = run_realtime_experiment(
+            ExperimentConfig(strides=50), f"udp://127.0.0.1:{server.port}", settings=RealtimeSettings(lockstep=True),
+            progress=False, operator=link,
+        )  # fmt: skip
+
+    runner = threading.Thread(target=run, daemon=True)
+    runner.start()
+    tok = link.token
+
+    async def script(c: Client, ws):
+        await ws.send(
+            json.dumps({"op": "subscribe", "subscriptions": [{"id": 1, "channelId": c.channels[TELEMETRY_TOPIC]}]})
+        )
+        assert (await c.call("/kangaroo/start", {"token": tok}))[0]
+        seen: list[dict] = []
+        speed_sent = stop_sent = False
+        deadline = time.monotonic() + 120.0
+        while runner.is_alive() and time.monotonic() < deadline:
+            await c.call("/kangaroo/heartbeat", {"token": tok})
+            try:
+                msg = await asyncio.wait_for(ws.recv(), 0.2)
+            except asyncio.TimeoutError:
+                continue
+            if not (isinstance(msg, bytes) and msg[0] == 1):
+                continue
+            seen.append(json.loads(msg[13:]))
+            t = seen[-1]["t_s"]
+            if t > 0.5 and not speed_sent:
+                speed_sent = (await c.call("/kangaroo/set_speed", {"token": tok, "speed_m_per_s": 1.7}))[0]
+            if t > 1.5 and not stop_sent:
+                stop_sent = (await c.call("/kangaroo/stop", {"token": tok}))[0]
+        return seen, speed_sent, stop_sent
+
+    try:
+        seen, speed_sent, stop_sent = _session(link, script)
+        runner.join(timeout=60)
+    finally:
+        link.close()
+        board.join(timeout=10)
+        server.close()
+    assert speed_sent and stop_sent
+    result = out["result"]
+    assert result.failure_cause is None and result.stopped == "stopped safely: operator: stop"
+    assert seen[0]["speed_setpoint_m_per_s"] == 1.5 and seen[-1]["speed_setpoint_m_per_s"] == 1.7
+    assert {"pitch_deg", "phase", "forward_speed_m_per_s", "estimator_health", "deadline_misses"} <= set(seen[-1])
+    assert seen[-1]["safe_stop"] != "idle"

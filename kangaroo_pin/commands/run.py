@@ -154,6 +154,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="the in-process simulation (default), or a board over UDP on the real-time clock (kangaroo robot-sim)",
     )
     p.add_argument(
+        "--operator",
+        type=bounded(int, 0, 65535),
+        default=None,
+        metavar="PORT",
+        help="with --backend udp://...: serve the operator link (Foxglove WebSocket, docs/hardware.md) on PORT; it "
+        "prints the session's token and the run waits for the operator's start",
+    )
+    p.add_argument("--operator-host", default="127.0.0.1", help="the operator link's address (default loopback only)")
+    p.add_argument(
         "--home",
         action="store_true",
         help="home the joints on the stand first (hall sensors, tail photo interrupter; docs/hardware.md): in "
@@ -294,13 +303,14 @@ def _run(args: argparse.Namespace) -> int:
     else:
         out = default_run_dir(mode)
     viewer = _live_viewer(args, cfg) if args.view else None
+    operator = _operator_link(args)
     try:
         if args.home:
             from kangaroo_pin.experiment.homing_run import run_homed_experiment  # see experiment_config_from_args
 
             result = run_homed_experiment(
                 cfg, args.backend, out, progress=not args.json, overwrite=args.overwrite, viewer=viewer, urdf=urdf,
-                database=db,
+                database=db, operator=operator,
             )  # fmt: skip
         elif args.backend == "sim":
             result = run_experiment(
@@ -318,7 +328,7 @@ def _run(args: argparse.Namespace) -> int:
 
             result = run_realtime_experiment(
                 cfg, args.backend, out, progress=not args.json, overwrite=args.overwrite, viewer=viewer, urdf=urdf,
-                database=db,
+                database=db, operator=operator,
             )  # fmt: skip
     except BaseException as exc:
         if viewer is not None:
@@ -328,6 +338,9 @@ def _run(args: argparse.Namespace) -> int:
         if isinstance(exc, RunLogError):  # the log could not be written (a full disk, a name taken meanwhile)
             raise CommandFailed(str(exc)) from None
         raise
+    finally:
+        if operator is not None:
+            operator.close()
     try:
         status = _report(args, cfg, result, out, source)
     except BaseException:
@@ -337,6 +350,20 @@ def _run(args: argparse.Namespace) -> int:
     if viewer is not None:
         _hold(viewer, keep=not args.no_keep)
     return status
+
+
+def _operator_link(args: argparse.Namespace) -> Any:
+    """The operator link of ``--operator PORT`` (None without it); its address and token go to stderr."""
+    if args.operator is None:
+        return None
+    if args.backend == "sim":
+        raise KangarooError("--operator drives the real-time runner: give --backend udp://HOST:PORT")
+    # imported here: the Foxglove SDK is an extra (kangaroo-pin[operator]) and loads a native module
+    from kangaroo_pin.experiment.operator_link import OperatorLink, OperatorSettings
+
+    link = OperatorLink(OperatorSettings(host=args.operator_host, port=args.operator))
+    print(f"operator: {link.url} token {link.token} (waiting for /kangaroo/start)", file=sys.stderr, flush=True)
+    return link
 
 
 def _live_viewer(args: argparse.Namespace, cfg: ExperimentConfig) -> Any:

@@ -23,7 +23,7 @@ import numpy as np
 from kangaroo_pin.config_io import to_json
 from kangaroo_pin.control.homing import HomingConfig, HomingResult, home
 from kangaroo_pin.experiment.config import ExperimentConfig
-from kangaroo_pin.experiment.realtime import NetworkTruthBackend, run_realtime_experiment
+from kangaroo_pin.experiment.realtime import NetworkTruthBackend, OperatorTick, run_realtime_experiment
 from kangaroo_pin.experiment.result import ExperimentResult
 from kangaroo_pin.experiment.runner import run_experiment
 from kangaroo_pin.experiment.setup import BackendFactory, plant_config, plant_robot, sensor_config
@@ -186,18 +186,22 @@ def run_homed_experiment(
     out_dir: str | Path | None = None,
     *,
     homing: HomingConfig | None = None,
+    operator: OperatorTick | None = None,
     **run_kwargs: Any,
 ) -> ExperimentResult:
     """Home, then run: ``backend`` ``"sim"`` (the in-process simulation, whose power-up joint angles are drawn from
     the run's seed) or ``udp://HOST:PORT`` (a board: ``kangaroo robot-sim --homing-sensors``, or the robot).
     ``run_kwargs`` go to :func:`run_experiment` / :func:`run_realtime_experiment`. HomingError before the run if
-    homing fails."""
+    homing fails. ``operator`` (a board only): homing waits for the operator's start, the run gets the link."""
     if backend == "sim":
         offsets = random_encoder_offsets(np.random.default_rng(config.seed))
         sensors = HomingSensorsConfig(encoder_offsets_rad=offsets)
         result = home_in_process(config, sensors, homing, run_kwargs.get("urdf"))
         return run_experiment(config, out_dir, backend_factory=homed_factory(sensors, result), **run_kwargs)
+    if operator is not None:  # homing moves the joints: the operator starts it
+        operator.wait_for_start()
     result = home_over_network(config, backend, homing)
+    report = homing_report(result)
     return run_realtime_experiment(
-        config, backend, out_dir, encoder_offsets=result.offsets, homing_report=homing_report(result), **run_kwargs
+        config, backend, out_dir, encoder_offsets=result.offsets, homing_report=report, operator=operator, **run_kwargs
     )

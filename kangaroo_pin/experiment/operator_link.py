@@ -33,6 +33,7 @@ from typing import Any
 import foxglove
 from foxglove.websocket import Capability, Service, ServiceRequest, ServiceSchema
 
+from kangaroo_pin import interrupts
 from kangaroo_pin.control.controller import Controller
 from kangaroo_pin.errors import ControlError, check_range
 
@@ -145,6 +146,21 @@ class OperatorLink:
         if telemetry is not None and t_s >= self._next_telemetry_s:
             self._next_telemetry_s = t_s + 1.0 / self.settings.telemetry_hz
             self._channel.log(telemetry())
+
+    def wait_for_start(self, timeout_s: float | None = None) -> bool:
+        """Block until an operator calls ``/kangaroo/start`` (True) or ``timeout_s`` [s] passes (False; None: no
+        limit); a Ctrl-C ends the wait."""
+        give_up = math.inf if timeout_s is None else time.monotonic() + timeout_s
+        while not self.started.wait(0.1):
+            interrupts.check()
+            if time.monotonic() >= give_up:
+                return False
+        return True
+
+    @property
+    def url(self) -> str:
+        """The address an operator's Foxglove app connects to."""
+        return f"ws://{self.settings.host}:{self.port}"
 
     def close(self) -> None:
         self._server.stop()

@@ -113,6 +113,10 @@ class RealtimeBackend(TruthBackend, Protocol):
 
     def poll(self) -> SensorSample | None: ...
 
+    def wait(self, timeout_s: float) -> SensorSample | None:
+        """The newest fresh sample, waiting up to ``timeout_s`` [s] (lock-step only)."""
+        ...
+
 
 # ---------------------------------------------------------------- the simulated board's truth
 class NetworkTruthBackend(NetworkBackend):
@@ -281,7 +285,8 @@ def run_realtime_experiment(
     the real-time clock; the board's plant is built from the experiment the reset carries. ``encoder_offsets``:
     homing's, added to every encoder reading; ``homing_report``: the summary's ``homing`` group
     (:func:`~kangaroo_pin.experiment.homing_run.run_homed_experiment`); ``operator``: the operator link
-    (:class:`~kangaroo_pin.experiment.operator_link.OperatorLink`), bound to the controller and ticked each tick."""
+    (:class:`~kangaroo_pin.experiment.operator_link.OperatorLink`): the run waits for its start, then it is ticked
+    each tick."""
     config = config or ExperimentConfig()
     db = load_database(database) if isinstance(database, (str, Path)) else database
     settings = settings or RealtimeSettings()
@@ -299,6 +304,8 @@ class OperatorTick(Protocol):
     """What the runner needs of an operator link: bound to the controller, then one call per tick."""
 
     def bind(self, controller: Any) -> None: ...
+
+    def wait_for_start(self, timeout_s: float | None = None) -> bool: ...
 
     def on_tick(self, t_s: float, telemetry: Any = None) -> None: ...
 
@@ -350,8 +357,9 @@ def run_realtime(
     link = _Link()
     t_wall = time.perf_counter()
     try:
-        if operator is not None:
+        if operator is not None:  # the operator's start, before the board's episode starts
             operator.bind(ctl)
+            operator.wait_for_start()
         outcome, clock = _loop(exp, judge, logger, viewer, bar, settings, clock, link, operator)
     except BaseException as exc:
         if logger:
