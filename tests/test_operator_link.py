@@ -12,15 +12,13 @@ import threading
 import time
 
 import pytest
+import websockets
 
-pytest.importorskip("foxglove")
-websockets = pytest.importorskip("websockets")
-
-from kangaroo_pin.control.controller import Controller  # noqa: E402
-from kangaroo_pin.experiment.config import ExperimentConfig  # noqa: E402
-from kangaroo_pin.experiment.operator_link import TELEMETRY_TOPIC, OperatorLink, OperatorSettings  # noqa: E402
-from kangaroo_pin.experiment.realtime import RealtimeSettings, run_realtime_experiment  # noqa: E402
-from kangaroo_pin.experiment.robot_sim import RobotSimServer  # noqa: E402
+from kangaroo_pin.control.controller import Controller
+from kangaroo_pin.experiment.config import ExperimentConfig
+from kangaroo_pin.experiment.operator_link import TELEMETRY_TOPIC, OperatorLink, OperatorSettings
+from kangaroo_pin.experiment.realtime import RealtimeSettings, run_realtime_experiment
+from kangaroo_pin.experiment.robot_sim import RobotSimServer
 
 
 class Client:
