@@ -62,6 +62,7 @@ class HomingConfig:
         settle_s: the joints are held where they are for this long first [s] (and at the end).
         overshoot_margin_rad: the target stops this short of the safe range's end, room for the servo's overshoot
             when it stops (measured at most 0.07 rad across the wire with 2-3 ticks of delay) [rad].
+        switches: the robot's homing switches (where each triggers, on which side).
     """
 
     hip_span_rad: float = 3.2
@@ -293,8 +294,8 @@ def _command(
     for i, s in enumerate(searches):
         tail = s.joint == ACTUATED_JOINTS[2]
         gains, motor = (cfg.tail_gains, TAIL_MOTOR) if tail else (cfg.hip_gains, HIP_MOTOR)
-        moving = s.phase != "done" and (sample.t_s - prev_t) >= 0
-        v_ref = s.direction * s.speed_rad_per_s * (1 if s.phase == "first" else -1) if moving else 0.0
+        sense = {"first": 1, "second": -1}.get(s.phase, 0)  # the target's motion: away, back, or held when done
+        v_ref = s.direction * s.speed_rad_per_s * sense
         torque = gains.kp_nm_per_rad * (s.target_rad - enc[i]) + gains.kd_nms_per_rad * (v_ref - rate[i])
         volts.append(_capped(motor, torque, float(rate[i]), cfg.max_voltage_v))
     return MotorCommand(*volts)

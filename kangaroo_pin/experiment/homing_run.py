@@ -13,7 +13,6 @@ The simulated robot's encoders count from a power-up offset only when its sensor
 
 from __future__ import annotations
 
-import math
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -173,11 +172,6 @@ def homed_factory(homing_sensors: HomingSensorsConfig | None, result: HomingResu
         return HomedBackend(inner(sim_config, robot=robot, terrain=terrain), result.offsets, report)
 
     return factory
-
-
-def max_abs_error_rad(result: HomingResult) -> float:
-    """The largest homing error against the truth [rad] (nan where the truth is not known)."""
-    return max((abs(e) for e in result.error_rad.values()), default=math.nan)
 
 
 def run_homed_experiment(
