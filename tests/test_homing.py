@@ -4,6 +4,7 @@ message that names it and the range searched, and no joint moves beyond its safe
 
 from __future__ import annotations
 
+import re
 import threading
 
 import numpy as np
@@ -50,8 +51,13 @@ def test_homing_finds_the_offsets_from_random_initial_joint_angles(seed):
 def test_a_dead_sensor_fails_cleanly_within_the_safe_range(dead):
     offsets = (-1.0, 1.0, 0.9)  # hip_left starts below its hall sensor (searches up), hip_right above (down)
     cfg = HomingConfig()
-    with pytest.raises(HomingError, match=rf"{dead} never triggered: .* searched encoder \[.*\] rad, .* safe range"):
+    with pytest.raises(
+        HomingError, match=rf"{dead} never triggered: .* searched encoder \[.*\] rad, .* safe range"
+    ) as e:
         home_in_process(ExperimentConfig(), HomingSensorsConfig(encoder_offsets_rad=offsets, dead=(dead,)), cfg)
+    lo, hi = map(float, re.search(r"searched encoder \[([-+.\d]+), ([-+.\d]+)\] rad", str(e.value)).groups())
+    assert max(abs(lo), abs(hi)) <= cfg.hip_span_rad  # the encoders read 0 at the start: never beyond the safe range
+    assert max(abs(lo), abs(hi)) > cfg.hip_span_rad - cfg.overshoot_margin_rad - 0.03  # and the whole range searched
 
 
 def test_a_dead_tail_sensor_with_the_stop_in_reach_stops_at_the_stop_not_beyond():
