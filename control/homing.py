@@ -43,7 +43,10 @@ _ARRIVED_RAD = 0.02
 
 
 class HomingError(ControlError):
-    """Homing could not find a joint's zero (the message names the switch and the range searched)."""
+    """Homing could not find a joint's zero (the message names the switch and the range searched); the CLI exits 1:
+    the input was valid, the robot could not be homed."""
+
+    exit_code = 1
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,7 @@ import threading
 import numpy as np
 import pytest
 
+from kangaroo_pin.cli import main
 from kangaroo_pin.control.homing import HomingConfig, HomingError
 from kangaroo_pin.experiment.config import ExperimentConfig
 from kangaroo_pin.experiment.homing_run import home_in_process, home_over_network, run_homed_experiment
@@ -119,3 +120,17 @@ def test_homing_over_the_wire_fails_cleanly_with_a_dead_sensor():
     finally:
         thread.join(timeout=10)
         server.close()
+
+
+def test_cli_home_against_a_board_without_switches_says_so(tmp_path, capsys):
+    server, thread = _server(None)
+    try:
+        url = f"udp://127.0.0.1:{server.port}"
+        code = main(["run", "--backend", url, "--home", "--strides", "1", "--out", str(tmp_path), "--no-plots"])
+    finally:
+        thread.join(timeout=10)
+        server.close()
+    assert code == 1
+    assert "reports no homing switches" in capsys.readouterr().err
+    assert main(["run", "--operator", "0", "--strides", "1", "--out", str(tmp_path / "b")]) == 2
+    assert "--operator drives the real-time runner" in capsys.readouterr().err
