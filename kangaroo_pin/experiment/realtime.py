@@ -52,6 +52,7 @@ from kangaroo_pin.experiment.runner import (
 )
 from kangaroo_pin.experiment.setup import BackendFactory, Experiment, build_experiment
 from kangaroo_pin.robot import protocol
+from kangaroo_pin.robot.homing_switches import EncoderOffsets
 from kangaroo_pin.robot.network_backend import LinkStats, NetworkBackend, parse_udp_url
 from kangaroo_pin.robot.protocol import Packet, TruthPacket
 from kangaroo_pin.robot.samples import MotorCommand, SensorSample
@@ -64,6 +65,7 @@ __all__ = [
     "RealtimeBackend",
     "NetworkTruthBackend",
     "TickClock",
+    "LockstepClock",
     "network_backend_factory",
     "run_realtime",
     "run_realtime_experiment",
@@ -80,12 +82,16 @@ class RealtimeSettings:
         hold_for_s: the last command is held while no fresh sample has come for up to this; then the safe stop is
             requested.
         give_up_s: the run ends as failed after this long without a fresh sample.
+        lockstep: step on each fresh sample as it comes instead of on the clock, against a board in lock-step
+            (``kangaroo robot-sim --lockstep``; simulation only): the hold counts the board's ticks without a
+            fresh sample (sequence numbers skipped), not the wall's; ``give_up_s`` stays wall time (a board gone).
     """
 
     period_s: float = 0.002
     phase_s: float = 0.001
     hold_for_s: float = 0.05
     give_up_s: float = 1.0
+    lockstep: bool = False
 
     def __post_init__(self) -> None:
         check_range("period_s", self.period_s, 0.0, 1.0, "s", low_open=True)
@@ -106,6 +112,10 @@ class RealtimeBackend(TruthBackend, Protocol):
     def send(self, command: MotorCommand, *, enable: bool = True) -> None: ...
 
     def poll(self) -> SensorSample | None: ...
+
+    def wait(self, timeout_s: float) -> SensorSample | None:
+        """The newest fresh sample, waiting up to ``timeout_s`` [s] (lock-step only)."""
+        ...
 
 
 # ---------------------------------------------------------------- the simulated board's truth
@@ -228,6 +238,19 @@ class TickClock:
         }
 
 
+class LockstepClock(TickClock):
+    """The lock-step runner's clock: it does not sleep (the runner waits for samples instead); it counts ticks and
+    measures each tick's work from its start (``tick_start_late`` is 0, no deadline is missed)."""
+
+    def wait(self) -> None:
+        self._due_s = time.perf_counter()
+        self.late_s.append(0.0)
+
+    def done(self) -> None:
+        self.work_s.append(time.perf_counter() - self._due_s)
+        self.ticks += 1
+
+
 # ---------------------------------------------------------------- the run
 @dataclass
 class _Link:
@@ -239,6 +262,8 @@ class _Link:
     longest_gap_ticks: int = 0
     stop_requested_s: float | None = None
     stop_stage: str = STOP_IDLE  # the safe stop's stage last logged
+    last_fresh_seq: int = 0  # lock-step: the board's tick of the last fresh sample
+    wall_gap: int = 0  # lock-step: waits of a period without a fresh sample, in a row
 
 
 def run_realtime_experiment(
@@ -252,9 +277,16 @@ def run_realtime_experiment(
     viewer: Any = None,
     urdf: str | Path | None = None,
     database: GaitDatabase | str | Path | None = None,
+    encoder_offsets: EncoderOffsets | None = None,
+    homing_report: dict[str, Any] | None = None,
+    operator: OperatorTick | None = None,
 ) -> ExperimentResult:
     """:func:`~kangaroo_pin.experiment.runner.run_experiment` against the board at ``url`` (``udp://HOST:PORT``) on
-    the real-time clock; the board's plant is built from the experiment the reset carries."""
+    the real-time clock; the board's plant is built from the experiment the reset carries. ``encoder_offsets``:
+    homing's, added to every encoder reading; ``homing_report``: the summary's ``homing`` group
+    (:func:`~kangaroo_pin.experiment.homing_run.run_homed_experiment`); ``operator``: the operator link
+    (:class:`~kangaroo_pin.experiment.operator_link.OperatorLink`): the run waits for its start, then it is ticked
+    each tick."""
     config = config or ExperimentConfig()
     db = load_database(database) if isinstance(database, (str, Path)) else database
     settings = settings or RealtimeSettings()
@@ -262,7 +294,40 @@ def run_realtime_experiment(
     backend = exp.backend
     assert isinstance(backend, NetworkTruthBackend)
     backend.config_json = to_json(replace(exp.config, randomize=False), indent=None)  # the draw, not a new one
-    return run_realtime(exp, out_dir, settings=settings, progress=progress, overwrite=overwrite, viewer=viewer)
+    backend.encoder_offsets, backend.homing_report = encoder_offsets, homing_report
+    return run_realtime(
+        exp, out_dir, settings=settings, progress=progress, overwrite=overwrite, viewer=viewer, operator=operator
+    )
+
+
+class OperatorTick(Protocol):
+    """What the runner needs of an operator link: bound to the controller, then one call per tick."""
+
+    def bind(self, controller: Any) -> None: ...
+
+    def wait_for_start(self, timeout_s: float | None = None) -> bool: ...
+
+    def on_tick(self, t_s: float, telemetry: Any = None) -> None: ...
+
+
+def telemetry(ctl: Any, clock: TickClock | None, link: _Link) -> dict[str, Any]:
+    """The operator's telemetry now: time [s], pitch estimate [deg], phase, forward-speed estimate and set-point
+    [m/s], landing trim [deg], the estimator's health, the deadline statistics."""
+    rec, health = ctl.last, ctl.ekf.health
+    return {
+        "t_s": rec.t_s if rec is not None else 0.0,
+        "pitch_deg": math.degrees(rec.pitch_est_rad) if rec is not None else 0.0,
+        "phase": rec.phase if rec is not None else "",
+        "forward_speed_m_per_s": ctl.last_forward_speed_estimate,
+        "speed_setpoint_m_per_s": ctl.speed_setpoint_m_per_s,
+        "landing_trim_deg": math.degrees(ctl.landing_trim_rad),
+        "estimator_health": health.level,
+        "estimator_reasons": list(health.reasons),
+        "safe_stop": ctl.safe_stop.stage,
+        "deadline_misses": (clock.overruns + clock.skipped) if clock is not None else 0,
+        "ticks": clock.ticks if clock is not None else 0,
+        "ticks_held": link.held_ticks,
+    }
 
 
 def run_realtime(
@@ -274,6 +339,7 @@ def run_realtime(
     progress: bool = True,
     overwrite: bool = False,
     viewer: Any = None,
+    operator: OperatorTick | None = None,
 ) -> ExperimentResult:
     """Run a built experiment whose backend is a :class:`RealtimeBackend` on ``clock`` (default a TickClock of
     ``settings.period_s`` started ``settings.phase_s`` after the reset's answer; tests pass one that does not
@@ -291,7 +357,10 @@ def run_realtime(
     link = _Link()
     t_wall = time.perf_counter()
     try:
-        outcome, clock = _loop(exp, judge, logger, viewer, bar, settings, clock, link)
+        if operator is not None:  # the operator's start, before the board's episode starts
+            operator.bind(ctl)
+            operator.wait_for_start()
+        outcome, clock = _loop(exp, judge, logger, viewer, bar, settings, clock, link, operator)
     except BaseException as exc:
         if logger:
             logger.abort(exc)
@@ -331,13 +400,15 @@ def _loop(
     settings: RealtimeSettings,
     clock: TickClock | None,
     link: _Link,
+    operator: OperatorTick | None = None,
 ) -> tuple[Outcome, TickClock]:
     """Tick on the clock until the requested strides, a failure, a safe stop, a lost link, or the time limit."""
     ctl, backend = exp.controller, cast(RealtimeBackend, exp.backend)
     sample = backend.reset(exp.config.seed)
     ctl.reset(sample.t_s)
     if clock is None:
-        clock = TickClock(settings.period_s, getattr(backend, "last_arrival_s", time.perf_counter()) + settings.phase_s)
+        start = getattr(backend, "last_arrival_s", time.perf_counter()) + settings.phase_s
+        clock = (LockstepClock if settings.lockstep else TickClock)(settings.period_s, start)
     link.command = ctl.step(sample)
     backend.send(link.command)
     state = backend.truth_state()
@@ -345,15 +416,22 @@ def _loop(
     hold_ticks = int(round(settings.hold_for_s / settings.period_s))
     give_up_ticks = int(round(settings.give_up_s / settings.period_s))
     stop_at = exp.config.stop_at_s
-    for tick in range(1, exp.n_ticks):
+    tick = 0
+    while _within_time(exp, settings, tick := tick + 1, state.t_s):
         interrupts.check()
         clock.wait()
         if stop_at is not None and state.t_s >= stop_at:
             ctl.request_stop(f"requested at {stop_at:g} s")
         if exp.pushes is not None:
             push_if_due(exp, state.t_s, logger)
-        fresh = backend.poll()
-        gap = _on_tick(ctl, backend, fresh, link, tick, hold_ticks, state.t_s)
+        if operator is not None:
+            operator.on_tick(state.t_s, lambda: telemetry(ctl, clock, link))
+        if settings.lockstep:
+            fresh = backend.wait(settings.period_s)
+            gap = _on_lockstep_tick(ctl, backend, fresh, link, hold_ticks, state.t_s, settings.period_s)
+        else:
+            fresh = backend.poll()
+            gap = _on_tick(ctl, backend, fresh, link, tick, hold_ticks, state.t_s)
         if gap >= give_up_ticks:
             clock.done()
             return Outcome(tick, f"link lost: no sensor packet for {settings.give_up_s:g} s", state.t_s), clock
@@ -367,7 +445,13 @@ def _loop(
                 clock.done()
                 return replace(outcome, ticks=tick), clock
         clock.done()
-    return Outcome(exp.n_ticks, "time limit reached before the requested strides", state.t_s), clock
+    return Outcome(tick, "time limit reached before the requested strides", state.t_s), clock
+
+
+def _within_time(exp: Experiment, settings: RealtimeSettings, tick: int, t_s: float) -> bool:
+    """The run may go on: on the clock, fewer than the run's ticks; in lock-step, the board's time (the truth's)
+    within the run's time limit (a wait without a sample takes no robot time)."""
+    return t_s < exp.max_time_s if settings.lockstep else tick < exp.n_ticks
 
 
 def _on_tick(ctl: Any, backend: Any, fresh: SensorSample | None, link: _Link, tick: int, hold: int, t_s: float) -> int:
@@ -385,6 +469,28 @@ def _on_tick(ctl: Any, backend: Any, fresh: SensorSample | None, link: _Link, ti
         link.stop_requested_s = t_s
     backend.send(link.command)
     return gap
+
+
+def _on_lockstep_tick(
+    ctl: Any, backend: Any, fresh: SensorSample | None, link: _Link, hold: int, t_s: float, period_s: float
+) -> int:
+    """:func:`_on_tick` in lock-step: held ticks are the board's (sensor packets skipped), the stop is requested
+    after ``hold`` of them in a row; a wait without a sample re-sends the last command. The give-up count: periods
+    of wall time since the last fresh sample."""
+    if fresh is not None:
+        seq = backend.last_sensor_seq
+        skipped = seq - link.last_fresh_seq - 1
+        link.held_ticks += skipped
+        link.longest_gap_ticks = max(link.longest_gap_ticks, skipped)
+        link.last_fresh_seq, link.wall_gap = seq, 0
+        if skipped >= hold and link.stop_requested_s is None and ctl.safe_stop.stage == STOP_IDLE:
+            ctl.request_stop(f"sensor link lost: no sensor packet for {skipped * period_s * 1e3:.0f} ms")
+            link.stop_requested_s = t_s
+        link.command = ctl.step(fresh)
+    else:
+        link.wall_gap += 1
+    backend.send(link.command)
+    return link.wall_gap
 
 
 def _judge_tick(
