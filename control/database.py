@@ -302,6 +302,10 @@ class GaitDatabase:
     robot_params: RobotParams
     settings: BuildSettings
     software_version: str
+    source_path: str = field(default="", compare=False)
+    """The file it was loaded from (absolute; "" for a database built in memory): run logs record it."""
+    file_sha256: str = field(default="", compare=False)
+    """The SHA-256 of that file's bytes as loaded ("" for a database built in memory)."""
 
     # ---------------------------------------------------------- queries
     @property
@@ -713,7 +717,17 @@ def load_database(
         )
     if expected_settings is not None and settings != expected_settings:
         raise DatabaseError(f"{path}: built with different build settings ({settings} != {expected_settings})")
-    return GaitDatabase(grid, arrays, causes, rslip, robot_params, settings, str(meta["software_version"]))
+    return GaitDatabase(
+        grid,
+        arrays,
+        causes,
+        rslip,
+        robot_params,
+        settings,
+        str(meta["software_version"]),
+        source_path=str(path.resolve()),
+        file_sha256=hashlib.sha256(path.read_bytes()).hexdigest(),
+    )
 
 
 _META_TYPES: dict[str, type | tuple[type, ...]] = {

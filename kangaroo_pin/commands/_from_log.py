@@ -17,11 +17,12 @@ __all__ = ["FromLog", "from_log_source"]
 
 @dataclass
 class FromLog:
-    """A logged run to rerun: its log, the controller's URDF (None: the shipped one), the replay backend (None:
-    simulate)."""
+    """A logged run to rerun: its log, the controller's URDF and gait database files (None: the shipped ones), the
+    replay backend (None: simulate)."""
 
     run: RunLog
     urdf: Path | None
+    database: Path | None = None
     replay: Any = None
     _differences: dict[str, tuple[Any, Any]] = field(default_factory=dict)
 
@@ -58,22 +59,25 @@ class FromLog:
 
 
 def from_log_source(args: argparse.Namespace) -> FromLog | None:
-    """The logged run ``--from-log`` names (None without it), with the replay backend if ``--replay``.
+    """The logged run ``--from-log`` names (None without it), with the replay backend if ``--replay``; its URDF and
+    gait database unless ``--urdf`` / ``--database`` name others.
 
     Raises:
         KangarooError: ``--replay`` without ``--from-log``, or a log whose truth cannot judge a replay.
+        ConfigError: the run's URDF or gait database file is gone or has changed.
     """
     if not args.from_log:
         if args.replay:
             raise KangarooError("--replay replays a log: pass --from-log RUN with it")
         return None
     from kangaroo_pin.experiment.backend_replay import ReplayBackend  # see report()
-    from kangaroo_pin.experiment.rebuild import logged_urdf
+    from kangaroo_pin.experiment.rebuild import logged_database, logged_urdf
 
     run = read_run_log(args.from_log, channels=bool(args.replay))  # the channels only to replay them
     if run.summary is None:
         print(f"kangaroo: {run.path} has no summary (status {run.status}); nothing to compare with", file=sys.stderr)
     urdf = None if args.urdf else logged_urdf(run)
+    database = None if args.database else logged_database(run)
     replay = None
     if args.replay:
         replay = ReplayBackend(run)
@@ -82,4 +86,4 @@ def from_log_source(args: argparse.Namespace) -> FromLog | None:
                 f"{run.path}: --replay needs the truth logged on every tick (the run had log_every_ticks "
                 f"{run.config.get('log_every_ticks')}); rerun it without --replay"
             )
-    return FromLog(run=run, urdf=urdf, replay=replay)
+    return FromLog(run=run, urdf=urdf, database=database, replay=replay)

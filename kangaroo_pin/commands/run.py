@@ -244,7 +244,7 @@ def check_condition(cfg: ExperimentConfig, db: GaitDatabase) -> None:
             )
 
 
-def _database(path: str | None) -> GaitDatabase:
+def _database(path: str | Path | None) -> GaitDatabase:
     from kangaroo_pin.control.database import load_database, load_default_database  # see experiment_config_from_args
 
     return load_database(path) if path else load_default_database()
@@ -277,7 +277,7 @@ def _run(args: argparse.Namespace) -> int:
         raise KangarooError(f"--replay runs the stack in-process on a log; not with --backend {args.backend}")
     urdf = source.urdf if source is not None and not args.urdf else args.urdf
     mode = cfg.controller.mode
-    db = _database(args.database)
+    db = _database(source.database if source is not None and not args.database else args.database)
     check_condition(cfg, db)
     if args.out:
         out = Path(args.out)

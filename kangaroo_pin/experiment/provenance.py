@@ -1,5 +1,5 @@
-"""What a run was made with, for its log: software versions, the git commit, the models' hashes, the terrain, the
-names of the model-shaped fields' columns.
+"""What a run was made with, for its log: software versions, the git commit, the models' and the gait database's
+hashes, the terrain, the names of the model-shaped fields' columns.
 
 ``run_provenance(exp)`` is stored as the log's root attribute ``provenance_json``; ``field_descriptions(exp)`` as
 the attributes ``columns`` / ``column_units`` / ``description`` of the fields it names (docs/runlog.md).
@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from kangaroo_pin import __version__
+from kangaroo_pin.control.database import GaitDatabase, default_database_path
 from kangaroo_pin.experiment.sensor_record import SENSOR_FIELD_INFO, SENSORS_CHANNEL
 from kangaroo_pin.model import KangarooModel
 from kangaroo_pin.robot.conventions import ACTUATED_JOINTS
@@ -71,6 +72,18 @@ def _model(robot: KangarooModel | None) -> dict[str, Any]:
     return {"urdf_path": str(robot.urdf_path), "urdf_sha256": file_sha256(robot.urdf_path), "root": robot.root}
 
 
+def _database(db: GaitDatabase | None) -> dict[str, Any]:
+    """The gait database the controller played: its file (absolute path, "" for one built in memory), the SHA-256 of
+    that file's bytes, and whether it is the shipped one."""
+    if db is None:
+        return {}
+    return {
+        "path": db.source_path,
+        "sha256": db.file_sha256,
+        "shipped": bool(db.file_sha256) and db.file_sha256 == file_sha256(default_database_path()),
+    }
+
+
 def _versions() -> dict[str, str]:
     out = {"python": platform.python_version(), "kangaroo_pin": __version__}
     for name in PACKAGES:
@@ -83,7 +96,8 @@ def _versions() -> dict[str, str]:
 
 def run_provenance(exp: Experiment) -> dict[str, Any]:
     """The run's provenance: versions, git commit (and whether the tree had changes), the controller's and the
-    plant's URDF (path and SHA-256), the terrain's definition, the control period [s], the contact candidates."""
+    plant's URDF (path and SHA-256), the gait database (path, SHA-256, shipped or not), the terrain's definition, the
+    control period [s], the contact candidates."""
     git = git_commit()
     backend = exp.backend
     plant: KangarooModel | None = getattr(backend, "robot", None)
@@ -95,6 +109,7 @@ def run_provenance(exp: Experiment) -> dict[str, Any]:
         "controller_model": _model(exp.controller.robot),
         "plant_model": _model(plant),
         "urdf_sha256": file_sha256(exp.controller.robot.urdf_path),
+        "database": _database(getattr(exp.controller, "database", None)),
         "terrain": terrain_definition(getattr(backend, "terrain", None)),
         "control_period_s": backend.control_period_s,
         "contact_names": list(backend.contact_names),

@@ -2,8 +2,9 @@
 
 ``kangaroo run --from-log RUN`` runs :func:`logged_config` again (the simulation is deterministic given the config,
 so the summary comes out the same but for the wall time); ``kangaroo estimate RUN`` and the log-replay backend
-read the same config. A log records its URDF by path and SHA-256 (format 3): the shipped URDF is taken whatever
-its path was on the machine that ran it, another one where its recorded path still holds the same bytes.
+read the same config. A log records its URDF and its gait database by path and SHA-256 (format 3): the shipped
+file is taken whatever its path was on the machine that ran it, another one where its recorded path still holds the
+same bytes (else a ConfigError says which file is gone or changed).
 """
 
 from __future__ import annotations
@@ -14,13 +15,14 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from kangaroo_pin.control.database import default_database_path
 from kangaroo_pin.errors import ConfigError
 from kangaroo_pin.experiment.config import ExperimentConfig, experiment_config_from_log_dict
 from kangaroo_pin.experiment.provenance import file_sha256
 from kangaroo_pin.model import default_urdf_path
 from kangaroo_pin.runlog import RunLog, RunLogError
 
-__all__ = ["logged_config", "logged_urdf", "summary_differences", "RUN_DEPENDENT_KEYS"]
+__all__ = ["logged_config", "logged_urdf", "logged_database", "summary_differences", "RUN_DEPENDENT_KEYS"]
 
 RUN_DEPENDENT_KEYS: frozenset[str] = frozenset({"wall_time_s", "real_time_factor", "out_dir"})
 """Summary keys that describe the computer's run, not the experiment (left out of a reproduction's comparison)."""
@@ -66,6 +68,39 @@ def logged_urdf(run: RunLog, *, warn: bool = True) -> Path | None:
         f"{run.path}: the run's URDF {path} (sha256 {sha[:12]}...) is not the shipped one and that file is gone or "
         f"has changed; pass --urdf with the file the run used"
     )
+
+
+def logged_database(run: RunLog) -> Path | None:
+    """The gait database file the run's controller played: None for the shipped one (by hash, or a log that does not
+    record its database: format 1-2 and format-3 logs before the record, whose ``kangaroo run`` took the shipped one
+    unless ``--database`` was given), else its recorded path, checked against the recorded SHA-256.
+
+    Raises:
+        ConfigError: the run played a database built in memory (no file), or its file is gone or has other bytes.
+    """
+    db = run.provenance.get("database") or {}
+    if not db:
+        return None
+    sha, path = str(db.get("sha256", "")), Path(str(db.get("path", "")))
+    if not sha:
+        raise ConfigError(
+            f"{run.path}: the run's gait database was built in memory, not loaded from a file; pass --database with "
+            "a file holding it"
+        )
+    if sha == file_sha256(default_database_path()):
+        return None
+    if not path.is_file():
+        raise ConfigError(
+            f"{run.path}: the run's gait database {path} (sha256 {sha[:12]}...) is gone; pass --database with the "
+            "file the run used"
+        )
+    now = file_sha256(path)
+    if now != sha:
+        raise ConfigError(
+            f"{run.path}: the run's gait database {path} has changed since the run (sha256 {now[:12]}..., the run "
+            f"recorded {sha[:12]}...); pass --database with the file the run used"
+        )
+    return path
 
 
 def _as_logged(value: Any) -> Any:
