@@ -18,14 +18,14 @@ def test_model_summary_json(capsys):
     assert main(["model", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert data["total_mass_kg"] == 5.4
-    assert data["nv"] == 8
+    assert data["n_v"] == 8
     tail = next(j for j in data["joints"] if j["name"] == "tail")
     assert tail["lower_rad"] == 0.0 and abs(tail["upper_rad"] - 1.5707963267948966) < 1e-12
 
 
 def test_model_free_flyer_and_urdf_check(capsys):
     assert main(["model", "--root", "free-flyer", "--json"]) == 0
-    assert json.loads(capsys.readouterr().out)["nq"] == 12
+    assert json.loads(capsys.readouterr().out)["n_q"] == 12
     assert main(["model", "urdf", "--check"]) == 0
 
 

@@ -69,13 +69,13 @@ def test_estimate_gives_the_runs_estimate_error_exactly(logged: Path, capsys: py
     capsys.readouterr()
     out = _json(capsys, ["estimate", str(logged), "--json"])
     run = read_run_log(logged)
-    assert out["schema"] == "kangaroo.estimate/1" and out["ekf_config"] == "the run's"
+    assert out["schema"] == "kangaroo.estimate/2" and out["ekf_config"] == "the run's"
     assert out["identical_to_run"] is True and out["difference_deg"] == 0.0
     assert out["reestimate"]["estimate_rms_error_deg"] == run.summary["estimate_rms_error_deg"]  # type: ignore[index]
     again = reestimate(run)
     np.testing.assert_array_equal(again.pitch_rad, run.channel("estimate")["pitch_rad"])  # the run's estimates
     np.testing.assert_array_equal(again.pitch_std_rad, run.channel("estimate")["pitch_std_rad"])
-    assert again.scored_ticks == again.ticks == len(run.channel("truth")["t_s"])
+    assert again.n_scored_ticks == again.n_ticks == len(run.channel("truth")["t_s"])
 
 
 def test_estimate_with_another_config_compares(logged: Path, capsys: pytest.CaptureFixture[str]) -> None:

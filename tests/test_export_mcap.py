@@ -47,7 +47,7 @@ def test_the_export_reads_back_one_topic_per_signal(
     out = tmp_path / "run.mcap"
     assert main(["export", str(run_dir), "--mcap", str(out), "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
-    assert report["schema"] == "kangaroo.export/1" and report["size_bytes"] == out.stat().st_size
+    assert report["schema"] == "kangaroo.export/2" and report["size_bytes"] == out.stat().st_size
     topics, schemas, metadata = _read(out)
     run = read_run_log(run_dir)
     s, truth = run.channel("sensors"), run.channel("truth")
@@ -55,7 +55,7 @@ def test_the_export_reads_back_one_topic_per_signal(
     assert schemas["/imu"] == "sensor_msgs/Imu" and schemas["/ir_front"] == "sensor_msgs/Range"
     assert schemas["/joint_states"] == schemas["/truth/joint_states"] == "sensor_msgs/JointState"
     counts = {t: len(m) for t, m in topics.items()}
-    assert counts == report["topics"]
+    assert counts == report["n_messages_by_topic"]
     assert counts["/tf"] == counts["/truth"] == counts["/estimate"] == len(truth["t_s"])
     present = run.table("sensors")
     assert counts["/imu"] == int(present["present_imu"].sum())

@@ -86,8 +86,8 @@ def test_missing_channels_are_skipped_with_notes(tmp_path: Path, robot) -> None:
 def test_plot_cli(full_log: Path, tmp_path: Path, capsys) -> None:
     assert main(["plot", str(full_log.parent), "--out", str(tmp_path / "o"), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert [Path(p).name for p in out["figures"]] == list(FIGURES)
-    assert all(Path(p).is_file() for p in out["figures"])
+    assert [Path(p).name for p in out["figure_paths"]] == list(FIGURES)
+    assert all(Path(p).is_file() for p in out["figure_paths"])
     assert main(["plot", str(tmp_path / "missing")]) == 2
     assert "no such file or directory" in capsys.readouterr().err
 

@@ -44,8 +44,8 @@ def test_map_writes_png(tmp_path, capsys):
     png = tmp_path / "fig3.png"
     assert main(["rslip", "map", "--speeds", "1.5", "2.5", "--n-betas", "5", "--out", str(png), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert png.exists() and out["out_path"] == str(png)
-    assert out["n_points"] == len(out["fixed_points"])
+    assert png.exists() and out["figure_path"] == str(png)
+    assert out["n_fixed_points"] == len(out["fixed_points"])
 
 
 def test_invalid_input_is_a_clean_error(capsys):

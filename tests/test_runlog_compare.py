@@ -47,7 +47,7 @@ def test_compare_command_writes_the_figure_and_json(tmp_path: Path, capsys: pyte
     fig = tmp_path / "figs" / "cmp.png"
     assert main(["compare", str(a), str(b), str(c), "--out", str(fig), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["schema"] == "kangaroo.compare/1" and out["figure"] == str(fig)
+    assert out["schema"] == "kangaroo.compare/2" and out["figure_path"] == str(fig)
     assert [r["seed"] for r in out["summaries"]] == [0, 1, 2] and out["config_differences"] == {"seed": [0, 1, 2]}
     assert fig.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and fig.stat().st_size > 20_000
     assert main(["compare", str(a), str(a), "--no-plot"]) == 0

@@ -20,10 +20,10 @@ def _json(capsys: pytest.CaptureFixture[str], argv: list[str], status: int = 0) 
 
 def test_every_json_output_starts_with_its_schema(capsys: pytest.CaptureFixture[str]) -> None:
     for argv, schema in (
-        (["rslip", "stride", "--json"], "kangaroo.rslip.stride/1"),
-        (["rslip", "fixed-points", "--beta", "58", "--json"], "kangaroo.rslip.fixed_points/1"),
-        (["model", "show", "--json"], "kangaroo.model.show/1"),
-        (["sim", "drop", "--duration", "0.05", "--json"], "kangaroo.sim.drop/1"),
+        (["rslip", "stride", "--json"], "kangaroo.rslip.stride/2"),
+        (["rslip", "fixed-points", "--beta", "58", "--json"], "kangaroo.rslip.fixed_points/2"),
+        (["model", "show", "--json"], "kangaroo.model.show/2"),
+        (["sim", "drop", "--duration", "0.05", "--json"], "kangaroo.sim.drop/2"),
     ):
         out = _json(capsys, argv)
         assert next(iter(out)) == "schema" and out["schema"] == schema
@@ -37,7 +37,7 @@ def test_no_failure_is_null_in_rslip_as_in_run(capsys: pytest.CaptureFixture[str
 
 def test_run_json_carries_the_per_stride_rows(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = _json(capsys, ["run", "--strides", "1", "--seed", "2", "--out", str(tmp_path / "r"), "--no-plots", "--json"])
-    assert out["schema"] == "kangaroo.run/1" and out["failure_cause"] is None
+    assert out["schema"] == "kangaroo.run/2" and out["failure_cause"] is None
     logged = read_run_log(tmp_path / "r", channels=False).summary
     assert logged is not None and out["per_stride"] == logged["per_stride"]
     assert len(out["per_stride"]) == out["strides_completed"] == 1

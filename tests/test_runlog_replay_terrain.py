@@ -60,7 +60,7 @@ def test_the_replay_of_a_window(tmp_path: Path, capsys: pytest.CaptureFixture[st
     argv = ["replay", str(log), "--html", str(tmp_path / "c.html"), "--start", "0.2", "--fps", "10", "--json"]
     assert main(argv) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["start_time_s"] == 0.2 and out["frames"] == 2 and out["terrain"] == "flat"
+    assert out["start_time_s"] == 0.2 and out["n_frames"] == 2 and out["terrain"] == "flat"
 
 
 def test_the_page_reads_out_time_phase_pitch_and_strides(tmp_path: Path) -> None:

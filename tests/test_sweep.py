@@ -223,7 +223,7 @@ def test_sweep_cli(tmp_path: Path, capsys) -> None:
     assert main(args + ["--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     s = out["summary"]
-    assert (s["items"], s["ok"], s["failed"], s["ran_now"]) == (6, 3, 3, 0 + 6)
+    assert (s["n_items"], s["n_ok"], s["n_failed"], s["n_ran_now"]) == (6, 3, 3, 0 + 6)
     assert sorted(r["result"]["x_squared"] for r in out["results"] if r["status"] == "ok") == [1.0, 4.0, 9.0]
     assert main(args) == 0  # rerun: all stored, the table says so
     text = capsys.readouterr().out

@@ -99,12 +99,12 @@ def test_stale_records_are_reported_and_run_again_unless_reused(tmp_path: Path, 
     assert all(
         r["stale"].startswith("run by kangaroo-pin 0.1.0 (code 0000000000000000, commit abc)") for r in kept["results"]
     )
-    assert kept["summary"]["stale_reused"] == 2 and "kept (--reuse-stale)" in out.err
+    assert kept["summary"]["n_stale_reused"] == 2 and "kept (--reuse-stale)" in out.err
     assert main([*base, "--json"]) == 0
     out = capsys.readouterr()
     again = json.loads(out.out)
     assert [r["cached"] for r in again["results"]] == [False, False]
-    assert again["summary"]["stale_rerun"] == 2 and "stale: 2 stored item(s) run by kangaroo-pin" in out.err
+    assert again["summary"]["n_stale_rerun"] == 2 and "stale: 2 stored item(s) run by kangaroo-pin" in out.err
     assert "run again (--reuse-stale keeps such records)" in out.err
     assert [r["key"] for r in again["results"]] == [r["key"] for r in first]
     assert all(not stale_reason(r, code_identity()) for r in load_results(tmp_path).values())  # replaced
@@ -184,8 +184,8 @@ def test_export_to_csv_and_parquet(tmp_path: Path, capsys) -> None:
     _rewrite(store, lambda r: r.update(code_hash="1" * 16) if r["params"]["x"] == 2 else None)
     assert main(["sweep", "export", str(store), "--csv", "--parquet", str(tmp_path / "t.parquet"), "--json"]) == 0
     written = json.loads(capsys.readouterr().out)["written"]
-    assert [(w["format"], w["rows"]) for w in written] == [("csv", 3), ("parquet", 3)]
-    assert written[0]["file"] == str(store / "results.csv")
+    assert [(w["format"], w["n_rows"]) for w in written] == [("csv", 3), ("parquet", 3)]
+    assert written[0]["file_path"] == str(store / "results.csv")
     with (store / "results.csv").open(newline="") as f:
         rows = list(csv.DictReader(f))
     assert [r["params.x"] for r in rows] == ["1", "2", "3"]

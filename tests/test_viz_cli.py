@@ -16,7 +16,7 @@ def test_replay_cli(tmp_path: Path, capsys) -> None:
     write_synthetic_log(run / "log.h5", duration_s=0.4, rate_hz=200.0)
     assert main(["replay", str(run), "--html", str(tmp_path / "out.html"), "--fps", "20", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)  # stdout is pure JSON: meshcat's URL banner is swallowed
-    assert out["html"] == str(tmp_path / "out.html") and out["frames"] == 9 and out["camera"] == "fixed"
+    assert out["html_path"] == str(tmp_path / "out.html") and out["n_frames"] == 9 and out["camera"] == "fixed"
     assert (tmp_path / "out.html").stat().st_size == out["size_bytes"]
     assert main(["replay", str(run / "log.h5")]) == 0  # default page next to the log
     assert (run / "replay.html").is_file()

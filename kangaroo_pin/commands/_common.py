@@ -72,9 +72,11 @@ def check_writable_dir(directory: Path, what: str) -> None:
         raise KangarooError(f"cannot write the {what} to {directory}: {exc.strerror or exc}") from None
 
 
-JSON_SCHEMA_VERSION: int = 1
-"""The version in every ``--json`` object's ``schema`` key (``kangaroo.<noun>[.<verb>]/1``)."""
-_json_schema: str = "kangaroo/1"
+JSON_SCHEMA_VERSION: int = 2
+"""The version in every ``--json`` object's ``schema`` key (``kangaroo.<noun>[.<verb>]/2``): 2 is the key
+convention of docs/cli.md (``*_path`` / ``*_paths`` / ``*_dir`` for files and folders, ``*_s`` for times, ``n_*`` for
+counts)."""
+_json_schema: str = f"kangaroo/{JSON_SCHEMA_VERSION}"
 
 
 def begin_command(args: argparse.Namespace) -> None:
@@ -85,9 +87,9 @@ def begin_command(args: argparse.Namespace) -> None:
 
 
 def print_json(obj: dict[str, Any]) -> None:
-    """Print one JSON object on stdout, and nothing else there: keys carry their unit (``stance_time_s``), no
-    failure is ``null``, and the first key, ``schema``, names the command and the version of its output
-    (``kangaroo.rslip.stride/1``; an object that has a ``schema`` keeps it)."""
+    """Print one JSON object on stdout, and nothing else there: keys carry their unit (``stance_time_s``), files
+    ``*_path``, counts ``n_*``, no failure is ``null``, and the first key, ``schema``, names the command and the
+    version of its output (``kangaroo.rslip.stride/2``; an object that has a ``schema`` keeps it). docs/cli.md."""
     out = {"schema": obj.get("schema", _json_schema), **{k: v for k, v in obj.items() if k != "schema"}}
     print(json.dumps(jsonable(out), indent=2, sort_keys=False))
 

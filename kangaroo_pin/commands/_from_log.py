@@ -40,7 +40,7 @@ class FromLog:
 
         self._differences = summary_differences(self.run.summary or {}, summary)
         out: dict[str, Any] = {
-            "from_log": str(self.run.path),
+            "from_log_path": str(self.run.path),
             "reproduces_log": not self._differences,
             "differences": {k: {"logged": a, "new": b} for k, (a, b) in self._differences.items()},
         }

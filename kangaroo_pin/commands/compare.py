@@ -37,10 +37,10 @@ def _compare(args: argparse.Namespace) -> int:
         check_writable_dir(out.parent if str(out.parent) else Path("."), "comparison figure")
         figure = str(plot_compare(cmp, out, dpi=args.dpi))
     result: dict[str, Any] = {
-        "runs": [str(r.path) for r in cmp.runs],
+        "log_paths": [str(r.path) for r in cmp.runs],
         "summaries": cmp.rows,
         "config_differences": cmp.config_differences,
-        "figure": figure,
+        "figure_path": figure,
     }
     if args.json:
         print_json(result)

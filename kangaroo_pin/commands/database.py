@@ -109,11 +109,11 @@ def _build(args: argparse.Namespace) -> int:
     elapsed = time.perf_counter() - t0
     save_database(db, out)
     summary = {
-        "out": out,
-        "conditions": grid.size,
+        "database_path": str(out),
+        "n_conditions": grid.size,
         "build_time_s": elapsed,
         "conditions_per_s": grid.size / elapsed,
-        "status_counts": db.status_counts(),
+        "n_conditions_by_status": db.status_counts(),
         "coverage": db.coverage(),
     }
     if args.json:

@@ -14,7 +14,7 @@ from kangaroo_pin.config_io import apply_overrides, load_config
 from kangaroo_pin.errors import KangarooError
 from kangaroo_pin.runlog import read_run_log
 
-SCHEMA: str = "kangaroo.estimate/1"
+SCHEMA: str = "kangaroo.estimate/2"
 """The ``schema`` key of ``kangaroo estimate --json``."""
 
 
@@ -63,7 +63,7 @@ def _estimate(args: argparse.Namespace) -> int:
         raise KangarooError(f"{run.path}: the log has no summary (status {run.status}); nothing to compare with")
     out: dict[str, Any] = {
         "schema": SCHEMA,
-        "log": str(run.path),
+        "log_path": str(run.path),
         "ekf_config": "changed" if changed else "the run's",
         "reestimate": result.figures(),
         "run": {"estimate_rms_error_deg": logged_rms},
@@ -73,13 +73,13 @@ def _estimate(args: argparse.Namespace) -> int:
     if args.json:
         print_json(out)
         return 0
-    print(f"{run.path}: the EKF ({out['ekf_config']} config) on {result.ticks} logged sensor samples")
+    print(f"{run.path}: the EKF ({out['ekf_config']} config) on {result.n_ticks} logged sensor samples")
     same = "identical to the run's" if out["identical_to_run"] else f"{out['difference_deg']:+.4f} deg against the run"
     print(
         f"estimate RMS error {result.estimate_rms_error_deg:.4f} deg ({same}: {logged_rms:.4f} deg), max "
-        f"{result.estimate_max_error_deg:.3f} deg over {result.scored_ticks} ticks"
+        f"{result.estimate_max_error_deg:.3f} deg over {result.n_scored_ticks} ticks"
     )
-    print_table([{"health": k, "ticks": v} for k, v in result.health_ticks.items()])
-    if result.refusals:
-        print("refused readings: " + ", ".join(f"{k} {v}" for k, v in result.refusals.items()))
+    print_table([{"health": k, "ticks": v} for k, v in result.n_ticks_by_health.items()])
+    if result.n_refusals_by_reason:
+        print("refused readings: " + ", ".join(f"{k} {v}" for k, v in result.n_refusals_by_reason.items()))
     return 0

@@ -14,7 +14,7 @@ from kangaroo_pin.commands._common import CommandFailed, add_json_flag, check_wr
 from kangaroo_pin.errors import KangarooError
 from kangaroo_pin.runlog import read_run_log
 
-SCHEMA: str = "kangaroo.export/1"
+SCHEMA: str = "kangaroo.export/2"
 """The ``schema`` key of ``kangaroo export --json``."""
 
 
@@ -57,16 +57,16 @@ def _export(args: argparse.Namespace) -> int:
         tmp.unlink(missing_ok=True)
     result: dict[str, Any] = {
         "schema": SCHEMA,
-        "log": str(run.path),
-        "mcap": str(out),
-        "messages": sum(counts.values()),
-        "topics": counts,
+        "log_path": str(run.path),
+        "mcap_path": str(out),
+        "n_messages": sum(counts.values()),
+        "n_messages_by_topic": counts,
         "size_bytes": out.stat().st_size,
     }
     if args.json:
         print_json(result)
         return 0
     size_mb = result["size_bytes"] / 1e6
-    print(f"{out}: {result['messages']} messages on {len(counts)} topics ({size_mb:.2f} MB) from {run.path}")
+    print(f"{out}: {result['n_messages']} messages on {len(counts)} topics ({size_mb:.2f} MB) from {run.path}")
     print_table([{"topic": t, "messages": n} for t, n in counts.items()])
     return 0

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+from typing import Any
 
 from kangaroo_pin.commands._common import add_json_flag, print_json, print_table
 
@@ -26,13 +27,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     u.set_defaults(func=_urdf)
 
 
+def json_summary(summary: dict[str, Any]) -> dict[str, Any]:
+    """``KangarooModel.summary()`` in the CLI's JSON key convention (docs/cli.md): ``urdf`` -> ``urdf_path``,
+    ``nq`` / ``nv`` -> ``n_q`` / ``n_v``; the rest as it is."""
+    renamed = {"urdf": "urdf_path", "nq": "n_q", "nv": "n_v"}
+    return {renamed.get(k, k): v for k, v in summary.items()}
+
+
 def _summary(args: argparse.Namespace) -> int:
     from kangaroo_pin.model import load_robot
 
     robot = load_robot(args.root, urdf_path=args.urdf)
     s = robot.summary()
     if args.json:
-        print_json(s)
+        print_json(json_summary(s))
         return 0
     print(f"kangaroo robot from {s['urdf']}")
     print(f"root: {s['root']}   nq = {s['nq']}   nv = {s['nv']}")

@@ -110,17 +110,17 @@ def _map(args: argparse.Namespace) -> int:
     elapsed = time.perf_counter() - t0
     out = plot_fixed_point_map(pts, args.out)
     summary = {
-        "out_path": str(out),
+        "figure_path": str(out),
         "elapsed_s": elapsed,
-        "n_points": len(pts),
-        "n_stable": sum(p.stable for p in pts),
+        "n_fixed_points": len(pts),
+        "n_stable_fixed_points": sum(p.stable for p in pts),
         "speeds_m_per_s": list(args.speeds),
     }
     if args.json:
         summary["fixed_points"] = _fp_rows(pts)
         print_json(summary)
     else:
-        print(f"wrote {out}: {len(pts)} fixed points ({summary['n_stable']} stable) in {elapsed:.2f} s")
+        print(f"wrote {out}: {len(pts)} fixed points ({summary['n_stable_fixed_points']} stable) in {elapsed:.2f} s")
     return 0
 
 

@@ -366,8 +366,8 @@ def _report(args: argparse.Namespace, cfg: ExperimentConfig, result: Any, out: P
 
         plots = [str(p) for p in plot_run(out, out)]
     s = result.summary()
-    s["log"] = str(out / "log.h5")
-    s["plots"] = plots
+    s["log_path"] = str(out / "log.h5")
+    s["plot_paths"] = plots
     s["per_stride"] = [asdict(r) for r in result.rows]  # as the log's summary_json has them
     if source is not None:
         s.update(source.report(result.summary() | {"per_stride": s["per_stride"]}))
@@ -413,7 +413,7 @@ def _report(args: argparse.Namespace, cfg: ExperimentConfig, result: Any, out: P
             f"late {rt['tick_start_late_mean_us']:.0f} us mean ({rt['tick_start_late_max_us']:.0f} max); sensor "
             f"packets lost {rt['packets_lost']}, late {rt['packets_late']}; {rt['ticks_held']} ticks held"
         )
-    print(f"log: {s['log']}")
+    print(f"log: {s['log_path']}")
     for p in plots:
         print(f"plot: {p}")
     if source is not None:

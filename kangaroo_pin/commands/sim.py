@@ -50,7 +50,7 @@ def _drop(args: argparse.Namespace) -> int:
     fig = {
         "height_m": args.height,
         "duration_s": args.duration,
-        "dt_ms": args.dt_ms,
+        "dt_s": args.dt_ms * 1e-3,
         "motors": args.motors,
         "max_spring_deflection_deg": deg(max_def),
         "final_hip_height_m": float(plant.q[1]),
@@ -62,7 +62,7 @@ def _drop(args: argparse.Namespace) -> int:
         "work_spring_damping_j": plant.work_damping_j,
         # what the drives and the damping do not explain: impacts, friction, stops (<= 0) and integration error
         "energy_unexplained_j": e1 - e0 - plant.work_drives_j - plant.work_damping_j,
-        "contact_steps": plant.steps - plant.smooth_steps,
+        "n_contact_steps": plant.steps - plant.smooth_steps,
         "wall_time_s": wall,
         "real_time_factor": args.duration / wall if wall > 0 else math.inf,
     }
@@ -83,7 +83,7 @@ def _stance(args: argparse.Namespace) -> int:
         "speed_m_per_s": args.speed,
         "alpha_deg": args.alpha,
         "beta_deg": args.beta,
-        "dt_ms": args.dt_ms,
+        "dt_s": args.dt_ms * 1e-3,
         "stance_time_s": res.stance_time_s,
         "liftoff_angle_deg": deg(res.liftoff_angle_rad),
         "liftoff_velocity_x_m_per_s": float(res.liftoff_v[0]),
@@ -91,7 +91,7 @@ def _stance(args: argparse.Namespace) -> int:
         "liftoff_pitch_deg": deg(float(res.liftoff_q[2])),
         "max_spring_deflection_deg": deg(res.max_spring_deflection_rad),
         "max_friction_ratio": res.max_friction_ratio,
-        "slip_steps": res.slip_steps,
+        "n_slip_steps": res.slip_steps,
     }
     _print(fig, args.json)
     return 0

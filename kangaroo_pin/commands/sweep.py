@@ -192,11 +192,31 @@ def _sweep(args: argparse.Namespace) -> int:
     }
     if args.json:
         fields = ("key", "params", "status", "result", "error", "cached", "stale", "log")
-        print_json({"summary": summary, "results": [{k: r.get(k) for k in fields} for r in records]})
+        print_json({"summary": json_summary(summary), "results": [{k: r.get(k) for k in fields} for r in records]})
     else:
         _print_records(spec, params_list, records, summary, args.rows)
     _report(summary)
     return _exit_status(summary)
+
+
+JSON_SUMMARY_KEYS: dict[str, str] = {
+    "store": "store_dir",
+    "items": "n_items",
+    "ok": "n_ok",
+    "failed": "n_failed",
+    "skipped_cached": "n_skipped_cached",
+    "ran_now": "n_ran_now",
+    "stale_rerun": "n_stale_rerun",
+    "stale_reused": "n_stale_reused",
+    "errors": "n_items_by_error",
+    "stale_reasons": "n_stale_by_reason",
+}
+"""The sweep summary's keys as ``sweep run --json`` names them (the CLI's JSON convention, docs/cli.md)."""
+
+
+def json_summary(summary: dict[str, Any]) -> dict[str, Any]:
+    """The sweep's summary for ``--json``: counts ``n_*``, the store ``store_dir`` (:data:`JSON_SUMMARY_KEYS`)."""
+    return {JSON_SUMMARY_KEYS.get(k, k): str(v) if k == "store" else v for k, v in summary.items()}
 
 
 def _print_records(
@@ -258,12 +278,12 @@ def _export(args: argparse.Namespace) -> int:
     written = []
     for fmt, out in asked:
         path = Path(out) if out else store / f"results.{fmt}"
-        written.append({"format": fmt, "file": str(path), "rows": export_store(store, path, fmt)})
+        written.append({"format": fmt, "file_path": str(path), "n_rows": export_store(store, path, fmt)})
     if args.json:
-        print_json({"store": str(store), "written": written})
+        print_json({"store_dir": str(store), "written": written})
     else:
         for w in written:
-            print(f"{w['file']}: {w['rows']} rows ({w['format']})")
+            print(f"{w['file_path']}: {w['n_rows']} rows ({w['format']})")
     return 0
 
 

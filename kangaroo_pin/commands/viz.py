@@ -74,9 +74,9 @@ def _replay(args: argparse.Namespace) -> int:
         end_s=args.end,
     )
     fig = {
-        "html": str(page.path),
+        "html_path": str(page.path),
         "size_bytes": page.path.stat().st_size,
-        "frames": page.n_frames,
+        "n_frames": page.n_frames,
         "fps": page.fps,
         "duration_s": page.duration_s,
         "start_time_s": page.start_time_s,
@@ -108,7 +108,7 @@ def _plot(args: argparse.Namespace) -> int:
     notes: list[str] = []
     paths = plot_run(log, out, notes=notes, dpi=args.dpi)
     if args.json:
-        print_json({"figures": [str(p) for p in paths], "notes": notes})
+        print_json({"figure_paths": [str(p) for p in paths], "notes": notes})
     else:
         for n in notes:
             print(f"note: {n}")

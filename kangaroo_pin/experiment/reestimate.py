@@ -34,22 +34,22 @@ class Reestimate:
     """The EKF's figures on a log.
 
     Attributes:
-        ticks: samples fed.
-        scored_ticks: ticks with a truth row to score against.
+        n_ticks: samples fed.
+        n_scored_ticks: ticks with a truth row to score against.
         estimate_rms_error_deg, estimate_max_error_deg: |estimate - true pitch| over the scored ticks [deg].
-        health_ticks: ticks per health reason (the EKF's own counts); refusals: refused readings per reason;
-        reinitialisations: how often the filter started over.
+        n_ticks_by_health: ticks per health reason (the EKF's own counts); n_refusals_by_reason: refused readings
+        per reason; n_reinitialisations: how often the filter started over.
         t_s, pitch_rad, pitch_std_rad: per tick, the estimate's time [s], pitch [rad] and its 1-sigma [rad].
         error_rad: per scored tick, estimate - truth [rad].
     """
 
-    ticks: int
-    scored_ticks: int
+    n_ticks: int
+    n_scored_ticks: int
     estimate_rms_error_deg: float
     estimate_max_error_deg: float
-    health_ticks: dict[str, int]
-    refusals: dict[str, int]
-    reinitialisations: int
+    n_ticks_by_health: dict[str, int]
+    n_refusals_by_reason: dict[str, int]
+    n_reinitialisations: int
     t_s: np.ndarray = field(repr=False)
     pitch_rad: np.ndarray = field(repr=False)
     pitch_std_rad: np.ndarray = field(repr=False)
@@ -58,13 +58,13 @@ class Reestimate:
     def figures(self) -> dict[str, object]:
         """The scalar figures as a JSON-ready dict."""
         return {
-            "ticks": self.ticks,
-            "scored_ticks": self.scored_ticks,
+            "n_ticks": self.n_ticks,
+            "n_scored_ticks": self.n_scored_ticks,
             "estimate_rms_error_deg": self.estimate_rms_error_deg,
             "estimate_max_error_deg": self.estimate_max_error_deg,
-            "health_ticks": self.health_ticks,
-            "refusals": self.refusals,
-            "reinitialisations": self.reinitialisations,
+            "n_ticks_by_health": self.n_ticks_by_health,
+            "n_refusals_by_reason": self.n_refusals_by_reason,
+            "n_reinitialisations": self.n_reinitialisations,
         }
 
 
@@ -113,13 +113,13 @@ def reestimate(run: RunLog, ekf_config: PitchEkfConfig | None = None, urdf: str 
     # the same operations as the run's summary (result_from_judge) on the same floats: the same figure to the bit
     rms = math.degrees(float(np.sqrt(np.mean(np.square(err))))) if err else math.nan
     return Reestimate(
-        ticks=n,
-        scored_ticks=scored,
+        n_ticks=n,
+        n_scored_ticks=scored,
         estimate_rms_error_deg=rms,
         estimate_max_error_deg=math.degrees(float(np.max(np.abs(err)))) if err else math.nan,
-        health_ticks=dict(ekf.health_counts),
-        refusals=dict(ekf.rejection_counts),
-        reinitialisations=len(ekf.reinit_times_s),
+        n_ticks_by_health=dict(ekf.health_counts),
+        n_refusals_by_reason=dict(ekf.rejection_counts),
+        n_reinitialisations=len(ekf.reinit_times_s),
         t_s=np.array([e.t_s for e in estimates]),
         pitch_rad=np.array([e.pitch_rad for e in estimates]),
         pitch_std_rad=np.array([e.pitch_std_rad for e in estimates]),
