@@ -1,14 +1,17 @@
 """The live view: paced to real time by default (one control period per drawing call), kept open at the end until
-Ctrl-C. Checked with a fake clock and a fake viewer (no meshcat server, no waiting on the wall clock)."""
+Ctrl-C, told the readout's time, pitches and strides by the runner. Checked with a fake clock and fake viewers (no
+meshcat server, no waiting on the wall clock); the page itself in tests/test_viz_live_browser.py."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from kangaroo_pin import interrupts
 from kangaroo_pin.commands import run as run_command
 from kangaroo_pin.viz import ViewerError
-from kangaroo_pin.viz.live import RealTimePacer
+from kangaroo_pin.viz.live import RealTimePacer, StrideCounter
+from kangaroo_pin.viz.readout import readout_text
 
 
 class _Clock:
@@ -67,3 +70,42 @@ def test_the_viewer_stays_open_until_ctrl_c(monkeypatch: pytest.MonkeyPatch, cap
     quick = _Viewer()
     run_command._hold(quick, keep=False)  # --no-keep
     assert quick.closed and len(naps) == 3
+
+
+def test_the_readout_text_and_the_stride_count() -> None:
+    assert (
+        readout_text(1.25, "stance", 3, 1.234, None)
+        == "t = 1.250 s   stance   strides 3\npitch 1.23 deg   estimated - deg"
+    )
+    assert readout_text(None, "", None, float("nan"), -0.5) == "t = - s   strides -\npitch - deg   estimated -0.50 deg"
+    counter = StrideCounter()  # touchdown to touchdown: the first touchdown starts the first stride
+    phases = [False, True, True, False, True, False, False, True]
+    assert [counter.update(p) for p in phases] == [0, 0, 0, 0, 1, 1, 1, 2] and counter.touchdowns == 3
+
+
+class _Recorder:
+    """A viewer that keeps what the runner tells it."""
+
+    def __init__(self) -> None:
+        self.calls: list[dict] = []
+
+    def show(self, q, contacts, **readout) -> bool:  # type: ignore[no-untyped-def]
+        self.calls.append(readout | {"n_contacts": len(contacts)})
+        return True
+
+
+def test_the_runner_tells_the_viewer_time_pitches_and_strides() -> None:
+    from kangaroo_pin.experiment import ExperimentConfig, run_experiment
+
+    viewer = _Recorder()
+    cfg = ExperimentConfig(strides=1)
+    result = run_experiment(cfg, progress=False, viewer=viewer)
+    calls = viewer.calls
+    assert set(calls[0]) == {"t_s", "pitch_rad", "pitch_est_rad", "strides", "n_contacts"}
+    t = np.array([c["t_s"] for c in calls])
+    np.testing.assert_allclose(np.diff(t), cfg.controller.control_period_s, atol=1e-9)  # every tick, in order
+    assert calls[-1]["strides"] == result.strides_completed == 1 and calls[0]["strides"] == 0
+    est = np.array([c["pitch_est_rad"] for c in calls], dtype=float)
+    true = np.array([c["pitch_rad"] for c in calls])
+    late = np.isfinite(est) & (t > 0.2)
+    assert late.sum() > 50 and np.sqrt(np.mean((est[late] - true[late]) ** 2)) < np.radians(2.0)

@@ -106,7 +106,8 @@ def run_experiment(
         out_dir: run directory for the log (None: no log).
         progress: a strides progress bar on stderr.
         overwrite: replace an existing log.
-        viewer: anything with ``show(q, contact_points_m)`` (e.g. a LiveViewer), called every tick.
+        viewer: anything with ``show(q, contact_points_m, *, t_s, pitch_rad, pitch_est_rad, strides)`` (e.g. a
+            LiveViewer: the readout's time [s], true and estimated pitch [rad], strides completed), called every tick.
         backend_factory: builds the backend (default SimBackend; see :mod:`kangaroo_pin.experiment.setup`).
         urdf: a robot description for the controller and the plant (default: the shipped one).
         database: a gait database, or its file (default: the shipped one).
@@ -197,7 +198,15 @@ def _loop(exp: Experiment, judge: Judge, logger: RunLogger | None, viewer: Any, 
             log_tick(logger, exp, judge, state, touchdown, liftoff, tick % every == 0)
             stop_stage = log_safe_stop_stage(logger, ctl, state.t_s, stop_stage)
         if viewer is not None:
-            viewer.show(state.q.copy(), backend.truth_detail().contact_points_m[state.contact_active])
+            contacts = backend.truth_detail().contact_points_m[state.contact_active]
+            viewer.show(
+                state.q.copy(),
+                contacts,
+                t_s=state.t_s,
+                pitch_rad=state.pitch_rad,
+                pitch_est_rad=rec.pitch_est_rad,
+                strides=judge.strides,
+            )
         end = run_end(exp, judge, state, tick)
         if end is not None:
             return end

@@ -1,8 +1,9 @@
-"""The replay page's readout: time, phase, pitch (true and estimated) and strides of the frame on screen.
+"""The viewers' readout: time, phase, pitch (true and estimated) and strides, in a box at the top left of the page.
 
-The page carries one value per frame (:func:`readout_frames`, a few bytes each) and a script (:func:`readout_script`)
-that shows the frame the animation is at, in a box at the top left, ten times a second while it plays and whenever
-it is seeked (``replay.html#t=0.42`` too).
+The replay page carries one value per frame (:func:`readout_frames`, a few bytes each) and a script
+(:func:`readout_script`) that shows the frame the animation is at, ten times a second while it plays and whenever it
+is seeked (``replay.html#t=0.42`` too). The live view's page gets its text from Python (:func:`readout_text`, the
+same layout) through the meshcat server (:data:`LIVE_READOUT_SCRIPT`, kangaroo_pin.viz.live).
 """
 
 from __future__ import annotations
@@ -15,7 +16,21 @@ import numpy as np
 
 from kangaroo_pin.runlog import RunLog
 
-__all__ = ["READOUT_FIELDS", "readout_frames", "readout_script"]
+__all__ = [
+    "READOUT_FIELDS",
+    "READOUT_BOX_ID",
+    "LIVE_READOUT_SCRIPT",
+    "readout_frames",
+    "readout_script",
+    "readout_text",
+]
+
+READOUT_BOX_ID: str = "kangaroo-readout"
+"""The element id of the readout box on both pages."""
+_BOX_CSS = (
+    "position:absolute;left:8px;top:8px;z-index:10;padding:4px 8px;background:rgba(255,255,255,0.85);"
+    "font:13px monospace;color:#222;white-space:pre;pointer-events:none"
+)
 
 READOUT_FIELDS: dict[str, tuple[str, ...]] = {
     "truth": ("pitch_rad", "in_stance"),
@@ -61,9 +76,8 @@ def readout_script(frames: dict[str, Any], fps: float) -> str:
 (function () {{
   var r = {data};
   var box = document.createElement("div");
-  box.id = "kangaroo-readout";
-  box.style.cssText = "position:absolute;left:8px;top:8px;z-index:10;padding:4px 8px;background:rgba(255,255,255,0.85);"
-    + "font:13px monospace;color:#222;white-space:pre;pointer-events:none";
+  box.id = "{READOUT_BOX_ID}";
+  box.style.cssText = "{_BOX_CSS}";
   document.body.appendChild(box);
   function fmt(x) {{ return x === null || x === undefined ? "-" : x.toFixed(2); }}
   function show() {{
@@ -82,3 +96,37 @@ def readout_script(frames: dict[str, Any], fps: float) -> str:
 }})();
 </script>
 """
+
+
+def _fmt(x_deg: float | None) -> str:
+    return "-" if x_deg is None or not math.isfinite(x_deg) else f"{x_deg:.2f}"
+
+
+def readout_text(
+    t_s: float | None, phase: str, strides: int | None, pitch_deg: float | None, pitch_est_deg: float | None
+) -> str:
+    """The readout's two lines, as the replay's script lays them out: ``t = 1.234 s   stance   strides 3`` and
+    ``pitch 1.23 deg   estimated 1.10 deg`` (``-`` for what is not known)."""
+    t = "-" if t_s is None or not math.isfinite(t_s) else f"{t_s:.3f}"
+    line = f"t = {t} s" + (f"   {phase}" if phase else "") + f"   strides {'-' if strides is None else strides}"
+    return line + f"\npitch {_fmt(pitch_deg)} deg   estimated {_fmt(pitch_est_deg)} deg"
+
+
+LIVE_READOUT_SCRIPT: str = f"""(function (v) {{
+  var box = document.getElementById("{READOUT_BOX_ID}");
+  if (!box) {{
+    box = document.createElement("div");
+    box.id = "{READOUT_BOX_ID}";
+    box.style.cssText = "{_BOX_CSS}";
+    document.body.appendChild(box);
+  }}
+  var node = v.scene_tree.find(["kangaroo_readout"]);
+  setInterval(function () {{
+    var text = node.object.kangaroo_text;
+    if (typeof text === "string" && box.textContent !== text) {{ box.textContent = text; }}
+  }}, 100);
+  return function () {{}};
+}})(this)"""
+"""The live page's readout: evaluated once by the page (meshcat's ``set_control`` command evaluates its callback),
+it shows the text that each drawing sets as the property ``kangaroo_text`` of the scene node ``/kangaroo_readout``,
+polled ten times a second."""
