@@ -23,3 +23,22 @@ def test_replay_cli(tmp_path: Path, capsys) -> None:
     assert meshcat_servers_of(os.getpid()) == []
     assert main(["replay", str(tmp_path / "nope")]) == 2
     assert "no such file or directory" in capsys.readouterr().err
+
+
+def test_max_frames_bounds_the_page(tmp_path: Path, capsys) -> None:
+    from kangaroo_pin.commands import viz as viz_command
+    from kangaroo_pin.viz import replay
+
+    assert viz_command.MAX_FRAMES == replay.MAX_FRAMES  # the CLI's bound is the page writer's
+    run = tmp_path / "hop"
+    write_synthetic_log(run / "log.h5", duration_s=2.0, rate_hz=200.0)
+    sizes = {}
+    for n in (6, 60):
+        argv = ["replay", str(run), "--html", str(tmp_path / f"{n}.html"), "--max-frames", str(n), "--json"]
+        assert main(argv) == 0
+        out = json.loads(capsys.readouterr().out)
+        assert out["n_frames"] <= n and abs(out["duration_s"] - 2.0) < 1e-9 and "replayed at" in out["note"]
+        sizes[n] = out["size_bytes"]
+    assert 0.5 * 54 * 6000 < sizes[60] - sizes[6] < 2 * 54 * 6000  # about 6 kB a frame
+    assert main(["replay", str(run), "--max-frames", "1"]) == 2
+    assert "--max-frames" in capsys.readouterr().err

@@ -19,6 +19,9 @@ from kangaroo_pin.commands._common import (
 from kangaroo_pin.errors import KangarooError
 from kangaroo_pin.runlog import LOG_FILE_NAME, RunLogError, read_run_log, resolve_log_path
 
+MAX_FRAMES: int = 6000
+"""The most frames ``kangaroo replay`` puts in a page (kangaroo_pin.viz.replay.MAX_FRAMES, not imported: it loads
+meshcat when the command runs, not to build the parser)."""
 MAX_FPS: float = 240.0
 """The highest replay frame rate the CLI takes [1/s] (a browser shows 60)."""
 MAX_DEMO_DURATION_S: float = 600.0
@@ -72,6 +75,7 @@ def _replay(args: argparse.Namespace) -> int:
         autoplay=not args.no_autoplay,
         start_s=args.start,
         end_s=args.end,
+        max_frames=args.max_frames,
     )
     fig = {
         "html_path": str(page.path),
@@ -140,6 +144,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--no-autoplay", action="store_true", help="do not start playing when the page opens")
     r.add_argument("--start", type=finite_float, default=None, metavar="T_S", help="replay from this time [s]")
     r.add_argument("--end", type=finite_float, default=None, metavar="T_S", help="replay up to this time [s]")
+    r.add_argument(
+        "--max-frames",
+        type=bounded(int, 2, MAX_FRAMES),
+        default=MAX_FRAMES,
+        help=f"the most frames the page holds, about 6 kB each (default {MAX_FRAMES}); a longer window plays at a "
+        "lower frame rate",
+    )
     r.add_argument(
         "--demo",
         action="store_true",
