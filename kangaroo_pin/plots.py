@@ -15,9 +15,9 @@ Figures (each skipped, with a note, when the log lacks what it needs):
 * ``com_path.png``: the centre-of-mass path in the sagittal x-z plane as in the paper's Fig. 10, stance
   portions drawn heavier, touchdowns and lift-offs marked. Uses ``truth/com_m`` or computes the COM from q.
 
-The detail figures of an experiment's log (``estimator.png``, ``actuators.png``, ``strides.png``: the estimator
-against the truth with its 2-sigma band, the drives and the QP, the per-stride trends) are drawn by
-:mod:`kangaroo_pin.plots_detail` when the log has their channels.
+The detail figures of an experiment's log (``estimator.png``, ``actuators.png``, ``strides.png``, ``biases.png``: the
+estimator against the truth with its 2-sigma band, the drives and the QP, the per-stride trends, the IMU biases) are
+drawn by :mod:`kangaroo_pin.plots_detail` when the log has their channels.
 
 Phase bands: stance intervals (first touchdown -> next lift-off from the ``events`` channel, else from
 ``truth/in_stance``) are shaded on the time plots; ``failure`` events are red dash-dotted lines. Degrees appear
@@ -59,6 +59,7 @@ PLOT_FIELDS: dict[str, tuple[str, ...]] = {
     "estimate": ("pitch_rad", *DETAIL_FIELDS["estimate"]),
     "command": ("tail_ref_rad", "hip_ref_rad", "hip_left_ref_rad", "hip_right_ref_rad", *DETAIL_FIELDS["command"]),
     "qp": DETAIL_FIELDS["qp"],
+    "sensors": DETAIL_FIELDS["sensors"],
     "events": ("kind", "detail"),
 }
 """What the figures draw from: the only channels and fields plot_run reads."""

@@ -12,6 +12,8 @@ needs (an experiment's log has them; a synthetic or hand-written log does not, a
   the share of ticks at it, the hip and tail torques, and the pitch QP's solve times (failed solves in red).
 * ``strides.png``: per stride, the stance and flight times, the pitch at touchdown, the apex height, the forward
   speed against the R-SLIP's, and the delay from each true touchdown to the controller's detection of it.
+* ``biases.png``: the EKF's gyro and accelerometer bias estimates with their 2-sigma bands against the biases the
+  logged readings carried (:mod:`kangaroo_pin.plots_bias`).
 """
 
 from __future__ import annotations
@@ -25,16 +27,25 @@ import pinocchio as pin
 
 from kangaroo_pin.model import KangarooModel
 from kangaroo_pin.plots_base import new_figure, save_png
+from kangaroo_pin.plots_bias import BIAS_FIELDS, plot_biases
 from kangaroo_pin.robot.drives import HIP_MOTOR, TAIL_MOTOR, MotorParams
 from kangaroo_pin.runlog import RunLog
 from kangaroo_pin.terrain_io import terrain_from_definition
 
 __all__ = ["DETAIL_FIGURES", "DETAIL_FIELDS", "plot_details", "imu_truth", "robust_limit", "drive_currents_a"]
 
-DETAIL_FIGURES: tuple[str, ...] = ("estimator.png", "actuators.png", "strides.png")
+DETAIL_FIGURES: tuple[str, ...] = ("estimator.png", "actuators.png", "strides.png", "biases.png")
 DETAIL_FIELDS: dict[str, tuple[str, ...]] = {
     "truth": ("q", "v", "pitch_rad"),
-    "estimate": ("pitch_rad", "pitch_std_rad", "height_m", "vertical_velocity_m_per_s", "health"),
+    "estimate": (
+        "pitch_rad",
+        "pitch_std_rad",
+        "height_m",
+        "vertical_velocity_m_per_s",
+        "health",
+        *BIAS_FIELDS["estimate"],
+    ),
+    "sensors": BIAS_FIELDS["sensors"],
     "command": ("volts", "hip_torque_nm", "tail_torque_nm"),
     "qp": ("solved", "solve_time_s"),
 }
@@ -228,4 +239,4 @@ def _strides(d: Detail) -> Path | None:
 
 def plot_details(d: Detail) -> list[Path | None]:
     """The detail figures of :data:`DETAIL_FIGURES`, in that order (None where the log lacks their channel)."""
-    return [_estimator(d), _actuators(d), _strides(d)]
+    return [_estimator(d), _actuators(d), _strides(d), plot_biases(d)]

@@ -69,3 +69,22 @@ def test_drive_currents_follow_the_drive_model() -> None:
     assert currents[0, 2] == pytest.approx(-10.0)  # -30 V clipped at the supply, then at the limit
     back_emf_v = HIP_MOTOR.torque_constant_nm_per_a * HIP_MOTOR.gear_ratio * 25.0  # 21.4 V at 25 rad/s: 4.3 A
     assert currents[1, 1] == pytest.approx((24.0 - back_emf_v) / HIP_MOTOR.terminal_resistance_ohm)
+
+
+def test_the_biases_in_the_readings_are_the_simulated_sensors_biases(tmp_path: Path) -> None:
+    from kangaroo_pin.experiment.runner import run
+    from kangaroo_pin.experiment.setup import build_experiment
+    from kangaroo_pin.plots_bias import reading_biases
+
+    exp = build_experiment(ExperimentConfig(strides=1, seed=6))
+    run(exp, tmp_path / "r", progress=False)
+    suite = exp.backend._suite  # the simulated sensors' true biases now (the end of the run)
+    log = read_run_log(tmp_path / "r")
+    found = reading_biases(load_robot(), log)
+    gyro, accel = suite.gyro_bias_rad_per_s[1], suite.accel_bias_m_per_s2[2]
+    assert abs(gyro) > 0.05 and abs(accel) > 0.05  # this seed's turn-on biases are large enough to tell
+    assert found["gyro_y"][1][-1] == pytest.approx(gyro, abs=0.01)  # [rad/s]
+    assert found["accel_z"][1][-1] == pytest.approx(accel, abs=0.01)  # [m/s^2]
+    est = log.channel("estimate")
+    assert est["gyro_bias_std_rad_per_s"][-1] < est["gyro_bias_std_rad_per_s"][0]  # the filter learnt the bias
+    assert log.unit("estimate", "accel_bias_z_std_m_per_s2") == "m/s^2"

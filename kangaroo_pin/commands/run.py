@@ -43,6 +43,7 @@ FIGURE_FILES: tuple[str, ...] = (
     "estimator.png",
     "actuators.png",
     "strides.png",
+    "biases.png",
     "replay.html",
 )
 """What earlier commands may have left beside a log that --overwrite replaces (the run's figures, its replay)."""

@@ -41,6 +41,12 @@ the log had with four. A flush ends with an fsync, milliseconds on a disk, so fl
 without flushes)."""
 
 
+def state_std(estimate: PitchEstimate, i: int) -> float:
+    """The 1-sigma of the estimate's state ``i`` (STATE_NAMES order) from its covariance; NaN without one."""
+    cov = estimate.covariance
+    return math.sqrt(float(cov[i, i])) if cov is not None else math.nan
+
+
 class RunLogger:
     """Writes one experiment's log (``path``, a ``.h5`` file); refuses an existing file unless ``overwrite``.
 
@@ -106,6 +112,10 @@ class RunLogger:
                 "vertical_velocity_m_per_s": e.vertical_velocity_m_per_s,
                 "pitch_std_rad": e.pitch_std_rad,
                 "health": e.health.code,
+                "gyro_bias_rad_per_s": e.gyro_bias_rad_per_s,
+                "gyro_bias_std_rad_per_s": state_std(e, 1),
+                "accel_bias_z_m_per_s2": e.accel_bias_z_m_per_s2,
+                "accel_bias_z_std_m_per_s2": state_std(e, 4),
             },
         )
         rec = record
