@@ -42,3 +42,13 @@ def test_max_frames_bounds_the_page(tmp_path: Path, capsys) -> None:
     assert 0.5 * 54 * 6000 < sizes[60] - sizes[6] < 2 * 54 * 6000  # about 6 kB a frame
     assert main(["replay", str(run), "--max-frames", "1"]) == 2
     assert "--max-frames" in capsys.readouterr().err
+
+
+def test_run_view_json_keeps_stdout_for_the_json(tmp_path: Path, capsys) -> None:
+    argv = ["run", "--strides", "1", "--out", str(tmp_path / "r"), "--no-plots", "--view", "--fast", "--no-keep"]
+    assert main([*argv, "--json"]) == 0
+    captured = capsys.readouterr()
+    out = json.loads(captured.out)  # the viewer's URL is not on stdout
+    assert out["schema"] == "kangaroo.run/2" and out["strides_completed"] == 1
+    assert "meshcat: http://127.0.0.1:" in captured.err
+    assert meshcat_servers_of(os.getpid()) == []  # --no-keep: closed when the run ended
