@@ -1,5 +1,6 @@
 """The replay page in headless Chromium: the ground's top edge follows the logged terrain's profile (and is level on
-flat ground), and the readout box shows at the top left."""
+flat ground), the readout box shows at the top left, and a window of the run (``start_s``/``end_s``) bounded to
+``max_frames`` reads out the log's time at each moment of the page."""
 
 from __future__ import annotations
 
@@ -91,3 +92,23 @@ def test_the_replay_shows_the_terrain_and_the_readout(tmp_path: Path) -> None:
     # the readout: dark text in a light box at the top left
     box = img_u[5:50, 5:300]
     assert np.count_nonzero(box.max(axis=2) < 0.35) > 150
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="headless Chromium not installed (Debian: apt-get install chromium)")
+def test_a_windowed_bounded_replay_reads_out_the_logged_time(tmp_path: Path) -> None:
+    import re
+
+    robot = load_robot()
+    path = tmp_path / "long.h5"
+    with RunLogWriter(path, {}) as log:
+        for i in range(101):  # 0 .. 2 s
+            log.append("truth", {"t_s": 0.02 * i, "q": robot.nominal_configuration(x=0.01 * i, z=0.3)})
+    # the window 0.5 .. 1.5 s at 50 fps would take 51 frames: bounded to 11, it plays at 10 fps
+    page = write_replay_html(path, tmp_path / "w.html", robot=robot, fps=50, start_s=0.5, end_s=1.5, max_frames=11)
+    assert page.n_frames == 11 and page.fps == pytest.approx(10.0) and page.start_time_s == 0.5
+    cmd = [str(CHROMIUM), "--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader"]
+    cmd += ["--no-first-run", f"--user-data-dir={tmp_path / 'profile'}", "--virtual-time-budget=3000", "--dump-dom"]
+    for t_page, t_log in ((0.0, "0.500"), (0.3, "0.800"), (1.0, "1.500")):
+        res = subprocess.run([*cmd, f"{page.path.resolve().as_uri()}#t={t_page}"], capture_output=True, text=True)
+        found = re.search(r'<div id="kangaroo-readout"[^>]*>t = ([0-9.]+) s', res.stdout)
+        assert found and found.group(1) == t_log, f"#t={t_page}: {found and found.group(0)} ({res.stderr[-500:]})"
