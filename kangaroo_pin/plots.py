@@ -13,7 +13,8 @@ Figures (each skipped, with a note, when the log lacks what it needs):
 * ``joints.png``: tail angle and leg angles (hips, spring deflections) from ``truth/q``, with the commanded
   references (``command/*_ref_rad``) dashed when logged, in degrees.
 * ``com_path.png``: the centre-of-mass path in the sagittal x-z plane as in the paper's Fig. 10, stance
-  portions drawn heavier, touchdowns and lift-offs marked. Uses ``truth/com_m`` or computes the COM from q.
+  portions drawn heavier, touchdowns and lift-offs marked, over the ground (the terrain the log records, else flat).
+  Uses ``truth/com_m`` or computes the COM from q.
 
 The detail figures of an experiment's log (``estimator.png``, ``actuators.png``, ``strides.png``, ``biases.png``: the
 estimator against the truth with its 2-sigma band, the drives and the QP, the per-stride trends, the IMU biases) are
@@ -28,7 +29,7 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -38,10 +39,12 @@ from kangaroo_pin.model import KangarooModel, load_robot
 from kangaroo_pin.plots_base import PlotError, new_figure, save_png
 from kangaroo_pin.plots_detail import DETAIL_FIELDS, DETAIL_FIGURES, Detail, plot_details, robust_limit
 from kangaroo_pin.runlog import RunLog, read_run_log
+from kangaroo_pin.terrain_io import terrain_from_definition
 
 __all__ = [
     "plot_run",
     "stance_intervals",
+    "ground_line",
     "FIGURES",
     "DETAIL_FIGURES",
     "PlotError",
@@ -92,6 +95,16 @@ def stance_intervals(run: Any) -> list[tuple[float, float]]:
     return []
 
 
+def ground_line(
+    provenance: dict[str, Any], x_lo_m: float, x_hi_m: float, n: int = 400
+) -> tuple[np.ndarray, np.ndarray]:
+    """The ground's surface height [m] at ``n`` points over x in [x_lo_m, x_hi_m] [m]: the terrain the log's
+    provenance defines (uneven ground, an incline), else flat at z = 0."""
+    x = np.linspace(x_lo_m, x_hi_m, n) if np.isfinite([x_lo_m, x_hi_m]).all() else np.zeros(2)
+    ground = terrain_from_definition(provenance.get("terrain"))
+    return x, (np.array([ground.height_m(float(xi)) for xi in x]) if ground is not None else np.zeros(len(x)))
+
+
 def _shade(ax: Any, intervals: list[tuple[float, float]], failures: list[float] | None = None) -> None:
     for i, (a, b) in enumerate(intervals):
         ax.axvspan(a, b, color=_STANCE_COLOUR, alpha=0.35, lw=0, label="stance" if i == 0 else None)
@@ -125,6 +138,7 @@ class _Run:
     rb: KangarooModel | None
     note: Callable[[str], None]
     dpi: int
+    provenance: dict[str, Any] = field(default_factory=dict)
 
 
 def plot_run(
@@ -169,7 +183,7 @@ def plot_run(
         )
     title = f"{run.path.parent.name}/{run.path.name}" if run.path.name == "log.h5" else run.path.name
 
-    r = _Run(out, title, stance, failures, truth, est, cmd, t_truth, q, rb, note, dpi)
+    r = _Run(out, title, stance, failures, truth, est, cmd, t_truth, q, rb, note, dpi, run.provenance)
     drawn = (_plot_pitch(r), _plot_joints(r), _plot_com_path(r), *plot_details(Detail(run, rb, out, title, dpi)))
     for name, path in zip(FIGURES + DETAIL_FIGURES, drawn):
         stale = out / name
@@ -295,7 +309,8 @@ def _plot_com_path(r: _Run) -> Path | None:
             ib = min(int(np.searchsorted(r.t_truth, b)), len(r.t_truth) - 1)
             ax.plot(com[ia, 0], com[ia, 2], "v", color="tab:blue", ms=6, label="touchdown" if i == 0 else None)
             ax.plot(com[ib, 0], com[ib, 2], "^", color="tab:red", ms=6, label="lift-off" if i == 0 else None)
-        ax.axhline(0.0, color="k", lw=0.8)
+        gx, gz = ground_line(r.provenance, float(np.nanmin(com[:, 0])), float(np.nanmax(com[:, 0])))
+        ax.plot(gx, gz, color="k", lw=0.8, label="ground" if np.ptp(gz) > 0 else None)
         # not to scale: over a run of metres the hop's 10 cm would be a flat line at equal aspect
         ax.set_xlabel("x [m] (forward)")
         ax.set_ylabel("z [m] (up)")

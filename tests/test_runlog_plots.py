@@ -88,3 +88,15 @@ def test_the_biases_in_the_readings_are_the_simulated_sensors_biases(tmp_path: P
     est = log.channel("estimate")
     assert est["gyro_bias_std_rad_per_s"][-1] < est["gyro_bias_std_rad_per_s"][0]  # the filter learnt the bias
     assert log.unit("estimate", "accel_bias_z_std_m_per_s2") == "m/s^2"
+
+
+def test_the_com_path_is_drawn_over_the_logged_ground(run_dir: Path) -> None:
+    from kangaroo_pin.plots import ground_line
+
+    run = read_run_log(run_dir, channels=False)
+    x, z = ground_line(run.provenance, 0.0, 2.0)
+    ground = terrain_from_definition(run.provenance["terrain"])
+    assert ground is not None and len(x) == 400 and x[0] == 0.0 and x[-1] == 2.0
+    np.testing.assert_allclose(z, [ground.height_m(float(xi)) for xi in x])
+    assert np.ptp(z) > 0.005  # the 1 cm terrain of this run, not a flat line
+    assert np.all(ground_line({}, 0.0, 2.0)[1] == 0.0)  # a log without a terrain: flat at z = 0
