@@ -109,3 +109,27 @@ def test_the_runner_tells_the_viewer_time_pitches_and_strides() -> None:
     true = np.array([c["pitch_rad"] for c in calls])
     late = np.isfinite(est) & (t > 0.2)
     assert late.sum() > 50 and np.sqrt(np.mean((est[late] - true[late]) ** 2)) < np.radians(2.0)
+
+
+@pytest.mark.parametrize(
+    ("flags", "paced"), [([], True), (["--fast"], False), (["--backend", "udp://127.0.0.1:9750"], False)]
+)
+def test_the_live_view_is_paced_only_when_nothing_else_keeps_real_time(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture, flags: list[str], paced: bool
+) -> None:
+    import kangaroo_pin.viz as viz
+    from kangaroo_pin.cli import build_parser
+
+    made: dict = {}
+
+    class _Live(_Viewer):
+        def __init__(self, robot, **kwargs) -> None:  # type: ignore[no-untyped-def]
+            super().__init__()
+            made.update(kwargs)
+
+    monkeypatch.setattr(viz, "LiveViewer", _Live)
+    args = build_parser().parse_args(["run", "--view", *flags])
+    cfg = run_command.experiment_config_from_args(args)
+    run_command._live_viewer(args, cfg)
+    assert made["real_time_step_s"] == (cfg.controller.control_period_s if paced else None)
+    assert made["terrain"] is not None and "meshcat: http://" in capsys.readouterr().out

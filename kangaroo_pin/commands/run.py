@@ -328,15 +328,16 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _live_viewer(args: argparse.Namespace, cfg: ExperimentConfig) -> Any:
-    """The live viewer of ``--view``: the run's ground, paced to real time unless ``--fast``; its URL printed (on
-    stderr under ``--json``: stdout carries only the JSON)."""
+    """The live viewer of ``--view``: the run's ground, paced to real time unless ``--fast`` or a board's real-time
+    loop already is (``--backend udp://``: a pacer would sleep inside it); its URL printed (on stderr under
+    ``--json``: stdout carries only the JSON)."""
     from kangaroo_pin.experiment.randomize import randomized_config  # see experiment_config_from_args
     from kangaroo_pin.experiment.setup import terrain
     from kangaroo_pin.model import load_robot
     from kangaroo_pin.viz import LiveViewer
 
     ground = terrain((randomized_config(cfg) if cfg.randomize else cfg).plant, cfg.seed)  # the run's ground
-    period = None if args.fast else cfg.controller.control_period_s  # one show() per control tick
+    period = None if args.fast or args.backend != "sim" else cfg.controller.control_period_s  # a show() per tick
     viewer = LiveViewer(load_robot(), open_browser=False, terrain=ground, real_time_step_s=period)
     print(f"meshcat: {viewer.url}", file=sys.stderr if args.json else sys.stdout)
     return viewer
