@@ -12,6 +12,8 @@ Topics (only those the log has data for):
 topic                       schema                      from
 ==========================  ==========================  ==========================================================
 ``/tf``                     foxglove.FrameTransform     truth: ``world`` -> ``base_link`` (x, z, pitch about +y)
+``/estimate/tf``            foxglove.FrameTransform     estimate: ``world`` -> ``base_link_estimated`` (the
+                                                        estimated pitch at the true position)
 ``/imu``                    sensor_msgs/Imu             sensors: gyro, specific force (no orientation: cov -1)
 ``/ir_front``, ``/ir_rear`` sensor_msgs/Range           sensors: the ADC code's distance (IR curve), and the code
 ``/joint_states``           sensor_msgs/JointState      sensors: the encoders (hip left, hip right, tail)
@@ -19,6 +21,7 @@ topic                       schema                      from
 ``/truth``                  kangaroo.Truth              truth: pitch, COM, energy, stance
 ``/estimate``               kangaroo.Estimate           estimate: the EKF's pitch, rate, height, ... and health
 ``/command``                kangaroo.Command            command: volts, references, torques, phase
+``/command/joint_states``   sensor_msgs/JointState      command: references (position), torques (effort)
 ``/qp``                     kangaroo.Qp                 qp: the pitch QP's result
 ``/events``                 foxglove.Log                events: kind and detail
 ==========================  ==========================  ==========================================================
@@ -142,17 +145,46 @@ def _flat(channel: dict[str, np.ndarray], k: int) -> dict[str, Any]:
 Messages = Iterator[tuple[float, dict[str, Any]]]
 
 
+def _transform(t: float, child: str, x_m: float, z_m: float, pitch_rad: float) -> dict[str, Any]:
+    """A foxglove.FrameTransform ``world`` -> ``child``: translation (x, 0, z) [m], a rotation about +y [rad]."""
+    half = 0.5 * pitch_rad
+    return {
+        "timestamp": _stamp(t),
+        "parent_frame_id": "world",
+        "child_frame_id": child,
+        "translation": {"x": _finite(x_m), "y": 0.0, "z": _finite(z_m)},
+        "rotation": {"x": 0.0, "y": _finite(math.sin(half)), "z": 0.0, "w": _finite(math.cos(half))},
+    }
+
+
 def _tf(truth: dict[str, np.ndarray]) -> Messages:
     for t, q in zip(truth["t_s"], truth["q"]):
-        half = 0.5 * float(q[2])  # pitch about +y
+        yield float(t), _transform(float(t), "base_link", float(q[0]), float(q[1]), float(q[2]))
+
+
+def _estimate_tf(est: dict[str, np.ndarray], truth: dict[str, np.ndarray]) -> Messages:
+    """The estimated attitude as ``world`` -> ``base_link_estimated``, placed at the true position of that time (the
+    EKF estimates no x): beside ``base_link`` in a 3D panel, the estimate's pitch error shows as a tilt."""
+    k_truth = np.clip(np.searchsorted(truth["t_s"], est["t_s"], side="right") - 1, 0, len(truth["t_s"]) - 1)
+    for t, pitch, k in zip(est["t_s"], est["pitch_rad"], k_truth):
+        q = truth["q"][k]
+        yield float(t), _transform(float(t), "base_link_estimated", float(q[0]), float(q[1]), float(pitch))
+
+
+def _command_joints(cmd: dict[str, np.ndarray]) -> Messages:
+    """The commands as a JointState of the actuated joints: the references as ``position`` [rad], the torques as
+    ``effort`` [N m] (the hips share their reference and their mean torque)."""
+    for k, t in enumerate(cmd["t_s"]):
+        hip, tail = float(cmd["hip_ref_rad"][k]), float(cmd["tail_ref_rad"][k])
+        hip_nm, tail_nm = float(cmd["hip_torque_nm"][k]), float(cmd["tail_torque_nm"][k])
         yield (
             float(t),
             {
-                "timestamp": _stamp(float(t)),
-                "parent_frame_id": "world",
-                "child_frame_id": "base_link",
-                "translation": {"x": float(q[0]), "y": 0.0, "z": float(q[1])},
-                "rotation": {"x": 0.0, "y": math.sin(half), "z": 0.0, "w": math.cos(half)},
+                "header": {"stamp": _stamp(float(t)), "frame_id": ""},
+                "name": list(ACTUATED_JOINTS),
+                "position": [_finite(hip), _finite(hip), _finite(tail)],
+                "velocity": [],
+                "effort": [_finite(hip_nm), _finite(hip_nm), _finite(tail_nm)],
             },
         )
 
@@ -260,6 +292,7 @@ def _events(ev: dict[str, np.ndarray]) -> Messages:
 
 TOPICS: tuple[str, ...] = (
     "/tf",
+    "/estimate/tf",
     "/imu",
     "/ir_front",
     "/ir_rear",
@@ -268,6 +301,7 @@ TOPICS: tuple[str, ...] = (
     "/truth",
     "/estimate",
     "/command",
+    "/command/joint_states",
     "/qp",
     "/events",
 )
@@ -288,8 +322,11 @@ def _topics(run: RunLog) -> list[tuple[str, str, Callable[[], Messages]]]:
     ch = run.channels
     out: list[tuple[str, str, Callable[[], Messages]]] = []
     truth, s = ch.get("truth"), ch.get("sensors")
+    est, cmd = ch.get("estimate"), ch.get("command")
     if truth is not None and "q" in truth:
         out.append(("/tf", "foxglove.FrameTransform", lambda: _tf(truth)))
+        if est is not None and "pitch_rad" in est and len(truth["t_s"]):
+            out.append(("/estimate/tf", "foxglove.FrameTransform", lambda: _estimate_tf(est, truth)))
     if s is not None:
         specs = _sensor_specs(run)
         out.append(("/imu", "sensor_msgs/Imu", lambda: _imu(s)))
@@ -304,6 +341,8 @@ def _topics(run: RunLog) -> list[tuple[str, str, Callable[[], Messages]]]:
     for name, schema in (("estimate", "kangaroo.Estimate"), ("command", "kangaroo.Command"), ("qp", "kangaroo.Qp")):
         if name in ch:
             out.append((f"/{name}", schema, lambda c=ch[name]: _rows(c)))  # type: ignore[misc]
+        if name == "command" and cmd is not None and {"hip_ref_rad", "tail_ref_rad", "hip_torque_nm"} <= set(cmd):
+            out.append(("/command/joint_states", "sensor_msgs/JointState", lambda: _command_joints(cmd)))
     if "events" in ch:
         out.append(("/events", "foxglove.Log", lambda: _events(ch["events"])))
     return out

@@ -81,6 +81,20 @@ def test_the_export_reads_back_one_topic_per_signal(
     assert topics["/joint_states"][0][1]["name"] == ["hip_left", "hip_right", "tail"]
     assert topics["/truth/joint_states"][0][1]["name"][0] == "hip_left"
     assert topics["/estimate"][k][1]["pitch_rad"] == run.channel("estimate")["pitch_rad"][k]
+    # the estimate and the commands in standard schemas too: the estimated attitude at the true position, the
+    # references and torques as a JointState of the actuated joints
+    est, cmd = run.channel("estimate"), run.channel("command")
+    assert schemas["/estimate/tf"] == "foxglove.FrameTransform"
+    assert schemas["/command/joint_states"] == "sensor_msgs/JointState"
+    assert counts["/estimate/tf"] == len(est["t_s"]) and counts["/command/joint_states"] == len(cmd["t_s"])
+    etf = topics["/estimate/tf"][k][1]
+    assert etf["child_frame_id"] == "base_link_estimated" and etf["translation"] == tf["translation"]
+    er = etf["rotation"]
+    assert 2 * math.atan2(er["y"], er["w"]) == pytest.approx(est["pitch_rad"][k], abs=1e-12)
+    cj = topics["/command/joint_states"][k][1]
+    assert cj["name"] == ["hip_left", "hip_right", "tail"]
+    assert cj["position"] == [cmd["hip_ref_rad"][k], cmd["hip_ref_rad"][k], cmd["tail_ref_rad"][k]]
+    assert cj["effort"] == [cmd["hip_torque_nm"][k], cmd["hip_torque_nm"][k], cmd["tail_torque_nm"][k]]
     assert any(m["level"] == 2 and m["message"].startswith("touchdown") for _, m in topics["/events"])
     # the run's config, summary and provenance as metadata
     assert json.loads(metadata["summary"]["json"])["strides_completed"] == run.summary["strides_completed"]  # type: ignore[index]
