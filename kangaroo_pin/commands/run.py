@@ -43,6 +43,7 @@ FIGURE_FILES: tuple[str, ...] = (
     "estimator.png",
     "actuators.png",
     "strides.png",
+    "biases.png",
     "replay.html",
 )
 """What earlier commands may have left beside a log that --overwrite replaces (the run's figures, its replay)."""
@@ -259,7 +260,7 @@ def check_condition(cfg: ExperimentConfig, db: GaitDatabase) -> None:
             )
 
 
-def _database(path: str | None) -> GaitDatabase:
+def _database(path: str | Path | None) -> GaitDatabase:
     from kangaroo_pin.control.database import load_database, load_default_database  # see experiment_config_from_args
 
     return load_database(path) if path else load_default_database()
@@ -292,7 +293,7 @@ def _run(args: argparse.Namespace) -> int:
         raise KangarooError(f"--replay runs the stack in-process on a log; not with --backend {args.backend}")
     urdf = source.urdf if source is not None and not args.urdf else args.urdf
     mode = cfg.controller.mode
-    db = _database(args.database)
+    db = _database(source.database if source is not None and not args.database else args.database)
     check_condition(cfg, db)
     if args.out:
         out = Path(args.out)
@@ -367,15 +368,16 @@ def _operator_link(args: argparse.Namespace) -> Any:
 
 
 def _live_viewer(args: argparse.Namespace, cfg: ExperimentConfig) -> Any:
-    """The live viewer of ``--view``: the run's ground, paced to real time unless ``--fast``; its URL printed (on
-    stderr under ``--json``: stdout carries only the JSON)."""
+    """The live viewer of ``--view``: the run's ground, paced to real time unless ``--fast`` or a board's real-time
+    loop already is (``--backend udp://``: a pacer would sleep inside it); its URL printed (on stderr under
+    ``--json``: stdout carries only the JSON)."""
     from kangaroo_pin.experiment.randomize import randomized_config  # see experiment_config_from_args
     from kangaroo_pin.experiment.setup import terrain
     from kangaroo_pin.model import load_robot
     from kangaroo_pin.viz import LiveViewer
 
     ground = terrain((randomized_config(cfg) if cfg.randomize else cfg).plant, cfg.seed)  # the run's ground
-    period = None if args.fast else cfg.controller.control_period_s  # one show() per control tick
+    period = None if args.fast or args.backend != "sim" else cfg.controller.control_period_s  # a show() per tick
     viewer = LiveViewer(load_robot(), open_browser=False, terrain=ground, real_time_step_s=period)
     print(f"meshcat: {viewer.url}", file=sys.stderr if args.json else sys.stdout)
     return viewer
@@ -406,8 +408,8 @@ def _report(args: argparse.Namespace, cfg: ExperimentConfig, result: Any, out: P
 
         plots = [str(p) for p in plot_run(out, out)]
     s = result.summary()
-    s["log"] = str(out / "log.h5")
-    s["plots"] = plots
+    s["log_path"] = str(out / "log.h5")
+    s["plot_paths"] = plots
     s["per_stride"] = [asdict(r) for r in result.rows]  # as the log's summary_json has them
     if source is not None:
         s.update(source.report(result.summary() | {"per_stride": s["per_stride"]}))
@@ -453,7 +455,7 @@ def _report(args: argparse.Namespace, cfg: ExperimentConfig, result: Any, out: P
             f"late {rt['tick_start_late_mean_us']:.0f} us mean ({rt['tick_start_late_max_us']:.0f} max); sensor "
             f"packets lost {rt['packets_lost']}, late {rt['packets_late']}; {rt['ticks_held']} ticks held"
         )
-    print(f"log: {s['log']}")
+    print(f"log: {s['log_path']}")
     for p in plots:
         print(f"plot: {p}")
     if source is not None:
