@@ -29,12 +29,14 @@ def _alive(pid: int) -> bool:
 def test_live_viewer_draws_throttles_and_shuts_down() -> None:
     robot = load_robot()
     q = robot.nominal_configuration(z=0.25)
-    with LiveViewer(robot, max_rate_hz=5.0) as viewer:
+    # one drawing per 1000 s: the second call is inside the throttle however slow the first drawing was (a
+    # loaded machine took over 0.2 s for it, which made a 5 Hz throttle's "within 1/5 s" a race)
+    with LiveViewer(robot, max_rate_hz=1e-3) as viewer:
         pid = viewer.server_pid
         assert _alive(pid) and meshcat_servers_of(os.getpid()) == [pid]
         assert viewer.url.startswith("http://127.0.0.1:")
         assert viewer.show(q, contacts=[[0.05, -0.1175, 0.0]]) is True
-        assert viewer.show(q) is False  # within 1/5 s of the last drawing
+        assert viewer.show(q) is False  # within 1000 s of the last drawing
         assert viewer.show(q, force=True) is True
         assert viewer.frames_drawn == 2
         with pytest.raises(ViewerError, match="shape"):
