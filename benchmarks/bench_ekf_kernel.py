@@ -5,6 +5,10 @@
 * ``numba_fma``: the same loop with every multiply-add as LLVM's fused ``llvm.fma`` intrinsic, the former kernel
   that reproduced OpenBLAS's rounding bit for bit (kept here only for this comparison).
 
+and the scalar Joseph-form measurement update two ways: filterpy's ``ExtendedKalmanFilter.update`` (the
+reference) and ``kernels.joseph_scalar_update`` (its arithmetic without the wrapper's per-call work, what the EKF
+runs; bit-identical).
+
 Each is timed per call alone and inside the EKF's prediction (``PitchEkf._predict`` with that product), the
 variants in turn over several rounds, best round each; the result gives microseconds and ratios to the fastest,
 and how closely each compiled variant agrees with numpy. Timings are wall-clock on a shared
@@ -24,6 +28,7 @@ from collections.abc import Callable
 import numba
 import numpy as np
 from _results import parse_cli, write_results
+from filterpy.kalman import ExtendedKalmanFilter
 from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
@@ -125,6 +130,24 @@ def _agreement(rng: np.random.Generator, n: int = 10000) -> dict:
     return {name: {"max_rel_diff_vs_numpy": worst[name], "bit_identical_fraction": same[name] / n} for name in worst}
 
 
+def _joseph_us(P: np.ndarray, x: np.ndarray) -> dict:
+    """Microseconds per scalar Joseph update: filterpy's wrapper (as the EKF called it) against the kernel."""
+    H = np.zeros((1, N_STATES))
+    H[0, 0], H[0, 2] = 0.1, 1.05
+    y, r, eye = 0.003, 1e-5, np.eye(N_STATES)
+    fp = ExtendedKalmanFilter(dim_x=N_STATES, dim_z=1)
+    z0, h0, R = np.zeros(1), np.zeros(1), np.array(((r,),))
+
+    def with_filterpy() -> object:
+        fp.x, fp.P = x, P
+        fp.update(z0, HJacobian=lambda _x: H, Hx=lambda _x: h0 - y, R=R)
+        return fp.P
+
+    return _best_interleaved_us(
+        {"filterpy": with_filterpy, "kernel": lambda: kernels.joseph_scalar_update(x, P, H, y, r, eye)}, n=5000
+    )
+
+
 def main() -> dict:
     rng = np.random.default_rng(0)
     F, P, Q = _random_case(rng)
@@ -138,12 +161,14 @@ def main() -> dict:
         predict_us = _best_interleaved_us({name: _predict_with(fn, ekf, x, P) for name, fn in VARIANTS.items()})
     finally:
         ekf_module.propagate_covariance = kernels.propagate_covariance
+    joseph_us = _joseph_us(P, x)
     fastest_product = min(product_us.values())
     fastest_predict = min(predict_us.values())
     return write_results(
         "ekf_kernel",
         {
-            "benchmark": "EKF covariance prediction F P F^T + Q (5 x 5): numpy vs plain numba vs FMA numba",
+            "benchmark": "EKF covariance prediction F P F^T + Q (5 x 5): numpy vs plain numba vs FMA numba; "
+            "scalar Joseph update: filterpy vs the kernel",
             "machine": {
                 "platform": platform.platform(),
                 "numpy": np.__version__,
@@ -156,6 +181,8 @@ def main() -> dict:
             "predict_ratio_to_fastest": {k: v / fastest_predict for k, v in predict_us.items()},
             "agreement_with_numpy": _agreement(rng),
             "kept": "numba_plain",
+            "joseph_update_us": joseph_us,
+            "joseph_update_ratio_filterpy_over_kernel": joseph_us["filterpy"] / joseph_us["kernel"],
         },
     )
 

@@ -20,8 +20,10 @@ Each IR reading describes the range ``latency_s`` before its timestamp: the filt
 states, inputs and applied updates, applies the reading at the state of that time and re-runs the prediction (and
 the updates applied since) up to now. That is exact for the linearised filter, not an approximation.
 
-Measurement updates go through filterpy's ``ExtendedKalmanFilter.update`` (Joseph form
-``P = (I - K H) P (I - K H)^T + K R K^T``), one scalar reading at a time, with the filter's own H and innovation.
+Measurement updates are filterpy's ``ExtendedKalmanFilter.update`` (Joseph form
+``P = (I - K H) P (I - K H)^T + K R K^T``), one scalar reading at a time, with the filter's own H and innovation,
+as :func:`kangaroo_pin.estimation.kernels.joseph_scalar_update`: the same arithmetic without the wrapper's per-call
+work, bit-identical to it.
 The prediction is this module's: filterpy's EKF predicts the state linearly (``x = F x``), while this model is
 nonlinear in pitch, and a delayed reading re-runs about ten predictions, so it is written for speed (see
 benchmarks/results/estimation.json for the cost of each).
@@ -35,7 +37,6 @@ from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
-from filterpy.kalman import ExtendedKalmanFilter
 
 from kangaroo_pin.errors import EstimationError
 from kangaroo_pin.estimation.clock import Clock, ClockDecision
@@ -55,7 +56,7 @@ from kangaroo_pin.estimation.imu_input import (
 )
 from kangaroo_pin.estimation.ir_pair import solve_pitch_height
 from kangaroo_pin.estimation.ir_supervisor import IrSupervisor
-from kangaroo_pin.estimation.kernels import propagate_covariance
+from kangaroo_pin.estimation.kernels import joseph_scalar_update, propagate_covariance
 from kangaroo_pin.robot.ir_sensor import (
     ADC_MAX_CODE,
     ir_distance_from_code,
@@ -226,10 +227,6 @@ class PitchEkf:
         self._ux = [float(v) for v in self.geometry.beam_x]
         self._uz = [float(v) for v in self.geometry.beam_z]
         self._eye = np.eye(N_STATES)
-        # filterpy does the measurement updates (Joseph form); innovation is passed as z - h = y
-        self._fp = ExtendedKalmanFilter(dim_x=N_STATES, dim_z=1)
-        self._z_dummy = np.zeros(1)
-        self._hx_dummy = np.zeros(1)
         self._F = np.eye(N_STATES)
         propagate_covariance(self._F, self._F, self._F, np.empty((N_STATES, N_STATES)))  # load the compiled
         # kernel now (the first call in a process takes milliseconds), not on the first tick
@@ -639,15 +636,10 @@ class PitchEkf:
         return r, H
 
     def _joseph(self, x: np.ndarray, P: np.ndarray, H: np.ndarray, y: float, r: float) -> tuple[np.ndarray, np.ndarray]:
-        """Scalar measurement update with innovation ``y`` and variance ``r`` through filterpy's
-        ExtendedKalmanFilter.update (Joseph form), then symmetrised."""
-        fp = self._fp
-        fp.x = x
-        fp.P = P
-        H2 = H.reshape(1, N_STATES)
-        fp.update(self._z_dummy, HJacobian=lambda _x: H2, Hx=lambda _x: self._hx_dummy - y, R=np.array(((r,),)))
-        Pn = fp.P
-        return fp.x, 0.5 * (Pn + Pn.T)
+        """Scalar measurement update with innovation ``y`` and variance ``r``, filterpy's
+        ExtendedKalmanFilter.update (Joseph form, :func:`joseph_scalar_update`), then symmetrised."""
+        xn, Pn = joseph_scalar_update(x, P, H.reshape(1, N_STATES), y, r, self._eye)
+        return xn, 0.5 * (Pn + Pn.T)
 
     def _apply(self, x: np.ndarray, P: np.ndarray, upd: tuple) -> tuple[np.ndarray, np.ndarray]:
         """Apply a stored update (re-linearised at x)."""
