@@ -16,6 +16,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from kangaroo_pin import compile_notice
+
+compile_notice.install()
+
 
 @njit(cache=True)
 def rolling_velocity(J: np.ndarray, v: np.ndarray, i_s0: int, i_s1: int) -> bool:

@@ -18,6 +18,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from kangaroo_pin import compile_notice
+
+compile_notice.install()
+
 
 @njit(cache=True)
 def propagate_covariance(F: np.ndarray, P: np.ndarray, Q: np.ndarray, out: np.ndarray) -> None:

@@ -24,6 +24,8 @@ from typing import Any
 import numba
 import numpy as np
 
+from kangaroo_pin import compile_notice
+
 POINT: int = 0
 """Candidate kind: a point fixed on its body (body corners, tail tip)."""
 ARC: int = 1
@@ -114,6 +116,8 @@ CLEARANCE_TAIL_ACCEL_BOUND = 16
 GROUND_STIFFNESS = 17
 GROUND_DAMPING = 18
 N_STEP_SCALARS = 19
+
+compile_notice.install()
 
 
 @numba.njit(cache=True)

@@ -19,6 +19,7 @@ from collections.abc import Sequence
 import numba
 import numpy as np
 
+from kangaroo_pin import compile_notice
 from kangaroo_pin.robot.drives import MotorParams
 
 DRIVE_COLUMNS: tuple[str, ...] = (
@@ -31,6 +32,8 @@ DRIVE_COLUMNS: tuple[str, ...] = (
     "enabled",
 )
 """The columns of a drive's row in the ``drives`` table (the last one 1.0 if the driver is enabled)."""
+
+compile_notice.install()
 
 
 def drive_table(

@@ -10,6 +10,10 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from kangaroo_pin import compile_notice
+
+compile_notice.install()
+
 
 @numba.njit(cache=True)
 def rk_stage(
