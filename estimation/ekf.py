@@ -56,7 +56,7 @@ from kangaroo_pin.estimation.imu_input import (
 )
 from kangaroo_pin.estimation.ir_pair import solve_pitch_height
 from kangaroo_pin.estimation.ir_supervisor import IrSupervisor
-from kangaroo_pin.estimation.kernels import joseph_scalar_update, propagate_covariance
+from kangaroo_pin.estimation.kernels import joseph_scalar_update, predict, propagate_covariance, state_usable
 from kangaroo_pin.robot.ir_sensor import (
     ADC_MAX_CODE,
     ir_distance_from_code,
@@ -229,7 +229,9 @@ class PitchEkf:
         self._eye = np.eye(N_STATES)
         self._F = np.eye(N_STATES)
         propagate_covariance(self._F, self._F, self._F, np.empty((N_STATES, N_STATES)))  # load the compiled
-        # kernel now (the first call in a process takes milliseconds), not on the first tick
+        # kernels now (the first call in a process takes milliseconds), not on the first tick
+        predict(self._F[0], self._F, self._F, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, np.empty(N_STATES), self._F.copy())
+        state_usable(self._F[0], self._F)
         self._x0 = np.array(
             [
                 cfg.initial_pitch_rad,
@@ -380,7 +382,7 @@ class PitchEkf:
             flags |= self._pending_flags
             self._pending_flags.clear()
         # one sum is finite only if every element is (an overflow to inf counts as a failure too)
-        if not (math.isfinite(float(self._x.sum()) + float(self._P.sum())) and min(self._P.diagonal().tolist()) > 0.0):
+        if not state_usable(self._x, self._P):
             return self._numerical_failure(sample, "state or covariance not finite / not positive")
         return self._finish(t, reading.omega, rej, flags, used)
 
@@ -595,6 +597,25 @@ class PitchEkf:
         gyro_extra: float,
         accel_extra: float,
     ) -> tuple[np.ndarray, np.ndarray]:
+        """(x, P) predicted over ``dt`` [s] with the inputs (:func:`kangaroo_pin.estimation.kernels.predict`,
+        bit-identical to :meth:`_predict_reference`)."""
+        xn = np.empty(N_STATES)
+        Pn = np.empty((N_STATES, N_STATES))
+        predict(x, P, self._process_noise(dt), dt, omega, fx, fz, gyro_extra, accel_extra, self._g, xn, Pn)
+        return xn, Pn
+
+    def _predict_reference(
+        self,
+        x: np.ndarray,
+        P: np.ndarray,
+        dt: float,
+        omega: float,
+        fx: float,
+        fz: float,
+        gyro_extra: float,
+        accel_extra: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The prediction in plain Python and numpy: the readable reference of :meth:`_predict`'s kernel."""
         th, bg, h, v, ba = x.tolist()
         s, c = math.sin(th), math.cos(th)
         fzc = fz - ba

@@ -6,6 +6,13 @@ the compiled loop does the same arithmetic in one call (benchmarks/bench_ekf_ker
 and a variant with fused multiply-adds; benchmarks/results/ekf_kernel.json). The result equals numpy's to rounding
 (a few ulp), not bit for bit: OpenBLAS fuses the multiply-adds, this loop rounds each product.
 
+:func:`predict` is the whole prediction of ``PitchEkf._predict_reference`` (state, Jacobian, covariance and the
+extra input noise) in one compiled call: the same IEEE operations in the same order (numba does not fuse or
+reorder them), bit-identical to it (``tests/test_ekf_kernel_predict.py``).
+
+:func:`state_usable` is the filter's per-tick check that the state and the covariance are finite and the variances
+positive, one call instead of three numpy reductions.
+
 :func:`joseph_scalar_update` is filterpy's ``ExtendedKalmanFilter.update`` (Joseph form) for one scalar reading,
 the same numpy operations on the same shapes in the same order, without the wrapper's per-call work (argument
 checks, a ``scipy.linalg.inv`` of the 1 x 1 innovation variance, copies of the prior and the posterior, a deep copy
@@ -14,6 +21,8 @@ of the reading): bit-identical to it (``tests/test_ekf_kernel_joseph.py``), abou
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from numba import njit
@@ -66,3 +75,71 @@ def joseph_scalar_update(
     R = np.array(((r,),))
     P_new = np.dot(I_KH, P).dot(I_KH.T) + np.dot(K, R).dot(K.T)
     return x_new, P_new
+
+
+@njit(cache=True)
+def predict(
+    x: np.ndarray,
+    P: np.ndarray,
+    Q: np.ndarray,
+    dt: float,
+    omega: float,
+    fx: float,
+    fz: float,
+    gyro_extra: float,
+    accel_extra: float,
+    g: float,
+    x_out: np.ndarray,
+    P_out: np.ndarray,
+) -> None:
+    """The EKF's prediction over ``dt`` [s] with gyro rate ``omega`` [rad/s], specific force (fx, fz) [m/s^2] and
+    the extra input variances (gyro [rad^2/s^2], accelerometer [m^2/s^4]; 0: none), gravity ``g`` [m/s^2].
+
+    x = (pitch, gyro bias, IMU height, vertical velocity, accel z bias); x_out, P_out (new arrays, not aliasing
+    the inputs) receive the predicted state and ``F P F^T + Q`` plus the extra noise.
+    """
+    th, bg, h, v, ba = x[0], x[1], x[2], x[3], x[4]
+    s, c = math.sin(th), math.cos(th)
+    fzc = fz - ba
+    a = -s * fx + c * fzc - g  # vertical acceleration of the IMU point [m/s^2]
+    half_dt2 = 0.5 * dt * dt
+    x_out[0] = th + (omega - bg) * dt
+    x_out[1] = bg
+    x_out[2] = h + v * dt + a * half_dt2
+    x_out[3] = v + a * dt
+    x_out[4] = ba
+    a_th = -c * fx - s * fzc
+    F = np.eye(5)
+    F[0, 1] = -dt
+    F[2, 0] = a_th * half_dt2
+    F[2, 3] = dt
+    F[2, 4] = -c * half_dt2
+    F[3, 0] = a_th * dt
+    F[3, 4] = -c * dt
+    propagate_covariance(F, P, Q, P_out)
+    if gyro_extra:
+        P_out[0, 0] += gyro_extra * dt * dt
+    if accel_extra:
+        P_out[2, 2] += accel_extra * half_dt2 * half_dt2
+        P_out[2, 3] += accel_extra * half_dt2 * dt
+        P_out[3, 2] += accel_extra * half_dt2 * dt
+        P_out[3, 3] += accel_extra * dt * dt
+
+
+@njit(cache=True)
+def state_usable(x: np.ndarray, P: np.ndarray) -> bool:
+    """True when the sum of every element of ``x`` and ``P`` is finite (so every element is, and no overflow to
+    inf happened on the way) and every diagonal element of ``P`` is positive."""
+    total = 0.0
+    for v in x:
+        total += v
+    n = P.shape[0]
+    for i in range(n):
+        for j in range(P.shape[1]):
+            total += P[i, j]
+    if not math.isfinite(total):
+        return False
+    for i in range(n):
+        if not P[i, i] > 0.0:
+            return False
+    return True
