@@ -29,7 +29,6 @@ from kangaroo_pin.sim.plant import PlantConfig
 from kangaroo_pin.sim.sensors import FaultConfig, SensorSuiteConfig
 from kangaroo_pin.sim.terrain import FlatGround, SumOfSinesGround, Terrain
 from kangaroo_pin.sim.truth import TruthBackend
-from kangaroo_pin.urdf_gen import write_urdf
 
 __all__ = [
     "Experiment",
@@ -72,6 +71,10 @@ def plant_robot(plant: PlantSetup) -> KangarooModel:
     offset = (plant.body_com_offset_x_m, plant.body_com_offset_z_m)
     if p == RobotParams() and offset == (0.0, 0.0):
         return load_robot()
+    # measured start-up cost: urdf_gen imports yourdfpy, trimesh and networkx (0.4 s of the runner's ~1.5 s import,
+    # `python -X importtime`), needed only for a perturbed robot
+    from kangaroo_pin.urdf_gen import write_urdf
+
     path = Path(tempfile.mkdtemp(prefix="kangaroo_plant_")) / "plant.urdf"
     return load_robot(urdf_path=write_urdf(path, p, offset), params=p)
 
