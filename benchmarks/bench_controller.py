@@ -1,14 +1,25 @@
-"""Benchmark the 500 Hz controller: microseconds per tick (EKF + playback + QP + servo) against the robot's 2 ms
-budget (target <= 200 us here), and the real-time factor of a whole closed-loop experiment (target >= 10x).
+"""Benchmark the 500 Hz controller and whole experiments against the speed targets, as ratios to a reference
+workload timed in the same run.
 
-Writes benchmarks/results/controller.json and prints it. The per-tick figures are measured on ticks of real
-closed-loop runs against the plant (each tick timed alone); the experiment figure includes the plant and, in a
-second measurement, the HDF5 run log.
+Targets (issue 18): controller tick <= 100 us mean and <= 300 us p99; a closed-loop experiment >= 15x real time
+without a log and >= 10x with the default log; a second process starts its first stride within 1 s.
+
+* tick: every tick of closed-loop runs against the plant timed alone, in wall time and in the thread's CPU time
+  (the machine's 2 cores are shared, so wall time includes waiting for a core: CPU time is the steadier figure);
+* reference workload: one Pinocchio ABA + one computeMinverse on the robot, timed before and after, same clocks;
+  the tick is reported as a multiple of it, and as the microseconds that multiple means on the reference machine
+  speed of the issue's baseline measurement (``REFERENCE_BASELINE_US``);
+* experiment: a 3 s closed-loop experiment without and with the HDF5 log (wall and process CPU time);
+* start-up: fresh processes (after one that fills numba's cache) import the runner and run to the first stride.
+
+Writes benchmarks/results/controller.json and prints it; the 1-minute load average is recorded before and after.
 """
 
 from __future__ import annotations
 
+import json
 import os
+import subprocess
 import sys
 import tempfile
 import time
@@ -21,23 +32,41 @@ from kangaroo_pin.estimation import PitchEkf
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _results import parse_cli, write_results  # noqa: E402
 
+TICK_TARGET_MEAN_US = 100.0
+TICK_TARGET_P99_US = 300.0
+RTF_TARGET_UNLOGGED = 15.0
+RTF_TARGET_LOGGED = 10.0
+FIRST_STRIDE_TARGET_S = 1.0
+#: the reference workload [us] in the run that measured the issue's baseline (247 us mean tick, 48.7x it)
+REFERENCE_BASELINE_US = 5.07
+
+
+def _stats(us: np.ndarray) -> dict:
+    return {
+        "mean": float(us.mean()),
+        "median": float(np.median(us)),
+        "p99": float(np.percentile(us, 99)),
+        "max": float(us.max()),
+    }
+
 
 def tick_timings(seconds: float = 3.0, seeds: int = 3) -> dict:
+    """Wall and CPU microseconds per controller tick on closed-loop runs, and the EKF's update alone."""
     from kangaroo_pin.control.controller import Controller, ControllerConfig
     from kangaroo_pin.sim.backend_sim import SimBackend, SimConfig
 
-    per_tick, qp_us, ekf_us = [], [], []
+    wall, cpu, qp_us, ekf_us = [], [], [], []
     for seed in range(seeds):
         backend = SimBackend(SimConfig(keep_truth_log=False))
         ctl = Controller(ControllerConfig(mode="closed-loop"))
-        ekf_update = ctl.ekf.update
-
         s = backend.reset(seed)
         for _ in range(int(seconds / backend.control_period_s)):
-            t0 = time.perf_counter()
+            c0, t0 = time.thread_time(), time.perf_counter()
             cmd = ctl.step(s)
-            per_tick.append(time.perf_counter() - t0)
-            if ctl.last.qp is not None and ctl.last.qp.solved:
+            t1, c1 = time.perf_counter(), time.thread_time()
+            wall.append(t1 - t0)
+            cpu.append(c1 - c0)
+            if ctl.last is not None and ctl.last.qp is not None and ctl.last.qp.solved:
                 qp_us.append(ctl.last.qp.solve_time_s * 1e6)
             try:
                 s = backend.step(cmd)
@@ -45,50 +74,53 @@ def tick_timings(seconds: float = 3.0, seeds: int = 3) -> dict:
                 break
             if abs(backend.truth.q[2]) > 0.8:
                 break
-        # the EKF alone on the same kind of data
-        t0 = time.perf_counter()
-        ekf = PitchEkf(ctl.config.ekf, ctl.robot)
+        ekf = PitchEkf(ctl.config.ekf, ctl.robot)  # the EKF alone on the same kind of data
         backend.reset(seed + 100)
         samples = [backend.step(cmd) for _ in range(200)]
         t0 = time.perf_counter()
         for smp in samples:
             ekf.update(smp)
         ekf_us.append((time.perf_counter() - t0) / len(samples) * 1e6)
-        del ekf_update
-    a = np.array(per_tick) * 1e6
+    w, c = np.array(wall) * 1e6, np.array(cpu) * 1e6
+    ws, cs = _stats(w), _stats(c)
     return {
-        "ticks_timed": int(a.size),
-        "tick_us_mean": float(a.mean()),
-        "tick_us_median": float(np.median(a)),
-        "tick_us_p99": float(np.percentile(a, 99)),
-        "tick_us_max": float(a.max()),
+        "ticks_timed": int(w.size),
+        "tick_us_mean": ws["mean"],
+        "tick_us_median": ws["median"],
+        "tick_us_p99": ws["p99"],
+        "tick_us_max": ws["max"],
+        "tick_cpu_us": cs,
         "osqp_solve_us_mean": float(np.mean(qp_us)) if qp_us else None,
         "ekf_update_us_mean": float(np.mean(ekf_us)),
         "budget_us": 2000.0,
-        "target_us": 200.0,
     }
 
 
 def experiment_rtf() -> dict:
+    """Real-time factor of a 3 s closed-loop experiment without and with the log (wall and process CPU time)."""
     from kangaroo_pin.experiment import ExperimentConfig, run_experiment
 
     out = {}
     for logged in (False, True):
         with tempfile.TemporaryDirectory() as d:
             cfg = ExperimentConfig(strides=30, seed=0, max_time_s=3.0)
+            c0 = time.process_time()
             r = run_experiment(cfg, Path(d) / "run" if logged else None, progress=False)
+            cpu = time.process_time() - c0
             out["logged" if logged else "unlogged"] = {
                 "sim_time_s": r.sim_time_s,
                 "wall_time_s": r.wall_time_s,
                 "real_time_factor": r.sim_time_s / r.wall_time_s,
+                "cpu_time_s": cpu,
+                "real_time_factor_cpu": r.sim_time_s / cpu,
             }
-    out["target_real_time_factor"] = 10.0
+    out["target_real_time_factor"] = {"unlogged": RTF_TARGET_UNLOGGED, "logged": RTF_TARGET_LOGGED}
     return out
 
 
-def reference_workload_us(n: int = 5000) -> float:
-    """A fixed Pinocchio workload timed in the same run (one ABA + one computeMinverse on the robot) [us]: the
-    machine's speed varies by tens of percent between runs here, so the tick is also reported as a ratio to it."""
+def reference_workload_us(n: int = 5000, clock=time.perf_counter) -> float:
+    """A fixed Pinocchio workload timed in the same run (one ABA + one computeMinverse on the robot) [us] on
+    ``clock`` (``time.perf_counter``: wall; ``time.thread_time``: CPU)."""
     import pinocchio as pin
 
     from kangaroo_pin import load_robot
@@ -100,27 +132,79 @@ def reference_workload_us(n: int = 5000) -> float:
     tau = np.zeros(m.nv)
     for _ in range(200):
         pin.aba(m, d, q, v, tau)
-    t0 = time.perf_counter()
+    t0 = clock()
     for _ in range(n):
         pin.aba(m, d, q, v, tau)
         pin.computeMinverse(m, d, q)
-    return (time.perf_counter() - t0) / n * 1e6
+    return (clock() - t0) / n * 1e6
+
+
+_FIRST_STRIDE = """
+import json, time
+t0 = time.perf_counter()
+from kangaroo_pin.experiment import ExperimentConfig, run_experiment
+t1 = time.perf_counter()
+r = run_experiment(ExperimentConfig(strides=1, seed=0, max_time_s=2.0), None, progress=False)
+t2 = time.perf_counter()
+print("FIRST-STRIDE " + json.dumps({"import_s": t1 - t0, "first_stride_s": t2 - t1, "sim_time_s": r.sim_time_s}))
+"""
+
+
+def first_stride(rounds: int = 3) -> dict:
+    """A fresh process's import time and time from the import to the end of its first stride [s], after one
+    process that fills numba's cache (the median over ``rounds``), and whether the first said it compiled."""
+
+    def one() -> tuple[dict, str]:
+        p = subprocess.run(
+            [sys.executable, "-c", _FIRST_STRIDE], capture_output=True, text=True, check=True, timeout=600
+        )
+        line = next(x for x in p.stdout.splitlines() if x.startswith("FIRST-STRIDE "))
+        return json.loads(line[len("FIRST-STRIDE ") :]), p.stderr
+
+    one()  # fills the cache if it is empty (this process compiles, and says so)
+    runs = [one()[0] for _ in range(rounds)]
+    return {
+        "rounds": rounds,
+        "import_s": float(np.median([r["import_s"] for r in runs])),
+        "first_stride_s": float(np.median([r["first_stride_s"] for r in runs])),
+        "first_stride_sim_time_s": runs[0]["sim_time_s"],
+        "target_first_stride_s": FIRST_STRIDE_TARGET_S,
+        "note": "first_stride_s: from the end of the import to the end of the first stride (building the controller "
+        "and the plant, loading the numba kernels from the cache, and simulating the stride)",
+    }
 
 
 def main() -> dict:
-    ref_before = reference_workload_us()
+    load_before = os.getloadavg()[0]
+    ref_w = [reference_workload_us()]
+    ref_c = [reference_workload_us(clock=time.thread_time)]
     tick = tick_timings()
-    ref_after = reference_workload_us()
-    ref = 0.5 * (ref_before + ref_after)
-    tick["reference_workload_us"] = ref
-    tick["tick_over_reference"] = tick["tick_us_mean"] / ref
+    ref_w.append(reference_workload_us())
+    ref_c.append(reference_workload_us(clock=time.thread_time))
+    rw, rc = float(np.mean(ref_w)), float(np.mean(ref_c))
+    cpu = tick["tick_cpu_us"]
+    tick |= {
+        "reference_workload_us": rw,
+        "reference_workload_cpu_us": rc,
+        "tick_over_reference": tick["tick_us_mean"] / rw,
+        "tick_p99_over_reference": tick["tick_us_p99"] / rw,
+        "tick_cpu_over_reference_cpu": cpu["mean"] / rc,
+        "tick_cpu_p99_over_reference_cpu": cpu["p99"] / rc,
+        "tick_us_mean_at_baseline_machine_speed": cpu["mean"] / rc * REFERENCE_BASELINE_US,
+        "tick_us_p99_at_baseline_machine_speed": cpu["p99"] / rc * REFERENCE_BASELINE_US,
+        "target_us": {"mean": TICK_TARGET_MEAN_US, "p99": TICK_TARGET_P99_US},
+    }
     result = {
-        "machine": {"cpus": os.cpu_count(), "load_avg_1min": os.getloadavg()[0]},
+        "machine": {"cpus": os.cpu_count(), "load_avg_1min_before": load_before},
         "controller_tick": tick,
         "closed_loop_experiment": experiment_rtf(),
-        "note": "absolute times vary by tens of percent between runs on this machine; tick_over_reference "
-        "(the tick against one ABA + one computeMinverse timed in the same run) is the stable figure",
+        "start_up": first_stride(),
+        "note": "the machine's 2 cores are shared: absolute wall times vary by a factor of 2-3 between runs. The "
+        "steady figures are the ratios to the reference workload (one ABA + one computeMinverse) timed in the same "
+        "run on the same clock, CPU time first; *_at_baseline_machine_speed scales the CPU ratio by the reference's "
+        f"{REFERENCE_BASELINE_US} us of the baseline run (247 us mean tick, 48.7x the reference)",
     }
+    result["machine"]["load_avg_1min_after"] = os.getloadavg()[0]
     return write_results("controller", result)
 
 
