@@ -5,9 +5,11 @@
 The machine's speed drifts by tens of percent between runs, so an absolute figure from another day says little.
 This script checks ``COMMIT`` out into a temporary git worktree with its own virtual environment (the installed
 dependencies shared, the package itself installed from the worktree), then alternates the two trees round by round
-(base, this tree, base, this tree, ...), each round a fresh process running that tree's own
-``benchmarks/bench_controller.py`` functions (``tick_timings``, ``experiment_rtf``, ``reference_workload_us``).
-It reports each tree's median over the rounds and the ratio this tree / base.
+(base, this tree, base, this tree, ...), each round a fresh process running THIS tree's
+``benchmarks/bench_controller.py`` functions (``tick_timings``, ``experiment_rtf``, ``reference_workload_us``: the
+same measurement for both, through the public API both trees have) on that tree's package. The tick is timed in
+wall and thread CPU time, each against the reference workload on the same clock (the 2 shared cores make wall time
+swing; CPU time is steadier). It reports each tree's median over the rounds and the ratio this tree / base.
 
 Writes benchmarks/results/ab_speed.json and prints it.
 """
@@ -16,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -31,18 +34,39 @@ from _results import write_results  # noqa: E402
 ROOT = Path(__file__).resolve().parent.parent
 
 _PROBE = """
-import json, sys
+import json, sys, time
 sys.path.insert(0, {bench!r})
+import kangaroo_pin
 import bench_controller as b
-ref = b.reference_workload_us()
+assert kangaroo_pin.__file__.startswith({tree!r}), kangaroo_pin.__file__
+ref, ref_cpu = b.reference_workload_us(), b.reference_workload_us(clock=time.thread_time)
 tick = b.tick_timings(seconds={seconds!r}, seeds=2)
+ref = 0.5 * (ref + b.reference_workload_us())
+ref_cpu = 0.5 * (ref_cpu + b.reference_workload_us(clock=time.thread_time))
 rtf = b.experiment_rtf()
-print("AB-RESULT " + json.dumps({{"reference_workload_us": ref, "tick_us_mean": tick["tick_us_mean"],
-    "tick_us_median": tick["tick_us_median"], "tick_us_p99": tick["tick_us_p99"],
-    "rtf_unlogged": rtf["unlogged"]["real_time_factor"], "rtf_logged": rtf["logged"]["real_time_factor"]}}))
+c = tick["tick_cpu_us"]
+print("AB-RESULT " + json.dumps({{"reference_workload_us": ref, "reference_workload_cpu_us": ref_cpu,
+    "tick_us_mean": tick["tick_us_mean"], "tick_us_median": tick["tick_us_median"], "tick_us_p99": tick["tick_us_p99"],
+    "tick_cpu_us_mean": c["mean"], "tick_cpu_us_p99": c["p99"],
+    "rtf_unlogged": rtf["unlogged"]["real_time_factor"], "rtf_logged": rtf["logged"]["real_time_factor"],
+    "rtf_cpu_unlogged": rtf["unlogged"]["real_time_factor_cpu"],
+    "rtf_cpu_logged": rtf["logged"]["real_time_factor_cpu"]}}))
 """
 
-FIGURES = ("tick_us_mean", "tick_us_median", "tick_us_p99", "tick_over_reference", "rtf_unlogged", "rtf_logged")
+FIGURES = (
+    "tick_us_mean",
+    "tick_us_median",
+    "tick_us_p99",
+    "tick_over_reference",
+    "tick_cpu_us_mean",
+    "tick_cpu_us_p99",
+    "tick_cpu_over_reference_cpu",
+    "tick_cpu_p99_over_reference_cpu",
+    "rtf_unlogged",
+    "rtf_logged",
+    "rtf_cpu_unlogged",
+    "rtf_cpu_logged",
+)
 
 
 def _python_for(commit: str, workdir: Path) -> tuple[Path, Path]:
@@ -59,13 +83,15 @@ def _python_for(commit: str, workdir: Path) -> tuple[Path, Path]:
 
 
 def _measure(python: Path, tree: Path, seconds: float) -> dict[str, float]:
-    code = _PROBE.format(bench=str(tree / "benchmarks"), seconds=seconds)
+    code = _PROBE.format(bench=str(ROOT / "benchmarks"), tree=str(tree.resolve()), seconds=seconds)
     out = subprocess.run(
         [str(python), "-c", code], check=True, capture_output=True, text=True, cwd=tempfile.gettempdir()
     )
     line = next(x for x in out.stdout.splitlines() if x.startswith("AB-RESULT "))
     r = json.loads(line[len("AB-RESULT ") :])
     r["tick_over_reference"] = r["tick_us_mean"] / r["reference_workload_us"]
+    r["tick_cpu_over_reference_cpu"] = r["tick_cpu_us_mean"] / r["reference_workload_cpu_us"]
+    r["tick_cpu_p99_over_reference_cpu"] = r["tick_cpu_us_p99"] / r["reference_workload_cpu_us"]
     return r
 
 
@@ -83,6 +109,7 @@ def main(argv: list[str] | None = None) -> dict:
     head_rev = subprocess.run(
         ["git", "-C", str(ROOT), "rev-parse", "HEAD"], check=True, capture_output=True, text=True
     ).stdout.strip()
+    load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="kangaroo_ab_") as d:
         base_python, base_tree = _python_for(base_rev, Path(d))
         try:
@@ -100,12 +127,14 @@ def main(argv: list[str] | None = None) -> dict:
         "base_commit": base_rev,
         "this_commit": head_rev,
         "rounds": args.rounds,
+        "load_avg_1min_before": load_before,
         "median": med,
         "ratio_this_over_base": {f: med["this"][f] / med["base"][f] for f in FIGURES},
         "runs": runs,
-        "note": "tick figures [us] per controller tick on closed-loop runs against the plant; rtf = simulated "
-        "over wall time of a 3 s closed-loop experiment without and with the HDF5 log; ratios < 1 for "
-        "tick times and > 1 for rtf mean this tree is faster",
+        "load_avg_1min_after": os.getloadavg()[0],
+        "note": "tick figures [us] per controller tick on closed-loop runs against the plant (wall, and thread CPU "
+        "time: cpu); rtf = simulated over wall (or process CPU) time of a 3 s closed-loop experiment without and "
+        "with the HDF5 log; ratios < 1 for tick times and > 1 for rtf mean this tree is faster",
     }
     return write_results("ab_speed", result)
 
