@@ -9,7 +9,8 @@ and the scalar Joseph-form measurement update two ways: filterpy's ``ExtendedKal
 reference) and ``kernels.joseph_scalar_update`` (its arithmetic without the wrapper's per-call work, what the EKF
 runs; bit-identical).
 
-Each is timed per call alone and inside the EKF's prediction (``PitchEkf._predict`` with that product), the
+Each is timed per call alone and inside the EKF's prediction in Python (``PitchEkf._predict_reference`` with that
+product), beside the whole prediction compiled (``compiled_predict``: ``kernels.predict``, what the EKF runs), the
 variants in turn over several rounds, best round each; the result gives microseconds and ratios to the fastest,
 and how closely each compiled variant agrees with numpy. Timings are wall-clock on a shared
 machine (the load average is recorded). Writes benchmarks/results/ekf_kernel.json and prints it.
@@ -100,11 +101,12 @@ def _best_interleaved_us(calls: dict[str, Callable[[], object]], n: int = 20000,
 
 
 def _predict_with(fn: Callable, ekf: PitchEkf, x: np.ndarray, P: np.ndarray) -> Callable[[], object]:
-    """One EKF prediction (a 2 ms tick) with ``fn`` as the covariance product."""
+    """One EKF prediction (a 2 ms tick) in Python (``PitchEkf._predict_reference``) with ``fn`` as the covariance
+    product."""
 
     def call() -> object:
         ekf_module.propagate_covariance = fn  # the EKF module's name for the product
-        return ekf._predict(x, P, 0.002, 0.3, 0.5, 9.7, 0.0, 0.0)
+        return ekf._predict_reference(x, P, 0.002, 0.3, 0.5, 9.7, 0.0, 0.0)
 
     return call
 
@@ -158,7 +160,9 @@ def main() -> dict:
         fn(F, P, Q, out)  # compile / warm up
     product_us = _best_interleaved_us({name: (lambda fn=fn: fn(F, P, Q, out)) for name, fn in VARIANTS.items()})
     try:
-        predict_us = _best_interleaved_us({name: _predict_with(fn, ekf, x, P) for name, fn in VARIANTS.items()})
+        calls = {name: _predict_with(fn, ekf, x, P) for name, fn in VARIANTS.items()}
+        calls["compiled_predict"] = lambda: ekf._predict(x, P, 0.002, 0.3, 0.5, 9.7, 0.0, 0.0)  # what the EKF runs
+        predict_us = _best_interleaved_us(calls)
     finally:
         ekf_module.propagate_covariance = kernels.propagate_covariance
     joseph_us = _joseph_us(P, x)
@@ -180,7 +184,7 @@ def main() -> dict:
             "predict_us": predict_us,
             "predict_ratio_to_fastest": {k: v / fastest_predict for k, v in predict_us.items()},
             "agreement_with_numpy": _agreement(rng),
-            "kept": "numba_plain",
+            "kept": "numba_plain, inside the compiled prediction (compiled_predict)",
             "joseph_update_us": joseph_us,
             "joseph_update_ratio_filterpy_over_kernel": joseph_us["filterpy"] / joseph_us["kernel"],
         },
