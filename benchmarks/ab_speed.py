@@ -9,7 +9,11 @@ dependencies shared, the package itself installed from the worktree), then alter
 ``benchmarks/bench_controller.py`` functions (``tick_timings``, ``experiment_rtf``, ``reference_workload_us``: the
 same measurement for both, through the public API both trees have) on that tree's package. The tick is timed in
 wall and thread CPU time, each against the reference workload on the same clock (the 2 shared cores make wall time
-swing; CPU time is steadier). It reports each tree's median over the rounds and the ratio this tree / base.
+swing; CPU time is steadier). It reports each tree's median over the rounds and the ratio this tree / base, and
+the paired figure (``paired_ticks``): every tick of two closed-loop runs timed in thread CPU time, replayed five
+times per round, the minimum per tick over all replays and rounds of a tree, compared tick by tick; valid when
+both trees ran the same ticks (their command checksums agree, as for a bit-identical change). Contention only adds
+time, so this is the steadiest comparison on a shared machine.
 
 Writes benchmarks/results/ab_speed.json and prints it.
 """
@@ -44,13 +48,15 @@ tick = b.tick_timings(seconds={seconds!r}, seeds=2)
 ref = 0.5 * (ref + b.reference_workload_us())
 ref_cpu = 0.5 * (ref_cpu + b.reference_workload_us(clock=time.thread_time))
 rtf = b.experiment_rtf()
+paired, checksum = b.paired_tick_cpu_us()
 c = tick["tick_cpu_us"]
 print("AB-RESULT " + json.dumps({{"reference_workload_us": ref, "reference_workload_cpu_us": ref_cpu,
     "tick_us_mean": tick["tick_us_mean"], "tick_us_median": tick["tick_us_median"], "tick_us_p99": tick["tick_us_p99"],
     "tick_cpu_us_mean": c["mean"], "tick_cpu_us_p99": c["p99"],
     "rtf_unlogged": rtf["unlogged"]["real_time_factor"], "rtf_logged": rtf["logged"]["real_time_factor"],
     "rtf_cpu_unlogged": rtf["unlogged"]["real_time_factor_cpu"],
-    "rtf_cpu_logged": rtf["logged"]["real_time_factor_cpu"]}}))
+    "rtf_cpu_logged": rtf["logged"]["real_time_factor_cpu"], "paired_tick_cpu_us": paired,
+    "command_checksum_v": checksum}}))
 """
 
 FIGURES = (
@@ -95,6 +101,21 @@ def _measure(python: Path, tree: Path, seconds: float) -> dict[str, float]:
     return r
 
 
+def _paired(base: np.ndarray, this: np.ndarray, checksums: list[float]) -> dict:
+    """The per-tick minimum CPU times of both trees over all rounds (the same ticks when the checksums agree):
+    mean, median and p99 [us] and their ratios this / base."""
+    figs = {
+        "mean": lambda a: float(a.mean()),
+        "median": lambda a: float(np.median(a)),
+        "p99": lambda a: float(np.percentile(a, 99)),
+    }
+    out: dict = {"ticks": int(base.size), "same_ticks": len(checksums) == 1, "command_checksums_v": checksums}
+    for name, f in figs.items():
+        out[f"base_us_{name}"], out[f"this_us_{name}"] = f(base), f(this)
+        out[f"ratio_{name}"] = f(this) / f(base)
+    return out
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--base", required=True, help="the commit to compare against (any git revision)")
@@ -122,6 +143,8 @@ def main(argv: list[str] | None = None) -> dict:
                     bar.update(1)
         finally:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base_tree)], check=False)
+    paired = {k: np.min([r.pop("paired_tick_cpu_us") for r in v], axis=0) for k, v in runs.items()}
+    checksums = sorted({r["command_checksum_v"] for v in runs.values() for r in v})
     med = {k: {f: float(np.median([r[f] for r in v])) for f in FIGURES} for k, v in runs.items()}
     result = {
         "base_commit": base_rev,
@@ -130,6 +153,7 @@ def main(argv: list[str] | None = None) -> dict:
         "load_avg_1min_before": load_before,
         "median": med,
         "ratio_this_over_base": {f: med["this"][f] / med["base"][f] for f in FIGURES},
+        "paired_ticks": _paired(paired["base"], paired["this"], checksums),
         "runs": runs,
         "load_avg_1min_after": os.getloadavg()[0],
         "note": "tick figures [us] per controller tick on closed-loop runs against the plant (wall, and thread CPU "

@@ -96,6 +96,33 @@ def tick_timings(seconds: float = 3.0, seeds: int = 3) -> dict:
     }
 
 
+def paired_tick_cpu_us(seeds: tuple[int, ...] = (0, 1), repeats: int = 5, ticks: int = 1500) -> tuple[list, float]:
+    """Thread CPU microseconds of each tick of closed-loop runs (``ticks`` per seed), the minimum over ``repeats``
+    identical replays: contention only ever adds time, so the per-tick minimum is the steadiest figure this shared
+    machine gives. Also a checksum of the commands (sum of every voltage [V]): two trees whose checksums agree ran
+    the same ticks, so their per-tick figures pair up."""
+    from kangaroo_pin.control.controller import Controller, ControllerConfig
+    from kangaroo_pin.sim.backend_sim import SimBackend, SimConfig
+
+    best: list[float] = []
+    checksum = 0.0
+    for seed in seeds:
+        cur = np.full(ticks, np.inf)
+        for r in range(repeats):
+            backend = SimBackend(SimConfig(keep_truth_log=False))
+            ctl = Controller(ControllerConfig(mode="closed-loop"))
+            s = backend.reset(seed)
+            for i in range(ticks):
+                c0 = time.thread_time_ns()
+                cmd = ctl.step(s)
+                cur[i] = min(cur[i], (time.thread_time_ns() - c0) / 1e3)
+                if r == 0:
+                    checksum += cmd.hip_left_v + cmd.hip_right_v + cmd.tail_v
+                s = backend.step(cmd)
+        best.extend(cur.tolist())
+    return best, checksum
+
+
 def experiment_rtf() -> dict:
     """Real-time factor of a 3 s closed-loop experiment without and with the log (wall and process CPU time)."""
     from kangaroo_pin.experiment import ExperimentConfig, run_experiment
