@@ -5,9 +5,15 @@
 The machine's speed drifts by tens of percent between runs, so an absolute figure from another day says little.
 This script checks ``COMMIT`` out into a temporary git worktree with its own virtual environment (the installed
 dependencies shared, the package itself installed from the worktree), then alternates the two trees round by round
-(base, this tree, base, this tree, ...), each round a fresh process running that tree's own
-``benchmarks/bench_controller.py`` functions (``tick_timings``, ``experiment_rtf``, ``reference_workload_us``).
-It reports each tree's median over the rounds and the ratio this tree / base.
+(base, this tree, base, this tree, ...), each round a fresh process running THIS tree's
+``benchmarks/bench_controller.py`` functions (``tick_timings``, ``experiment_rtf``, ``reference_workload_us``: the
+same measurement for both, through the public API both trees have) on that tree's package. The tick is timed in
+wall and thread CPU time, each against the reference workload on the same clock (the 2 shared cores make wall time
+swing; CPU time is steadier). It reports each tree's median over the rounds and the ratio this tree / base, and
+the paired figure (``paired_ticks``): every tick of two closed-loop runs timed in thread CPU time, replayed five
+times per round, the minimum per tick over all replays and rounds of a tree, compared tick by tick; valid when
+both trees ran the same ticks (their command checksums agree, as for a bit-identical change). Contention only adds
+time, so this is the steadiest comparison on a shared machine.
 
 Writes benchmarks/results/ab_speed.json and prints it.
 """
@@ -16,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -31,18 +38,41 @@ from _results import write_results  # noqa: E402
 ROOT = Path(__file__).resolve().parent.parent
 
 _PROBE = """
-import json, sys
+import json, sys, time
 sys.path.insert(0, {bench!r})
+import kangaroo_pin
 import bench_controller as b
-ref = b.reference_workload_us()
+assert kangaroo_pin.__file__.startswith({tree!r}), kangaroo_pin.__file__
+ref, ref_cpu = b.reference_workload_us(), b.reference_workload_us(clock=time.thread_time)
 tick = b.tick_timings(seconds={seconds!r}, seeds=2)
+ref = 0.5 * (ref + b.reference_workload_us())
+ref_cpu = 0.5 * (ref_cpu + b.reference_workload_us(clock=time.thread_time))
 rtf = b.experiment_rtf()
-print("AB-RESULT " + json.dumps({{"reference_workload_us": ref, "tick_us_mean": tick["tick_us_mean"],
-    "tick_us_median": tick["tick_us_median"], "tick_us_p99": tick["tick_us_p99"],
-    "rtf_unlogged": rtf["unlogged"]["real_time_factor"], "rtf_logged": rtf["logged"]["real_time_factor"]}}))
+paired, checksum = b.paired_tick_cpu_us()
+c = tick["tick_cpu_us"]
+print("AB-RESULT " + json.dumps({{"reference_workload_us": ref, "reference_workload_cpu_us": ref_cpu,
+    "tick_us_mean": tick["tick_us_mean"], "tick_us_median": tick["tick_us_median"], "tick_us_p99": tick["tick_us_p99"],
+    "tick_cpu_us_mean": c["mean"], "tick_cpu_us_p99": c["p99"],
+    "rtf_unlogged": rtf["unlogged"]["real_time_factor"], "rtf_logged": rtf["logged"]["real_time_factor"],
+    "rtf_cpu_unlogged": rtf["unlogged"]["real_time_factor_cpu"],
+    "rtf_cpu_logged": rtf["logged"]["real_time_factor_cpu"], "paired_tick_cpu_us": paired,
+    "command_checksum_v": checksum}}))
 """
 
-FIGURES = ("tick_us_mean", "tick_us_median", "tick_us_p99", "tick_over_reference", "rtf_unlogged", "rtf_logged")
+FIGURES = (
+    "tick_us_mean",
+    "tick_us_median",
+    "tick_us_p99",
+    "tick_over_reference",
+    "tick_cpu_us_mean",
+    "tick_cpu_us_p99",
+    "tick_cpu_over_reference_cpu",
+    "tick_cpu_p99_over_reference_cpu",
+    "rtf_unlogged",
+    "rtf_logged",
+    "rtf_cpu_unlogged",
+    "rtf_cpu_logged",
+)
 
 
 def _python_for(commit: str, workdir: Path) -> tuple[Path, Path]:
@@ -59,14 +89,31 @@ def _python_for(commit: str, workdir: Path) -> tuple[Path, Path]:
 
 
 def _measure(python: Path, tree: Path, seconds: float) -> dict[str, float]:
-    code = _PROBE.format(bench=str(tree / "benchmarks"), seconds=seconds)
+    code = _PROBE.format(bench=str(ROOT / "benchmarks"), tree=str(tree.resolve()), seconds=seconds)
     out = subprocess.run(
         [str(python), "-c", code], check=True, capture_output=True, text=True, cwd=tempfile.gettempdir()
     )
     line = next(x for x in out.stdout.splitlines() if x.startswith("AB-RESULT "))
     r = json.loads(line[len("AB-RESULT ") :])
     r["tick_over_reference"] = r["tick_us_mean"] / r["reference_workload_us"]
+    r["tick_cpu_over_reference_cpu"] = r["tick_cpu_us_mean"] / r["reference_workload_cpu_us"]
+    r["tick_cpu_p99_over_reference_cpu"] = r["tick_cpu_us_p99"] / r["reference_workload_cpu_us"]
     return r
+
+
+def _paired(base: np.ndarray, this: np.ndarray, checksums: list[float]) -> dict:
+    """The per-tick minimum CPU times of both trees over all rounds (the same ticks when the checksums agree):
+    mean, median and p99 [us] and their ratios this / base."""
+    figs = {
+        "mean": lambda a: float(a.mean()),
+        "median": lambda a: float(np.median(a)),
+        "p99": lambda a: float(np.percentile(a, 99)),
+    }
+    out: dict = {"ticks": int(base.size), "same_ticks": len(checksums) == 1, "command_checksums_v": checksums}
+    for name, f in figs.items():
+        out[f"base_us_{name}"], out[f"this_us_{name}"] = f(base), f(this)
+        out[f"ratio_{name}"] = f(this) / f(base)
+    return out
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -83,6 +130,7 @@ def main(argv: list[str] | None = None) -> dict:
     head_rev = subprocess.run(
         ["git", "-C", str(ROOT), "rev-parse", "HEAD"], check=True, capture_output=True, text=True
     ).stdout.strip()
+    load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="kangaroo_ab_") as d:
         base_python, base_tree = _python_for(base_rev, Path(d))
         try:
@@ -95,17 +143,22 @@ def main(argv: list[str] | None = None) -> dict:
                     bar.update(1)
         finally:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base_tree)], check=False)
+    paired = {k: np.min([r.pop("paired_tick_cpu_us") for r in v], axis=0) for k, v in runs.items()}
+    checksums = sorted({r["command_checksum_v"] for v in runs.values() for r in v})
     med = {k: {f: float(np.median([r[f] for r in v])) for f in FIGURES} for k, v in runs.items()}
     result = {
         "base_commit": base_rev,
         "this_commit": head_rev,
         "rounds": args.rounds,
+        "load_avg_1min_before": load_before,
         "median": med,
         "ratio_this_over_base": {f: med["this"][f] / med["base"][f] for f in FIGURES},
+        "paired_ticks": _paired(paired["base"], paired["this"], checksums),
         "runs": runs,
-        "note": "tick figures [us] per controller tick on closed-loop runs against the plant; rtf = simulated "
-        "over wall time of a 3 s closed-loop experiment without and with the HDF5 log; ratios < 1 for "
-        "tick times and > 1 for rtf mean this tree is faster",
+        "load_avg_1min_after": os.getloadavg()[0],
+        "note": "tick figures [us] per controller tick on closed-loop runs against the plant (wall, and thread CPU "
+        "time: cpu); rtf = simulated over wall (or process CPU) time of a 3 s closed-loop experiment without and "
+        "with the HDF5 log; ratios < 1 for tick times and > 1 for rtf mean this tree is faster",
     }
     return write_results("ab_speed", result)
 

@@ -5,7 +5,12 @@
 * ``numba_fma``: the same loop with every multiply-add as LLVM's fused ``llvm.fma`` intrinsic, the former kernel
   that reproduced OpenBLAS's rounding bit for bit (kept here only for this comparison).
 
-Each is timed per call alone and inside the EKF's prediction (``PitchEkf._predict`` with that product), the
+and the scalar Joseph-form measurement update two ways: filterpy's ``ExtendedKalmanFilter.update`` (the
+reference) and ``kernels.joseph_scalar_update`` (its arithmetic without the wrapper's per-call work, what the EKF
+runs; bit-identical).
+
+Each is timed per call alone and inside the EKF's prediction in Python (``PitchEkf._predict_reference`` with that
+product), beside the whole prediction compiled (``compiled_predict``: ``kernels.predict``, what the EKF runs), the
 variants in turn over several rounds, best round each; the result gives microseconds and ratios to the fastest,
 and how closely each compiled variant agrees with numpy. Timings are wall-clock on a shared
 machine (the load average is recorded). Writes benchmarks/results/ekf_kernel.json and prints it.
@@ -24,6 +29,7 @@ from collections.abc import Callable
 import numba
 import numpy as np
 from _results import parse_cli, write_results
+from filterpy.kalman import ExtendedKalmanFilter
 from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
@@ -95,11 +101,12 @@ def _best_interleaved_us(calls: dict[str, Callable[[], object]], n: int = 20000,
 
 
 def _predict_with(fn: Callable, ekf: PitchEkf, x: np.ndarray, P: np.ndarray) -> Callable[[], object]:
-    """One EKF prediction (a 2 ms tick) with ``fn`` as the covariance product."""
+    """One EKF prediction (a 2 ms tick) in Python (``PitchEkf._predict_reference``) with ``fn`` as the covariance
+    product."""
 
     def call() -> object:
         ekf_module.propagate_covariance = fn  # the EKF module's name for the product
-        return ekf._predict(x, P, 0.002, 0.3, 0.5, 9.7, 0.0, 0.0)
+        return ekf._predict_reference(x, P, 0.002, 0.3, 0.5, 9.7, 0.0, 0.0)
 
     return call
 
@@ -125,6 +132,24 @@ def _agreement(rng: np.random.Generator, n: int = 10000) -> dict:
     return {name: {"max_rel_diff_vs_numpy": worst[name], "bit_identical_fraction": same[name] / n} for name in worst}
 
 
+def _joseph_us(P: np.ndarray, x: np.ndarray) -> dict:
+    """Microseconds per scalar Joseph update: filterpy's wrapper (as the EKF called it) against the kernel."""
+    H = np.zeros((1, N_STATES))
+    H[0, 0], H[0, 2] = 0.1, 1.05
+    y, r, eye = 0.003, 1e-5, np.eye(N_STATES)
+    fp = ExtendedKalmanFilter(dim_x=N_STATES, dim_z=1)
+    z0, h0, R = np.zeros(1), np.zeros(1), np.array(((r,),))
+
+    def with_filterpy() -> object:
+        fp.x, fp.P = x, P
+        fp.update(z0, HJacobian=lambda _x: H, Hx=lambda _x: h0 - y, R=R)
+        return fp.P
+
+    return _best_interleaved_us(
+        {"filterpy": with_filterpy, "kernel": lambda: kernels.joseph_scalar_update(x, P, H, y, r, eye)}, n=5000
+    )
+
+
 def main() -> dict:
     rng = np.random.default_rng(0)
     F, P, Q = _random_case(rng)
@@ -135,15 +160,19 @@ def main() -> dict:
         fn(F, P, Q, out)  # compile / warm up
     product_us = _best_interleaved_us({name: (lambda fn=fn: fn(F, P, Q, out)) for name, fn in VARIANTS.items()})
     try:
-        predict_us = _best_interleaved_us({name: _predict_with(fn, ekf, x, P) for name, fn in VARIANTS.items()})
+        calls = {name: _predict_with(fn, ekf, x, P) for name, fn in VARIANTS.items()}
+        calls["compiled_predict"] = lambda: ekf._predict(x, P, 0.002, 0.3, 0.5, 9.7, 0.0, 0.0)  # what the EKF runs
+        predict_us = _best_interleaved_us(calls)
     finally:
         ekf_module.propagate_covariance = kernels.propagate_covariance
+    joseph_us = _joseph_us(P, x)
     fastest_product = min(product_us.values())
     fastest_predict = min(predict_us.values())
     return write_results(
         "ekf_kernel",
         {
-            "benchmark": "EKF covariance prediction F P F^T + Q (5 x 5): numpy vs plain numba vs FMA numba",
+            "benchmark": "EKF covariance prediction F P F^T + Q (5 x 5): numpy vs plain numba vs FMA numba; "
+            "scalar Joseph update: filterpy vs the kernel",
             "machine": {
                 "platform": platform.platform(),
                 "numpy": np.__version__,
@@ -155,7 +184,9 @@ def main() -> dict:
             "predict_us": predict_us,
             "predict_ratio_to_fastest": {k: v / fastest_predict for k, v in predict_us.items()},
             "agreement_with_numpy": _agreement(rng),
-            "kept": "numba_plain",
+            "kept": "numba_plain, inside the compiled prediction (compiled_predict)",
+            "joseph_update_us": joseph_us,
+            "joseph_update_ratio_filterpy_over_kernel": joseph_us["filterpy"] / joseph_us["kernel"],
         },
     )
 

@@ -20,8 +20,10 @@ Each IR reading describes the range ``latency_s`` before its timestamp: the filt
 states, inputs and applied updates, applies the reading at the state of that time and re-runs the prediction (and
 the updates applied since) up to now. That is exact for the linearised filter, not an approximation.
 
-Measurement updates go through filterpy's ``ExtendedKalmanFilter.update`` (Joseph form
-``P = (I - K H) P (I - K H)^T + K R K^T``), one scalar reading at a time, with the filter's own H and innovation.
+Measurement updates are filterpy's ``ExtendedKalmanFilter.update`` (Joseph form
+``P = (I - K H) P (I - K H)^T + K R K^T``), one scalar reading at a time, with the filter's own H and innovation,
+as :func:`kangaroo_pin.estimation.kernels.joseph_scalar_update`: the same arithmetic without the wrapper's per-call
+work, bit-identical to it.
 The prediction is this module's: filterpy's EKF predicts the state linearly (``x = F x``), while this model is
 nonlinear in pitch, and a delayed reading re-runs about ten predictions, so it is written for speed (see
 benchmarks/results/estimation.json for the cost of each).
@@ -35,7 +37,6 @@ from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
-from filterpy.kalman import ExtendedKalmanFilter
 
 from kangaroo_pin.errors import EstimationError
 from kangaroo_pin.estimation.clock import Clock, ClockDecision
@@ -55,7 +56,7 @@ from kangaroo_pin.estimation.imu_input import (
 )
 from kangaroo_pin.estimation.ir_pair import solve_pitch_height
 from kangaroo_pin.estimation.ir_supervisor import IrSupervisor
-from kangaroo_pin.estimation.kernels import propagate_covariance
+from kangaroo_pin.estimation.kernels import joseph_scalar_update, predict, propagate_covariance, state_usable
 from kangaroo_pin.robot.ir_sensor import (
     ADC_MAX_CODE,
     ir_distance_from_code,
@@ -226,13 +227,11 @@ class PitchEkf:
         self._ux = [float(v) for v in self.geometry.beam_x]
         self._uz = [float(v) for v in self.geometry.beam_z]
         self._eye = np.eye(N_STATES)
-        # filterpy does the measurement updates (Joseph form); innovation is passed as z - h = y
-        self._fp = ExtendedKalmanFilter(dim_x=N_STATES, dim_z=1)
-        self._z_dummy = np.zeros(1)
-        self._hx_dummy = np.zeros(1)
         self._F = np.eye(N_STATES)
         propagate_covariance(self._F, self._F, self._F, np.empty((N_STATES, N_STATES)))  # load the compiled
-        # kernel now (the first call in a process takes milliseconds), not on the first tick
+        # kernels now (the first call in a process takes milliseconds), not on the first tick
+        predict(self._F[0], self._F, self._F, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, np.empty(N_STATES), self._F.copy())
+        state_usable(self._F[0], self._F)
         self._x0 = np.array(
             [
                 cfg.initial_pitch_rad,
@@ -383,7 +382,7 @@ class PitchEkf:
             flags |= self._pending_flags
             self._pending_flags.clear()
         # one sum is finite only if every element is (an overflow to inf counts as a failure too)
-        if not (math.isfinite(float(self._x.sum()) + float(self._P.sum())) and min(self._P.diagonal().tolist()) > 0.0):
+        if not state_usable(self._x, self._P):
             return self._numerical_failure(sample, "state or covariance not finite / not positive")
         return self._finish(t, reading.omega, rej, flags, used)
 
@@ -598,6 +597,25 @@ class PitchEkf:
         gyro_extra: float,
         accel_extra: float,
     ) -> tuple[np.ndarray, np.ndarray]:
+        """(x, P) predicted over ``dt`` [s] with the inputs (:func:`kangaroo_pin.estimation.kernels.predict`,
+        bit-identical to :meth:`_predict_reference`)."""
+        xn = np.empty(N_STATES)
+        Pn = np.empty((N_STATES, N_STATES))
+        predict(x, P, self._process_noise(dt), dt, omega, fx, fz, gyro_extra, accel_extra, self._g, xn, Pn)
+        return xn, Pn
+
+    def _predict_reference(
+        self,
+        x: np.ndarray,
+        P: np.ndarray,
+        dt: float,
+        omega: float,
+        fx: float,
+        fz: float,
+        gyro_extra: float,
+        accel_extra: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The prediction in plain Python and numpy: the readable reference of :meth:`_predict`'s kernel."""
         th, bg, h, v, ba = x.tolist()
         s, c = math.sin(th), math.cos(th)
         fzc = fz - ba
@@ -639,15 +657,10 @@ class PitchEkf:
         return r, H
 
     def _joseph(self, x: np.ndarray, P: np.ndarray, H: np.ndarray, y: float, r: float) -> tuple[np.ndarray, np.ndarray]:
-        """Scalar measurement update with innovation ``y`` and variance ``r`` through filterpy's
-        ExtendedKalmanFilter.update (Joseph form), then symmetrised."""
-        fp = self._fp
-        fp.x = x
-        fp.P = P
-        H2 = H.reshape(1, N_STATES)
-        fp.update(self._z_dummy, HJacobian=lambda _x: H2, Hx=lambda _x: self._hx_dummy - y, R=np.array(((r,),)))
-        Pn = fp.P
-        return fp.x, 0.5 * (Pn + Pn.T)
+        """Scalar measurement update with innovation ``y`` and variance ``r``, filterpy's
+        ExtendedKalmanFilter.update (Joseph form, :func:`joseph_scalar_update`), then symmetrised."""
+        xn, Pn = joseph_scalar_update(x, P, H.reshape(1, N_STATES), y, r, self._eye)
+        return xn, 0.5 * (Pn + Pn.T)
 
     def _apply(self, x: np.ndarray, P: np.ndarray, upd: tuple) -> tuple[np.ndarray, np.ndarray]:
         """Apply a stored update (re-linearised at x)."""
