@@ -6,7 +6,7 @@ rests on a rigid rolling contact, the springs' deflection solved from the estima
 and inertias; a robot that is not the model (a heavier or lighter body, its COM off the hip, softer legs, a ground
 that yields) gets a steady pitch acceleration the model does not predict. The PD target of the QP then settles with
 a steady error instead of at the target (measured: a randomized plant's stance ends 4-7 deg nose-up with the hip
-correction far from its bound; the next flight's tail runs to its stop taking it back).
+correction far from its bound).
 
 The observer is the standard remedy (a disturbance observer, as in time-delay / active disturbance rejection
 control): the residual between the measured pitch acceleration, the difference of the estimated pitch rate over
@@ -19,7 +19,10 @@ only: it starts from zero at each touchdown (and lift-off) and waits ``settle_s`
 it holds its value (decaying towards zero) on a tick whose pitch rate is not measured (the IMU missing, a refused
 sample). Bounded by ``limit_rad_per_s2``. The gyro's noise (0.044 deg/s/sqrt(Hz), about 0.7 deg/s a reading at
 500 Hz) differentiated over 2 ms is ~6 rad/s^2 a tick; the low-pass with T = 20 ms leaves ~0.6 rad/s^2 (its
-impulse response's squares sum to 2 g^2 / (2 - g), g = dt / T), against the 10-20 rad/s^2 of stance mismatch.
+impulse response's squares sum to 2 g^2 / (2 - g), g = dt / T), against a stance mismatch measured at 0.9 rad/s^2
+(median) on the nominal plant and 6-10 rad/s^2 (90th percentile 9-20) on randomized draws. Off by default: on the
+randomized plant it did not make the runs last longer (docs/control.md, "The randomized plant against the
+controller's gains and a disturbance observer").
 """
 
 from __future__ import annotations

@@ -513,6 +513,13 @@ def _judge_tick(
     if logger:
         log_tick(logger, exp, judge, state, touchdown, liftoff, channels)
         link.stop_stage = log_safe_stop_stage(logger, ctl, state.t_s, link.stop_stage)
-    if viewer is not None:
-        viewer.show(state.q.copy(), backend.truth_detail().contact_points_m[state.contact_active])
+    if viewer is not None:  # with the readout the in-process runner gives it (time, pitch true and estimated, strides)
+        viewer.show(
+            state.q.copy(),
+            backend.truth_detail().contact_points_m[state.contact_active],
+            t_s=state.t_s,
+            pitch_rad=state.pitch_rad,
+            pitch_est_rad=controller_record(ctl).pitch_est_rad,
+            strides=judge.strides,
+        )
     return run_end(exp, judge, state, 0)
