@@ -182,6 +182,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "wall_time_s": wall,
         "reduced": reduced,
         "first_seed": args.first_seed,
+        "cases_not_run": [c for c in CASES if c not in cases],
         "sweep": {
             "store": args.store,
             **{k: v for k, v in summarize(records).items() if k not in ("failures", "errors")},
