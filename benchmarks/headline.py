@@ -112,6 +112,22 @@ def case_table(rows: list[dict], strides: int) -> list[dict]:
     return table
 
 
+def sweep_runs(args: argparse.Namespace, params: list[dict]) -> list[dict]:
+    """Every ``run`` task item of ``params`` through the sweep executor the command line asked for (its store,
+    scheduler or scheduler file, workers, jobs, progress and stale policy); the records in ``params``' order."""
+    return run_sweep(
+        experiment_run_task,
+        params,
+        store=args.store,
+        scheduler=args.scheduler,
+        scheduler_file=args.scheduler_file,
+        workers=args.workers,
+        jobs=args.jobs,
+        progress=not args.no_progress,
+        reuse_stale=args.reuse_stale,
+    )
+
+
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20)
@@ -144,17 +160,7 @@ def main(argv: list[str] | None = None) -> dict:
         ap.error(f"--cases updates {out}, which does not exist yet: run all cases first")
     jobs = items(cases, list(range(args.first_seed, args.first_seed + args.seeds)), args.strides)
     t0 = time.perf_counter()
-    records = run_sweep(
-        experiment_run_task,
-        [p for _, p in jobs],
-        store=args.store,
-        scheduler=args.scheduler,
-        scheduler_file=args.scheduler_file,
-        workers=args.workers,
-        jobs=args.jobs,
-        progress=not args.no_progress,
-        reuse_stale=args.reuse_stale,
-    )
+    records = sweep_runs(args, [p for _, p in jobs])
     wall = time.perf_counter() - t0
     sweep = {k: v for k, v in summarize(records).items() if k not in ("failures", "errors")}
     rows = [run_row(case, rec) for (case, _), rec in zip(jobs, records)]

@@ -35,9 +35,9 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from headline import RUN_FIGURES, run_row  # noqa: E402
+from headline import RUN_FIGURES, run_row, sweep_runs  # noqa: E402
 
-from kangaroo_pin.sweep import experiment_run_task, run_sweep, summarize  # noqa: E402
+from kangaroo_pin.sweep import summarize  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "results" / "robustness.json"
 
@@ -158,17 +158,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         )
     jobs = items(cases, args.first_seed, args.max_seeds, args.max_strides)
     t0 = time.perf_counter()
-    records = run_sweep(
-        experiment_run_task,
-        [p for _, p in jobs],
-        store=args.store,
-        scheduler=args.scheduler,
-        scheduler_file=args.scheduler_file,
-        workers=args.workers,
-        jobs=args.jobs,
-        progress=not args.no_progress,
-        reuse_stale=args.reuse_stale,
-    )
+    records = sweep_runs(args, [p for _, p in jobs])
     wall = time.perf_counter() - t0
     rows = [run_row(case, rec) for (case, _), rec in zip(jobs, records)]
     table = []
