@@ -143,11 +143,13 @@ class ClosedLoop(TailFeedforward):
         self.belief = belief
         self.qp = qp
         self.pitch_integral_rad = 0.0  # the stance pitch target's shift [rad]
-        self.observer = PitchDisturbanceObserver(config.observer, config.control_period_s)
+        obs = config.observer  # None when off in both phases: the tick then does none of its work
+        self.observer = PitchDisturbanceObserver(obs, config.control_period_s) if (obs.stance or obs.flight) else None
 
     def reset(self) -> None:
         self.pitch_integral_rad = 0.0
-        self.observer.reset()
+        if self.observer is not None:
+            self.observer.reset()
 
     def stance_tail_start(
         self, tail_rad: float, tail_rate_rad_per_s: float, tail_reference_rate_rad_per_s: float, tail_start_rad: float
@@ -221,10 +223,12 @@ class ClosedLoop(TailFeedforward):
             est, ctx.joint_angles_rad, ctx.joint_rates_rad_per_s, stance, ctx.spring_rad, ctx.forward_speed_m_per_s
         )
         model = b.pitch_model(q, v, tau_nominal, stance, ctx.spring_rad)
-        measured = FLAG_IMU_MISSING not in getattr(est, "flags", ())
-        d = self.observer.update(stance, float(est.pitch_rate_rad_per_s) if measured else None)
-        if d != 0.0:
-            model = replace(model, g0=model.g0 + d)
+        d = 0.0
+        if self.observer is not None:
+            measured = FLAG_IMU_MISSING not in getattr(est, "flags", ())
+            d = self.observer.update(stance, float(est.pitch_rate_rad_per_s) if measured else None)
+            if d != 0.0:
+                model = replace(model, g0=model.g0 + d)
         # in flight the legs track their profile; in the stiff part of the stance the servo puts energy in
         lim = c.qp.hip_correction_limit_nm if (stance and hip_correction) else 0.0
         hip_lo = max(bounds[0][0] - tau_nominal[0], bounds[1][0] - tau_nominal[1], -lim)
@@ -252,8 +256,8 @@ class ClosedLoop(TailFeedforward):
             stance=stance,
         )
         res = self.qp.solve_problem(problem)
-        # what the raw model predicts for the torques applied (the nominal ones when the QP failed)
-        self.observer.record((res.pitch_acc_predicted_rad_per_s2 if res.solved else model.g0) - d)
+        if self.observer is not None:  # what the raw model predicts for the torques applied (nominal if not solved)
+            self.observer.record((res.pitch_acc_predicted_rad_per_s2 if res.solved else model.g0) - d)
         return res
 
 

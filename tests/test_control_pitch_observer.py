@@ -93,3 +93,22 @@ def test_bad_settings_are_refused_with_their_name() -> None:
         PitchObserverConfig(time_constant_s=0.0)
     with pytest.raises(ParameterError, match="limit_rad_per_s2"):
         PitchObserverConfig(limit_rad_per_s2=-1.0)
+
+
+def test_in_the_closed_loop_it_is_built_only_when_on_and_corrects_the_stance() -> None:
+    from kangaroo_pin.config_io import apply_overrides
+    from kangaroo_pin.experiment import ExperimentConfig
+    from kangaroo_pin.experiment.runner import run
+    from kangaroo_pin.experiment.setup import build_experiment
+
+    off = build_experiment(ExperimentConfig(seed=0, strides=2))
+    assert off.controller.mode.observer is None  # off by default: the tick does none of its work
+    exp = build_experiment(apply_overrides(ExperimentConfig(seed=0, strides=2), {"controller.observer.stance": True}))
+    obs = exp.controller.mode.observer
+    seen: list[float] = []
+    update = obs.update
+    obs.update = lambda stance, rate: seen.append(update(stance, rate)) or seen[-1]  # type: ignore[method-assign]
+    result = run(exp, progress=False)
+    assert result.strides_completed == 2
+    assert any(abs(d) > 0.0 for d in seen)  # it estimated something in the stances
+    assert max(abs(d) for d in seen) <= obs.config.limit_rad_per_s2
