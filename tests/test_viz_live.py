@@ -62,6 +62,7 @@ _OWNER = textwrap.dedent("""
     viewer = LiveViewer(load_robot())
     print(viewer.server_pid, flush=True)
     if sys.argv[1] == "exit":
+        sys.stdin.readline()  # the test has seen the server alive (a loaded machine is slow to look)
         sys.exit(0)          # no close(): the atexit hook must shut the server down
     import time
     time.sleep(60)           # killed by the test with SIGKILL: PR_SET_PDEATHSIG must take the server down
@@ -72,12 +73,17 @@ _OWNER = textwrap.dedent("""
 def test_server_dies_with_its_owner(tmp_path: Path, how: str) -> None:
     script = tmp_path / "owner.py"
     script.write_text(_OWNER)
-    proc = subprocess.Popen([sys.executable, str(script), how], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [sys.executable, str(script), how], stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL
+    )
     try:
         pid = int(proc.stdout.readline())
         assert _alive(pid)
         if how == "sigkill":
             os.kill(proc.pid, signal.SIGKILL)
+        else:
+            proc.stdin.write(b"\n")
+            proc.stdin.flush()
         proc.wait(timeout=30)
         deadline = time.monotonic() + 10
         while _alive(pid) and time.monotonic() < deadline:
