@@ -15,6 +15,8 @@ table says, per case, which it meets and which it misses, with the figures.
 
     python benchmarks/robustness.py [--workers 2] [--cases "NAME|NAME"] [--store sweeps/robustness]
     python benchmarks/robustness.py --max-seeds 5 --max-strides 100      # a reduced run, labelled as such
+    python benchmarks/robustness.py --cases "nominal" --merge-with benchmarks/results/robustness.json
+                                      # measure some cases, keep the others' figures from an earlier result
 
 Every run is an item of the sweep task ``run`` (``kangaroo_pin.sweep``), stored as it finishes: a stopped run
 resumes where it was (same command), and the same executors as benchmarks/headline.py (``--scheduler local``,
@@ -38,6 +40,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from headline import RUN_FIGURES, run_row, sweep_runs  # noqa: E402
 
 from kangaroo_pin.sweep import summarize  # noqa: E402
+from kangaroo_pin.sweep.provenance import code_identity  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "results" / "robustness.json"
 
@@ -141,7 +144,37 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--reuse-stale", action="store_true", help="keep stored runs of other code")
     ap.add_argument("--out", type=Path, default=OUT)
     ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument(
+        "--merge-with",
+        type=Path,
+        default=None,
+        help="an earlier result: the cases not run now keep its rows and runs (each part says which code measured it)",
+    )
     return ap
+
+
+def merge_earlier(result: dict[str, Any], earlier: dict[str, Any], cases_now: list[str]) -> dict[str, Any]:
+    """``result`` with the cases it did not run taken from ``earlier`` (its table rows and runs), in CASES order;
+    ``parts`` says which cases each measurement holds and which code measured it."""
+    old_cases = [t["case"] for t in earlier["table"] if t["case"] not in cases_now]
+    rows = {t["case"]: t for t in earlier["table"]} | {t["case"]: t for t in result["table"]}
+    order = [c for c in CASES if c in rows]
+    earlier_parts = earlier.get("parts") or [
+        {"cases": [t["case"] for t in earlier["table"]], "measured_at": earlier.get("measured_at"),
+         "wall_time_s": earlier.get("wall_time_s"), "sweep": earlier.get("sweep")}
+    ]  # fmt: skip
+    parts = [{**p, "cases": [c for c in p["cases"] if c in old_cases]} for p in earlier_parts]
+    parts = [p for p in parts if p["cases"]] + [
+        {"cases": list(cases_now), "measured_at": result["measured_at"], "wall_time_s": result["wall_time_s"],
+         "sweep": result["sweep"]}
+    ]  # fmt: skip
+    return {
+        **result,
+        "cases_not_run": [c for c in CASES if c not in order],
+        "parts": parts,
+        "table": [rows[c] for c in order],
+        "runs": [r for r in earlier["runs"] if r["case"] in old_cases] + result["runs"],
+    }
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -177,10 +210,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             "store": args.store,
             **{k: v for k, v in summarize(records).items() if k not in ("failures", "errors")},
         },
+        "measured_at": code_identity(),
         "figures_per_run": list(RUN_FIGURES),
         "table": table,
         "runs": rows,
     }
+    if args.merge_with is not None:
+        result = merge_earlier(result, json.loads(args.merge_with.read_text()), cases)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     tmp = args.out.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(result, indent=2))

@@ -50,6 +50,7 @@ STOP_REQUESTED = "requested"
 STOP_FLIGHT = "flight"
 STOP_SITTING = "sitting"
 STOP_STOPPED = "stopped"
+IMU_LOST = "IMU lost"  # the reason of a stop the IMU's loss started
 
 
 @dataclass(frozen=True)
@@ -71,6 +72,9 @@ class SafeStopConfig:
         tail_sit_rad: tail reference while stopping [rad]: below the lower stop (0), so the drive holds the tail on
             its stop and the ground's push on the tail tip is taken by the drive.
         sit_hip_gains, tail_gains: the servos' PD gains while sitting.
+        sit_hip_gains_imu_lost: the hips' gains while sitting in a stop the IMU's loss started (``imu_missing_for_s``):
+            softer damping; the stiffer ``sit_hip_gains`` damp the sitting posture's rocking, which tips a few
+            requested stops over, but lose stops without the gyro (docs/control.md, "The safe stop").
         min_flight_left_s: a stop requested in flight brakes in this flight's landing if this much of the flight
             is left [s] (the leg's swing to the braking angle needs it), else in the next flight's.
         brake_swing_s: that re-planned swing's duration (at most; it ends half ``min_flight_left_s`` before the
@@ -91,7 +95,8 @@ class SafeStopConfig:
     sit_hip_rad: float = math.radians(12.0)
     sit_leg_max_rad: float = math.radians(-8.0)
     tail_sit_rad: float = math.radians(-6.0)
-    sit_hip_gains: ServoGains = ServoGains(20.0, 1.0)
+    sit_hip_gains: ServoGains = ServoGains(20.0, 2.5)
+    sit_hip_gains_imu_lost: ServoGains = ServoGains(20.0, 1.0)
     tail_gains: ServoGains = ServoGains(40.0, 1.2)
     still_rate_rad_per_s: float = 0.05
     still_time_s: float = 0.3
@@ -112,7 +117,7 @@ class SafeStopConfig:
         check_range("safe_stop.sit_hip_rad", self.sit_hip_rad, -0.5 * math.pi, 0.5 * math.pi, "rad")
         check_range("safe_stop.sit_leg_max_rad", self.sit_leg_max_rad, -0.5 * math.pi, 0.5 * math.pi, "rad")
         check_range("safe_stop.tail_sit_rad", self.tail_sit_rad, -0.5, 0.5, "rad")
-        for name in ("sit_hip_gains", "tail_gains"):
+        for name in ("sit_hip_gains", "sit_hip_gains_imu_lost", "tail_gains"):
             if not isinstance(getattr(self, name), ServoGains):
                 raise ParameterError(f"safe_stop.{name} = {getattr(self, name)!r}: must be a ServoGains")
         check_range("safe_stop.still_rate_rad_per_s", self.still_rate_rad_per_s, 0.0, 10.0, "rad/s", low_open=True)
@@ -185,7 +190,7 @@ class SafeStop:
         if c.on_lost and self._lost_since_s is not None and t_s - self._lost_since_s >= c.lost_for_s:
             self.request(t_s, "estimator lost")
         elif self._imu_missing_since_s is not None and t_s - self._imu_missing_since_s >= c.imu_missing_for_s:
-            self.request(t_s, "IMU lost")
+            self.request(t_s, IMU_LOST)
 
     def on_liftoff(self) -> bool:
         """A lift-off: a requested stop's braking flight starts (or starts again, after a lift-off found false);
@@ -225,7 +230,8 @@ class SafeStop:
             self._tail_ramp_s += max(t_s - self._ref_t_s, 0.0)
         self._ref_t_s = t_s
         tail = tail0 + _smoothstep(self._tail_ramp_s, c.tail_ramp_s) * (c.tail_sit_rad - tail0)
-        return hip, c.sit_hip_gains, tail, c.tail_gains
+        hip_gains = c.sit_hip_gains_imu_lost if self.reason == IMU_LOST else c.sit_hip_gains
+        return hip, hip_gains, tail, c.tail_gains
 
     def watch_rest(self, t_s: float, joint_angles_rad: Sequence[float], body_rate_rad_per_s: float) -> None:
         """While sitting: the robot is stopped once, over ``still_time_s``, no joint angle (encoders [rad]) and
