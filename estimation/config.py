@@ -9,14 +9,20 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from scipy.stats import chi2, norm
-
 from kangaroo_pin.errors import ParameterError, check_range
 from kangaroo_pin.robot.conventions import GRAVITY_M_PER_S2
 from kangaroo_pin.robot.conventions import STANDARD_GRAVITY_M_PER_S2 as STANDARD_GRAVITY
 from kangaroo_pin.robot.sensor_specs import SensorSpecs
 
 _DEG = math.pi / 180.0
+
+#: scipy.stats' quantiles at the default probabilities, to the last bit (tests/test_estimation_ekf.py holds them to
+#: scipy): a process that keeps the defaults never imports scipy.stats (1-3 s of start-up); the stdlib's
+#: ``statistics.NormalDist`` differs from scipy in the last digits, so it is no replacement.
+SCIPY_QUANTILES: dict[tuple[str, float], float] = {
+    ("chi2_1dof", 0.99999): 19.511420964666268,  # chi2.ppf(0.99999, 1)
+    ("normal_two_sided", 0.9999): 3.8905918864131204,  # norm.ppf(0.5 + 0.5 * 0.9999)
+}
 
 #: State order of the EKF.
 STATE_NAMES: tuple[str, ...] = (
@@ -238,12 +244,22 @@ class PitchEkfConfig:
     # ------------------------------------------------------------------ derived figures
     @property
     def gate_nis(self) -> float:
-        """NIS threshold of the one-dimensional chi-square gate."""
+        """NIS threshold of the one-dimensional chi-square gate (scipy's ``chi2.ppf(gate_probability, 1)``)."""
+        known = SCIPY_QUANTILES.get(("chi2_1dof", self.gate_probability))
+        if known is not None:
+            return known
+        from scipy.stats import chi2  # here, not at the top: scipy.stats is 1-3 s of a process's start-up
+
         return float(chi2.ppf(self.gate_probability, 1))
 
     @property
     def bias_fault_z(self) -> float:
-        """Two-sided normal bound of the bias-step detector's statistic."""
+        """Two-sided normal bound of the bias-step detector's statistic (``norm.ppf(0.5 + p / 2)``)."""
+        known = SCIPY_QUANTILES.get(("normal_two_sided", self.bias_fault_probability))
+        if known is not None:
+            return known
+        from scipy.stats import norm  # here, not at the top: see gate_nis
+
         return float(norm.ppf(0.5 + 0.5 * self.bias_fault_probability))
 
     @property

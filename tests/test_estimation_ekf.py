@@ -337,3 +337,20 @@ def test_config_is_frozen_and_validated():
     assert PitchEkfConfig.matched_to(SensorSuiteConfig(), gate_probability=0.99).gate_nis == pytest.approx(
         6.635, abs=1e-3
     )
+
+
+def test_the_stored_quantiles_are_scipys_to_the_last_bit():
+    """The default gates' quantiles are stored (a process keeping the defaults never imports scipy.stats); they
+    are scipy's exactly, and a probability without a stored value still gets scipy's."""
+    from scipy.stats import chi2, norm
+
+    from kangaroo_pin.estimation.config import SCIPY_QUANTILES
+
+    for (kind, p), value in SCIPY_QUANTILES.items():
+        expected = chi2.ppf(p, 1) if kind == "chi2_1dof" else norm.ppf(0.5 + 0.5 * p)
+        assert value == float(expected), (kind, p)
+    cfg = PitchEkfConfig()
+    assert cfg.gate_nis == float(chi2.ppf(cfg.gate_probability, 1))
+    assert cfg.bias_fault_z == float(norm.ppf(0.5 + 0.5 * cfg.bias_fault_probability))
+    other = PitchEkfConfig(gate_probability=0.999, bias_fault_probability=0.99)
+    assert other.gate_nis == float(chi2.ppf(0.999, 1)) and other.bias_fault_z == float(norm.ppf(0.995))

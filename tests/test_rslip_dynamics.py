@@ -150,3 +150,16 @@ def test_touchdown_state_geometry():
     assert z == pytest.approx(R_ * (1 + math.sin(beta)), abs=1e-14)
     vx, vz = dyn.com_velocity(th, ph, thd, phd, R_, L_)
     assert (vx, vz) == pytest.approx((v * math.cos(alpha), -v * math.sin(alpha)), abs=1e-13)
+
+
+def test_the_stored_dop853_tableau_is_scipys_to_the_last_bit():
+    """The integrator's tableau is stored (a process does not import scipy.integrate for it): scipy's exactly."""
+    from scipy.integrate._ivp import dop853_coefficients as dop
+
+    from kangaroo_pin.rslip import integrator
+
+    n = dop.N_STAGES
+    assert integrator.N_STAGES == n
+    assert np.array_equal(integrator.RK8_A, np.asarray(dop.A[:n, :n], dtype=np.float64))
+    assert np.array_equal(integrator.RK8_B, np.asarray(dop.B, dtype=np.float64))
+    assert integrator.RK8_A.flags.c_contiguous and integrator.RK8_B.flags.c_contiguous

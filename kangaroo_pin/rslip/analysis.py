@@ -16,7 +16,6 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq
 
 from kangaroo_pin.errors import check_range
 from kangaroo_pin.params import RSlipParams
@@ -155,6 +154,9 @@ def eigenvalue_step_study(
 
 
 def _fixed_points(f: _Map, params: RSlipParams, alpha_grid: np.ndarray, xtol: float) -> list[FixedPoint]:
+    # here, not at the top: scipy.optimize is about a second of a process's start-up, and only this search needs it
+    from scipy.optimize import brentq
+
     a_next = f.scan(alpha_grid)
     d = a_next - alpha_grid
     out: list[FixedPoint] = []

@@ -25,8 +25,8 @@ import math
 
 import numpy as np
 from numba import njit
-from scipy.integrate._ivp import dop853_coefficients as _dop
 
+from kangaroo_pin.rslip import dop853_tableau as _tableau
 from kangaroo_pin.rslip.dynamics import (
     accelerations,
     com_position,
@@ -86,11 +86,13 @@ def _step(y: np.ndarray, h: float, p: np.ndarray, work: np.ndarray) -> np.ndarra
     return out
 
 
-# Dormand-Prince 8(5,3) tableau (the 12-stage 8th-order solution of DOP853), taken from scipy so the numbers are
-# not retyped. Used as a fixed-step 8th-order Runge-Kutta method; the embedded error estimates are not needed.
-RK8_A = np.ascontiguousarray(_dop.A[: _dop.N_STAGES, : _dop.N_STAGES], dtype=np.float64)
-RK8_B = np.ascontiguousarray(_dop.B, dtype=np.float64)
-N_STAGES = int(_dop.N_STAGES)
+# Dormand-Prince 8(5,3) tableau (the 12-stage 8th-order solution of DOP853), scipy's numbers to the last bit
+# (dop853_tableau.py). Used as a fixed-step 8th-order Runge-Kutta method; the embedded error estimates are not needed.
+N_STAGES = _tableau.N_STAGES
+RK8_A = np.zeros((N_STAGES, N_STAGES))
+for _i, _row in enumerate(_tableau.A_LOWER):
+    RK8_A[_i, : len(_row)] = _row
+RK8_B = np.array(_tableau.B, dtype=np.float64)
 
 
 @njit(cache=True)
