@@ -33,6 +33,7 @@ from kangaroo_pin.model import KangarooModel
 from kangaroo_pin.params import LegGeometry
 from kangaroo_pin.robot.conventions import ACTUATED_JOINTS, SPRING_JOINTS, TAIL_JOINT
 from kangaroo_pin.robot.drives import HIP_MOTOR, TAIL_MOTOR, MotorParams, rotor_armature
+from kangaroo_pin.sim import contact3d_kernels as _c3
 from kangaroo_pin.sim import contact_kernels as _c
 from kangaroo_pin.sim import rk4_kernels as _rk
 from kangaroo_pin.sim.contact import ContactCandidates
@@ -49,7 +50,23 @@ CANDIDATE_NAMES: tuple[str, ...] = (
     "body_rear_top",
     "tail_tip",
 )
-"""Names of the contact candidates, in the order of every per-contact array."""
+"""Names of the contact candidates, in the order of every per-contact array (the sagittal root)."""
+
+CANDIDATE_NAMES_3D: tuple[str, ...] = (
+    "arc_left",
+    "arc_right",
+    "body_front_bottom_left",
+    "body_front_bottom_right",
+    "body_rear_bottom_left",
+    "body_rear_bottom_right",
+    "body_front_top_left",
+    "body_front_top_right",
+    "body_rear_top_left",
+    "body_rear_top_right",
+    "tail_tip",
+)
+"""Names of the contact candidates of the 3-D plant (free-flyer root): the arcs, the body box's 8 corners, the
+tail tip (``Plant.candidate_names``)."""
 
 ACTUATED: tuple[str, str, str] = ACTUATED_JOINTS
 """The driven joints, in the order of the voltages (kangaroo_pin.robot.conventions.ACTUATED_JOINTS)."""
@@ -91,6 +108,9 @@ class PlantConfig:
         ground_damping_ratio: the compliant ground's damping as the ratio zeta of the robot's mass on the two
             legs' ground springs (0-2; 0.5: a drop's coefficient of restitution about 0.16); each contact's
             damping c = zeta sqrt(2 k M).
+        lateral_compliance_ratio: the 3-D plant only (free-flyer root): each contact's lateral friction row is
+            soft, u_t2 + rho W_t2t2 lambda_t2 = 0 while sticking, rho this ratio (0-1): the legs' sideways
+            compliance, which makes the two legs' lateral split unique (see docs/sim.md, "The 3-D plant").
     """
 
     dt_s: float = 0.0005
@@ -113,6 +133,7 @@ class PlantConfig:
     clearance_tail_accel_bound_rad_per_s2: float = 5000.0
     ground_sinkage_m: float = 0.0
     ground_damping_ratio: float = 0.5
+    lateral_compliance_ratio: float = 0.25
 
     def __post_init__(self) -> None:
         check_range("dt_s", self.dt_s, 0.0, 0.01, "s", low_open=True)
@@ -121,6 +142,7 @@ class PlantConfig:
         check_range("ground_damping_ratio", self.ground_damping_ratio, 0.0, 2.0)
         check_range("contact_margin_m", self.contact_margin_m, 0.0, 0.1, "m")
         check_range("erp", self.erp, 0.0, 1.0)
+        check_range("lateral_compliance_ratio", self.lateral_compliance_ratio, 0.0, 1.0)
         if self.rim not in ("arc", "full-circle"):
             raise ParameterError(f"rim = {self.rim!r} is not valid; choose 'arc' or 'full-circle'")
         if self.smooth_integrator not in ("rk4", "euler"):
@@ -228,6 +250,7 @@ class Plant:
         self.model = self._model_with_armature(robot, self.config)
         self.data = self.model.createData()
         self._euclidean = self.model.nq == self.model.nv
+        self._three_d = robot.root == "free-flyer"
         self._root_nv = robot.root_nv
         self._init_drives_and_springs(robot, self.config)
         self._tail_q = robot.q_index(TAIL_JOINT)
@@ -276,7 +299,10 @@ class Plant:
 
     @staticmethod
     def _contact_candidates(robot: KangarooModel, cfg: PlantConfig) -> ContactCandidates:
-        """The arcs (rim centres), the body box's four sagittal corners and the tail tip (CANDIDATE_NAMES order)."""
+        """The arcs (rim centres), the body box's four sagittal corners and the tail tip (CANDIDATE_NAMES order);
+        on the free-flyer root the box's eight corners (CANDIDATE_NAMES_3D order)."""
+        if robot.root == "free-flyer":
+            return Plant._contact_candidates_3d(robot, cfg)
         p, m = robot.params, robot.model
         kind = ARC if cfg.rim == "arc" else CIRCLE
         geo = LegGeometry(p)
@@ -303,6 +329,32 @@ class Plant:
             names=CANDIDATE_NAMES,
             joint_ids=joint_ids,
             kinds=(kind, kind) + (POINT,) * 5,
+            local_points_m=local,
+            rim_radius_m=float(p.rim_radius_m),
+            psi_lo_rad=geo.psi_spring_rad,
+            psi_hi_rad=geo.psi_tip_rad,
+        )
+
+    @staticmethod
+    def _contact_candidates_3d(robot: KangarooModel, cfg: PlantConfig) -> ContactCandidates:
+        """The arcs (rim centres, at the hips' lateral offsets), the body box's eight corners and the tail tip."""
+        p, m = robot.params, robot.model
+        geo = LegGeometry(p)
+        xb, hb, half, wb = p.r_b_m, 0.5 * p.body_height_m, 0.5 * p.body_length_m, 0.5 * p.body_width_m
+
+        def frame_point(name: str) -> np.ndarray:
+            return np.array(m.frames[robot.frame_id(name)].placement.translation)
+
+        corners = [[xb + sx * half, sy * wb, sz * hb] for sz in (-1.0, 1.0) for sx in (1.0, -1.0) for sy in (1.0, -1.0)]
+        local = np.array(
+            [frame_point("arc_centre_left"), frame_point("arc_centre_right"), *corners, frame_point("tail_tip")]
+        )
+        body, tail = ROOT_JOINT_ID, robot.joint_id(TAIL_JOINT)
+        kind = ARC if cfg.rim == "arc" else CIRCLE
+        return ContactCandidates(
+            names=CANDIDATE_NAMES_3D,
+            joint_ids=(robot.joint_id(SPRING_JOINTS[0]), robot.joint_id(SPRING_JOINTS[1])) + (body,) * 8 + (tail,),
+            kinds=(kind, kind) + (POINT,) * 9,
             local_points_m=local,
             rim_radius_m=float(p.rim_radius_m),
             psi_lo_rad=geo.psi_spring_rad,
@@ -355,12 +407,13 @@ class Plant:
 
     def _init_state_and_buffers(self) -> None:
         """State (q, v, t, volts), the last step's outputs, the kernels' work arrays and views into pin.Data."""
-        m, nc, nb = self.model, len(CANDIDATE_NAMES), len(self._bodies)
+        m, nc, nb = self.model, len(self.candidates.names), len(self._bodies)
         self._H = np.zeros((nb, 4, 4))
-        self._terrain = np.zeros((3, nc))
+        # 3-D: (anchor x, anchor y, height, dh/dx, dh/dy); sagittal: (anchor x, height, slope)
+        self._terrain = np.zeros((5 if self._three_d else 3, nc))
         if self.terrain.is_flat:
-            self._terrain[1] = self.terrain.flat_height_m
-        self._geom = np.zeros((nc, 8))
+            self._terrain[2 if self._three_d else 1] = self.terrain.flat_height_m
+        self._geom = np.zeros((nc, _c3.GEOM3_COLUMNS if self._three_d else 8))
         self._rows = np.zeros((3, nc, m.nv))
         self._act = np.zeros(nc, dtype=np.int64)
         self._flags = np.zeros(3, dtype=np.int64)
@@ -413,6 +466,19 @@ class Plant:
     def rim_psi(self) -> np.ndarray:
         """(ncand,) link-frame rim angle of the arc candidates' points [rad] (nan for fixed points)."""
         return self._geom[:, 7]
+
+    @property
+    def tangents(self) -> tuple[np.ndarray, np.ndarray]:
+        """(t1, t2), each (ncand, 3): the friction rows' directions at the start of the last step (world axes)."""
+        if self._three_d:
+            return self._geom[:, 8:11], self._geom[:, 11:14]
+        n = self.normals
+        return np.stack([n[:, 2], np.zeros(len(n)), -n[:, 0]], axis=1), np.tile([0.0, 1.0, 0.0], (len(n), 1))
+
+    @property
+    def candidate_names(self) -> tuple[str, ...]:
+        """Names of the contact candidates (CANDIDATE_NAMES, or CANDIDATE_NAMES_3D on the free-flyer root)."""
+        return self.candidates.names
 
     @property
     def contact_active(self) -> np.ndarray:
@@ -494,6 +560,8 @@ class Plant:
         pin.computeJointJacobians(self.model, self.data, q)
         H = self._H
         _c.pack_placements(*self._oMi_views, H)  # type: ignore[call-arg]  # (numba's Dispatcher stub: no *args)
+        if self._three_d:
+            return self._geometry_and_classify_3d(q, v)
         if not self.terrain.is_flat:
             ter = self._terrain
             _c.anchor_abscissae(H, self._cand_int[:, 0], self._cand_local, ter[0])
@@ -517,6 +585,38 @@ class Plant:
             self._mask,
             self._P,
             self._terrain,
+            self._geom,
+            self._rows,
+            self._act,
+            self._flags,
+        )
+
+    def _geometry_and_classify_3d(self, q: np.ndarray, v: np.ndarray) -> int:
+        """The 3-D candidates' geometry on the height field h(x, y) (free-flyer root); returns the active count."""
+        ter = self._terrain
+        if not self.terrain.is_flat:
+            _c3.anchor_xy(self._H, self._cand_int[:, 0], self._cand_local, ter[0], ter[1])
+            self.terrain.height_and_gradient(ter[0], ter[1], ter[2], ter[3], ter[4])
+            if not np.all(np.isfinite(ter[2:])):
+                raise PlantDiverged(
+                    self.t,
+                    self.q,
+                    self.v,
+                    "the terrain height field returned non-finite heights or gradients at "
+                    f"(x, y) = {list(zip(ter[0].tolist(), ter[1].tolist()))} m",
+                    self._names,
+                    self._rate_names,
+                )
+        return _c3.step_geometry_3d(
+            self._H,
+            self._Jview,
+            q,
+            v,
+            self._cand_int,
+            self._cand_local,
+            self._mask,
+            self._P,
+            ter,
             self._geom,
             self._rows,
             self._act,
@@ -600,6 +700,9 @@ class Plant:
         self._account(dt)
         if nact > 0 or self._flags[0] or self._flags[1]:
             pin.computeMinverse(m, d, q)
+        if self._three_d:
+            self._step_contact_3d(nact, a)
+            return
         # for a non-Euclidean q (free flyer) the kernel's own q update is meaningless: it goes to scratch and
         # pin.integrate does it; the kernel still reads the tail angle from q for the stop rows
         q_out = self._q_next if self._euclidean else self._scratch_q
@@ -621,6 +724,31 @@ class Plant:
         )
         if not self._euclidean:
             self._q_next[:] = pin.integrate(m, q, dt * self._v_next)
+        self.last_step_contact = nact > 0
+        if not s < self._speed2:
+            self._diverged(self._q_next, self._v_next, a)
+        self._swap()
+
+    def _step_contact_3d(self, nact: int, a: np.ndarray) -> None:
+        """The 3-D contact step (free-flyer root): impulses from the 3-D kernels, q+ = pin.integrate(q, dt v+)."""
+        s = _c3.contact_step_3d(
+            self._Minv_view,
+            self.q,
+            self.v,
+            a,
+            self._geom,
+            self._rows,
+            self._act,
+            nact,
+            self._flags,
+            self._P,
+            self.config.lateral_compliance_ratio,
+            self._v_next,
+            self.contact_impulses,
+            self._info,
+        )
+        if s < self._speed2:
+            self._q_next[:] = pin.integrate(self.model, self.q, self.config.dt_s * self._v_next)
         self.last_step_contact = nact > 0
         if not s < self._speed2:
             self._diverged(self._q_next, self._v_next, a)
@@ -649,7 +777,7 @@ class Plant:
         i = int(np.argmin(self.gaps))
         if self.gaps[i] < -0.01 - 3.0 * self.config.ground_sinkage_m:
             return (
-                f"runaway: |{self._rate_names[k]}| = {abs(float(vn[k])):.4g} with {CANDIDATE_NAMES[i]} "
+                f"runaway: |{self._rate_names[k]}| = {abs(float(vn[k])):.4g} with {self.candidates.names[i]} "
                 f"{-float(self.gaps[i]):.3g} m below the ground (a contact pushed through or missed: was the "
                 "state edited from outside without set_state?)"
             )
@@ -679,6 +807,9 @@ class Plant:
         """(ncand, 3) mean contact force of the last step in world axes [N] (impulse / dt)."""
         lam = self.contact_impulses
         n = self.normals
+        if self._three_d:
+            t1, t2 = self.tangents
+            return (lam[:, :1] * n + lam[:, 1:2] * t1 + lam[:, 2:3] * t2) / self.config.dt_s
         t1 = np.stack([n[:, 2], np.zeros(len(n)), -n[:, 0]], axis=1)
         t2 = np.array([0.0, 1.0, 0.0])
         return (lam[:, :1] * n + lam[:, 1:2] * t1 + lam[:, 2:3] * t2) / self.config.dt_s
@@ -728,6 +859,7 @@ __all__ = [
     "PlantDiverged",
     "TruthSample",
     "CANDIDATE_NAMES",
+    "CANDIDATE_NAMES_3D",
     "PITCH_LOCK_ARMATURE_KG_M2",
     "ground_stiffness_n_per_m",
     "ground_damping_ns_per_m",
