@@ -321,7 +321,8 @@ def solve_impulses_3d(
     Per contact the exact 3-D solve (:func:`local_3d`) on its block with the normal compliance eps_n and the
     lateral compliance eps_t = lateral_ratio W_t2t2 on the diagonal; one-sided stop rows sign * e_col.
     Converged when the impulses stop changing (relative ``tol``), or the row velocities do (redundant normal
-    rows, e.g. the body on its corners, leave an internal impulse the velocities do not see).
+    rows, e.g. the body on its corners, leave an internal impulse the velocities do not see); a lateral row's
+    velocity is taken with its compliance, u_t2 + eps_t lambda_t2, which sees the two legs' split.
 
     Returns:
         the number of sweeps used (max_iter + 1 if not converged).
@@ -345,10 +346,16 @@ def solve_impulses_3d(
     b = np.empty(3)
     new = np.empty(3)
     u_start = np.empty(m)
+    eps_t = np.empty(nc)
+    for c in range(nc):
+        eps_t[c] = lateral_ratio * W[3 * c + 2, 3 * c + 2]
     sweeps = max_iter + 1
     for it in range(max_iter):
         dmax, lmax = 0.0, 0.0
-        u_start[:] = u
+        for r in range(m):
+            u_start[r] = u[r]
+        for c in range(nc):
+            u_start[3 * c + 2] += eps_t[c] * lam[3 * c + 2]
         for c in range(nc):
             a, i = 3 * c, act[c]
             for r in range(3):
@@ -357,7 +364,7 @@ def solve_impulses_3d(
                     A[r, s] = W[a + r, a + s]
                     b[r] -= W[a + r, a + s] * lam[a + s]
             A[0, 0] += eps_n[i]
-            A[2, 2] += lateral_ratio * W[a + 2, a + 2]
+            A[2, 2] += eps_t[c]
             local_3d(A, b, target_n[i], mu, sep_n[i], new)
             for s in range(3):
                 d = new[s] - lam[a + s]
@@ -379,8 +386,11 @@ def solve_impulses_3d(
             lmax = max(lmax, abs(val))
         du, umax = 0.0, 0.0
         for r in range(m):
-            du = max(du, abs(u[r] - u_start[r]))
-            umax = max(umax, abs(u[r]))
+            ur = u[r]
+            if r < 3 * nc and r % 3 == 2:
+                ur += eps_t[r // 3] * lam[r]
+            du = max(du, abs(ur - u_start[r]))
+            umax = max(umax, abs(ur))
         if dmax <= tol * (1.0 + lmax) or (it > 0 and du <= tol * (1.0 + umax)):
             sweeps = it + 1
             break

@@ -314,6 +314,32 @@ class HeightField(Terrain):
 
 
 @dataclass(frozen=True)
+class PlaneGround(HeightField):
+    """A plane z = height0 + slope_x x + slope_y y [m] (dh/dx, dh/dy given; |slope| < 1 each, 45 deg)."""
+
+    slope_x: float = 0.0
+    slope_y: float = 0.0
+    height0_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (abs(self.slope_x) < 1.0 and abs(self.slope_y) < 1.0):
+            raise ParameterError(f"PlaneGround slopes must lie in (-1, 1); got {self.slope_x}, {self.slope_y}")
+
+    def height_xy_m(self, x_m: float, y_m: float) -> float:
+        return self.height0_m + self.slope_x * x_m + self.slope_y * y_m
+
+    def gradient_xy(self, x_m: float, y_m: float) -> tuple[float, float]:
+        return self.slope_x, self.slope_y
+
+    def height_and_gradient(
+        self, x_m: np.ndarray, y_m: np.ndarray, h_out: np.ndarray, gx_out: np.ndarray, gy_out: np.ndarray
+    ) -> None:
+        h_out[:] = self.height0_m + self.slope_x * np.asarray(x_m) + self.slope_y * np.asarray(y_m)
+        gx_out[:] = self.slope_x
+        gy_out[:] = self.slope_y
+
+
+@dataclass(frozen=True)
 class SumOfSinesGround2D(HeightField):
     """Uneven ground in x and y, h(x, y) = a [sum_i (sin(kx_i x + px_i) - sin(px_i))
     + sum_j (sin(ky_j y + py_j) - sin(py_j))] r(x), ramped in along x like :class:`SumOfSinesGround`
@@ -408,6 +434,7 @@ __all__ = [
     "HeightProfile",
     "SumOfSinesGround",
     "HeightField",
+    "PlaneGround",
     "SumOfSinesGround2D",
     "slope_ground",
     "sinusoidal_ground",
