@@ -12,9 +12,11 @@ import pinocchio as pin
 import pytest
 
 from kangaroo_pin.model import load_robot
+from kangaroo_pin.robot.samples import MotorCommand
 from kangaroo_pin.sim import contact3d_kernels as c3
+from kangaroo_pin.sim.backend_sim import SimBackend, SimConfig
 from kangaroo_pin.sim.contact_kernels import ARC, POINT, normal_targets
-from kangaroo_pin.sim.initial import touchdown_state
+from kangaroo_pin.sim.initial import DropCondition, touchdown_state
 from kangaroo_pin.sim.plant import CANDIDATE_NAMES_3D, Plant, PlantConfig
 from kangaroo_pin.sim.stance import run_stance
 from kangaroo_pin.sim.terrain import PlaneGround, SumOfSinesGround, SumOfSinesGround2D
@@ -147,7 +149,7 @@ class StanceFigures:
     liftoff_speed_m_per_s: float
 
 
-def _hop(plant, hip_frame, arc_frame, T=0.6, clear_steps=10):
+def _hop(plant, hip_frame, arc_frame, T=0.6, clear_steps=40):
     """Run ``plant`` for T [s] under the same commands on both legs (3 V on the hips while an arc pushes; in flight
     a PD law on the left hip angle back to -0.77 rad; the tail at 0 V), to the first body or tail contact.
     Returns the stances (first arc push to the last one before ``clear_steps`` steps clear) with their figures at
@@ -472,3 +474,17 @@ def test_the_contact_normal_is_the_height_fields_and_nothing_sinks_in(robot, ff)
                 touched += 1
         deepest = min(deepest, float(plant.gaps.min()))
     assert touched > 100 and deepest > -2e-4
+
+
+def test_the_sim_backend_runs_the_3d_plant_on_a_height_field(ff):
+    """SimBackend with the free-flyer robot and ground uneven in x and y: sensors and truth, the 11 candidates
+    named in the order of the contact flags."""
+    ground = SumOfSinesGround2D(0.005, (10.0,), (0.3,), (12.0,), (0.1,), ramp_start_m=-1.0)
+    backend = SimBackend(SimConfig(initial=DropCondition(0.05)), robot=ff, terrain=ground)
+    backend.reset(seed=1)
+    for _ in range(100):
+        sample = backend.step(MotorCommand(hip_left_v=0.0, hip_right_v=0.0, tail_v=0.0))
+    state = backend.truth_state()
+    assert backend.contact_names == CANDIDATE_NAMES_3D
+    assert state.contact_active.shape == (11,) and state.contact_active[:2].any()
+    assert np.all(np.isfinite(sample.imu.gyro_rad_per_s))

@@ -52,7 +52,7 @@ from kangaroo_pin.robot.conventions import ACTUATED_JOINTS
 from kangaroo_pin.robot.samples import MotorCommand, SensorSample
 from kangaroo_pin.robot.sensor_specs import EncoderConfig
 from kangaroo_pin.sim.initial import InitialCondition, TouchdownCondition
-from kangaroo_pin.sim.plant import CANDIDATE_NAMES, ROOT_JOINT_ID, Plant, PlantConfig, PlantDiverged, TruthSample
+from kangaroo_pin.sim.plant import ROOT_JOINT_ID, Plant, PlantConfig, PlantDiverged, TruthSample
 from kangaroo_pin.sim.sensor_truth import SensorTruth
 from kangaroo_pin.sim.sensors import SensorSuite, SensorSuiteConfig
 from kangaroo_pin.sim.terrain import FlatGround, Terrain
@@ -334,8 +334,9 @@ class SimBackend:
 
     @property
     def contact_names(self) -> tuple[str, ...]:
-        """Names of the plant's contact candidates, in the order of ``TruthState.contact_active``."""
-        return CANDIDATE_NAMES
+        """Names of the plant's contact candidates, in the order of ``TruthState.contact_active`` (CANDIDATE_NAMES;
+        CANDIDATE_NAMES_3D on the free-flyer root)."""
+        return self._plant.candidate_names
 
     def truth_state(self) -> TruthState:
         """The plant's true state now: time, base pose and forward velocity, q, v (copies) and contact flags.

@@ -39,7 +39,9 @@ module is the same step written plainly with numpy and Pinocchio for one configu
 (the exact per-contact solve), :func:`solve_contact_impulses` (PGS on W = J M^-1 J^T) and
 :func:`reference_contact_step` (the whole step). ``tests/test_sim_contact.py`` checks that the kernels and this
 reference agree; read this module to see what the kernels do. The reference covers the sagittal model (no lateral
-row t2), which is the plant's default.
+row t2), which is the plant's default. The 3-D plant on the free-flyer root (ground h(x, y), the box's eight
+corners, friction discs with a soft lateral row) runs :mod:`kangaroo_pin.sim.contact3d_kernels`, checked by
+``tests/test_sim_3d.py`` against finite differences, Pinocchio's centroidal momentum and the sagittal plant.
 """
 
 from __future__ import annotations
