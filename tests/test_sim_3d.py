@@ -138,6 +138,40 @@ def test_pgs_converges_in_stance_with_a_unique_lateral_split(robot, ff):
     assert len(sweeps) > 100 and max(sweeps) <= 60 < cfg.max_solver_sweeps
 
 
+def test_the_per_contact_disc_solve_satisfies_the_contact_conditions():
+    """local_3d on 400 random contacts (positive definite blocks, velocities, targets, mu): lambda_n >= 0,
+    u_n >= target with complementarity, |lambda_t| <= mu lambda_n, stick (u_t = 0) inside the disc and on its rim
+    the tangential velocity opposite to the friction impulse (maximum dissipation). Blocks whose normal-tangential
+    coupling could make a slipping contact's normal row lose its push (mu |W_nt| >= W_nn, Painleve's case, where
+    no such solution need exist and the solve falls back to the normal row with the friction clipped) are drawn
+    again."""
+    rng = np.random.default_rng(11)
+    out = np.zeros(3)
+    slips = 0
+    for _ in range(400):
+        while True:
+            L = rng.normal(size=(3, 3))
+            A = L @ L.T + 0.05 * np.eye(3)
+            mu = float(rng.uniform(0.1, 1.5))
+            if mu * np.linalg.norm(A[0, 1:]) < A[0, 0]:
+                break
+        b = rng.normal(size=3)
+        target = float(rng.uniform(-0.5, 0.5))
+        c3.local_3d(A, b, target, mu, target, out)
+        u = b + A @ out
+        tol = 1e-9 * (1.0 + np.abs(b).max())
+        assert out[0] >= 0.0 and u[0] >= target - tol and out[0] * (u[0] - target) <= tol * (1.0 + out[0])
+        lt, ut = out[1:], u[1:]
+        assert np.linalg.norm(lt) <= mu * out[0] * (1.0 + 1e-12) + 1e-15
+        if np.linalg.norm(lt) < mu * out[0] * (1.0 - 1e-9):
+            assert np.abs(ut).max() <= tol
+        elif out[0] > 1e-9:
+            slips += 1
+            assert abs(lt[0] * ut[1] - lt[1] * ut[0]) <= 1e-7 * np.linalg.norm(lt) * (1.0 + np.linalg.norm(ut))
+            assert lt @ ut <= tol * np.linalg.norm(lt)
+    assert slips > 50
+
+
 # ---------------------------------------------------------------- straight running against the sagittal plant
 @dataclass
 class StanceFigures:
