@@ -1,4 +1,5 @@
-"""Render the headline and controller tables from benchmarks/results/*.json into README.md (between markers).
+"""Render the headline, robustness and controller tables from benchmarks/results/*.json into README.md (between
+markers).
 
 python benchmarks/render_readme_tables.py
 """
@@ -11,6 +12,48 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 START, END = "<!-- headline:start -->", "<!-- headline:end -->"
+ROBUST_START, ROBUST_END = "<!-- robustness:start -->", "<!-- robustness:end -->"
+
+
+def _commit(part: dict) -> str:
+    ident = part.get("measured_at") or {}
+    if isinstance(ident, str):
+        return ident.split(" ")[0]
+    return (ident.get("git_commit") or "unknown")[:7] + (
+        "-dirty" if str(ident.get("git_commit")).endswith("dirty") else ""
+    )
+
+
+def render_robustness() -> str:
+    """Issue 14's case set on untuned seeds (benchmarks/results/robustness.json)."""
+    r = json.loads((ROOT / "benchmarks/results/robustness.json").read_text())
+    parts = r.get("parts") or [{"cases": [t["case"] for t in r["table"]], "measured_at": r.get("measured_at")}]
+    lines = [
+        ROBUST_START,
+        "",
+        f"Measured by `python benchmarks/robustness.py` (issue 14's cases; each case's seeds from {r['first_seed']}, "
+        "which nobody tuned on; through the sweep executor; every run in `benchmarks/results/robustness.json`). "
+        "Targets: the nominal 50 of 50 with pitch RMS <= 1 deg; every other case 19 of 20 (95 of 100 draws); "
+        "median pitch RMS <= 2 deg; forward speed within 5 % of the condition's R-SLIP speed. "
+        + "; ".join(f"{', '.join(p['cases'])}: at {_commit(p)}" for p in parts)
+        + (f". Not measured: {', '.join(r['cases_not_run'])}." if r.get("cases_not_run") else "."),
+        "",
+        "| case | completed | strides asked | strides min / median | pitch RMS median [deg] | speed error median | "
+        "misses | what ends the others |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for t in r["table"]:
+        causes = ", ".join(f"{k} ({v})" for k, v in t["failure_causes"].items() if k != "none")
+        miss = [k.replace("_", " ") for k, ok in t["meets"].items() if not ok]
+        err = t["forward_speed_error_percent_median"]
+        done = f"{t['runs_completed']} / {t['seeds']}"
+        lines.append(
+            f"| {t['case']} | {'**' + done + '**' if t['meets']['completion'] else done} | {t['strides_requested']} | "
+            f"{t['strides_min']} / {t['strides_median']:.0f} | {t['pitch_rms_deg_median']:.2f} | "
+            f"{'-' if err is None else f'{err:+.1f} %'} | {', '.join(miss) or 'none'} | {causes or '-'} |"
+        )
+    lines += ["", ROBUST_END]
+    return "\n".join(lines)
 
 
 def render() -> str:
@@ -38,29 +81,33 @@ def render() -> str:
     lines += [
         "",
         f"Controller tick (`python benchmarks/bench_controller.py`): {ct['tick_us_mean']:.0f} us mean, "
-        f"{ct['tick_us_median']:.0f} us median, {ct['tick_us_p99']:.0f} us p99 (target 200 us; the robot's "
-        f"budget is 2000 us), of which OSQP's solve {ct['osqp_solve_us_mean']:.0f} us and the EKF "
+        f"{ct['tick_us_median']:.0f} us median, {ct['tick_us_p99']:.0f} us p99 (issue 18's target: 100 us mean, "
+        f"300 us p99; the robot's budget is 2000 us), of which OSQP's solve {ct['osqp_solve_us_mean']:.0f} us and "
+        f"the EKF "
         f"{ct['ekf_update_us_mean']:.0f} us; {ct['tick_over_reference']:.0f}x the time of one Pinocchio ABA + "
         f"computeMinverse timed in the same run ({ct['reference_workload_us']:.1f} us; absolute times on this "
         f"machine vary by tens of percent between runs). A whole closed-loop experiment runs "
         f"{ce['unlogged']['real_time_factor']:.1f}x real time ({ce['logged']['real_time_factor']:.1f}x with the "
-        f"HDF5 log at 500 Hz); target 10x.",
+        f"HDF5 log at 500 Hz); issue 18's target: 15x, 10x with the log.",
         "",
         END,
     ]
     return "\n".join(lines)
 
 
+def _replace(readme: str, start: str, end: str, block: str) -> str:
+    if start in readme:
+        a, b = readme.index(start), readme.index(end) + len(end)
+        return readme[:a] + block + readme[b:]
+    return readme.rstrip() + "\n\n" + block + "\n"
+
+
 def main() -> None:
     readme = (ROOT / "README.md").read_text()
-    block = render()
-    if START in readme:
-        a, b = readme.index(START), readme.index(END) + len(END)
-        readme = readme[:a] + block + readme[b:]
-    else:
-        readme = readme.rstrip() + "\n\n" + block + "\n"
+    for start, end, block in ((ROBUST_START, ROBUST_END, render_robustness()), (START, END, render())):
+        readme = _replace(readme, start, end, block)
+        print(block)
     (ROOT / "README.md").write_text(readme)
-    print(block)
 
 
 if __name__ == "__main__":

@@ -7,7 +7,8 @@ Cases (each case's seeds from ``--first-seed``, default 10000):
   yielding 15 mm, 1 N s pushes, the sensor faults) and the combined case (mass +10 %, stiffness -10 %, 5 mm
   amplitude, 0.5 N s pushes, faults): 300 strides x 20 seeds each;
 * the randomized plant (``--randomize``, every range of docs/sim.md at once): 300 strides x 100 draws;
-* speeds 1.2, 1.5, 1.8 and 2.0 m/s: 300 strides x 20 seeds each.
+* speeds 1.2, 1.5, 1.8 and 2.0 m/s: 300 strides x 20 seeds each, each the template's periodic gait at that speed
+  and the paper's velocity angle (:func:`speed_condition`).
 
 Targets (issue 14): nominal 50/50 with pitch RMS <= 1 deg; every other case >= 19/20; randomized >= 95/100;
 median pitch RMS <= 2 deg everywhere; forward speed within 5 % of the commanded condition's R-SLIP speed. The
@@ -39,12 +40,30 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from headline import RUN_FIGURES, run_row, sweep_runs  # noqa: E402
 
+from kangaroo_pin.robot.conventions import PAPER_TOUCHDOWN  # noqa: E402
+from kangaroo_pin.rslip import periodic_landing_angle  # noqa: E402
 from kangaroo_pin.sweep import summarize  # noqa: E402
 from kangaroo_pin.sweep.provenance import code_identity  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "results" / "robustness.json"
 
 _FAULTS = {"disturbances.sensor_faults": True}
+SPEEDS_M_PER_S = (1.2, 1.5, 1.8, 2.0)
+
+
+def speed_condition(speed_m_per_s: float) -> dict[str, float]:
+    """The commanded condition of a speed case: the touchdown speed, the paper's velocity angle (44 deg) and the
+    landing angle that makes it the template's periodic gait (63.3, 58.3, 53.3, 49.8 deg at 1.2, 1.5, 1.8, 2.0 m/s).
+    The paper's 58 deg at every speed is not a gait at the others: at 1.2 m/s a stride from (44, 58 deg) lands at
+    54.6 deg, and the condition's one-stride R-SLIP speed (0.71 m/s) is no speed the robot can hold."""
+    alpha = PAPER_TOUCHDOWN.alpha_rad
+    return {
+        "controller.speed_m_per_s": speed_m_per_s,
+        "controller.alpha_rad": alpha,
+        "controller.beta_rad": periodic_landing_angle(speed_m_per_s, alpha),
+    }
+
+
 #: case -> (ExperimentConfig fields by dotted name, seeds, strides)
 CASES: dict[str, tuple[dict[str, Any], int, int]] = {
     "nominal": ({}, 50, 1000),
@@ -69,10 +88,7 @@ CASES: dict[str, tuple[dict[str, Any], int, int]] = {
         300,
     ),
     "randomized plant": ({"randomize": True}, 100, 300),
-    "speed 1.2 m/s": ({"controller.speed_m_per_s": 1.2}, 20, 300),
-    "speed 1.5 m/s": ({"controller.speed_m_per_s": 1.5}, 20, 300),
-    "speed 1.8 m/s": ({"controller.speed_m_per_s": 1.8}, 20, 300),
-    "speed 2.0 m/s": ({"controller.speed_m_per_s": 2.0}, 20, 300),
+    **{f"speed {v:.1f} m/s": (speed_condition(v), 20, 300) for v in SPEEDS_M_PER_S},
 }
 
 PITCH_RMS_MEDIAN_MAX_DEG = 2.0

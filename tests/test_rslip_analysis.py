@@ -14,6 +14,7 @@ from kangaroo_pin.rslip import (
     find_fixed_points,
     fixed_point_map,
     next_alpha,
+    periodic_landing_angle,
     plot_fixed_point_map,
     return_map_eigenvalue,
     stride,
@@ -95,3 +96,19 @@ def test_map_and_png(tmp_path):
 
 def test_return_map_eigenvalue_nan_on_failure():
     assert math.isnan(return_map_eigenvalue(0.5, D(80), D(58)))
+
+
+def test_the_periodic_landing_angle_makes_alpha_a_fixed_point():
+    """The template's periodic gait at another speed: the landing angle at which alpha maps onto itself. The
+    paper's condition (1.5 m/s, 44 deg, 58 deg) is nearly periodic; at 1.2 and 2.0 m/s the same alpha needs
+    landing angles 5 and 8 deg away, and a range that holds none is an error naming the range."""
+    alpha = math.radians(44.0)
+    betas = {}
+    for speed in (1.2, 1.5, 2.0):
+        beta = periodic_landing_angle(speed, alpha)
+        assert abs(next_alpha(speed, alpha, beta) - alpha) < 1e-9
+        betas[speed] = math.degrees(beta)
+    assert abs(betas[1.5] - 58.0) < 0.5
+    assert betas[1.2] > betas[1.5] + 4.0 and betas[2.0] < betas[1.5] - 7.0  # slower: steeper; faster: flatter
+    with pytest.raises(ParameterError, match="no landing angle in 30.0..35.0 deg"):
+        periodic_landing_angle(1.5, alpha, beta_max_rad=math.radians(35.0))

@@ -18,6 +18,7 @@ from kangaroo_pin.rslip.analysis import (
     find_fixed_points,
     fixed_point_map,
     next_alpha,
+    periodic_landing_angle,
     return_map_eigenvalue,
 )
 from kangaroo_pin.rslip.stride import (
@@ -39,6 +40,7 @@ __all__ = [
     "beta_range_rad",
     "default_step_s",
     "next_alpha",
+    "periodic_landing_angle",
     "find_fixed_points",
     "FixedPoint",
     "MapPoint",

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kangaroo_pin.errors import check_range
+from kangaroo_pin.errors import ParameterError, check_range
 from kangaroo_pin.params import RSlipParams
 from kangaroo_pin.rslip import integrator as _int
 from kangaroo_pin.rslip.stride import (
@@ -34,6 +34,7 @@ __all__ = [
     "BasinResult",
     "next_alpha",
     "find_fixed_points",
+    "periodic_landing_angle",
     "return_map_eigenvalue",
     "eigenvalue_step_study",
     "basin_of_attraction",
@@ -123,6 +124,40 @@ def next_alpha(
     params = params if params is not None else DEFAULT_PARAMS
     validate_touchdown(speed_m_per_s, alpha_rad, beta_rad, params)
     return _Map(speed_m_per_s, beta_rad, params, step_s, DEFAULT_MAX_STANCE_TIME_S)(alpha_rad)
+
+
+def periodic_landing_angle(
+    speed_m_per_s: float,
+    alpha_rad: float,
+    params: RSlipParams | None = None,
+    *,
+    beta_min_rad: float = math.radians(30.0),
+    beta_max_rad: float = math.radians(80.0),
+    scan_step_rad: float = math.radians(0.5),
+) -> float:
+    """The landing angle beta [rad] that makes ``alpha_rad`` a fixed point of the return map at ``speed_m_per_s``
+    (next_alpha(V, alpha, beta) = alpha): the template's periodic gait at that speed and velocity angle. The one
+    nearest ``beta_min_rad`` in [beta_min_rad, beta_max_rad] (scanned in ``scan_step_rad``, then bracketed).
+
+    Raises:
+        ParameterError: no such landing angle in the range (the speed and angle admit no periodic gait there).
+    """
+    # here, not at the top: scipy.optimize is about a second of a process's start-up
+    from scipy.optimize import brentq
+
+    def gap(beta_rad: float) -> float:
+        return next_alpha(speed_m_per_s, alpha_rad, beta_rad, params) - alpha_rad
+
+    betas = np.arange(beta_min_rad, beta_max_rad + 0.5 * scan_step_rad, scan_step_rad)
+    gaps = [gap(float(b)) for b in betas]
+    for b0, b1, g0, g1 in zip(betas[:-1], betas[1:], gaps[:-1], gaps[1:]):
+        if math.isfinite(g0) and math.isfinite(g1) and g0 * g1 <= 0.0:
+            return float(b0) if g0 == 0.0 else float(brentq(gap, float(b0), float(b1), xtol=1e-12, rtol=1e-14))
+    raise ParameterError(
+        f"no landing angle in {math.degrees(beta_min_rad):.1f}..{math.degrees(beta_max_rad):.1f} deg makes alpha "
+        f"{math.degrees(alpha_rad):.2f} deg periodic at {speed_m_per_s} m/s; valid: a speed and velocity angle "
+        "the template has a fixed point for (kangaroo rslip fixed-points --speed V lists them)"
+    )
 
 
 def return_map_eigenvalue(
