@@ -13,6 +13,7 @@ Reasons (level):
         passes: that sensor is wrong, its readings are not used until it passes again;
     clock_suspect, clock_resync (degraded): a sample's stamp was off the period / the clock was resynchronised;
     pitch_uncertain (degraded): the pitch standard deviation is above ``degraded_pitch_std_rad``;
+    roll_uncertain (degraded, 3-D filter only): the roll standard deviation is above ``degraded_pitch_std_rad``;
     initialising (degraded): the pitch standard deviation has not yet come down to ``degraded_pitch_std_rad``
         since the start (or a numerical failure): until then a wide covariance is expected, not a loss;
     recovering (degraded): the filter re-initialised pitch and height from the IR sensors;
@@ -44,6 +45,7 @@ REASON_LEVEL: dict[str, str] = {
     "clock_suspect": HEALTH_DEGRADED,
     "clock_resync": HEALTH_DEGRADED,
     "pitch_uncertain": HEALTH_DEGRADED,
+    "roll_uncertain": HEALTH_DEGRADED,
     "initialising": HEALTH_DEGRADED,
     "recovering": HEALTH_DEGRADED,
     "pitch_lost": HEALTH_LOST,
