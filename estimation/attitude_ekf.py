@@ -35,8 +35,10 @@ import numpy as np
 import pinocchio as pin
 
 from kangaroo_pin.errors import EstimationError, check_range
+from kangaroo_pin.estimation.attitude_kernels import predict_3d
 from kangaroo_pin.estimation.attitude_model import (
     N_ERROR,
+    N_NOMINAL,
     IrGeometry3d,
     error_transition,
     euler_covariance,
@@ -241,7 +243,14 @@ class AttitudeEkf:
         stds = [cfg.initial_roll_std_rad, base.initial_pitch_std_rad, cfg.initial_yaw_std_rad, bg0, bg0, bg0]
         stds += [base.initial_height_std_m, base.initial_vertical_velocity_std_m_per_s, ba0, ba0, ba0]
         self._P0 = np.diag(np.square(stds))
+        # the initial roll, pitch and yaw std are Euler angles': in the global attitude error they are J_w(rpy)
+        # diag(std^2) J_w^T (a roll error at a pitch is partly a heading error: d theta_z = -sin(pitch) d roll)
+        J = pin.rpy.computeRpyJacobian(np.array(pin.rpy.matrixToRpy(R0)), pin.WORLD)
+        self._P0[0:3, 0:3] = J @ self._P0[0:3, 0:3] @ J.T
         self._x, self._P = self._x0.copy(), self._P0.copy()
+        # load the compiled prediction now (the first call in a process takes milliseconds), not on the first tick
+        predict_3d(self._x0, self._P0, self._P0, 0.0, np.zeros(3), np.zeros(3), 0.0, 0.0, 0.0,
+                   np.empty(N_NOMINAL), np.empty((N_ERROR, N_ERROR)))  # fmt: skip
         self._t: float | None = None
         self._history: deque[_Entry] = deque(maxlen=int(math.ceil(base.history_s / base.tick_s)) + 2)
         self._imu = ImuInput3d(base)
@@ -397,7 +406,17 @@ class AttitudeEkf:
         return Q
 
     def _predict(self, x: np.ndarray, P: np.ndarray, dt: float, step) -> tuple[np.ndarray, np.ndarray]:
-        """(x, P) after ``dt`` [s] with the step's inputs (an ImuReading3d or a history entry)."""
+        """(x, P) after ``dt`` [s] with the step's inputs (an ImuReading3d or a history entry): the compiled
+        :func:`~kangaroo_pin.estimation.attitude_kernels.predict_3d`, equal to :meth:`_predict_reference` to
+        rounding."""
+        xn = np.empty(N_NOMINAL)
+        Pn = np.empty((N_ERROR, N_ERROR))
+        predict_3d(x, P, self._process_noise(dt), dt, step.omega, step.f, step.gyro_var_extra,
+                   step.accel_var_extra, self._g, xn, Pn)  # fmt: skip
+        return xn, Pn
+
+    def _predict_reference(self, x: np.ndarray, P: np.ndarray, dt: float, step) -> tuple[np.ndarray, np.ndarray]:
+        """The prediction from :mod:`~kangaroo_pin.estimation.attitude_model`'s functions (Pinocchio, numpy)."""
         xn = predict_nominal(x, dt, step.omega, step.f, self._g)
         F = error_transition(x, xn, dt, step.omega, step.f)
         Pn = np.empty((N_ERROR, N_ERROR))
@@ -472,7 +491,7 @@ class AttitudeEkf:
 
     def _track_phase_and_static(self, omega: np.ndarray, f: np.ndarray) -> None:
         base = self.base
-        fn = float(np.linalg.norm(f))
+        fn = math.sqrt(float(f[0]) ** 2 + float(f[1]) ** 2 + float(f[2]) ** 2)
         self._low_f_count = self._low_f_count + 1 if fn < base.flight_accel_threshold_m_per_s2 else 0
         self._phase = PHASE_FLIGHT if self._low_f_count >= base.flight_min_samples else PHASE_CONTACT
         ok = abs(fn - self._g) <= base.static_accel_tolerance_m_per_s2

@@ -233,9 +233,12 @@ def euler_zyx(R: np.ndarray) -> tuple[float, float, float]:
 
 
 def euler_covariance(R: np.ndarray, P_attitude: np.ndarray) -> np.ndarray:
-    """(3, 3) covariance of (roll, pitch, yaw) [rad^2] from the global attitude error's ``P_attitude``: a world-axes
-    rotation ``dtheta = J_w(rpy) drpy`` (``pinocchio.rpy.computeRpyJacobian``, WORLD), so ``drpy = J_w^-1 dtheta``."""
-    rpy = np.array(euler_zyx(R))
-    J = pin.rpy.computeRpyJacobian(rpy, pin.WORLD)
-    Ji = np.linalg.inv(J)
+    """(3, 3) covariance of (roll, pitch, yaw) [rad^2] from the global attitude error's ``P_attitude``.
+
+    A world-axes rotation is ``dtheta = J_w(rpy) drpy`` with ``J_w = [Rz Ry e_x, Rz e_y, e_z]`` (pinocchio's
+    ``computeRpyJacobian(rpy, WORLD)``, which the tests compare), so ``drpy = J_w^-1 dtheta``, whose rows are
+    ``(c_y, s_y, 0) / c_p`` (roll), ``(-s_y, c_y, 0)`` (pitch), ``(t_p c_y, t_p s_y, 1)`` (yaw)."""
+    _, pitch, yaw = euler_zyx(R)
+    cy, sy, cp, tp = math.cos(yaw), math.sin(yaw), math.cos(pitch), math.tan(pitch)
+    Ji = np.array([[cy / cp, sy / cp, 0.0], [-sy, cy, 0.0], [tp * cy, tp * sy, 1.0]])
     return Ji @ P_attitude @ Ji.T

@@ -76,17 +76,16 @@ class ImuInput3d(ImuInput):
     def _good_3d(self, values: tuple[float, ...], flags: set[str]) -> ImuReading3d | None:
         """The reading, bounded to the range where saturated (noise inflated), or None when the IMU is frozen."""
         sg, sa = self._sat_g, self._sat_a
+        sat = tuple(abs(v) >= sg for v in values[:3]) + tuple(abs(v) >= sa for v in values[3:])
+        if self.frozen is not None and self.frozen.observe(values, sat):
+            return None
         gyro, acc = np.array(values[:3]), np.array(values[3:])
-        if self.frozen is not None:
-            sat = tuple(abs(v) >= sg for v in values[:3]) + tuple(abs(v) >= sa for v in values[3:])
-            if self.frozen.observe(values, sat):
-                return None
         gyro_extra = accel_extra = 0.0
-        if np.any(np.abs(acc) >= sa):
+        if sat[3] or sat[4] or sat[5]:
             flags.add(FLAG_ACCEL_SATURATED)
             accel_extra = self._cfg.saturation_accel_std_m_per_s2**2
             acc = np.clip(acc, -self._range_a, self._range_a)
-        if np.any(np.abs(gyro) >= sg):
+        if sat[0] or sat[1] or sat[2]:
             flags.add(FLAG_GYRO_SATURATED)
             gyro_extra = self._cfg.missing_gyro_std_rad_per_s**2
             gyro = np.clip(gyro, -self._range_g, self._range_g)
