@@ -328,7 +328,10 @@ class AttitudeEkf:
         for ir in (sample.ir_front, sample.ir_rear):
             if ir is not None:
                 out = self._ir_reading(ir, t, shift)
-                (rej if isinstance(out, Rejection) else used).append(out)
+                if isinstance(out, Rejection):
+                    rej.append(out)
+                else:
+                    used.append(out)
         flags |= self._pending_flags
         self._pending_flags.clear()
         if not (np.isfinite(self._x).all() and np.isfinite(self._P).all() and (np.diag(self._P) > 0).all()):
@@ -478,13 +481,13 @@ class AttitudeEkf:
         base, n = self.base, len(self._window)
         if t - self._t_last_gravity >= base.accel_update_period_s:
             self._t_last_gravity = t
-            mf = sum(w[2] for w in self._window) / n
+            mf = np.mean([w[2] for w in self._window], axis=0)
             r = (base.accel_pitch_std_rad * self._g) ** 2
             if all([self._gated_apply(entry, ("gravity", k, float(mf[k]), r), "accel", t, rej) for k in (0, 1)]):
                 used.append(ACCEL_GRAVITY)
         if t - self._t_last_zero_rate >= base.static_window_s - 0.5 * base.tick_s:
             self._t_last_zero_rate = t
-            mw = sum(w[1] for w in self._window) / n
+            mw = np.mean([w[1] for w in self._window], axis=0)
             r = self._gyro_var / n + self.config.zero_rate_std_rad_per_s**2
             if all([self._gated_apply(entry, ("zero_rate", k, float(mw[k]), r), "gyro", t, rej) for k in range(3)]):
                 used.append(ZERO_RATE)

@@ -39,7 +39,13 @@ __all__ = [
     "yaw_std_bound_rad",
     "stand_gyro_bias_std_rad_per_s",
     "nees_monte_carlo_3d",
+    "wrap_angle_rad",
 ]
+
+
+def wrap_angle_rad(a):
+    """``a`` [rad] wrapped to [-pi, pi) (the estimate's yaw is wrapped, the truth's is not)."""
+    return (np.asarray(a) + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def run_attitude_ekf(run: SimulatedRun3d, config: AttitudeEkfConfig | None = None) -> list[AttitudeEstimate]:
@@ -54,7 +60,7 @@ def attitude_errors_deg(
     """RMS and max |error| of roll, pitch, yaw [deg] over ``mask`` (default all ticks); yaw wrapped to +/-180."""
     est = np.array([(e.roll_rad, e.pitch_rad, e.yaw_rad) for e in estimates])
     err = est - run.truth.rpy_rad
-    err[:, 2] = (err[:, 2] + math.pi) % (2.0 * math.pi) - math.pi
+    err[:, 2] = wrap_angle_rad(err[:, 2])
     if mask is not None:
         err = err[mask]
     out: dict[str, float] = {}

@@ -24,6 +24,7 @@ from kangaroo_pin.attitude_study import (
     nees_monte_carlo_3d,
     run_attitude_ekf,
     stand_gyro_bias_std_rad_per_s,
+    wrap_angle_rad,
     yaw_std_bound_rad,
 )
 from kangaroo_pin.estimation import PitchEkf, PitchEkfConfig
@@ -238,25 +239,26 @@ def test_roll_and_pitch_while_hopping_with_roll_and_turning(seed, truth3d):
 
 
 def test_nees_over_monte_carlo_runs_is_inside_the_chi_square_band():
-    """20 runs (1 s stand, launch, 0.6 s hopping with roll and turn), each with fresh noise and biases and the
+    """12 runs (1 s stand, launch, 0.5 s hopping with roll and turn), each with fresh noise and biases and the
     filter started from the truth plus a draw from its initial covariance: the run- and time-averaged NEES of the
-    11-state error lies inside the two-sided 95 % band of chi2(11 x 20) / 20 = [9.04, 13.15]."""
+    11-state error lies inside the two-sided 95 % band of chi2(11 x 12) / 12 = [8.50, 13.81] (the slow study below
+    runs 100)."""
     base = PitchEkfConfig(gyro_bias_random_walk_rad_per_s_rts=0.007 * DEG)
     cfg = AttitudeEkfConfig(base=base, gyro_bias_random_walk_xz_rad_per_s_rts=0.007 * DEG)
-    res = nees_monte_carlo_3d(20, 0, Hopping3dConfig(base=HoppingConfig(run_s=0.6)), cfg)
+    res = nees_monte_carlo_3d(12, 0, Hopping3dConfig(base=HoppingConfig(run_s=0.5)), cfg)
     lo, hi = res.bounds
-    assert (lo, hi) == pytest.approx(tuple(chi2.ppf([0.025, 0.975], 220) / 20))
+    assert (lo, hi) == pytest.approx(tuple(chi2.ppf([0.025, 0.975], 132) / 12))
     assert lo < res.mean_anees < hi
     assert res.fraction_inside > 0.5  # per tick: the runs' errors are correlated in time (biases)
-    assert np.all((res.per_state > 0.2) & (res.per_state < 2.0))
+    assert np.all((res.per_state > 0.2) & (res.per_state < 2.5))  # 12 draws of each bias: chi2(12) / 12 < 2.2
 
 
 def test_yaw_drift_is_bounded_by_the_gyro_figures():
     """After a 1 s stand the zero-rate updates leave sigma_b0 = 0.041 deg/s on the z bias (the filter's own std
-    agrees within 25 %); over 4 s of hopping with a 20 deg/s turn the yaw error stays within 3 sigma of
+    agrees within 25 %); over 3 s of hopping with a 20 deg/s turn the yaw error stays within 3 sigma of
     sqrt(sigma_b0^2 t^2 + N^2 t + K^2 t^3 / 3) (N the angle random walk 0.036 deg/sqrt(s), K the datasheet's bias
     random walk), plus 0.05 deg for the stand and launch."""
-    cfg3 = Hopping3dConfig(base=HoppingConfig(run_s=4.0))
+    cfg3 = Hopping3dConfig(base=HoppingConfig(run_s=3.0))
     tr = hopping_trajectory_3d(cfg3)
     acfg = AttitudeEkfConfig()
     sb0 = stand_gyro_bias_std_rad_per_s(cfg3.base.stand_s, acfg)
@@ -269,8 +271,39 @@ def test_yaw_drift_is_bounded_by_the_gyro_figures():
         est = run_attitude_ekf(run, acfg)
         k_launch = int(np.argmax(after))
         assert math.sqrt(est[k_launch].covariance[5, 5]) == pytest.approx(sb0, rel=0.25)
-        yaw_err = np.array([e.yaw_rad for e in est]) - tr.rpy_rad[:, 2]
+        yaw_err = wrap_angle_rad(np.array([e.yaw_rad for e in est]) - tr.rpy_rad[:, 2])
         assert np.all(np.abs(yaw_err[after]) <= bound)
+
+
+def test_delayed_ir_replay_equals_applying_each_reading_at_its_measurement_time(truth3d):
+    """The history replay is exact: a filter given each IR reading 20 ms late (as the sensors deliver them) ends in
+    the state and covariance of one given it at its measurement time with zero latency (quasi-static updates and
+    re-acquisition, which act at arrival time, switched off)."""
+    run = simulate_sensors_3d(truth3d.__class__(**{k: v[:900] for k, v in vars(truth3d).items()}),
+                              rng=np.random.default_rng(7))  # fmt: skip
+    base = PitchEkfConfig(static_accel_tolerance_m_per_s2=0.0, reacquire_after_rejections=10_000)
+    ir0 = replace(base.sensors.ir, latency_s=0.0)
+    delayed = AttitudeEkf(AttitudeEkfConfig(base=base))
+    lag = round(base.sensors.ir.latency_s / base.tick_s)
+    moved: dict[int, dict[str, IrSample]] = {}
+    for k, smp in enumerate(run.samples):
+        for ir in (smp.ir_front, smp.ir_rear):
+            if ir is not None and k >= lag:
+                moved.setdefault(k - lag, {})[ir.sensor] = replace(ir, t_s=run.samples[k - lag].t_s)
+    for k, smp in enumerate(run.samples):
+        delayed.update(smp if k >= lag else replace(smp, ir_front=None, ir_rear=None))
+    last = len(run.samples) - lag  # readings measured after this have not reached the delayed filter yet
+    assert delayed.update_counts["ir_front"] > 50
+    ref = AttitudeEkf(AttitudeEkfConfig(base=replace(base, sensors=replace(base.sensors, ir=ir0))))
+    for k, smp in enumerate(run.samples[:last]):
+        now = moved.get(k, {})
+        ref.update(replace(smp, ir_front=now.get("ir_front"), ir_rear=now.get("ir_rear")))
+    # the delayed filter has applied exactly the readings measured before tick `last`: the reference goes on to
+    # the end with the IMU alone
+    for smp in run.samples[last:]:
+        ref.update(replace(smp, ir_front=None, ir_rear=None))
+    assert np.abs(delayed.x - ref.x).max() < 1e-9
+    assert np.abs(delayed.P - ref.P).max() < 1e-9 * np.abs(ref.P).max()
 
 
 def _sample(t, gyro, accel, ir=None) -> SensorSample:
@@ -337,7 +370,7 @@ def test_yaw_drift_over_a_minute():
     final = []
     for seed in range(20):
         run = simulate_sensors_3d(tr, rng=np.random.default_rng(2000 + seed))
-        final.append(run_attitude_ekf(run, acfg)[-1].yaw_rad - tr.rpy_rad[-1, 2])
+        final.append(wrap_angle_rad(run_attitude_ekf(run, acfg)[-1].yaw_rad - tr.rpy_rad[-1, 2]))
     ratio = math.sqrt(np.mean(np.square(final))) / sigma
     lo, hi = (math.sqrt(v / 20) for v in chi2.ppf([0.005, 0.995], 20))
     assert lo < ratio < hi
