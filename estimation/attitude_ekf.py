@@ -113,6 +113,11 @@ class AttitudeEkfConfig:
             datasheet's 0.0007 deg/s/sqrt(s) times ten).
         zero_rate_std_rad_per_s: what a standing robot may still turn at [rad/s], added to the gyro noise of the
             zero-rate update (quasi-static windows, disjoint, one per ``base.static_window_s``).
+        gravity_update_std_rad: std of the quasi-static gravity-direction update, as a tilt [rad] (times g per
+            accelerometer axis). The sagittal filter's 0.01 rad (``base.accel_pitch_std_rad``) mostly stands for the
+            x accelerometer bias it does not estimate (8 mg = 0.008 rad); this filter has the biases in its state,
+            so what is left is the window mean's noise (5 mg / sqrt(50) = 0.0007 rad), its overlap with the next
+            window's, and vibration: 0.002 rad.
     """
 
     base: PitchEkfConfig = field(default_factory=PitchEkfConfig)
@@ -122,6 +127,7 @@ class AttitudeEkfConfig:
     initial_yaw_std_rad: float = 1e-4
     gyro_bias_random_walk_xz_rad_per_s_rts: float = 0.007 * _DEG
     zero_rate_std_rad_per_s: float = 0.05 * _DEG
+    gravity_update_std_rad: float = 0.002
 
     def __post_init__(self) -> None:
         if not isinstance(self.base, PitchEkfConfig):
@@ -132,6 +138,7 @@ class AttitudeEkfConfig:
             check_range(name, getattr(self, name), 0.0, 10.0, "rad", low_open=True)
         check_range("gyro_bias_random_walk_xz_rad_per_s_rts", self.gyro_bias_random_walk_xz_rad_per_s_rts, 0.0, 1.0)
         check_range("zero_rate_std_rad_per_s", self.zero_rate_std_rad_per_s, 0.0, 1.0)
+        check_range("gravity_update_std_rad", self.gravity_update_std_rad, 0.0, 1.0, "rad", low_open=True)
 
 
 @dataclass(frozen=True)
@@ -482,7 +489,7 @@ class AttitudeEkf:
         if t - self._t_last_gravity >= base.accel_update_period_s:
             self._t_last_gravity = t
             mf = np.mean([w[2] for w in self._window], axis=0)
-            r = (base.accel_pitch_std_rad * self._g) ** 2
+            r = (self.config.gravity_update_std_rad * self._g) ** 2
             if all([self._gated_apply(entry, ("gravity", k, float(mf[k]), r), "accel", t, rej) for k in (0, 1)]):
                 used.append(ACCEL_GRAVITY)
         if t - self._t_last_zero_rate >= base.static_window_s - 0.5 * base.tick_s:
