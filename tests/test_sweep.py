@@ -69,6 +69,11 @@ def test_restart_skips_done_items_and_can_retry_failed(tmp_path: Path) -> None:
     assert not retried[0]["cached"]
 
 
+#: how long a stopped sweep and its workers may take to end: a safety net, not a speed figure (a loaded 2-core
+#: machine has taken over 30 s to tear a sweep process down after its Ctrl-C)
+STOP_TIMEOUT_S = 180.0
+
+
 _HELD = textwrap.dedent("""
     import sys
     from kangaroo_pin.sweep import check_task, run_sweep
@@ -107,10 +112,10 @@ def test_interrupted_sweep_resumes(tmp_path: Path) -> None:
     proc, store, gate, workers = _start_held_sweep(tmp_path)
     try:
         proc.send_signal(signal.SIGINT)  # Ctrl-C
-        proc.wait(timeout=30)
+        proc.wait(timeout=STOP_TIMEOUT_S)
     finally:
         _stop(proc)
-    assert not psutil.wait_procs(workers, timeout=10)[1], "the interrupted sweep's workers must end with it"
+    assert not psutil.wait_procs(workers, timeout=STOP_TIMEOUT_S)[1], "the interrupted sweep's workers must end with it"
     assert len(load_results(store)) == 3  # items 0-2; the held ones were not stored
     gate.touch()
     recs = run_sweep(check_task, _held_params(gate), store=store, workers=0, progress=False)
@@ -122,8 +127,8 @@ def test_kill_9_of_a_sweep_ends_its_workers(tmp_path: Path) -> None:
     proc, store, gate, workers = _start_held_sweep(tmp_path)
     try:
         proc.send_signal(signal.SIGKILL)
-        proc.wait(timeout=30)
-        alive = psutil.wait_procs(workers, timeout=10)[1]
+        proc.wait(timeout=STOP_TIMEOUT_S)
+        alive = psutil.wait_procs(workers, timeout=STOP_TIMEOUT_S)[1]
     finally:
         _stop(proc)
         for w in workers:
@@ -139,7 +144,7 @@ def test_a_second_sweep_on_a_busy_store_is_refused(tmp_path: Path) -> None:
         with pytest.raises(SweepError, match=f"another sweep \\(pid {proc.pid} .*is running on the store"):
             run_sweep(check_task, _held_params(gate), store=store, workers=0, progress=False)
         gate.touch()
-        assert proc.wait(timeout=60) == 0
+        assert proc.wait(timeout=STOP_TIMEOUT_S) == 0
     finally:
         _stop(proc)
     assert len(_lines(store)) == 12  # every item once
