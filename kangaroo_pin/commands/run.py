@@ -49,6 +49,7 @@ FIGURE_FILES: tuple[str, ...] = (
 """What earlier commands may have left beside a log that --overwrite replaces (the run's figures, its replay)."""
 
 MODES: tuple[str, ...] = ("open-loop", "tail-feedforward", "closed-loop")  # ControllerConfig.mode's values
+PLANT_MODELS: tuple[str, ...] = ("sagittal", "3d")  # ExperimentConfig.model's values
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -89,6 +90,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="set one field, e.g. controller.qp.w_tail=2 (repeatable; after --config)",
     )
     p.add_argument("--controller", choices=list(MODES), default=None, help="controller mode (default closed-loop)")
+    p.add_argument(
+        "--model",
+        choices=list(PLANT_MODELS),
+        default=None,
+        help="the simulated robot: sagittal (x, z, pitch; default) or 3d (the free-flyer root: roll, yaw, lateral)",
+    )
     p.add_argument("--strides", type=bounded(int, 1, 100000), default=None, help="strides to run (default 20)")
     p.add_argument("--seed", type=bounded(int, 0, 2**32 - 1), default=None, help="random seed, 0..2^32-1 (default 0)")
     p.add_argument(
@@ -187,6 +194,7 @@ def _backend(text: str) -> str:
 # flag -> (dotted field, conversion from the flag's unit)
 _FLAGS: dict[str, tuple[str, Callable[[Any], Any]]] = {
     "controller": ("controller.mode", str),
+    "model": ("model", str),
     "strides": ("strides", int),
     "seed": ("seed", int),
     "speed": ("controller.speed_m_per_s", float),
@@ -303,6 +311,8 @@ def _run(args: argparse.Namespace) -> int:
             )
     else:
         out = default_run_dir(mode)
+    if args.view and cfg.model != "sagittal":
+        raise KangarooError(f"--view shows the sagittal robot only; not with --model {cfg.model}")
     viewer = _live_viewer(args, cfg) if args.view else None
     operator = _operator_link(args)
     try:

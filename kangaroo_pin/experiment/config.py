@@ -9,13 +9,25 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 from kangaroo_pin.config_io import from_dict
 from kangaroo_pin.control.controller import ControllerConfig
-from kangaroo_pin.errors import check_range
+from kangaroo_pin.errors import ConfigError, check_range
 
-__all__ = ["ExperimentConfig", "PlantSetup", "Disturbances", "PLANT_SETUP_RANGES", "experiment_config_from_log_dict"]
+__all__ = [
+    "ExperimentConfig",
+    "PlantSetup",
+    "Disturbances",
+    "PLANT_SETUP_RANGES",
+    "PlantModel",
+    "PLANT_MODELS",
+    "experiment_config_from_log_dict",
+]
+
+PlantModel = Literal["sagittal", "3d"]
+PLANT_MODELS: tuple[PlantModel, ...] = ("sagittal", "3d")
+"""The plants a run can simulate: the sagittal root (x, z, pitch; the default) or the free-flyer root in 3-D."""
 
 
 @dataclass(frozen=True)
@@ -139,6 +151,9 @@ class ExperimentConfig:
         randomize: replace ``plant`` and ``disturbances`` by a randomized plant drawn from ``seed``
             (:func:`kangaroo_pin.experiment.randomize.randomized_config`; the run's log stores the draw as its
             ``plant`` and ``disturbances``).
+        model: the simulated robot's root: ``"sagittal"`` (x, z, pitch; the default) or ``"3d"`` (the free-flyer
+            root: roll, yaw and lateral motion, the body's eight corners as contact candidates; docs/sim.md, "The
+            3-D plant"). The controller is the same either way.
     """
 
     strides: int = 20
@@ -150,9 +165,13 @@ class ExperimentConfig:
     disturbances: Disturbances = field(default_factory=Disturbances)
     stop_at_s: float | None = None
     randomize: bool = False
+    model: PlantModel = "sagittal"
 
     def __post_init__(self) -> None:
         check_range("strides", self.strides, 1, 100000)
+        if self.model not in PLANT_MODELS:
+            raise ConfigError(f"model={self.model!r} is not a plant model; choose one of {PLANT_MODELS}")
+
         check_range("log_every_ticks", self.log_every_ticks, 1, 1000)
         if self.max_time_s is not None:
             check_range("max_time_s", self.max_time_s, 0.0, math.inf, "s", low_open=True, high_open=True)

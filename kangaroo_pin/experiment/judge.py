@@ -6,6 +6,10 @@ the ground, the robot moves backwards faster than 0.2 m/s, or no touchdown comes
 0.5 s. While the controller's safe stop sits the robot down, the tail tip is a support (the robot sits on the
 arcs and the tail, :mod:`kangaroo_pin.control.safe_stop`), and the stall and backwards rules are off (rocking back
 onto the tail moves the body backwards); the body still may not touch and the pitch limit holds.
+
+On the 3-D plant (``free_flyer=True``) the body's eight corners are among the candidates that may not touch, a roll
+beyond 30 deg also fails the run, a stride's speed is its horizontal distance (in x and y) over its time, and the
+judge keeps the roll and the heading (yaw, unwrapped) of every tick and the touchdowns' positions in the plane.
 """
 
 from __future__ import annotations
@@ -15,12 +19,24 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from kangaroo_pin.experiment.plant3d import roll_pitch_yaw
 from kangaroo_pin.sim.truth import TruthState
 
-__all__ = ["StrideRow", "Judge", "PITCH_LIMIT_RAD", "LEG_CONTACTS", "SITTING_CONTACTS", "BACKWARDS_LIMIT_M_PER_S"]
+__all__ = [
+    "StrideRow",
+    "Judge",
+    "PITCH_LIMIT_RAD",
+    "ROLL_LIMIT_RAD",
+    "LEG_CONTACTS",
+    "SITTING_CONTACTS",
+    "BACKWARDS_LIMIT_M_PER_S",
+]
 
 PITCH_LIMIT_RAD: float = math.radians(45.0)
 """A body pitch beyond this fails the run [rad]."""
+ROLL_LIMIT_RAD: float = math.radians(30.0)
+"""A body roll beyond this fails a run on the 3-D plant [rad] (a lower corner of the body is then ~0.05 m lower
+than level, and nothing on the robot can bring it back in flight)."""
 LEG_CONTACTS: tuple[str, str] = ("arc_left", "arc_right")
 """The contact candidates a hopping robot stands on; any other candidate touching the ground fails the run."""
 SITTING_CONTACTS: tuple[str, ...] = (*LEG_CONTACTS, "tail_tip")
@@ -48,15 +64,18 @@ class Judge:
     Args:
         contact_names: the backend's contact candidates (``TruthBackend.contact_names``).
         stride_period_s: the commanded gait's stride period [s] (for the stall rule).
+        free_flyer: the backend simulates the 3-D plant (q holds a position and a unit quaternion).
 
     Attributes:
         strides: strides completed so far; ``rows`` their figures.
         times_s, pitches_rad, estimate_errors_rad: per tick, the time, the true pitch and the estimate's error
             (estimate - truth).
         in_stance: a leg touched the ground in the last physics step of the last tick.
+        rolls_rad, headings_rad: on the 3-D plant, per tick, the true roll and heading (yaw, unwrapped) [rad].
+        path_xy_m: on the 3-D plant, the base's (x, y) at the start and at each truth touchdown [m].
     """
 
-    def __init__(self, contact_names: tuple[str, ...], stride_period_s: float) -> None:
+    def __init__(self, contact_names: tuple[str, ...], stride_period_s: float, *, free_flyer: bool = False) -> None:
         self._legs = tuple(contact_names.index(n) for n in LEG_CONTACTS)
         self._others = np.array([i for i, n in enumerate(contact_names) if n not in LEG_CONTACTS], dtype=np.intp)
         self._not_sitting = np.array(
@@ -74,10 +93,31 @@ class Judge:
         self._last_lo: float | None = None
         self._apex = 0.0
         self._stride_x0 = 0.0
+        self.free_flyer = free_flyer
+        self.rolls_rad: list[float] = []
+        self.headings_rad: list[float] = []
+        self.path_xy_m: list[tuple[float, float]] = []
+        self._roll = 0.0
+        self._stride_y0 = 0.0
+
+    def _observe_3d(self, state: TruthState) -> None:
+        """The roll and unwrapped heading of this tick (3-D plant), and the start of the path."""
+        q = state.q
+        roll, _, yaw = roll_pitch_yaw(q[3:7])
+        if self.headings_rad:
+            last = self.headings_rad[-1]
+            yaw = last + math.remainder(yaw - last, 2.0 * math.pi)
+        else:
+            self.path_xy_m.append((float(q[0]), float(q[1])))
+        self._roll = roll
+        self.rolls_rad.append(roll)
+        self.headings_rad.append(yaw)
 
     def observe(self, state: TruthState, pitch_estimate_rad: float) -> tuple[bool, bool]:
         """Take one tick's truth (and the controller's pitch estimate); returns (touchdown, liftoff) this tick."""
         pitch, t = state.pitch_rad, state.t_s
+        if self.free_flyer:
+            self._observe_3d(state)
         self.times_s.append(t)
         self.pitches_rad.append(pitch)
         self.estimate_errors_rad.append(pitch_estimate_rad - pitch)
@@ -96,14 +136,23 @@ class Judge:
                         t - self._last_lo,
                         math.degrees(pitch),
                         self._apex,
-                        (state.x_m - self._stride_x0) / (t - self._last_td),
+                        self._stride_distance_m(state) / (t - self._last_td),
                     )
                 )
             self._last_td, self._stride_x0, self._apex = t, state.x_m, 0.0
+            if self.free_flyer:
+                self._stride_y0 = float(state.q[1])
+                self.path_xy_m.append((state.x_m, self._stride_y0))
         if liftoff:
             self._last_lo = t
         self.in_stance = legs
         return touchdown, liftoff
+
+    def _stride_distance_m(self, state: TruthState) -> float:
+        """The base's travel since the last touchdown [m]: along x (sagittal), in the plane (3-D)."""
+        if self.free_flyer:
+            return math.hypot(state.x_m - self._stride_x0, float(state.q[1]) - self._stride_y0)
+        return state.x_m - self._stride_x0
 
     def failure(self, state: TruthState, sitting: bool = False) -> str | None:
         """The failure cause at this tick's truth, or None; ``sitting``: the controller's safe stop is sitting the
@@ -111,6 +160,8 @@ class Judge:
         pitch = state.pitch_rad
         if abs(pitch) > PITCH_LIMIT_RAD:
             return f"body pitch beyond {math.degrees(PITCH_LIMIT_RAD):.0f} deg ({math.degrees(pitch):.1f} deg)"
+        if self.free_flyer and abs(self._roll) > ROLL_LIMIT_RAD:
+            return f"body roll beyond {math.degrees(ROLL_LIMIT_RAD):.0f} deg ({math.degrees(self._roll):.1f} deg)"
         others = self._not_sitting if sitting else self._others
         if state.contact_active[others].any():
             hit = [self._names[i] for i in others if state.contact_active[i]]

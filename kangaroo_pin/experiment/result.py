@@ -11,7 +11,7 @@ import numpy as np
 from kangaroo_pin.experiment.config import ExperimentConfig
 from kangaroo_pin.experiment.judge import Judge, StrideRow
 
-__all__ = ["ExperimentResult", "result_from_judge"]
+__all__ = ["ExperimentResult", "result_from_judge", "three_d_figures"]
 
 
 @dataclass
@@ -22,7 +22,10 @@ class ExperimentResult:
     ``stopped``: "stopped safely: <reason>" when the controller's safe stop ended the run (the robot sat down and
     came to rest, at ``stopped_time_s``): not a failure, and not a completed run either. ``realtime``: a real-time
     run's clock and link figures (:mod:`kangaroo_pin.experiment.realtime`; empty for a simulated run). ``homing``:
-    what the homing before the run found (:mod:`kangaroo_pin.experiment.homing_run`; empty without homing)."""
+    what the homing before the run found (:mod:`kangaroo_pin.experiment.homing_run`; empty without homing).
+    ``three_d``: on the 3-D plant (``config.model == "3d"``), its figures (:func:`three_d_figures`: roll RMS and
+    maximum [deg], heading change [deg], the path in the plane [m]), which the summary carries at its top level;
+    empty on the sagittal plant."""
 
     config: ExperimentConfig
     strides_completed: int
@@ -47,6 +50,7 @@ class ExperimentResult:
     stopped_time_s: float | None = None
     realtime: dict[str, Any] = field(default_factory=dict)
     homing: dict[str, Any] = field(default_factory=dict)
+    three_d: dict[str, Any] = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -61,42 +65,66 @@ class ExperimentResult:
             if math.isfinite(self.forward_speed_m_per_s)
             else math.nan
         )
-        return {
-            "controller": ctl.mode,
-            "seed": c.seed,
-            "strides_requested": c.strides,
-            "strides_completed": self.strides_completed,
-            "completed": self.ok,
-            "failure_cause": self.failure_cause,
-            "failure_time_s": self.failure_time_s,
-            "stopped": self.stopped,
-            "stopped_time_s": self.stopped_time_s,
-            "pitch_rms_deg": self.pitch_rms_deg,
-            "pitch_max_deg": self.pitch_max_deg,
-            "estimate_rms_error_deg": self.estimate_rms_error_deg,
-            "forward_speed_m_per_s": self.forward_speed_m_per_s,
-            "rslip_forward_speed_m_per_s": self.rslip_forward_speed_m_per_s,
-            "forward_speed_error_percent": speed_err,
-            "qp_failures": self.qp_failures,
-            "qp_solves": self.qp_solves,
-            "sim_time_s": self.sim_time_s,
-            "wall_time_s": self.wall_time_s,
-            "real_time_factor": self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else math.nan,
-            "condition": {
-                "speed_m_per_s": ctl.speed_m_per_s,
-                "alpha_deg": math.degrees(ctl.alpha_rad),
-                "beta_deg": math.degrees(ctl.beta_rad),
-            },
-            "disturbances": {
-                "body_mass_scale": plant.body_mass_scale,
-                "leg_stiffness_scale": plant.leg_stiffness_scale,
-                "terrain_amplitude_m": plant.terrain_amplitude_m,
-                "pushes": dist.pushes,
-                "sensor_faults": dist.sensor_faults,
-            },
-            "estimator": self.estimator,
-            "out_dir": self.out_dir,
-        } | {key: group for key, group in (("realtime", self.realtime), ("homing", self.homing)) if group}
+        return (
+            {
+                "controller": ctl.mode,
+                "seed": c.seed,
+                "strides_requested": c.strides,
+                "strides_completed": self.strides_completed,
+                "completed": self.ok,
+                "failure_cause": self.failure_cause,
+                "failure_time_s": self.failure_time_s,
+                "stopped": self.stopped,
+                "stopped_time_s": self.stopped_time_s,
+                "pitch_rms_deg": self.pitch_rms_deg,
+                "pitch_max_deg": self.pitch_max_deg,
+                "estimate_rms_error_deg": self.estimate_rms_error_deg,
+                "forward_speed_m_per_s": self.forward_speed_m_per_s,
+                "rslip_forward_speed_m_per_s": self.rslip_forward_speed_m_per_s,
+                "forward_speed_error_percent": speed_err,
+                "qp_failures": self.qp_failures,
+                "qp_solves": self.qp_solves,
+                "sim_time_s": self.sim_time_s,
+                "wall_time_s": self.wall_time_s,
+                "real_time_factor": self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else math.nan,
+                "condition": {
+                    "speed_m_per_s": ctl.speed_m_per_s,
+                    "alpha_deg": math.degrees(ctl.alpha_rad),
+                    "beta_deg": math.degrees(ctl.beta_rad),
+                },
+                "disturbances": {
+                    "body_mass_scale": plant.body_mass_scale,
+                    "leg_stiffness_scale": plant.leg_stiffness_scale,
+                    "terrain_amplitude_m": plant.terrain_amplitude_m,
+                    "pushes": dist.pushes,
+                    "sensor_faults": dist.sensor_faults,
+                },
+                "estimator": self.estimator,
+                "out_dir": self.out_dir,
+            }
+            | {key: group for key, group in (("realtime", self.realtime), ("homing", self.homing)) if group}
+            | self.three_d
+        )
+
+
+def three_d_figures(judge: Judge) -> dict[str, Any]:
+    """A 3-D run's figures from its judge: ``model``, ``roll_rms_deg`` and ``roll_max_deg`` over every tick, the
+    heading change ``heading_change_deg`` (unwrapped yaw, last tick minus first; positive to the left),
+    ``lateral_offset_m`` (the base's final y), and ``path_xy_m``: the base's (x, y) at the start and at each truth
+    touchdown [m]. Empty for a sagittal judge."""
+    if not judge.free_flyer:
+        return {}
+    roll = np.array(judge.rolls_rad) if judge.rolls_rad else np.zeros(1)
+    heading = judge.headings_rad
+    path = [[float(x), float(y)] for x, y in judge.path_xy_m]
+    return {
+        "model": "3d",
+        "roll_rms_deg": math.degrees(float(np.sqrt(np.mean(roll * roll)))),
+        "roll_max_deg": math.degrees(float(np.max(np.abs(roll)))),
+        "heading_change_deg": math.degrees(heading[-1] - heading[0]) if heading else 0.0,
+        "lateral_offset_m": path[-1][1] if path else 0.0,
+        "path_xy_m": path,
+    }
 
 
 def result_from_judge(
@@ -143,4 +171,5 @@ def result_from_judge(
         stopped=stopped,
         stopped_time_s=stopped_t if stopped is not None else None,
         homing=homing or {},
+        three_d=three_d_figures(judge),
     )

@@ -136,7 +136,7 @@ def run(
         else None
     )
     ctl, backend = exp.controller, exp.backend
-    judge = Judge(backend.contact_names, ctl.nominal_entry.period_s)
+    judge = Judge(backend.contact_names, ctl.nominal_entry.period_s, free_flyer=exp.config.model == "3d")
     bar = (
         tqdm(
             total=exp.config.strides,

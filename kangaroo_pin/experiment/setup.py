@@ -19,12 +19,13 @@ from kangaroo_pin.control.controller import Controller
 from kangaroo_pin.control.database import GaitDatabase
 from kangaroo_pin.errors import ConfigError
 from kangaroo_pin.experiment.config import Disturbances, ExperimentConfig, PlantSetup
+from kangaroo_pin.experiment.plant3d import FreeFlyerTouchdown
 from kangaroo_pin.experiment.randomize import randomized_config
-from kangaroo_pin.model import KangarooModel, load_robot
+from kangaroo_pin.model import KangarooModel, RootKind, load_robot
 from kangaroo_pin.params import RobotParams
 from kangaroo_pin.robot.drives import MotorParams
 from kangaroo_pin.sim.backend_sim import SensorMounting, SimBackend, SimConfig, default_sensor_config
-from kangaroo_pin.sim.initial import TouchdownCondition
+from kangaroo_pin.sim.initial import InitialCondition, TouchdownCondition
 from kangaroo_pin.sim.plant import PlantConfig
 from kangaroo_pin.sim.sensors import FaultConfig, SensorSuiteConfig
 from kangaroo_pin.sim.terrain import FlatGround, SumOfSinesGround, Terrain
@@ -64,19 +65,19 @@ def plant_params(plant: PlantSetup) -> RobotParams:
     )
 
 
-def plant_robot(plant: PlantSetup) -> KangarooModel:
-    """The plant's robot: the shipped one, or one built (URDF and Pinocchio model) from :func:`plant_params` and
-    the body COM offset."""
+def plant_robot(plant: PlantSetup, root: RootKind = "sagittal") -> KangarooModel:
+    """The plant's robot on ``root``: the shipped one, or one built (URDF and Pinocchio model) from
+    :func:`plant_params` and the body COM offset."""
     p = plant_params(plant)
     offset = (plant.body_com_offset_x_m, plant.body_com_offset_z_m)
     if p == RobotParams() and offset == (0.0, 0.0):
-        return load_robot()
+        return load_robot(root)
     # measured start-up cost: urdf_gen imports yourdfpy, trimesh and networkx (0.4 s of the runner's ~1.5 s import,
     # `python -X importtime`), needed only for a perturbed robot
     from kangaroo_pin.urdf_gen import write_urdf
 
     path = Path(tempfile.mkdtemp(prefix="kangaroo_plant_")) / "plant.urdf"
-    return load_robot(urdf_path=write_urdf(path, p, offset), params=p)
+    return load_robot(root, urdf_path=write_urdf(path, p, offset), params=p)
 
 
 def _drive(motor: MotorParams, plant: PlantSetup) -> MotorParams:
@@ -123,7 +124,7 @@ def sensor_mounting(plant: PlantSetup) -> SensorMounting:
     )
 
 
-def _urdf_plant(urdf: str | Path, plant: PlantSetup) -> KangarooModel:
+def _urdf_plant(urdf: str | Path, plant: PlantSetup, root: RootKind = "sagittal") -> KangarooModel:
     """The plant's robot from a given URDF (the scales would need the parameters it was made from)."""
     offset = (plant.body_com_offset_x_m, plant.body_com_offset_z_m)
     if plant_params(plant) != RobotParams() or offset != (0.0, 0.0):
@@ -132,7 +133,7 @@ def _urdf_plant(urdf: str | Path, plant: PlantSetup) -> KangarooModel:
             "body COM offsets 0 with a given URDF (the changed plant is generated from the default parameters); "
             "change the masses in the URDF instead"
         )
-    return load_robot(urdf_path=urdf)
+    return load_robot(root, urdf_path=urdf)
 
 
 def terrain(plant: PlantSetup, seed: int) -> Terrain:
@@ -227,15 +228,18 @@ def build_experiment(
         config = randomized_config(config)
     c = config.controller
     ctl = Controller(c, robot=load_robot(urdf_path=urdf) if urdf is not None else None, database=database)
+    root: RootKind = "free-flyer" if config.model == "3d" else "sagittal"
+    touchdown = TouchdownCondition(speed_m_per_s=c.speed_m_per_s, alpha_rad=c.alpha_rad, beta_rad=c.beta_rad)
+    initial: InitialCondition = FreeFlyerTouchdown(touchdown) if root == "free-flyer" else touchdown
     sim_cfg = SimConfig(
         plant=plant_config(config.plant),
         sensors=sensor_config(config.disturbances),
         keep_truth_log=False,
-        initial=TouchdownCondition(speed_m_per_s=c.speed_m_per_s, alpha_rad=c.alpha_rad, beta_rad=c.beta_rad),
+        initial=initial,
         mounting=sensor_mounting(config.plant),
     )
     factory = backend_factory or SimBackend
-    plant = plant_robot(config.plant) if urdf is None else _urdf_plant(urdf, config.plant)
+    plant = plant_robot(config.plant, root) if urdf is None else _urdf_plant(urdf, config.plant, root)
     backend = factory(sim_cfg, robot=plant, terrain=terrain(config.plant, config.seed))
     max_time = config.max_time_s or (config.strides * ctl.nominal_entry.period_s * 2.5 + 1.0)
     n_ticks = int(math.ceil(max_time / backend.control_period_s))
