@@ -1,0 +1,144 @@
+"""The experiment on the 3-D plant (``ExperimentConfig.model = "3d"``, ``kangaroo run --model 3d``): it runs the
+shipped closed loop on the free-flyer robot, is judged in 3-D (roll limit, the body's corners) and reports roll,
+heading and the path in the plane; the sagittal default is unchanged.
+
+The figures here are the sagittal controller's on the 3-D plant, without any roll control (docs/control.md,
+"Running in 3-D (issue 20)"): on flat ground the run starts exactly symmetric, the sensors' noise breaks the
+symmetry, and the roll then grows stride over stride.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from kangaroo_pin.cli import main
+from kangaroo_pin.errors import ConfigError
+from kangaroo_pin.experiment import ExperimentConfig, run_experiment
+from kangaroo_pin.experiment.judge import ROLL_LIMIT_RAD, Judge
+from kangaroo_pin.experiment.plant3d import FreeFlyerTouchdown, roll_pitch_yaw
+from kangaroo_pin.model import load_robot
+from kangaroo_pin.runlog import read_run_log
+from kangaroo_pin.sim.initial import TouchdownCondition
+from kangaroo_pin.sim.plant import CANDIDATE_NAMES_3D
+from kangaroo_pin.sim.truth import TruthState
+
+THREE_D_KEYS = ("model", "roll_rms_deg", "roll_max_deg", "heading_change_deg", "lateral_offset_m", "path_xy_m")
+
+
+def _summary(strides: int, seed: int, model: str) -> dict:
+    return run_experiment(ExperimentConfig(strides=strides, seed=seed, model=model), None, progress=False).summary()
+
+
+def test_the_3d_experiment_runs_and_reports_its_figures() -> None:
+    """Three strides on the 3-D plant: completed, the figures present; while the noise has not yet broken the
+    symmetry the run is the sagittal one (strides, speed, pitch) with no roll, heading change or lateral drift."""
+    s3 = _summary(3, 0, "3d")
+    s2 = _summary(3, 0, "sagittal")
+    assert s3["completed"] and s3["strides_completed"] == 3
+    assert s3["model"] == "3d"
+    assert s3["roll_rms_deg"] < 0.01 and s3["roll_max_deg"] < 0.05
+    assert abs(s3["heading_change_deg"]) < 0.05 and abs(s3["lateral_offset_m"]) < 1e-3
+    path = np.array(s3["path_xy_m"])
+    assert path.shape == (5, 2)  # the start and the four touchdowns that bound three strides
+    assert np.all(np.diff(path[:, 0]) > 0.0)  # forwards along x
+    assert s3["forward_speed_m_per_s"] == pytest.approx(s2["forward_speed_m_per_s"], rel=0.02)
+    assert s3["pitch_rms_deg"] == pytest.approx(s2["pitch_rms_deg"], abs=0.3)
+    for key in THREE_D_KEYS:
+        assert key not in s2  # the sagittal summary keeps its keys
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_straight_running_holds_roll_for_ten_strides(seed: int) -> None:
+    """Straight running, tuning seeds 0 and 1: ten strides without a fall, roll within 10 deg (measured 7.7 and
+    2.0 deg at most), heading within 10 deg, the path within 0.1 m of the x axis."""
+    s = _summary(10, seed, "3d")
+    assert s["completed"], s["failure_cause"]
+    assert s["roll_max_deg"] < 10.0 and s["roll_rms_deg"] < 3.0
+    assert abs(s["heading_change_deg"]) < 10.0
+    assert np.max(np.abs(np.array(s["path_xy_m"])[:, 1])) < 0.1
+
+
+@pytest.mark.slow
+def test_without_roll_control_a_corner_hits_within_sixty_strides() -> None:
+    """The known limit (docs/control.md): the sagittal controller does not hold roll on the 3-D plant; on tuning
+    seeds 0-2 the roll oscillates from stance to stance with a growing amplitude and a lower front corner of the
+    body hits the ground within 60 strides (measured 17, 22 and 39 strides). A roll layer must turn this over."""
+    for seed in (0, 1, 2):
+        s = _summary(60, seed, "3d")
+        assert not s["completed"] and 10 <= s["strides_completed"] < 60
+        assert "hit the ground" in s["failure_cause"] and s["roll_max_deg"] > 10.0
+
+
+def _state(q: np.ndarray, contacts: tuple[str, ...] = ("arc_left", "arc_right")) -> TruthState:
+    active = np.array([n in contacts for n in CANDIDATE_NAMES_3D])
+    return TruthState(0.1, float(q[0]), float(q[2]), 0.0, 1.0, q, np.zeros(11), active)
+
+
+def _rolled(roll_rad: float, yaw_rad: float = 0.0) -> np.ndarray:
+    q = load_robot(root="free-flyer").nominal_configuration(z=0.3)
+    q[3:7] = pin.Quaternion(pin.utils.rpyToMatrix(roll_rad, 0.0, yaw_rad)).coeffs()
+    return q
+
+
+def test_the_3d_judge_fails_a_roll_beyond_its_limit_and_a_body_corner() -> None:
+    judge = Judge(CANDIDATE_NAMES_3D, 0.37, free_flyer=True)
+    judge.observe(_state(_rolled(ROLL_LIMIT_RAD - 0.01)), 0.0)
+    assert judge.failure(_state(_rolled(ROLL_LIMIT_RAD - 0.01))) is None
+    judge.observe(_state(_rolled(-(ROLL_LIMIT_RAD + 0.01))), 0.0)
+    assert "roll beyond 30 deg" in (judge.failure(_state(_rolled(0.0))) or "")
+    corner = Judge(CANDIDATE_NAMES_3D, 0.37, free_flyer=True)
+    st = _state(_rolled(0.0), ("arc_left", "body_front_bottom_left"))
+    corner.observe(st, 0.0)
+    assert corner.failure(st) == "body_front_bottom_left hit the ground"
+
+
+def test_the_3d_judge_unwraps_the_heading() -> None:
+    """Yaw across +-180 deg: the heading keeps counting (a circle is 360 deg, not 0)."""
+    judge = Judge(CANDIDATE_NAMES_3D, 0.37, free_flyer=True)
+    for yaw_deg in np.arange(0.0, 400.0, 10.0):
+        judge.observe(_state(_rolled(0.0, math.radians(yaw_deg))), 0.0)
+    assert math.degrees(judge.headings_rad[-1]) == pytest.approx(390.0)
+
+
+def test_roll_pitch_yaw_is_pinocchios() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        rpy = rng.uniform([-1.0, -1.4, -3.0], [1.0, 1.4, 3.0])
+        quat = pin.Quaternion(pin.utils.rpyToMatrix(*rpy)).coeffs()
+        assert roll_pitch_yaw(quat) == pytest.approx(tuple(rpy), abs=1e-9)
+
+
+def test_the_free_flyer_start_is_the_sagittal_one() -> None:
+    """The 3-D start: the sagittal touchdown state's position, pitch and velocities, level and heading along x."""
+    td = TouchdownCondition(pitch_rad=0.05)
+    q2, v2 = td.state(load_robot())
+    ff = load_robot(root="free-flyer")
+    q3, v3 = FreeFlyerTouchdown(td).state(ff)
+    assert q3[[0, 2]] == pytest.approx(q2[[0, 1]]) and q3[1] == 0.0
+    roll, pitch, yaw = roll_pitch_yaw(q3[3:7])
+    assert (roll, yaw) == (pytest.approx(0.0), pytest.approx(0.0)) and pitch == pytest.approx(0.05)
+    R = pin.Quaternion(q3[3:7]).toRotationMatrix()
+    assert R @ v3[:3] == pytest.approx([v2[0], 0.0, v2[1]])
+    assert v3[6:] == pytest.approx(v2[3:]) and q3[7:] == pytest.approx(q2[3:])
+
+
+def test_the_model_field_is_checked_and_sagittal_by_default() -> None:
+    assert ExperimentConfig().model == "sagittal"
+    with pytest.raises(ConfigError, match="sagittal"):
+        ExperimentConfig(model="planar")  # type: ignore[arg-type]
+
+
+def test_kangaroo_run_model_3d_logs_and_reports(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "run"
+    assert main(["run", "--model", "3d", "--strides", "1", "--out", str(out), "--no-plots", "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["model"] == "3d" and s["strides_completed"] == 1 and len(s["path_xy_m"]) == 3
+    assert read_run_log(out).config["model"] == "3d"
+    assert main(["run", "--model", "3d", "--view", "--strides", "1", "--out", str(tmp_path / "v"), "--no-plots"]) == 2
+    assert "sagittal robot only" in capsys.readouterr().err
