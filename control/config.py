@@ -16,6 +16,8 @@ Top level: the mode and the commanded touchdown condition (default: the paper's,
 * ``health`` (:class:`HealthPolicyConfig`): what a degraded estimate changes (the corrections' authority);
 * ``safe_stop`` (:class:`~kangaroo_pin.control.safe_stop.SafeStopConfig`): the stop a lost estimate (or a request)
   starts: land, sit on the legs and the tail;
+* ``lateral`` (:class:`~kangaroo_pin.control.lateral.LateralConfig`): the 3-D robot's roll damping and turning
+  (off by default);
 * ``hip_motor``, ``tail_motor`` (:class:`~kangaroo_pin.robot.drives.MotorParams`): the controller's own copy of
   the drives' datasheet figures (a mismatch with the plant's is possible and tested).
 
@@ -29,6 +31,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from kangaroo_pin.control.gait import GaitStabilizerConfig
+from kangaroo_pin.control.lateral import LateralConfig
 from kangaroo_pin.control.phase import PhaseDetectorConfig
 from kangaroo_pin.control.pitch_observer import PitchObserverConfig
 from kangaroo_pin.control.pitch_qp import PitchQpConfig
@@ -138,7 +141,7 @@ class ControllerConfig:
         lookup: how the gait database is read at the commanded condition.
         control_period_s: the tick [s].
         pitch_target_rad: the body pitch the closed loop holds [rad].
-        servo, stance, qp, observer, gait, phase, ekf, health, safe_stop: the groups (module docstring).
+        servo, stance, qp, observer, gait, phase, ekf, health, safe_stop, lateral: the groups (module docstring).
         hip_motor, tail_motor: the drives' figures as the controller knows them.
     """
 
@@ -158,6 +161,7 @@ class ControllerConfig:
     ekf: PitchEkfConfig = field(default_factory=PitchEkfConfig)
     health: HealthPolicyConfig = field(default_factory=HealthPolicyConfig)
     safe_stop: SafeStopConfig = field(default_factory=SafeStopConfig)
+    lateral: LateralConfig = field(default_factory=LateralConfig)
     hip_motor: MotorParams = HIP_MOTOR
     tail_motor: MotorParams = TAIL_MOTOR
 
@@ -181,6 +185,7 @@ class ControllerConfig:
             ("ekf", PitchEkfConfig),
             ("health", HealthPolicyConfig),
             ("safe_stop", SafeStopConfig),
+            ("lateral", LateralConfig),
             ("hip_motor", MotorParams),
             ("tail_motor", MotorParams),
         )

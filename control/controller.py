@@ -28,6 +28,7 @@ from kangaroo_pin.control.config import MODES, ControllerConfig, Mode, ServoConf
 from kangaroo_pin.control.database import GaitDatabase, GaitEntry, load_default_database
 from kangaroo_pin.control.forward_speed import StanceForwardSpeed
 from kangaroo_pin.control.gait import ForwardSpeedLoop, GaitStabilizer
+from kangaroo_pin.control.lateral import LateralLayer
 from kangaroo_pin.control.modes import Bounds, ModePolicy, Reference, TickContext, make_mode
 from kangaroo_pin.control.phase import FLIGHT, STANCE, PhaseDetector, PhaseEvent
 from kangaroo_pin.control.pitch_qp import PitchQp, QpResult
@@ -124,6 +125,7 @@ class Controller:
         self._imu_touchdown_height_m = self.belief.imu_touchdown_height_m(self.entry.beta_rad)
         self._tick = TickContext()
         self.safe_stop = SafeStop(c.safe_stop)
+        self.lateral = LateralLayer(c.lateral) if c.lateral.enabled else None  # the 3-D robot's (control/lateral.py)
         self.reset()
 
     # ------------------------------------------------------------------ lifecycle
@@ -167,6 +169,8 @@ class Controller:
         self._estimate: PitchEstimate | None = None
         self._authority = 1.0  # of the corrections, from the estimate's health (HealthPolicyConfig)
         self.safe_stop.reset()
+        if self.lateral is not None:
+            self.lateral.reset()
 
     @property
     def estimate(self) -> PitchEstimate | None:
@@ -226,7 +230,11 @@ class Controller:
             hq -= self._pitch_error()
         time_in_stance = t - self._stance_t0 if self._stance_t0 is not None else None
         stiff = self.mode.hips_stiff(stance, time_in_stance, self.entry.stance_time_s)
-        torques, bounds = self._servo_torques((hq, hqd, hqdd), tail_ref, stiff)
+        hq_l = hq_r = hq
+        if self.lateral is not None and not stance:  # the turn's phase difference: the legs' flight offsets
+            off_l, off_r = self.lateral.flight_hip_offsets()
+            hq_l, hq_r = hq + off_l, hq + off_r
+        torques, bounds = self._servo_torques((hq, hqd, hqdd), tail_ref, stiff, (hq_l, hq_r))
         self._tail_ref_rate = float(tail_ref[1])
         ctx = self._tick
         ctx.joint_angles_rad, ctx.joint_rates_rad_per_s = self._angles, self._rates.rate
@@ -235,6 +243,11 @@ class Controller:
         (t_l, t_r, t_t), qp_res = self.mode.correct(est, torques, bounds, stance, stiff, ctx)
         if qp_res is not None and not qp_res.solved:
             self.qp_failures += 1  # fallback: the servos' nominal torques, no correction
+        if self.lateral is not None and sample.imu is not None:  # the 3-D robot's roll damping (control/lateral.py)
+            gyro = sample.imu.gyro_rad_per_s
+            self.lateral.observe(float(gyro[2]))
+            if stance:
+                t_l, t_r = self.lateral.stance_torques(t_l, t_r, float(gyro[0]), (bounds[0], bounds[1]))
         e_l, e_r, e_t = emf.tolist()
         c = self.config
         v_l = voltage_for_torque(c.hip_motor, t_l, e_l)
@@ -379,14 +392,16 @@ class Controller:
             )
 
     def _servo_torques(
-        self, hip_ref: Reference, tail_ref: Reference, stiff: bool
+        self, hip_ref: Reference, tail_ref: Reference, stiff: bool, hip_angles_rad: tuple[float, float]
     ) -> tuple[tuple[float, float, float], tuple[Bounds, Bounds, Bounds]]:
         """The servos' torques (PD + inertia feed-forward) for (hip left, hip right, tail) within the drives'
-        limits at the present rates, and those limits [N m]."""
+        limits at the present rates, and those limits [N m]; ``hip_angles_rad``: the (left, right) angle references
+        (``hip_ref``'s angle on both, unless the lateral layer offsets them in flight)."""
         s = self.config.servo
         g = s.hip_gains if stiff else s.hip_stance_gains
         gt = s.tail_gains
-        hq, hqd, hqdd = hip_ref
+        _, hqd, hqdd = hip_ref
+        hq_l, hq_r = hip_angles_rad
         tq, tqd, tqdd = tail_ref
         # plain floats from here on (the same IEEE arithmetic as on the arrays, without the per-element overhead)
         a_l, a_r, a_t = self._angles.tolist()
@@ -395,8 +410,8 @@ class Controller:
         c = self.config
         b_l, b_r = torque_limits(c.hip_motor, r_l), torque_limits(c.hip_motor, r_r)
         b_t = torque_limits(c.tail_motor, r_t)
-        t_l = g.kp_nm_per_rad * (hq - a_l) + g.kd_nms_per_rad * (hqd - r_l) + ff_h
-        t_r = g.kp_nm_per_rad * (hq - a_r) + g.kd_nms_per_rad * (hqd - r_r) + ff_h
+        t_l = g.kp_nm_per_rad * (hq_l - a_l) + g.kd_nms_per_rad * (hqd - r_l) + ff_h
+        t_r = g.kp_nm_per_rad * (hq_r - a_r) + g.kd_nms_per_rad * (hqd - r_r) + ff_h
         t_t = gt.kp_nm_per_rad * (tq - a_t) + gt.kd_nms_per_rad * (tqd - r_t) + self.belief.tail_inertia_kg_m2 * tqdd
         t_l, t_r, t_t = min(max(t_l, b_l[0]), b_l[1]), min(max(t_r, b_r[0]), b_r[1]), min(max(t_t, b_t[0]), b_t[1])
         return (t_l, t_r, t_t), (b_l, b_r, b_t)
@@ -488,6 +503,8 @@ class Controller:
         self._flight_t0 = self._leg_flight_t0 = t_event
         self.last_forward_speed_estimate = self._com_forward_speed()
         self.mode.on_liftoff(self._estimate, self._pitch_error())
+        if self.lateral is not None:
+            self.lateral.on_liftoff()
         qh = self.mode.liftoff_hip_angle(float(np.mean(self._angles[:2])), self._estimate, self._pitch_error())
         qdh = float(np.mean(self._rates.rate[:2]))
         self._flight_tail = e.tail_flight  # the tail law of the stride that just lifted off

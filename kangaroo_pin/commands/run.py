@@ -94,7 +94,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--model",
         choices=list(PLANT_MODELS),
         default=None,
-        help="the simulated robot: sagittal (x, z, pitch; default) or 3d (the free-flyer root: roll, yaw, lateral)",
+        help="the simulated robot: sagittal (x, z, pitch; default) or 3d (the free-flyer root: roll, yaw, lateral; "
+        "turns the controller's lateral layer on unless --set controller.lateral.enabled=false)",
+    )
+    p.add_argument(
+        "--turn-rate",
+        type=bounded(float, -57.0, 57.0, "deg/s"),
+        default=None,
+        metavar="DEG_PER_S",
+        help="with --model 3d: the commanded yaw rate [deg/s] (positive: turning left; default 0, straight)",
     )
     p.add_argument("--strides", type=bounded(int, 1, 100000), default=None, help="strides to run (default 20)")
     p.add_argument("--seed", type=bounded(int, 0, 2**32 - 1), default=None, help="random seed, 0..2^32-1 (default 0)")
@@ -195,6 +203,7 @@ def _backend(text: str) -> str:
 _FLAGS: dict[str, tuple[str, Callable[[Any], Any]]] = {
     "controller": ("controller.mode", str),
     "model": ("model", str),
+    "turn_rate": ("controller.lateral.turn_rate_rad_per_s", math.radians),
     "strides": ("strides", int),
     "seed": ("seed", int),
     "speed": ("controller.speed_m_per_s", float),
@@ -229,7 +238,14 @@ def experiment_config_from_args(args: argparse.Namespace) -> ExperimentConfig:
     flags = {
         name: conv(getattr(args, attr)) for attr, (name, conv) in _FLAGS.items() if getattr(args, attr) is not None
     }
-    return apply_overrides(cfg, flags)
+    if getattr(args, "model", None) == "3d" and not any(
+        o.startswith("controller.lateral.enabled=") for o in args.overrides
+    ):
+        flags["controller.lateral.enabled"] = True  # the 3-D robot's roll damping and turning (control/lateral.py)
+    cfg = apply_overrides(cfg, flags)
+    if cfg.controller.lateral.turn_rate_rad_per_s != 0.0 and cfg.model != "3d":
+        raise KangarooError("--turn-rate needs --model 3d (the sagittal plant cannot turn)")
+    return cfg
 
 
 def default_run_dir(mode: str, root: Path = Path("runs")) -> Path:
@@ -458,6 +474,13 @@ def _report(args: argparse.Namespace, cfg: ExperimentConfig, result: Any, out: P
         f"forward speed {s['forward_speed_m_per_s']:.3f} m/s (R-SLIP {s['rslip_forward_speed_m_per_s']:.3f} m/s); "
         f"real-time factor {s['real_time_factor']:.1f}x; QP failures {s['qp_failures']} of {s['qp_solves']}"
     )
+    if "roll_rms_deg" in s:  # a run on the 3-D plant
+        x, y = s["path_xy_m"][-1]
+        print(
+            f"3-D: roll RMS {s['roll_rms_deg']:.2f} deg, max {s['roll_max_deg']:.2f} deg; heading change "
+            f"{s['heading_change_deg']:.1f} deg (commanded {s['heading_change_commanded_deg']:.1f} deg); last "
+            f"touchdown at x {x:.2f} m, y {y:.2f} m"
+        )
     if result.realtime:
         rt = result.realtime
         print(

@@ -107,9 +107,11 @@ class ExperimentResult:
         )
 
 
-def three_d_figures(judge: Judge) -> dict[str, Any]:
+def three_d_figures(judge: Judge, turn_rate_rad_per_s: float = 0.0) -> dict[str, Any]:
     """A 3-D run's figures from its judge: ``model``, ``roll_rms_deg`` and ``roll_max_deg`` over every tick, the
-    heading change ``heading_change_deg`` (unwrapped yaw, last tick minus first; positive to the left),
+    heading change ``heading_change_deg`` (unwrapped yaw, last tick minus first; positive to the left) and the
+    commanded one, ``heading_change_commanded_deg`` (the commanded yaw rate ``turn_rate_rad_per_s`` [rad/s] times
+    that time; 0 running straight), ``turn_rate_commanded_deg_per_s``,
     ``lateral_offset_m`` (the base's final y), and ``path_xy_m``: the base's (x, y) at the start and at each truth
     touchdown [m]. Empty for a sagittal judge."""
     if not judge.free_flyer:
@@ -117,11 +119,14 @@ def three_d_figures(judge: Judge) -> dict[str, Any]:
     roll = np.array(judge.rolls_rad) if judge.rolls_rad else np.zeros(1)
     heading = judge.headings_rad
     path = [[float(x), float(y)] for x, y in judge.path_xy_m]
+    duration_s = judge.times_s[-1] - judge.times_s[0] if judge.times_s else 0.0
     return {
         "model": "3d",
         "roll_rms_deg": math.degrees(float(np.sqrt(np.mean(roll * roll)))),
         "roll_max_deg": math.degrees(float(np.max(np.abs(roll)))),
         "heading_change_deg": math.degrees(heading[-1] - heading[0]) if heading else 0.0,
+        "heading_change_commanded_deg": math.degrees(turn_rate_rad_per_s * duration_s),
+        "turn_rate_commanded_deg_per_s": math.degrees(turn_rate_rad_per_s),
         "lateral_offset_m": path[-1][1] if path else 0.0,
         "path_xy_m": path,
     }
@@ -171,5 +176,5 @@ def result_from_judge(
         stopped=stopped,
         stopped_time_s=stopped_t if stopped is not None else None,
         homing=homing or {},
-        three_d=three_d_figures(judge),
+        three_d=three_d_figures(judge, config.controller.lateral.turn_rate_rad_per_s),
     )
