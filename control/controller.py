@@ -125,7 +125,9 @@ class Controller:
         self._imu_touchdown_height_m = self.belief.imu_touchdown_height_m(self.entry.beta_rad)
         self._tick = TickContext()
         self.safe_stop = SafeStop(c.safe_stop)
-        self.lateral = LateralLayer(c.lateral) if c.lateral.enabled else None  # the 3-D robot's (control/lateral.py)
+        self.lateral = (
+            LateralLayer(c.lateral, c.control_period_s) if c.lateral.enabled else None
+        )  # the 3-D robot's (control/lateral.py)
         self.reset()
 
     # ------------------------------------------------------------------ lifecycle
@@ -245,7 +247,7 @@ class Controller:
             self.qp_failures += 1  # fallback: the servos' nominal torques, no correction
         if self.lateral is not None and sample.imu is not None:  # the 3-D robot's roll damping (control/lateral.py)
             gyro = sample.imu.gyro_rad_per_s
-            self.lateral.observe(float(gyro[2]))
+            self.lateral.observe(float(gyro[0]), float(gyro[2]))
             if stance:
                 t_l, t_r = self.lateral.stance_torques(t_l, t_r, float(gyro[0]), (bounds[0], bounds[1]))
         e_l, e_r, e_t = emf.tolist()

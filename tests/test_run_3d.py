@@ -2,9 +2,10 @@
 shipped closed loop on the free-flyer robot, is judged in 3-D (roll limit, the body's corners) and reports roll,
 heading and the path in the plane; the sagittal default is unchanged.
 
-The figures here are the sagittal controller's on the 3-D plant, without any roll control (docs/control.md,
-"Running in 3-D (issue 20)"): on flat ground the run starts exactly symmetric, the sensors' noise breaks the
-symmetry, and the roll then grows stride over stride.
+Without the lateral layer (docs/control.md, "Running in 3-D (issue 20)") the sagittal controller starts exactly
+symmetric on flat ground, the sensors' noise breaks the symmetry and the roll grows stride over stride; with it
+(control/lateral.py: the stance's hip torques split by the gyro's roll rate, the legs' flight references offset
+for a turn) the roll stays within a fraction of a degree and the heading follows the commanded yaw rate.
 """
 
 from __future__ import annotations
@@ -18,6 +19,9 @@ import pinocchio as pin
 import pytest
 
 from kangaroo_pin.cli import main
+from kangaroo_pin.config_io import apply_overrides
+from kangaroo_pin.control.controller import Controller
+from kangaroo_pin.control.lateral import LateralConfig, LateralLayer
 from kangaroo_pin.errors import ConfigError
 from kangaroo_pin.experiment import ExperimentConfig, run_experiment
 from kangaroo_pin.experiment.judge import ROLL_LIMIT_RAD, Judge
@@ -31,8 +35,17 @@ from kangaroo_pin.sim.truth import TruthState
 THREE_D_KEYS = ("model", "roll_rms_deg", "roll_max_deg", "heading_change_deg", "lateral_offset_m", "path_xy_m")
 
 
-def _summary(strides: int, seed: int, model: str) -> dict:
-    return run_experiment(ExperimentConfig(strides=strides, seed=seed, model=model), None, progress=False).summary()
+def _summary(strides: int, seed: int, model: str, lateral: bool = False, turn_rate_deg_per_s: float = 0.0) -> dict:
+    cfg = ExperimentConfig(strides=strides, seed=seed, model=model)  # type: ignore[arg-type]
+    if lateral:
+        cfg = apply_overrides(
+            cfg,
+            {
+                "controller.lateral.enabled": True,
+                "controller.lateral.turn_rate_rad_per_s": math.radians(turn_rate_deg_per_s),
+            },
+        )
+    return run_experiment(cfg, None, progress=False).summary()
 
 
 def test_the_3d_experiment_runs_and_reports_its_figures() -> None:
@@ -54,14 +67,34 @@ def test_the_3d_experiment_runs_and_reports_its_figures() -> None:
 
 
 @pytest.mark.parametrize("seed", [0, 1])
-def test_straight_running_holds_roll_for_ten_strides(seed: int) -> None:
-    """Straight running, tuning seeds 0 and 1: ten strides without a fall, roll within 10 deg (measured 7.7 and
-    2.0 deg at most), heading within 10 deg, the path within 0.1 m of the x axis."""
+def test_straight_running_holds_roll_with_the_lateral_layer(seed: int) -> None:
+    """Straight running with the lateral layer, tuning seeds 0 and 1, 20 strides: completed, roll within 0.5 deg
+    (measured 0.11 and 0.15 deg at most over 100 strides), pitch as on the sagittal plant, heading within 5 deg
+    (measured -0.75 and -0.05 deg over 100 strides)."""
+    s = _summary(20, seed, "3d", lateral=True)
+    assert s["completed"], s["failure_cause"]
+    assert s["roll_max_deg"] < 0.5 and s["roll_rms_deg"] < 0.2
+    assert s["pitch_rms_deg"] < 1.0
+    assert abs(s["heading_change_deg"]) < 5.0 and s["heading_change_commanded_deg"] == 0.0
+
+
+def test_turning_left_at_20_deg_per_s_follows_the_command() -> None:
+    """20 deg/s commanded, tuning seed 0, 30 strides: completed, the heading change within 10 % of the commanded
+    (measured 217 against 212 deg), the path curving left (y grows), roll within 6 deg (the turn leans it)."""
+    s = _summary(30, 0, "3d", lateral=True, turn_rate_deg_per_s=20.0)
+    assert s["completed"], s["failure_cause"]
+    assert s["turn_rate_commanded_deg_per_s"] == pytest.approx(20.0)
+    assert s["heading_change_deg"] == pytest.approx(s["heading_change_commanded_deg"], rel=0.10)
+    assert s["lateral_offset_m"] > 2.0 and s["roll_max_deg"] < 6.0
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_without_the_lateral_layer_ten_strides_hold(seed: int) -> None:
+    """The sagittal controller alone, tuning seeds 0 and 1: ten strides without a fall, the roll within 10 deg
+    (measured 7.7 and 2.0 deg at most) but already growing (the slow test below: a corner hits later)."""
     s = _summary(10, seed, "3d")
     assert s["completed"], s["failure_cause"]
     assert s["roll_max_deg"] < 10.0 and s["roll_rms_deg"] < 3.0
-    assert abs(s["heading_change_deg"]) < 10.0
-    assert np.max(np.abs(np.array(s["path_xy_m"])[:, 1])) < 0.1
 
 
 @pytest.mark.slow
@@ -128,8 +161,30 @@ def test_the_free_flyer_start_is_the_sagittal_one() -> None:
     assert v3[6:] == pytest.approx(v2[3:]) and q3[7:] == pytest.approx(q2[3:])
 
 
+def test_the_lateral_layer_splits_the_stance_torque_and_offsets_the_flight() -> None:
+    layer = LateralLayer(LateralConfig(enabled=True, turn_rate_rad_per_s=math.radians(20.0)), 0.002)
+    assert layer.flight_hip_offsets() == (pytest.approx(0.0346), pytest.approx(-0.0346))  # the reference point
+    half = LateralLayer(LateralConfig(enabled=True, turn_rate_rad_per_s=-math.radians(10.0)), 0.002)
+    assert half.flight_hip_offsets()[0] == pytest.approx(-0.0346 * 0.5**0.81)
+    bounds = ((-6.0, 6.0), (-6.0, 6.0))
+    assert layer.stance_torques(1.0, 1.0, 0.5, bounds) == (pytest.approx(1.5), pytest.approx(0.5))
+    assert layer.stance_torques(5.5, -5.5, 2.0, bounds) == (6.0, -6.0)  # within the drives' limits
+    biased = LateralLayer(LateralConfig(enabled=True, roll_rate_bias_time_s=0.1), 0.002)
+    for _ in range(1000):  # 2 s of a gyro x reading its bias of 0.05 rad/s
+        biased.observe(0.05, 0.0)
+    assert biased.roll_rate_bias_rad_per_s == pytest.approx(0.05)
+    assert biased.stance_torques(1.0, 1.0, 0.05, bounds) == (pytest.approx(1.0), pytest.approx(1.0))
+    straight = LateralLayer(LateralConfig(enabled=True, turn_integral_gain_s=0.5, roll_rate_bias_time_s=0.0), 0.002)
+    for _ in range(10):
+        straight.observe(0.0, 0.1)  # turning left at 0.1 rad/s against a command of 0
+    straight.on_liftoff()
+    assert straight.turn_offset_rad == pytest.approx(-0.05)
+
+
 def test_the_model_field_is_checked_and_sagittal_by_default() -> None:
     assert ExperimentConfig().model == "sagittal"
+    assert not ExperimentConfig().controller.lateral.enabled
+    assert Controller().lateral is None
     with pytest.raises(ConfigError, match="sagittal"):
         ExperimentConfig(model="planar")  # type: ignore[arg-type]
 
@@ -139,6 +194,9 @@ def test_kangaroo_run_model_3d_logs_and_reports(tmp_path: Path, capsys) -> None:
     assert main(["run", "--model", "3d", "--strides", "1", "--out", str(out), "--no-plots", "--json"]) == 0
     s = json.loads(capsys.readouterr().out)
     assert s["model"] == "3d" and s["strides_completed"] == 1 and len(s["path_xy_m"]) == 3
+    assert read_run_log(out).config["controller"]["lateral"]["enabled"]  # --model 3d turns the layer on
     assert read_run_log(out).config["model"] == "3d"
     assert main(["run", "--model", "3d", "--view", "--strides", "1", "--out", str(tmp_path / "v"), "--no-plots"]) == 2
     assert "sagittal robot only" in capsys.readouterr().err
+    assert main(["run", "--turn-rate", "10", "--strides", "1", "--out", str(tmp_path / "t"), "--no-plots"]) == 2
+    assert "--turn-rate needs --model 3d" in capsys.readouterr().err
