@@ -80,7 +80,8 @@ def test_straight_running_holds_roll_with_the_lateral_layer(seed: int) -> None:
 
 def test_turning_left_at_20_deg_per_s_follows_the_command() -> None:
     """20 deg/s commanded, tuning seed 0, 30 strides: completed, the heading change within 10 % of the commanded
-    (measured 217 against 212 deg), the path curving left (y grows), roll within 6 deg (the turn leans it)."""
+    (the feed-forward's reference point; on seeds 10000-10009, 100 strides: +4.3 to +6.3 %), the path curving
+    left (y grows), roll within 6 deg (the turn leans it: 4.3 deg at most on those seeds)."""
     s = _summary(30, 0, "3d", lateral=True, turn_rate_deg_per_s=20.0)
     assert s["completed"], s["failure_cause"]
     assert s["turn_rate_commanded_deg_per_s"] == pytest.approx(20.0)
