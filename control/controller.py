@@ -125,9 +125,8 @@ class Controller:
         self._imu_touchdown_height_m = self.belief.imu_touchdown_height_m(self.entry.beta_rad)
         self._tick = TickContext()
         self.safe_stop = SafeStop(c.safe_stop)
-        self.lateral = (
-            LateralLayer(c.lateral, c.control_period_s) if c.lateral.enabled else None
-        )  # the 3-D robot's (control/lateral.py)
+        # the 3-D robot's roll damping and turning (control/lateral.py); None: the sagittal controller, bit for bit
+        self.lateral = LateralLayer(c.lateral, c.control_period_s) if c.lateral.enabled else None
         self.reset()
 
     # ------------------------------------------------------------------ lifecycle
