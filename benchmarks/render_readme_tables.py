@@ -45,8 +45,14 @@ def render_robustness() -> str:
     for t in r["table"]:
         causes = ", ".join(f"{k} ({v})" for k, v in t["failure_causes"].items() if k != "none")
         miss = [k.replace("_", " ") for k, ok in t["meets"].items() if not ok]
+        if t["seeds"] < t.get("seeds_planned", t["seeds"]):  # not failed: not all its seeds run yet
+            miss = [
+                f"completion ({t['seeds']} of {t['seeds_planned']} seeds run)" if m == "completion" else m for m in miss
+            ]
         err = t["forward_speed_error_percent_median"]
         done = f"{t['runs_completed']} / {t['seeds']}"
+        if t["seeds"] < t.get("seeds_planned", t["seeds"]):
+            done += f" (of {t['seeds_planned']} seeds planned)"
         lines.append(
             f"| {t['case']} | {'**' + done + '**' if t['meets']['completion'] else done} | {t['strides_requested']} | "
             f"{t['strides_min']} / {t['strides_median']:.0f} | {t['pitch_rms_deg_median']:.2f} | "

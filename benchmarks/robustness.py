@@ -121,7 +121,7 @@ def case_row(case: str, runs: list[dict], strides: int) -> dict[str, Any]:
     pitch = float(np.median([r["pitch_rms_deg"] for r in runs]))
     err = [r["forward_speed_error_percent"] for r in runs if r["forward_speed_error_percent"] is not None]
     speed_err = float(np.median(err)) if err else None
-    need = completion_target(case, len(runs))
+    need = completion_target(case, max(len(runs), CASES[case][1]))  # a case short of its seeds has not met it yet
     pitch_max = NOMINAL_PITCH_RMS_MAX_DEG if case == "nominal" else PITCH_RMS_MEDIAN_MAX_DEG
     causes: dict[str, int] = {}
     for r in runs:
@@ -130,6 +130,7 @@ def case_row(case: str, runs: list[dict], strides: int) -> dict[str, Any]:
     return {
         "case": case,
         "seeds": len(runs),
+        "seeds_planned": CASES[case][1],
         "strides_requested": strides,
         "runs_completed": completed,
         "runs_needed": need,
