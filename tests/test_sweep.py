@@ -69,13 +69,16 @@ def test_restart_skips_done_items_and_can_retry_failed(tmp_path: Path) -> None:
     assert not retried[0]["cached"]
 
 
-#: how long a stopped sweep and its workers may take to end: a safety net, not a speed figure (a loaded 2-core
-#: machine has taken over 30 s to tear a sweep process down after its Ctrl-C)
+#: how long a stopped sweep and its workers may take to end: a safety net, not a speed figure
 STOP_TIMEOUT_S = 180.0
 
 
 _HELD = textwrap.dedent("""
+    import signal
     import sys
+    # Ctrl-C as in a terminal: a process started in the background of a non-interactive shell inherits SIGINT
+    # ignored (POSIX shells do that when job control is off), and Python keeps an ignored SIGINT ignored
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     from kangaroo_pin.sweep import check_task, run_sweep
     params = [{"x": x, "wait_for": "" if x < 3 else sys.argv[2]} for x in range(12)]
     run_sweep(check_task, params, store=sys.argv[1], workers=2, progress=False)
