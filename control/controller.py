@@ -246,7 +246,7 @@ class Controller:
             self.qp_failures += 1  # fallback: the servos' nominal torques, no correction
         if self.lateral is not None and sample.imu is not None:  # the 3-D robot's roll damping (control/lateral.py)
             gyro = sample.imu.gyro_rad_per_s
-            self.lateral.observe(float(gyro[0]), float(gyro[2]))
+            self.lateral.observe(t, gyro, sample.imu.accel_m_per_s2, float(est.pitch_rad))
             if stance:
                 t_l, t_r = self.lateral.stance_torques(t_l, t_r, float(gyro[0]), (bounds[0], bounds[1]))
         e_l, e_r, e_t = emf.tolist()
@@ -267,6 +267,19 @@ class Controller:
             qp_res,
         )
         return MotorCommand(v_l, v_r, v_t)
+
+    @property
+    def gyro_calibration_s(self) -> float:
+        """How long the robot should stand still before the run for :meth:`calibrate_gyro` [s] (0: no
+        calibration wanted: the sagittal controller, or the lateral layer's ``gyro_calibration_s`` at 0)."""
+        return self.lateral.config.gyro_calibration_s if self.lateral is not None else 0.0
+
+    def calibrate_gyro(self, gyro_readings_rad_per_s: np.ndarray) -> np.ndarray:
+        """The gyro's readings (n, 3) [rad/s] taken with the robot held still, after :meth:`reset`: their mean is
+        the bias the lateral layer takes off (its heading and roll rate). Returns the bias [rad/s]."""
+        if self.lateral is None:
+            raise ControlError("calibrate_gyro: the gyro calibration is for the lateral layer, which is off")
+        return self.lateral.calibrate(gyro_readings_rad_per_s)
 
     def request_stop(self, reason: str = "requested") -> None:
         """Stop hopping: finish the stride, land and sit on the legs and the tail (:mod:`.safe_stop`); the run ends
@@ -505,7 +518,8 @@ class Controller:
         self.last_forward_speed_estimate = self._com_forward_speed()
         self.mode.on_liftoff(self._estimate, self._pitch_error())
         if self.lateral is not None:
-            self.lateral.on_liftoff()
+            speed = self.last_forward_speed_estimate
+            self.lateral.on_liftoff(t_event, speed if speed is not None else self.entry.mean_forward_speed_m_per_s)
         qh = self.mode.liftoff_hip_angle(float(np.mean(self._angles[:2])), self._estimate, self._pitch_error())
         qdh = float(np.mean(self._rates.rate[:2]))
         self._flight_tail = e.tail_flight  # the tail law of the stride that just lifted off

@@ -22,7 +22,7 @@ from kangaroo_pin.cli import main
 from kangaroo_pin.config_io import apply_overrides
 from kangaroo_pin.control.controller import Controller
 from kangaroo_pin.control.lateral import LateralConfig, LateralLayer
-from kangaroo_pin.errors import ConfigError
+from kangaroo_pin.errors import ConfigError, ParameterError
 from kangaroo_pin.experiment import ExperimentConfig, run_experiment
 from kangaroo_pin.experiment.judge import ROLL_LIMIT_RAD, Judge
 from kangaroo_pin.experiment.plant3d import FreeFlyerTouchdown, roll_pitch_yaw
@@ -171,15 +171,33 @@ def test_the_lateral_layer_splits_the_stance_torque_and_offsets_the_flight() -> 
     assert layer.stance_torques(1.0, 1.0, 0.5, bounds) == (pytest.approx(1.5), pytest.approx(0.5))
     assert layer.stance_torques(5.5, -5.5, 2.0, bounds) == (6.0, -6.0)  # within the drives' limits
     biased = LateralLayer(LateralConfig(enabled=True, roll_rate_bias_time_s=0.1), 0.002)
-    for _ in range(1000):  # 2 s of a gyro x reading its bias of 0.05 rad/s
-        biased.observe(0.05, 0.0)
+    for k in range(1000):  # 2 s of a gyro x reading its bias of 0.05 rad/s
+        biased.observe(0.002 * k, np.array([0.05, 0.0, 0.0]), np.array([0.0, 0.0, 9.81]), 0.0)
     assert biased.roll_rate_bias_rad_per_s == pytest.approx(0.05)
     assert biased.stance_torques(1.0, 1.0, 0.05, bounds) == (pytest.approx(1.0), pytest.approx(1.0))
-    straight = LateralLayer(LateralConfig(enabled=True, turn_integral_gain_s=0.5, roll_rate_bias_time_s=0.0), 0.002)
-    for _ in range(10):
-        straight.observe(0.0, 0.1)  # turning left at 0.1 rad/s against a command of 0
-    straight.on_liftoff()
-    assert straight.turn_offset_rad == pytest.approx(-0.05)
+
+
+def test_the_heading_loop_asks_the_path_rate_plus_the_heading_error() -> None:
+    """Running straight with the gyro reading a left turn of 0.1 rad/s for 0.5 s (its bias calibrated away), the
+    next stride asks k_heading times the heading error to the right; the calibrated bias itself turns nothing."""
+    cfg = LateralConfig(enabled=True, heading_gain_per_s=1.0)
+    layer = LateralLayer(cfg, 0.002)
+    bias = np.array([0.01, -0.02, 0.05])
+    rest = bias + np.random.default_rng(0).normal(0.0, 1e-4, (500, 3))
+    assert layer.calibrate(rest) == pytest.approx(bias, abs=2e-5)
+    g = np.array([0.0, 0.0, 9.81])
+    for k in range(251):
+        layer.observe(0.002 * k, bias + np.array([0.0, 0.0, 0.1]), g, 0.0)
+    assert layer.heading.heading_rad == pytest.approx(0.05, rel=1e-6)
+    layer.on_liftoff(0.5, 1.0)
+    assert layer.yaw_rate_command_rad_per_s == pytest.approx(-0.05, rel=1e-5)
+    assert layer.turn_offset_rad == pytest.approx(
+        -cfg.turn_offset_at_ref_rad * (0.05 / cfg.turn_rate_ref_rad_per_s) ** 0.81
+    )
+    with pytest.raises(ParameterError, match="at least 2 finite"):
+        layer.calibrate(np.full((5, 3), np.nan))
+    with pytest.raises(ConfigError, match="figure-eight"):
+        LateralConfig(turn_path="spiral")
 
 
 def test_the_model_field_is_checked_and_sagittal_by_default() -> None:

@@ -50,6 +50,7 @@ FIGURE_FILES: tuple[str, ...] = (
 
 MODES: tuple[str, ...] = ("open-loop", "tail-feedforward", "closed-loop")  # ControllerConfig.mode's values
 PLANT_MODELS: tuple[str, ...] = ("sagittal", "3d")  # ExperimentConfig.model's values
+TURN_PATHS: tuple[str, ...] = ("circle", "figure-eight")  # control.heading.TURN_PATHS (not imported: start-up)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -103,6 +104,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=None,
         metavar="DEG_PER_S",
         help="with --model 3d: the commanded yaw rate [deg/s] (positive: turning left; default 0, straight)",
+    )
+    p.add_argument(
+        "--turn-path",
+        choices=list(TURN_PATHS),
+        default=None,
+        help="with --turn-rate: circle (the rate held; default) or figure-eight (the rate reversed after each full "
+        "turn: two circles of opposite sense)",
     )
     p.add_argument("--strides", type=bounded(int, 1, 100000), default=None, help="strides to run (default 20)")
     p.add_argument("--seed", type=bounded(int, 0, 2**32 - 1), default=None, help="random seed, 0..2^32-1 (default 0)")
@@ -204,6 +212,7 @@ _FLAGS: dict[str, tuple[str, Callable[[Any], Any]]] = {
     "controller": ("controller.mode", str),
     "model": ("model", str),
     "turn_rate": ("controller.lateral.turn_rate_rad_per_s", math.radians),
+    "turn_path": ("controller.lateral.turn_path", str),
     "strides": ("strides", int),
     "seed": ("seed", int),
     "speed": ("controller.speed_m_per_s", float),
@@ -245,6 +254,8 @@ def experiment_config_from_args(args: argparse.Namespace) -> ExperimentConfig:
     cfg = apply_overrides(cfg, flags)
     if cfg.controller.lateral.turn_rate_rad_per_s != 0.0 and cfg.model != "3d":
         raise KangarooError("--turn-rate needs --model 3d (the sagittal plant cannot turn)")
+    if cfg.controller.lateral.turn_path != "circle" and cfg.controller.lateral.turn_rate_rad_per_s == 0.0:
+        raise KangarooError(f"--turn-path {cfg.controller.lateral.turn_path} needs a --turn-rate (its circles' rate)")
     return cfg
 
 

@@ -43,6 +43,7 @@ from kangaroo_pin.experiment.log import RunLogger
 from kangaroo_pin.experiment.result import ExperimentResult
 from kangaroo_pin.experiment.runner import (
     Outcome,
+    calibrate_gyro_at_rest,
     controller_record,
     judged_result,
     log_safe_stop_stage,
@@ -406,6 +407,7 @@ def _loop(
     ctl, backend = exp.controller, cast(RealtimeBackend, exp.backend)
     sample = backend.reset(exp.config.seed)
     ctl.reset(sample.t_s)
+    calibrate_gyro_at_rest(ctl, backend)
     if clock is None:
         start = getattr(backend, "last_arrival_s", time.perf_counter()) + settings.phase_s
         clock = (LockstepClock if settings.lockstep else TickClock)(settings.period_s, start)

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from kangaroo_pin.control.heading import HeadingReference
 from kangaroo_pin.experiment.config import ExperimentConfig
 from kangaroo_pin.experiment.judge import Judge, StrideRow
 
@@ -107,26 +108,34 @@ class ExperimentResult:
         )
 
 
-def three_d_figures(judge: Judge, turn_rate_rad_per_s: float = 0.0) -> dict[str, Any]:
-    """A 3-D run's figures from its judge: ``model``, ``roll_rms_deg`` and ``roll_max_deg`` over every tick, the
-    heading change ``heading_change_deg`` (unwrapped yaw, last tick minus first; positive to the left) and the
-    commanded one, ``heading_change_commanded_deg`` (the commanded yaw rate ``turn_rate_rad_per_s`` [rad/s] times
-    that time; 0 running straight), ``turn_rate_commanded_deg_per_s``,
-    ``lateral_offset_m`` (the base's final y), and ``path_xy_m``: the base's (x, y) at the start and at each truth
-    touchdown [m]. Empty for a sagittal judge."""
+def three_d_figures(judge: Judge, reference: HeadingReference | None = None) -> dict[str, Any]:
+    """A 3-D run's figures from its judge and the commanded path ``reference`` (None: straight): ``model``,
+    ``roll_rms_deg`` and ``roll_max_deg`` over every tick; the heading change ``heading_change_deg`` (the true yaw,
+    unwrapped, last tick minus first; positive to the left) and the path's over the same time,
+    ``heading_change_commanded_deg``; ``heading_error_rms_deg`` and ``heading_error_final_deg``, the true heading
+    against the path's at every tick; ``turn_rate_commanded_deg_per_s`` and ``turn_path``; ``lateral_offset_m`` (the
+    base's final y) and ``path_xy_m``: the base's (x, y) at the start and at each truth touchdown [m]. Empty for a
+    sagittal judge."""
     if not judge.free_flyer:
         return {}
+    reference = reference or HeadingReference(0.0)
     roll = np.array(judge.rolls_rad) if judge.rolls_rad else np.zeros(1)
-    heading = judge.headings_rad
+    heading = np.array(judge.headings_rad) if judge.headings_rad else np.zeros(1)
+    t = np.array(judge.times_s) if judge.times_s else np.zeros(1)
+    t0 = float(t[0])
+    commanded = np.array([reference.heading_rad(float(ti) - t0) for ti in t])
+    error = (heading - heading[0]) - commanded
     path = [[float(x), float(y)] for x, y in judge.path_xy_m]
-    duration_s = judge.times_s[-1] - judge.times_s[0] if judge.times_s else 0.0
     return {
         "model": "3d",
         "roll_rms_deg": math.degrees(float(np.sqrt(np.mean(roll * roll)))),
         "roll_max_deg": math.degrees(float(np.max(np.abs(roll)))),
-        "heading_change_deg": math.degrees(heading[-1] - heading[0]) if heading else 0.0,
-        "heading_change_commanded_deg": math.degrees(turn_rate_rad_per_s * duration_s),
-        "turn_rate_commanded_deg_per_s": math.degrees(turn_rate_rad_per_s),
+        "heading_change_deg": math.degrees(float(heading[-1] - heading[0])),
+        "heading_change_commanded_deg": math.degrees(float(commanded[-1])),
+        "heading_error_rms_deg": math.degrees(float(np.sqrt(np.mean(error * error)))),
+        "heading_error_final_deg": math.degrees(float(error[-1])),
+        "turn_rate_commanded_deg_per_s": math.degrees(reference.turn_rate_rad_per_s),
+        "turn_path": reference.path,
         "lateral_offset_m": path[-1][1] if path else 0.0,
         "path_xy_m": path,
     }
@@ -176,5 +185,7 @@ def result_from_judge(
         stopped=stopped,
         stopped_time_s=stopped_t if stopped is not None else None,
         homing=homing or {},
-        three_d=three_d_figures(judge, config.controller.lateral.turn_rate_rad_per_s),
+        three_d=three_d_figures(
+            judge, HeadingReference(config.controller.lateral.turn_rate_rad_per_s, config.controller.lateral.turn_path)
+        ),
     )

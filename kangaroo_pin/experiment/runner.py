@@ -24,7 +24,7 @@ from kangaroo_pin import interrupts
 from kangaroo_pin.control.controller import Controller, TickRecord
 from kangaroo_pin.control.database import GaitDatabase, load_database
 from kangaroo_pin.control.safe_stop import STOP_STOPPED
-from kangaroo_pin.errors import ControlError, SimulationError
+from kangaroo_pin.errors import ConfigError, ControlError, SimulationError
 from kangaroo_pin.estimation import PitchEstimate
 from kangaroo_pin.experiment.config import ExperimentConfig
 from kangaroo_pin.experiment.judge import Judge
@@ -172,6 +172,7 @@ def _loop(exp: Experiment, judge: Judge, logger: RunLogger | None, viewer: Any, 
     every = exp.config.log_every_ticks
     sample = backend.reset(exp.config.seed)
     ctl.reset(sample.t_s)
+    calibrate_gyro_at_rest(ctl, backend)
     state = backend.truth_state()
     stop_at, stop_stage = exp.config.stop_at_s, ctl.safe_stop.stage
     tick = 0
@@ -211,6 +212,21 @@ def _loop(exp: Experiment, judge: Judge, logger: RunLogger | None, viewer: Any, 
         if end is not None:
             return end
     return Outcome(tick, "time limit reached before the requested strides", state.t_s)
+
+
+def calibrate_gyro_at_rest(ctl: Controller, backend: Any) -> None:
+    """The stand before the run: the controller's gyro calibration (its lateral layer's bias) from the backend's
+    readings with the robot held still, when the controller asks for one (``Controller.gyro_calibration_s``)."""
+    duration = ctl.gyro_calibration_s
+    if duration <= 0.0:
+        return
+    at_rest = getattr(backend, "gyro_at_rest", None)
+    if at_rest is None:
+        raise ConfigError(
+            f"the controller asks for a {duration:g} s gyro calibration at rest, which this backend "
+            f"({type(backend).__name__}) cannot give; set controller.lateral.gyro_calibration_s=0 to run without"
+        )
+    ctl.calibrate_gyro(at_rest(duration))
 
 
 def run_end(exp: Experiment, judge: Judge, state: TruthState, tick: int) -> Outcome | None:

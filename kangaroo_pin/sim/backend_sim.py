@@ -169,6 +169,7 @@ class SimBackend:
         self._suite: SensorSuiteLike | None = None
         self._v_imu_prev = np.zeros(3)
         self._failed: SimulationError | None = None
+        self._stepped = False  # a step() since the last reset (gyro_at_rest is for the stand before the first)
         self.truth_log: list[TruthSample] = []
         self.sensor_truth: SensorTruth | None = None
         self._truth: TruthSample | None = None
@@ -217,6 +218,7 @@ class SimBackend:
         self._plant.set_voltages(np.zeros(3))
         self._suite = self._suite_factory(self._sensor_config, self.rng)
         self._failed = None
+        self._stepped = False
         self.truth_log = []
         _, v_imu, _ = self._plant.frame_velocity("imu")
         self._v_imu_prev = v_imu
@@ -235,6 +237,7 @@ class SimBackend:
         if self._failed is not None:
             raise SimulationError(f"the episode has failed ({self._failed}); call reset(seed) to start a new one")
         volts = command.as_array()
+        self._stepped = True
         isf = math.isfinite
         if not (isf(volts[0]) and isf(volts[1]) and isf(volts[2])):
             raise ParameterError(f"motor command must be finite voltages [V]; got {command!r}")
@@ -250,6 +253,20 @@ class SimBackend:
             self._failed = exc
             raise
         return self._sense()
+
+    def gyro_at_rest(self, duration_s: float) -> np.ndarray:
+        """The gyro's readings (n, 3) [rad/s] over ``duration_s`` [s] of the robot held still before the episode
+        (at the IMU's rate; after :meth:`reset`, before the first :meth:`step`): for a calibration of its bias."""
+        self._require_open()
+        if self._suite is None or self._stepped:
+            raise SimulationError("SimBackend.gyro_at_rest() is for the stand after reset(seed), before any step()")
+        if not (math.isfinite(duration_s) and duration_s > 0.0):
+            raise ParameterError(f"gyro_at_rest: duration_s must be a positive time [s]; got {duration_s!r}")
+        at_rest = getattr(self._suite, "gyro_at_rest", None)
+        if at_rest is None:
+            raise SimulationError(f"this backend's sensor suite ({type(self._suite).__name__}) has no gyro_at_rest")
+        period = self._sensor_config.imu.sample_period_s
+        return np.asarray(at_rest(max(int(round(duration_s / period)), 1)), dtype=float)
 
     def close(self) -> None:
         self._closed = True

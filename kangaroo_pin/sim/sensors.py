@@ -193,6 +193,19 @@ class SensorSuite:
             return SensorSample(t, imu, ir["ir_front"], ir["ir_rear"], enc, switches)
         return SensorSample(t_s=t, imu=imu, ir_front=ir["ir_front"], ir_rear=ir["ir_rear"], encoders=enc)
 
+    # ------------------------------------------------------------------ the gyro at rest
+    def gyro_at_rest(self, n_readings: int) -> np.ndarray:
+        """``n_readings`` gyro readings (n, 3) [rad/s] of the IMU held still (the robot on its stand before the
+        episode's first sample): the turn-on bias plus each reading's white noise, quantised and saturated as every
+        reading. The bias does not walk over them (the stand is taken to end at the episode's start); faults do
+        not apply. Draws from the episode's generator."""
+        if not isinstance(n_readings, int) or n_readings < 1:
+            raise ParameterError(f"gyro_at_rest needs a positive number of readings; got {n_readings!r}")
+        cfg = self.config.imu
+        gyro = self._gyro_bias + self._rng.normal(0.0, cfg.gyro_sigma_rad_per_s, (n_readings, 3))
+        lsb, top = cfg.gyro_lsb_rad_per_s, cfg.gyro_range_rad_per_s
+        return np.minimum(np.maximum(np.round(gyro / lsb) * lsb, -top), top)
+
     # ------------------------------------------------------------------ IMU
     def _due(self, t: float, nxt: float | None, period: float) -> tuple[bool, float]:
         if nxt is None:

@@ -1,0 +1,213 @@
+"""Issue 20's headline: the 3-D robot running straight, in circles and in figure-eights, on seeds nobody tuned on
+(10000 up).
+
+Cases (``kangaroo run --model 3d [--turn-rate R] [--turn-path figure-eight]``, the lateral layer at its defaults,
+each case's seeds from ``--first-seed``):
+
+* straight: 300 strides x 20 seeds;
+* circles at 10, 20 and 40 deg/s: 100 strides x 20 seeds each;
+* a figure-eight at 20 deg/s (two circles of opposite sense, 18 s each): 100 strides x 20 seeds.
+
+Targets (issue 20): every run completes; roll RMS <= 3 deg; the heading change within 10 % of the commanded (the
+turning cases; a figure-eight's net change is near zero, so it is judged on its heading error against the path,
+``heading_error_rms_deg``, reported). Every run is an item of the sweep task ``run`` (``kangaroo_pin.sweep``), stored
+as it finishes: a stopped run resumes (same command). Writes benchmarks/results/running_3d.json and prints the table.
+
+    python benchmarks/running_3d.py [--workers 2] [--cases "NAME|NAME"] [--store sweeps/running_3d]
+    python benchmarks/running_3d.py --max-seeds 2 --max-strides 20        # a reduced run, labelled as such
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from headline import sweep_runs  # noqa: E402
+
+from kangaroo_pin.sweep import summarize  # noqa: E402
+from kangaroo_pin.sweep.provenance import code_identity  # noqa: E402
+
+OUT = Path(__file__).resolve().parent / "results" / "running_3d.json"
+ROLL_RMS_MAX_DEG = 3.0
+HEADING_ERROR_MAX = 0.10  # of the commanded change
+
+_3D = {"model": "3d", "controller.lateral.enabled": True}
+
+
+def _turn(rate_deg_per_s: float, path: str = "circle") -> dict[str, Any]:
+    return {
+        **_3D,
+        "controller.lateral.turn_rate_rad_per_s": math.radians(rate_deg_per_s),
+        "controller.lateral.turn_path": path,
+    }
+
+
+#: case -> (ExperimentConfig fields by dotted name, seeds, strides)
+CASES: dict[str, tuple[dict[str, Any], int, int]] = {
+    "straight": (dict(_3D), 20, 300),
+    "circle 10 deg/s": (_turn(10.0), 20, 100),
+    "circle 20 deg/s": (_turn(20.0), 20, 100),
+    "circle 40 deg/s": (_turn(40.0), 20, 100),
+    "figure-eight 20 deg/s": (_turn(20.0, "figure-eight"), 20, 100),
+}
+
+RUN_FIGURES_3D: tuple[str, ...] = (
+    "strides_completed",
+    "completed",
+    "failure_cause",
+    "failure_time_s",
+    "pitch_rms_deg",
+    "roll_rms_deg",
+    "roll_max_deg",
+    "heading_change_deg",
+    "heading_change_commanded_deg",
+    "heading_error_rms_deg",
+    "heading_error_final_deg",
+    "forward_speed_m_per_s",
+    "lateral_offset_m",
+    "path_xy_m",
+    "real_time_factor",
+)
+"""The figures of each run kept in running_3d.json."""
+
+
+def items(cases: list[str], first_seed: int, max_seeds: int | None, max_strides: int | None) -> list[tuple[str, dict]]:
+    """(case, the ``run`` task's parameters) of every run."""
+    out = []
+    for c in cases:
+        fields, seeds, strides = CASES[c]
+        n = min(seeds, max_seeds) if max_seeds else seeds
+        s = min(strides, max_strides) if max_strides else strides
+        out += [(c, {**fields, "seed": first_seed + i, "strides": s}) for i in range(n)]
+    return out
+
+
+def run_row(case: str, record: dict) -> dict:
+    """One run's row from its sweep record (the heading change against the commanded as a ratio)."""
+    if record["status"] != "ok":
+        raise RuntimeError(f"{case}, seed {record['params']['seed']}: the run raised {record['error']}")
+    r = {"case": case, "seed": record["params"]["seed"], **{k: record["result"][k] for k in RUN_FIGURES_3D}}
+    cmd = r["heading_change_commanded_deg"]
+    r["heading_change_error"] = (r["heading_change_deg"] - cmd) / abs(cmd) if abs(cmd) > 90.0 else None
+    return r
+
+
+def case_row(case: str, runs: list[dict], strides: int) -> dict[str, Any]:
+    """One case's figures and the targets it meets."""
+    n = np.array([r["strides_completed"] for r in runs])
+    roll = np.array([r["roll_rms_deg"] for r in runs])
+    herr = [r["heading_change_error"] for r in runs if r["heading_change_error"] is not None]
+    completed = int(sum(r["completed"] for r in runs))
+    meets = {"completion": completed == CASES[case][1] == len(runs), "roll_rms": bool(np.all(roll <= ROLL_RMS_MAX_DEG))}
+    if herr:
+        meets["heading"] = bool(np.all(np.abs(herr) <= HEADING_ERROR_MAX))
+    return {
+        "case": case,
+        "seeds": len(runs),
+        "seeds_planned": CASES[case][1],
+        "strides_requested": strides,
+        "runs_completed": completed,
+        "strides_min": int(n.min()),
+        "strides_median": float(np.median(n)),
+        "roll_rms_deg_median": float(np.median(roll)),
+        "roll_rms_deg_max": float(np.max(roll)),
+        "roll_max_deg_max": float(np.max([r["roll_max_deg"] for r in runs])),
+        "pitch_rms_deg_median": float(np.median([r["pitch_rms_deg"] for r in runs])),
+        "heading_change_deg_median": float(np.median([r["heading_change_deg"] for r in runs])),
+        "heading_change_error_median": float(np.median(herr)) if herr else None,
+        "heading_change_error_range": [float(min(herr)), float(max(herr))] if herr else None,
+        "heading_error_rms_deg_median": float(np.median([r["heading_error_rms_deg"] for r in runs])),
+        "heading_error_rms_deg_max": float(np.max([r["heading_error_rms_deg"] for r in runs])),
+        "forward_speed_m_per_s_median": float(np.median([r["forward_speed_m_per_s"] for r in runs])),
+        "failure_causes": {
+            k: sum((r["failure_cause"] or "none").split(" (")[0] == k for r in runs)
+            for k in {(r["failure_cause"] or "none").split(" (")[0] for r in runs}
+        },
+        "meets": meets,
+    }
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--first-seed", type=int, default=10000, help="each case's first seed (headline: 10000 up)")
+    ap.add_argument("--cases", default=None, help="'|'-separated case names (default: all)")
+    ap.add_argument("--max-seeds", type=int, default=None, help="at most this many seeds a case (a reduced run)")
+    ap.add_argument("--max-strides", type=int, default=None, help="at most this many strides a run (reduced)")
+    ap.add_argument("--workers", type=int, default=2, help="local worker processes, or LocalCluster workers")
+    ap.add_argument("--scheduler", default=None, help="Dask: local, tcp://HOST:PORT, or slurm/pbs/... (jobqueue)")
+    ap.add_argument("--scheduler-file", default=None, help="join the Dask scheduler that wrote this file")
+    ap.add_argument("--jobs", type=int, default=None, help="batch jobs to submit with --scheduler slurm/pbs/...")
+    ap.add_argument("--store", default="sweeps/running_3d", help="the sweep store (resume: run the same command)")
+    ap.add_argument("--reuse-stale", action="store_true", help="keep stored runs of other code")
+    ap.add_argument("--out", type=Path, default=OUT)
+    ap.add_argument("--no-progress", action="store_true")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    ap = _parser()
+    args = ap.parse_args(argv)
+    cases = list(CASES) if args.cases is None else args.cases.split("|")
+    unknown = [c for c in cases if c not in CASES]
+    if unknown:
+        ap.error(f"unknown case(s) {unknown}; valid: {list(CASES)}")
+    if args.first_seed < 10000:
+        print(
+            f"running_3d: seeds from {args.first_seed} are tuning seeds; headline figures are on 10000 up",
+            file=sys.stderr,
+        )
+    jobs = items(cases, args.first_seed, args.max_seeds, args.max_strides)
+    t0 = time.perf_counter()
+    records = sweep_runs(args, [p for _, p in jobs])
+    wall = time.perf_counter() - t0
+    rows = [run_row(case, rec) for (case, _), rec in zip(jobs, records)]
+    table = []
+    for c in cases:
+        runs = [r for r in rows if r["case"] == c]
+        table.append(case_row(c, runs, next(p["strides"] for case, p in jobs if case == c)))
+    reduced = bool(args.max_seeds or args.max_strides)
+    result = {
+        "machine": {"cpus": os.cpu_count(), "load_avg_1min": os.getloadavg()[0]},
+        "wall_time_s": wall,
+        "reduced": reduced,
+        "first_seed": args.first_seed,
+        "sweep": {
+            "store": args.store,
+            **{k: v for k, v in summarize(records).items() if k not in ("failures", "errors")},
+        },
+        "measured_at": code_identity(),
+        "targets": {"roll_rms_deg_max": ROLL_RMS_MAX_DEG, "heading_change_error_max": HEADING_ERROR_MAX},
+        "figures_per_run": list(RUN_FIGURES_3D),
+        "table": table,
+        "runs": rows,
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = args.out.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(result, indent=1))
+    os.replace(tmp, args.out)  # a killed run never leaves half a file
+    if reduced:
+        print("running_3d: a REDUCED run (--max-seeds / --max-strides): not the issue's headline")
+    for t in table:
+        he = t["heading_change_error_median"]
+        miss = [k for k, ok in t["meets"].items() if not ok]
+        print(
+            f"{t['case']:22s} completed {t['runs_completed']:2d}/{t['seeds']:<2d} strides min {t['strides_min']:3d} of "
+            f"{t['strides_requested']}  roll RMS med/max {t['roll_rms_deg_median']:.2f}/{t['roll_rms_deg_max']:.2f}"
+            f" deg  pitch RMS med {t['pitch_rms_deg_median']:.2f}  heading err med "
+            f"{'-' if he is None else f'{100 * he:+.1f} %'}  heading err RMS med "
+            f"{t['heading_error_rms_deg_median']:.1f} deg  misses {miss or 'none'}"
+        )
+    return result
+
+
+if __name__ == "__main__":
+    main()
