@@ -217,5 +217,7 @@ def test_kangaroo_run_model_3d_logs_and_reports(tmp_path: Path, capsys) -> None:
     assert read_run_log(out).config["model"] == "3d"
     assert main(["run", "--model", "3d", "--view", "--strides", "1", "--out", str(tmp_path / "v"), "--no-plots"]) == 2
     assert "sagittal robot only" in capsys.readouterr().err
+    assert main(["run", "--model", "3d", "--turn-path", "figure-eight", "--out", str(tmp_path / "f")]) == 2
+    assert "needs a --turn-rate" in capsys.readouterr().err
     assert main(["run", "--turn-rate", "10", "--strides", "1", "--out", str(tmp_path / "t"), "--no-plots"]) == 2
     assert "--turn-rate needs --model 3d" in capsys.readouterr().err

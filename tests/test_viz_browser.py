@@ -115,3 +115,51 @@ def test_replay_renders_robot_at_two_times(tmp_path: Path) -> None:
     (u0, e0), (u1, e1) = shots[TIMES_S[0]], shots[TIMES_S[1]]
     assert e1 - e0 > 100  # the run moves the robot visibly
     assert (u1 - u0) == pytest.approx(e1 - e0, rel=0.15), "the robot did not move as the log says between frames"
+
+
+def _project_top(page, x_m: float, y_m: float) -> tuple[float, float]:
+    """Pixel (u right, v down) of world point (x, y) at the base's mean height for the page's top camera."""
+    f_px = (HEIGHT / 2.0) / np.tan(np.radians(page.fov_deg) / 2.0)
+    cx, cy = page.view_centre_m
+    return (
+        WIDTH / 2.0 + (x_m - cx) * f_px / page.camera_distance_m,
+        HEIGHT / 2.0 - (y_m - cy) * f_px / page.camera_distance_m,
+    )
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="headless Chromium not installed (Debian: apt-get install chromium)")
+def test_the_top_view_shows_the_3d_robot_where_its_turn_has_taken_it(tmp_path: Path) -> None:
+    """A 3-D run turning left at 40 deg/s, replayed from above: at two times the body is where the top camera
+    projects the base (x to the right, y up on the page), and it has moved up the page (to the left of its start
+    heading) between them."""
+    import math
+
+    from kangaroo_pin.config_io import apply_overrides
+    from kangaroo_pin.experiment import ExperimentConfig, run_experiment
+    from kangaroo_pin.runlog import read_run_log
+    from kangaroo_pin.viz import write_replay_html
+
+    cfg = apply_overrides(
+        ExperimentConfig(),
+        {"model": "3d", "controller.lateral.enabled": True, "strides": 8,
+         "controller.lateral.turn_rate_rad_per_s": math.radians(40.0)},
+    )  # fmt: skip
+    run_experiment(cfg, tmp_path / "run", progress=False)
+    page = write_replay_html(tmp_path / "run", tmp_path / "top.html", fps=50, camera="top")
+    assert page.camera == "top"
+    truth = read_run_log(tmp_path / "run").channel("truth")
+    found = {}
+    for t in (0.3, 2.6):
+        img = _screenshot(page.path, t, tmp_path / f"top_{t}.png", tmp_path / "profile")
+        body = _masks(img)["body"]
+        assert body.sum() > 40, f"t={t}: the body is not in the top view (screenshot {tmp_path / f'top_{t}.png'})"
+        k = int(np.searchsorted(truth["t_s"], page.start_time_s + t, side="right") - 1)
+        x, y = truth["q"][k][:2]
+        u_exp, v_exp = _project_top(page, x, y)
+        u, v = _centroid(body)
+        assert abs(u - u_exp) < 0.04 * WIDTH and abs(v - v_exp) < 0.06 * HEIGHT, (
+            f"t={t}: body seen at ({u:.0f}, {v:.0f}) px, expected near ({u_exp:.0f}, {v_exp:.0f})"
+        )
+        found[t] = (v, y)
+    assert found[2.6][1] - found[0.3][1] > 0.2  # the turn to the left has taken the base to +y
+    assert found[2.6][0] < found[0.3][0] - 20  # ... which the top view shows up the page

@@ -67,6 +67,6 @@ def test_replay_follow_camera_and_errors(tmp_path: Path, robot) -> None:
     page = write_replay_html(tmp_path / "blowup.h5", tmp_path / "blowup.html", robot=robot, fps=10)
     assert page.n_frames == 6 and page.duration_s == pytest.approx(0.5)
     with pytest.raises(ReplayError, match="camera"):
-        write_replay_html(log, tmp_path / "x.html", robot=robot, camera="top")
+        write_replay_html(log, tmp_path / "x.html", robot=robot, camera="overhead")
     assert not (tmp_path / "x.html").exists()
     assert meshcat_servers_of(os.getpid()) == []

@@ -125,7 +125,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "replay",
         help="write a saved run's replay as a self-contained HTML page (plays offline)",
         description="Replay a saved run (runs/NAME or a .h5 log) in meshcat, written as one HTML "
-        "page with everything inlined: side-on camera, ground, contact points.",
+        "page with everything inlined: side-on camera (or --camera top), ground, contact points.",
     )
     r.add_argument("run", nargs="?", default=None, help="run directory (holding log.h5) or .h5 run log")
     r.add_argument("--html", default=None, help="page to write (default: RUN/replay.html)")
@@ -137,9 +137,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     r.add_argument(
         "--camera",
-        choices=("auto", "fixed", "follow"),
+        choices=("auto", "fixed", "follow", "top"),
         default="auto",
-        help="fixed: whole run in view; follow: track the base; auto: follow long runs (default)",
+        help="fixed: whole run in view; follow: track the base; auto: follow long runs (default); top: from above, "
+        "the whole path in the plane (the 3-D robot's turns)",
     )
     r.add_argument("--no-autoplay", action="store_true", help="do not start playing when the page opens")
     r.add_argument("--start", type=finite_float, default=None, metavar="T_S", help="replay from this time [s]")

@@ -34,7 +34,10 @@ from kangaroo_pin.viz._server import MeshcatServer, ViewerError
 from kangaroo_pin.viz.readout import READOUT_FIELDS, readout_frames, readout_script
 from kangaroo_pin.viz.scene import RobotScene, model_contact_points
 
-__all__ = ["write_replay_html", "ReplayPage", "ReplayError", "FOLLOW_SPAN_M", "MAX_FRAMES"]
+__all__ = ["write_replay_html", "ReplayPage", "ReplayError", "CAMERAS", "FOLLOW_SPAN_M", "MAX_FRAMES"]
+
+CAMERAS: tuple[str, ...] = ("auto", "fixed", "follow", "top")
+"""The replay's camera choices (:func:`write_replay_html`)."""
 
 FOLLOW_SPAN_M: float = 1.5
 """With camera="auto", a run whose base travels further than this along x is followed by the camera [m]."""
@@ -72,9 +75,10 @@ class ReplayPage:
         path: the HTML page.
         n_frames, fps, duration_s: the animation (frame i shows the log at start_time_s + i / fps).
         start_time_s: log time of the first frame [s].
-        camera: ``"fixed"`` or ``"follow"``.
-        view_centre_m: world (x, z) at the centre of the view at the first frame [m].
-        camera_distance_m: camera distance from the sagittal plane (y = 0) [m].
+        camera: ``"fixed"``, ``"follow"`` or ``"top"``.
+        view_centre_m: world (x, z) at the centre of the view at the first frame [m] (the top view: (x, y)).
+        camera_distance_m: camera distance from the sagittal plane (y = 0) [m] (the top view: from the
+            horizontal plane at the base's mean height).
         fov_deg: vertical field of view [deg].
         note: why the frame rate is lower than asked (a run longer than MAX_FRAMES frames), or "".
         terrain: the ground drawn: ``"flat"``, or the class of the log's terrain (its profile drawn).
@@ -162,8 +166,9 @@ def write_replay_html(
         out_html: the page to write (parent directories are created; an existing file is replaced).
         robot: the KangarooModel the run used (default: the shipped model with the root that fits ``q``).
         fps: animation frame rate [1/s]; the log is sampled at these times (nearest earlier sample).
-        camera: ``"fixed"`` (the whole run in view), ``"follow"`` (the view tracks the base along x), or
-            ``"auto"`` (follow when the base travels more than FOLLOW_SPAN_M).
+        camera: ``"fixed"`` (the whole run in view), ``"follow"`` (the view tracks the base along x),
+            ``"auto"`` (follow when the base travels more than FOLLOW_SPAN_M), or ``"top"`` (from above, the whole
+            path in the plane in view and drawn on the ground: for the 3-D robot's turns).
         autoplay: play the animation when the page opens.
         title: the page title (default: the log's file path).
         max_frames: the most frames the page holds; a longer run is played at the frame rate that fits (the
@@ -174,8 +179,8 @@ def write_replay_html(
         ReplayError: no ``truth`` channel, missing ``t_s``/``q``, or q does not fit the model.
         ViewerError: the meshcat server failed.
     """
-    if camera not in ("auto", "fixed", "follow"):
-        raise ReplayError(f"camera={camera!r} is not valid; choose 'auto', 'fixed' or 'follow'")
+    if camera not in CAMERAS:
+        raise ReplayError(f"camera={camera!r} is not valid; choose one of {', '.join(CAMERAS)}")
     if not (fps > 0 and np.isfinite(fps)):
         raise ReplayError(f"fps must be a positive number, got {fps!r}")
     if max_frames < 2:
@@ -204,9 +209,11 @@ def write_replay_html(
     ground = terrain_from_definition(run.provenance.get("terrain"))
     with MeshcatServer() as server:
         vis = server.visualizer
-        scene, follow, z_mid = _framed_scene(
-            vis, robot, base, camera, n_contacts=2 if contacts is None else contacts[0].shape[1], terrain=ground
-        )
+        n_contacts = 2 if contacts is None else contacts[0].shape[1]
+        if camera == "top":
+            scene, follow, z_mid = _top_scene(vis, robot, base, n_contacts, ground), False, float(base[:, 2].mean())
+        else:
+            scene, follow, z_mid = _framed_scene(vis, robot, base, camera, n_contacts=n_contacts, terrain=ground)
         points = [_frame_contact_points(robot, data, q_log[k], k, contacts, scene) for k in idx]
         stage_x = base[:, 0] if follow else None
         anim = _animation(vis, scene, [q_log[k] for k in idx], points, fps, stage_x, z_mid)
@@ -239,8 +246,8 @@ def write_replay_html(
         fps=float(fps),
         duration_s=duration,
         start_time_s=t0,
-        camera="follow" if follow else "fixed",
-        view_centre_m=view_centre,
+        camera="top" if camera == "top" else "follow" if follow else "fixed",
+        view_centre_m=(view_centre[0], scene.view_centre_y_m) if camera == "top" else view_centre,
         camera_distance_m=scene.camera_distance_m,
         fov_deg=scene.style.fov_deg,
         note=note,
@@ -343,6 +350,26 @@ def _framed_scene(
         scene.set_side_camera(RobotScene.distance_to_fit(x_hi - x_lo + 1.0, 0.7, fov))
         scene.set_view_centre((x_lo + x_hi) / 2.0, z_mid)
     return scene, follow, z_mid
+
+
+def _top_scene(vis: Any, robot: Any, base: np.ndarray, n_contacts: int, terrain: Terrain | None) -> RobotScene:
+    """The top view's scene: the ground under the whole path in the plane (0.5 m around it), the camera above
+    framing it, the base's path drawn on the ground; the view centred on the path at the base's mean height."""
+    lo, hi = base[:, :2].min(axis=0), base[:, :2].max(axis=0)
+    scene = RobotScene(
+        vis,
+        robot,
+        ground_x_range_m=(lo[0] - 0.5, hi[0] + 0.5),
+        ground_y_range_m=(lo[1] - 0.5, hi[1] + 0.5),
+        n_contacts=n_contacts,
+        terrain=terrain,
+    )
+    span = hi - lo + 0.6
+    scene.set_top_camera(RobotScene.distance_to_fit(float(span[0]), float(span[1]), scene.style.fov_deg))
+    mid = (lo + hi) / 2.0
+    scene.set_view_centre(float(mid[0]), float(base[:, 2].mean()), float(mid[1]))
+    scene.draw_path(base[:, :2])
+    return scene
 
 
 def _frame_contact_points(

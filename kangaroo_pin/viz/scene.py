@@ -8,7 +8,10 @@ Scene tree (meshcat paths)::
                                    mesh (uneven ground, an incline), dark ticks every 0.1 m along x
       /contacts/<i>                small spheres at the contact points
     /Cameras/default               identity; the camera sits at (0, -d, 0) in the world: on -y, looking at +y,
-                                   so x (forward) runs to the right and z up, side-on to the sagittal plane
+                                   so x (forward) runs to the right and z up, side-on to the sagittal plane; or
+                                   (the top view, for the 3-D robot) at (0, 0, d) looking down, x to the right
+                                   and y up on the page
+      /path                        (top view) the base's path on the ground, a line
 
 Why the stage offset: meshcat 0.3.2's orbit controls always look at the world origin and Pinocchio's camera
 helpers (set_cam_target / set_cam_pos) do not exist in it, so the camera is placed through ``/Cameras/default``
@@ -119,6 +122,7 @@ class RobotScene:
         robot: Any,
         *,
         ground_x_range_m: tuple[float, float] = (-1.0, 3.0),
+        ground_y_range_m: tuple[float, float] | None = None,
         n_contacts: int = 2,
         style: SceneStyle | None = None,
         terrain: Terrain | None = None,
@@ -142,6 +146,10 @@ class RobotScene:
             self._pin_viz.getViewerNodeName(g, pin.GeometryType.VISUAL) for g in self.visual_model.geometryObjects
         ]
         self.terrain = terrain
+        half = self.style.ground_depth_m / 2.0
+        self._y_range = (
+            (-half, half) if ground_y_range_m is None else (float(ground_y_range_m[0]), float(ground_y_range_m[1]))
+        )
         self._setup_environment(ground_x_range_m)
         self.contact_paths = [f"{self.STAGE}/contacts/{i}" for i in range(n_contacts)]
         self._contact_visible = [False] * n_contacts
@@ -158,14 +166,17 @@ class RobotScene:
         v["/Background"].set_property("top_color", list(s.background_rgb))
         v["/Background"].set_property("bottom_color", list(s.background_rgb))
         x0, x1 = float(x_range[0]), float(x_range[1])
+        y0, y1 = self._y_range
         ground = v[f"{self.STAGE}/ground"]
         surface = self.terrain if self.terrain is not None and not self.terrain.is_flat else None
         if surface is None:
             ground["slab"].set_object(
-                mg.Box([x1 - x0, s.ground_depth_m, s.ground_thickness_m]),
+                mg.Box([x1 - x0, y1 - y0, s.ground_thickness_m]),
                 mg.MeshLambertMaterial(color=_rgb_int(s.ground_rgb)),
             )
-            ground["slab"].set_transform(tf.translation_matrix([(x0 + x1) / 2, 0.0, -s.ground_thickness_m / 2]))
+            ground["slab"].set_transform(
+                tf.translation_matrix([(x0 + x1) / 2, (y0 + y1) / 2, -s.ground_thickness_m / 2])
+            )
         else:
             xs, hs = ground_profile_m(surface, (x0, x1), s.profile_step_m)
             verts, faces = _profile_mesh(xs, hs, s.ground_depth_m, float(hs.min()) - s.ground_thickness_m)
@@ -182,9 +193,7 @@ class RobotScene:
             top = surface.height_m(x) if surface is not None else 0.0
             node = ground[f"ticks/{i}"]
             node.set_object(tick_geom, tick_mat)
-            node.set_transform(
-                tf.translation_matrix([x, -s.ground_depth_m / 2 - 0.001, top - s.ground_thickness_m / 2])
-            )
+            node.set_transform(tf.translation_matrix([x, y0 - 0.001, top - s.ground_thickness_m / 2]))
 
     def _make_contacts(self) -> None:
         mat = mg.MeshLambertMaterial(color=_rgb_int(self.style.contact_rgb))
@@ -204,10 +213,30 @@ class RobotScene:
         cam.set_property("fov", float(self.style.fov_deg))
         self.camera_distance_m = float(distance_m)
 
-    def set_view_centre(self, x_m: float, z_m: float) -> None:
-        """Put world point (x_m, 0, z_m) at the centre of the view (shifts the stage)."""
+    def set_top_camera(self, distance_m: float) -> None:
+        """Camera at (0, 0, distance_m) looking down (x to the right, y up on the page), vertical field of view
+        ``style.fov_deg``; a hair off the vertical (1e-3 of the distance towards -y) so that the orbit controls'
+        up direction stays defined."""
+        self.vis["/Cameras/default"].set_transform(tf.identity_matrix())
+        cam = self.vis["/Cameras/default/rotated/<object>"]
+        d = float(distance_m)
+        cam.set_property("position", [0.0, d, 1e-3 * d])  # local (x, y, z) is world (x, -z, y)
+        cam.set_property("fov", float(self.style.fov_deg))
+        self.camera_distance_m = d
+
+    def set_view_centre(self, x_m: float, z_m: float, y_m: float = 0.0) -> None:
+        """Put world point (x_m, y_m, z_m) at the centre of the view (shifts the stage)."""
         self.view_centre_m = (float(x_m), float(z_m))
-        self.vis[self.STAGE].set_transform(tf.translation_matrix([-x_m, 0.0, -z_m]))
+        self.view_centre_y_m = float(y_m)
+        self.vis[self.STAGE].set_transform(tf.translation_matrix([-x_m, -y_m, -z_m]))
+
+    def draw_path(self, xy_m: np.ndarray, rgb: tuple[float, float, float] = (0.8, 0.1, 0.1)) -> None:
+        """The base's path (n, 2) world (x, y) [m] as a line just above flat ground (the top view's trace)."""
+        pts = np.asarray(xy_m, dtype=float).reshape(-1, 2)
+        xyz = np.column_stack([pts, np.full(len(pts), 0.002)]).T.astype(np.float32)
+        self.vis[f"{self.STAGE}/path"].set_object(
+            mg.Line(mg.PointsGeometry(xyz), mg.LineBasicMaterial(color=_rgb_int(rgb), linewidth=2))
+        )
 
     @staticmethod
     def distance_to_fit(span_x_m: float, span_z_m: float, fov_deg: float, aspect: float = 4.0 / 3.0) -> float:
