@@ -13,6 +13,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 START, END = "<!-- headline:start -->", "<!-- headline:end -->"
 ROBUST_START, ROBUST_END = "<!-- robustness:start -->", "<!-- robustness:end -->"
+RUN3D_START, RUN3D_END = "<!-- running3d:start -->", "<!-- running3d:end -->"
 
 
 def _commit(part: dict) -> str:
@@ -59,6 +60,38 @@ def render_robustness() -> str:
             f"{'-' if err is None else f'{err:+.1f} %'} | {', '.join(miss) or 'none'} | {causes or '-'} |"
         )
     lines += ["", ROBUST_END]
+    return "\n".join(lines)
+
+
+def render_running_3d() -> str:
+    """Issue 20's headline on untuned seeds (benchmarks/results/running_3d.json)."""
+    r = json.loads((ROOT / "benchmarks/results/running_3d.json").read_text())
+    tg = r["targets"]
+    lines = [
+        RUN3D_START,
+        "",
+        f"Measured by `python benchmarks/running_3d.py` at {_commit(r)} (`kangaroo run --model 3d`, the lateral "
+        f"layer at its defaults; each case's seeds from {r['first_seed']}, which nobody tuned on; every run in "
+        f"`benchmarks/results/running_3d.json`). Targets: every run completes, roll RMS <= "
+        f"{tg['roll_rms_deg_max']:g} deg, the heading change within {100 * tg['heading_change_error_max']:.0f} % of "
+        "the commanded." + (" **A reduced run.**" if r.get("reduced") else ""),
+        "",
+        "| case | completed | strides asked | roll RMS median / max [deg] | pitch RMS median [deg] | heading change "
+        "against commanded: median (range) | heading error RMS median / max [deg] | speed median [m/s] | misses |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for t in r["table"]:
+        he, rng = t["heading_change_error_median"], t["heading_change_error_range"]
+        heading = "-" if he is None else f"{100 * he:+.1f} % ({100 * rng[0]:+.1f} to {100 * rng[1]:+.1f} %)"
+        miss = [k.replace("_", " ") for k, ok in t["meets"].items() if not ok]
+        done = f"{t['runs_completed']} / {t['seeds']}"
+        lines.append(
+            f"| {t['case']} | {'**' + done + '**' if t['meets']['completion'] else done} | {t['strides_requested']} | "
+            f"{t['roll_rms_deg_median']:.2f} / {t['roll_rms_deg_max']:.2f} | {t['pitch_rms_deg_median']:.2f} | "
+            f"{heading} | {t['heading_error_rms_deg_median']:.1f} / {t['heading_error_rms_deg_max']:.1f} | "
+            f"{t['forward_speed_m_per_s_median']:.3f} | {', '.join(miss) or 'none'} |"
+        )
+    lines += ["", RUN3D_END]
     return "\n".join(lines)
 
 
@@ -110,7 +143,10 @@ def _replace(readme: str, start: str, end: str, block: str) -> str:
 
 def main() -> None:
     readme = (ROOT / "README.md").read_text()
-    for start, end, block in ((ROBUST_START, ROBUST_END, render_robustness()), (START, END, render())):
+    blocks = [(ROBUST_START, ROBUST_END, render_robustness()), (START, END, render())]
+    if (ROOT / "benchmarks/results/running_3d.json").exists():
+        blocks.append((RUN3D_START, RUN3D_END, render_running_3d()))
+    for start, end, block in blocks:
         readme = _replace(readme, start, end, block)
         print(block)
     (ROOT / "README.md").write_text(readme)
