@@ -215,8 +215,6 @@ def test_kangaroo_run_model_3d_logs_and_reports(tmp_path: Path, capsys) -> None:
     assert s["model"] == "3d" and s["strides_completed"] == 1 and len(s["path_xy_m"]) == 3
     assert read_run_log(out).config["controller"]["lateral"]["enabled"]  # --model 3d turns the layer on
     assert read_run_log(out).config["model"] == "3d"
-    assert main(["run", "--model", "3d", "--view", "--strides", "1", "--out", str(tmp_path / "v"), "--no-plots"]) == 2
-    assert "sagittal robot only" in capsys.readouterr().err
     assert main(["run", "--model", "3d", "--turn-path", "figure-eight", "--out", str(tmp_path / "f")]) == 2
     assert "needs a --turn-rate" in capsys.readouterr().err
     assert main(["run", "--turn-rate", "10", "--strides", "1", "--out", str(tmp_path / "t"), "--no-plots"]) == 2

@@ -93,3 +93,17 @@ def test_server_dies_with_its_owner(tmp_path: Path, how: str) -> None:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def test_the_live_view_of_the_3d_robot_follows_it_in_the_plane_from_above() -> None:
+    """The free-flyer robot in the top view: the view centre follows the base in x and y; a bad camera is refused."""
+    robot = load_robot("free-flyer")
+    q = robot.neutral()
+    q[:3] = (1.5, -0.7, 0.25)
+    with LiveViewer(robot, max_rate_hz=1e-3, camera="top") as viewer:
+        assert viewer.scene.camera_distance_m == 4.0
+        assert viewer.show(q, force=True, t_s=0.1, pitch_rad=0.0) is True
+        assert viewer.scene.view_centre_m == (pytest.approx(1.5), pytest.approx(0.2))
+        assert viewer.scene.view_centre_y_m == pytest.approx(-0.7)
+    with pytest.raises(ViewerError, match="'side' or 'top'"):
+        LiveViewer(robot, camera="below")

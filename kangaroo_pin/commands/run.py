@@ -169,6 +169,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--view", action="store_true", help="watch it live in meshcat (in real time; kept open at the end)")
     p.add_argument("--fast", action="store_true", help="with --view: as fast as the simulation, not in real time")
     p.add_argument("--no-keep", action="store_true", help="with --view: close the viewer when the run ends")
+    p.add_argument(
+        "--view-camera",
+        choices=("side", "top"),
+        default="side",
+        help="with --view: side-on (default) or from above (the 3-D robot's turns)",
+    )
     p.add_argument("--strict", action="store_true", help="exit 1 if the robot fails before the requested strides")
     p.add_argument(
         "--backend",
@@ -338,8 +344,6 @@ def _run(args: argparse.Namespace) -> int:
             )
     else:
         out = default_run_dir(mode)
-    if args.view and cfg.model != "sagittal":
-        raise KangarooError(f"--view shows the sagittal robot only; not with --model {cfg.model}")
     viewer = _live_viewer(args, cfg) if args.view else None
     operator = _operator_link(args)
     try:
@@ -415,7 +419,8 @@ def _live_viewer(args: argparse.Namespace, cfg: ExperimentConfig) -> Any:
 
     ground = terrain((randomized_config(cfg) if cfg.randomize else cfg).plant, cfg.seed)  # the run's ground
     period = None if args.fast or args.backend != "sim" else cfg.controller.control_period_s  # a show() per tick
-    viewer = LiveViewer(load_robot(), open_browser=False, terrain=ground, real_time_step_s=period)
+    robot = load_robot("free-flyer" if cfg.model == "3d" else "sagittal")
+    viewer = LiveViewer(robot, open_browser=False, terrain=ground, real_time_step_s=period, camera=args.view_camera)
     print(f"meshcat: {viewer.url}", file=sys.stderr if args.json else sys.stdout)
     return viewer
 

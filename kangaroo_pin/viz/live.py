@@ -103,8 +103,11 @@ class LiveViewer:
         robot: the KangarooModel being simulated.
         open_browser: open the viewer page in the default web browser.
         max_rate_hz: draw at most this often; calls in between return False without drawing [1/s].
-        follow: keep the base centred along x (the stage moves, the camera stays side-on).
-        camera_distance_m: distance of the camera from the sagittal plane [m].
+        follow: keep the base centred along x (and y, on the 3-D robot) (the stage moves, the camera stays put).
+        camera: ``"side"`` (side-on, x to the right and z up) or ``"top"`` (from above, x to the right and y up:
+            the 3-D robot's turns).
+        camera_distance_m: distance of the camera from the sagittal plane (the top camera: from the view
+            height's horizontal plane) [m] (default: 1.6 side-on, 4 from above).
         view_height_m: height at the centre of the view [m].
         n_contacts: most contact points shown at once.
         terrain: the ground to draw (default flat; uneven ground and inclines as their profile).
@@ -119,7 +122,8 @@ class LiveViewer:
         open_browser: bool = False,
         max_rate_hz: float = 30.0,
         follow: bool = True,
-        camera_distance_m: float = 1.6,
+        camera: str = "side",
+        camera_distance_m: float | None = None,
         view_height_m: float = 0.2,
         n_contacts: int = 4,
         terrain: Terrain | None = None,
@@ -127,6 +131,8 @@ class LiveViewer:
     ) -> None:
         if not max_rate_hz > 0:
             raise ViewerError(f"max_rate_hz must be positive, got {max_rate_hz!r}")
+        if camera not in ("side", "top"):
+            raise ViewerError(f"camera={camera!r} is not valid; choose 'side' or 'top'")
         self.robot = robot
         self.max_rate_hz = float(max_rate_hz)
         self.follow = bool(follow)
@@ -138,10 +144,19 @@ class LiveViewer:
         self.pacer = RealTimePacer(real_time_step_s) if real_time_step_s is not None else None
         self._server: MeshcatServer | None = MeshcatServer()
         try:
+            planar = robot.root == "sagittal"  # the 3-D robot turns: ground on both sides of its start
             self.scene = RobotScene(
-                self._server.visualizer, robot, ground_x_range_m=(-2.0, 20.0), n_contacts=n_contacts, terrain=terrain
+                self._server.visualizer,
+                robot,
+                ground_x_range_m=(-2.0, 20.0) if planar else (-10.0, 20.0),
+                ground_y_range_m=None if planar else (-12.0, 12.0),
+                n_contacts=n_contacts,
+                terrain=terrain,
             )
-            self.scene.set_side_camera(camera_distance_m)
+            if camera == "top":
+                self.scene.set_top_camera(camera_distance_m or 4.0)
+            else:
+                self.scene.set_side_camera(camera_distance_m or 1.6)
             self.scene.set_view_centre(0.0, self.view_height_m)
             self.scene.display(robot.nominal_configuration())
             self._send_raw(
@@ -208,7 +223,9 @@ class LiveViewer:
         try:
             if self.follow:
                 pin.forwardKinematics(self.robot.model, self.scene.data, q)
-                self.scene.set_view_centre(float(self.scene.data.oMi[1].translation[0]), self.view_height_m)
+                x, y, _ = self.scene.data.oMi[1].translation
+                y_view = 0.0 if self.robot.root == "sagittal" else float(y)
+                self.scene.set_view_centre(float(x), self.view_height_m, y_view)
             self.scene.display(q)
             self.scene.show_contacts(contacts)
             if text != self.readout:
