@@ -11,10 +11,12 @@ each case's seeds from ``--first-seed``):
 Targets (issue 20): every run completes; roll RMS <= 3 deg; the heading change within 10 % of the commanded (the
 turning cases; a figure-eight's net change is near zero, so it is judged on its heading error against the path,
 ``heading_error_rms_deg``, reported). Every run is an item of the sweep task ``run`` (``kangaroo_pin.sweep``), stored
-as it finishes: a stopped run resumes (same command). Writes benchmarks/results/running_3d.json and prints the table.
+as it finishes: a stopped run resumes (same command). Writes benchmarks/results/running_3d.json (every run, with its
+path in the plane), draws the paths (running_3d_paths.png beside it) and prints the table.
 
     python benchmarks/running_3d.py [--workers 2] [--cases "NAME|NAME"] [--store sweeps/running_3d]
     python benchmarks/running_3d.py --max-seeds 2 --max-strides 20        # a reduced run, labelled as such
+    python benchmarks/running_3d.py --plot-only                           # the paths figure again
 """
 
 from __future__ import annotations
@@ -96,6 +98,7 @@ def run_row(case: str, record: dict) -> dict:
     if record["status"] != "ok":
         raise RuntimeError(f"{case}, seed {record['params']['seed']}: the run raised {record['error']}")
     r = {"case": case, "seed": record["params"]["seed"], **{k: record["result"][k] for k in RUN_FIGURES_3D}}
+    r["path_xy_m"] = [[round(x, 3), round(y, 3)] for x, y in r["path_xy_m"]]  # to the mm: the file stays small
     cmd = r["heading_change_commanded_deg"]
     r["heading_change_error"] = (r["heading_change_deg"] - cmd) / abs(cmd) if abs(cmd) > 90.0 else None
     return r
@@ -136,6 +139,32 @@ def case_row(case: str, runs: list[dict], strides: int) -> dict[str, Any]:
     }
 
 
+def plot_paths(result: dict[str, Any], out_png: Path) -> None:
+    """The runs' paths in the plane (the base at each touchdown), one panel per case, every seed drawn."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cases = [t["case"] for t in result["table"]]
+    fig, axes = plt.subplots(1, len(cases), figsize=(3.2 * len(cases), 3.6))
+    for ax, case in zip(np.atleast_1d(axes), cases):
+        for r in (r for r in result["runs"] if r["case"] == case):
+            xy = np.array(r["path_xy_m"])
+            ax.plot(xy[:, 0], xy[:, 1], lw=0.7, color="C0" if r["completed"] else "C3", alpha=0.6)
+        ax.plot([0.0], [0.0], "k.", ms=6)
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_title(case, fontsize=9)
+        ax.set_xlabel("x [m]")
+        ax.grid(alpha=0.3)
+    np.atleast_1d(axes)[0].set_ylabel("y [m] (left)")
+    title = f"the base at each touchdown, seeds from {result['first_seed']} (red: did not complete)"
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(out_png, dpi=110)
+    plt.close(fig)
+
+
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--first-seed", type=int, default=10000, help="each case's first seed (headline: 10000 up)")
@@ -150,12 +179,17 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--reuse-stale", action="store_true", help="keep stored runs of other code")
     ap.add_argument("--out", type=Path, default=OUT)
     ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--plot-only", action="store_true", help="only draw the paths figure from --out's result")
     return ap
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap = _parser()
     args = ap.parse_args(argv)
+    if args.plot_only:
+        result = json.loads(args.out.read_text())
+        plot_paths(result, args.out.with_name("running_3d_paths.png"))
+        return result
     cases = list(CASES) if args.cases is None else args.cases.split("|")
     unknown = [c for c in cases if c not in CASES]
     if unknown:
@@ -194,6 +228,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     tmp = args.out.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(result, indent=1))
     os.replace(tmp, args.out)  # a killed run never leaves half a file
+    plot_paths(result, args.out.with_name("running_3d_paths.png"))
     if reduced:
         print("running_3d: a REDUCED run (--max-seeds / --max-strides): not the issue's headline")
     for t in table:
