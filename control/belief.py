@@ -11,7 +11,9 @@ and tested) plus the drives' rotor inertia reflected through the gearheads as ar
   constraint rows, their drift J-dot v, and a velocity consistent with rolling (forward speed and spring rate,
   neither measured, solved from the rows);
 * the pitch model of the QP (:meth:`BeliefModel.pitch_model`), with the leg springs' torques in stance (the URDF
-  has no spring element, so Pinocchio's b does not carry them);
+  has no spring element, so Pinocchio's b does not carry them); per tick through the compiled kernels of
+  :mod:`kangaroo_pin.control.belief_kernels`, equal to rounding to the readable
+  :meth:`BeliefModel.pitch_model_reference` (numpy products; ``tests/test_belief_kernels.py``);
 * the COM's horizontal velocity from the IMU's (:meth:`BeliefModel.com_forward_speed`).
 
 Frames: world x forward, z up; pitch about +y (positive nose-down); rotations about +y act on (x, z).
@@ -25,6 +27,7 @@ from typing import Protocol
 import numpy as np
 import pinocchio as pin
 
+from kangaroo_pin.control.belief_kernels import pitch_model_rows, rolling_velocity
 from kangaroo_pin.control.pitch_model import PitchModel, pitch_model
 from kangaroo_pin.model import KangarooModel
 from kangaroo_pin.params import LegGeometry
@@ -95,6 +98,13 @@ class BeliefModel:
         self.spring_in_hip_m = geo.spring_in_hip
         cx, cz = geo.rim_centre_in_hip
         self.centre_from_spring_m = (cx - geo.spring_in_hip[0], cz - geo.spring_in_hip[1])
+        # the kernels' buffers (pitch_model): contact rows and drift, torques, an empty set of rows for flight
+        self._J = np.zeros((4, m.nv))
+        self._drift = np.zeros(4)
+        self._tau = np.zeros(m.nv)
+        self._no_rows = np.zeros((0, m.nv))
+        self._no_drift = np.zeros(0)
+        self._a0 = np.zeros(m.nv)
 
     def imu_touchdown_height_m(self, beta_rad: float) -> float:
         """Height of the IMU above flat ground at a touchdown at landing angle ``beta_rad``, body level [m]."""
@@ -203,7 +213,57 @@ class BeliefModel:
         """The QP's pitch model at (q, v) with the servos' (hip left, hip right, tail) torques [N m].
 
         In stance: the rolling contact (``v`` is made consistent with it, in place) and the springs' torques
-        -K s at deflection ``spring_rad``."""
+        -K s at deflection ``spring_rad``. Computed by the kernels of :mod:`kangaroo_pin.control.belief_kernels`
+        (equal to rounding to :meth:`pitch_model_reference`)."""
+        m, d = self.model, self.data
+        J, drift = self._no_rows, self._no_drift
+        tau = self._tau
+        tau[:] = 0.0
+        tau[self.hip_v_indices[0]], tau[self.hip_v_indices[1]], tau[self.tail_v_index] = joint_torques_nm
+        if stance:
+            J, drift = self._rolling_rows(q, v)
+            for i in self.spring_v_indices:
+                tau[i] = -self.spring_stiffness_nm_per_rad * spring_rad
+        pin.computeMinverse(m, d, q)
+        b = pin.nonLinearEffects(m, d, q, v)
+        ih = self.hip_v_indices
+        return PitchModel(
+            *pitch_model_rows(d.Minv, b, tau, J, drift, self.pitch_index, self.tail_v_index, ih[0], ih[1], 1e-8)
+        )
+
+    def _rolling_rows(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`stance_contact_model` with ``solve_velocity`` into the preallocated rows and drift (the two
+        unknowns by :func:`rolling_velocity`; ``np.linalg.lstsq`` should its normal equations be singular)."""
+        m, d = self.model, self.data
+        pin.computeJointJacobians(m, d, q)
+        pin.updateFramePlacements(m, d)
+        r = self.rim_radius_m
+        J = self._J
+        for k, fid in enumerate(self._fid_centres):
+            Jf = pin.getFrameJacobian(m, d, fid, pin.LOCAL_WORLD_ALIGNED)
+            np.subtract(Jf[0], r * Jf[4], out=J[2 * k])
+            J[2 * k + 1] = Jf[2]
+        i_s = self.spring_v_indices
+        if not rolling_velocity(J, v, i_s[0], i_s[1]):
+            return self.stance_contact_model(q, v, solve_velocity=True)
+        pin.forwardKinematics(m, d, q, v, self._a0)
+        drift = self._drift
+        for k, fid in enumerate(self._fid_centres):
+            acc = pin.getFrameClassicalAcceleration(m, d, fid, pin.LOCAL_WORLD_ALIGNED)
+            drift[2 * k] = acc.linear[0] - r * acc.angular[1]
+            drift[2 * k + 1] = acc.linear[2]
+        return J, drift
+
+    def pitch_model_reference(
+        self,
+        q: np.ndarray,
+        v: np.ndarray,
+        joint_torques_nm: tuple[float, float, float],
+        stance: bool,
+        spring_rad: float,
+    ) -> PitchModel:
+        """:meth:`pitch_model` in numpy products (:func:`kangaroo_pin.control.pitch_model.pitch_model` on the rows
+        of :meth:`stance_contact_model`): the readable reference the kernels are tested against."""
         m, d = self.model, self.data
         J = drift = None
         if stance:

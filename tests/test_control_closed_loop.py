@@ -166,8 +166,9 @@ def test_closed_loop_meets_the_nominal_headline_figures_over_30_strides():
 
 
 def test_belief_pitch_model_is_pitch_model_with_the_springs_and_the_contact():
-    """BeliefModel.pitch_model = pitch_model on the armature model with the springs' torques -K s and the rolling
-    contact rows (velocity made consistent with them) in stance, and neither in flight."""
+    """BeliefModel.pitch_model_reference = pitch_model on the armature model with the springs' torques -K s and the
+    rolling contact rows (velocity made consistent with them) in stance, and neither in flight (its compiled
+    BeliefModel.pitch_model equals it to rounding: tests/test_belief_kernels.py)."""
     belief = Controller().belief
     m = belief.model
     q = belief.robot.nominal_configuration(z=0.17, pitch=0.05, hip=-0.3, tail=0.8)
@@ -177,12 +178,12 @@ def test_belief_pitch_model_is_pitch_model_with_the_springs_and_the_contact():
     args = dict(ip=belief.pitch_index, it=belief.tail_v_index, ih=belief.hip_v_indices)
     tau = np.zeros(m.nv)
     tau[[belief.hip_v_indices[0], belief.hip_v_indices[1], belief.tail_v_index]] = torques
-    flight = belief.pitch_model(q, v.copy(), torques, False, s)
+    flight = belief.pitch_model_reference(q, v.copy(), torques, False, s)
     assert flight == pitch_model(m, m.createData(), q, v, tau, **args)
     v_st = v.copy()
     J, drift = belief.stance_contact_model(q, v_st, solve_velocity=True)
     assert np.allclose(J @ v_st, 0.0, atol=1e-9)  # the solved forward speed and spring rate roll the arcs
     tau[list(belief.spring_v_indices)] = -belief.spring_stiffness_nm_per_rad * s
-    stance = belief.pitch_model(q, v.copy(), torques, True, s)
+    stance = belief.pitch_model_reference(q, v.copy(), torques, True, s)
     assert stance == pitch_model(m, m.createData(), q, v_st, tau, contact_jacobian=J, contact_drift=drift, **args)
     assert stance != flight
