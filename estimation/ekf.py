@@ -22,8 +22,9 @@ the updates applied since) up to now. That is exact for the linearised filter, n
 
 Measurement updates are filterpy's ``ExtendedKalmanFilter.update`` (Joseph form
 ``P = (I - K H) P (I - K H)^T + K R K^T``), one scalar reading at a time, with the filter's own H and innovation,
-as :func:`kangaroo_pin.estimation.kernels.joseph_scalar_update`: the same arithmetic without the wrapper's per-call
-work, bit-identical to it.
+as :func:`kangaroo_pin.estimation.kernels.joseph_scalar_update` (the same arithmetic without the wrapper's per-call
+work, bit-identical to it), run as its compiled :func:`~kangaroo_pin.estimation.kernels.joseph_symmetric` (equal to
+it within 1e-12 relative; docs/speed.md's equivalence criterion).
 The prediction is this module's: filterpy's EKF predicts the state linearly (``x = F x``), while this model is
 nonlinear in pitch, and a delayed reading re-runs about ten predictions, so it is written for speed (see
 benchmarks/results/estimation.json for the cost of each).
@@ -56,7 +57,13 @@ from kangaroo_pin.estimation.imu_input import (
 )
 from kangaroo_pin.estimation.ir_pair import solve_pitch_height
 from kangaroo_pin.estimation.ir_supervisor import IrSupervisor
-from kangaroo_pin.estimation.kernels import joseph_scalar_update, predict, propagate_covariance, state_usable
+from kangaroo_pin.estimation.kernels import (
+    joseph_scalar_update,
+    joseph_symmetric,
+    predict,
+    propagate_covariance,
+    state_usable,
+)
 from kangaroo_pin.robot.ir_sensor import (
     ADC_MAX_CODE,
     ir_distance_from_code,
@@ -658,7 +665,15 @@ class PitchEkf:
 
     def _joseph(self, x: np.ndarray, P: np.ndarray, H: np.ndarray, y: float, r: float) -> tuple[np.ndarray, np.ndarray]:
         """Scalar measurement update with innovation ``y`` and variance ``r``, filterpy's
-        ExtendedKalmanFilter.update (Joseph form, :func:`joseph_scalar_update`), then symmetrised."""
+        ExtendedKalmanFilter.update (Joseph form), then symmetrised: the compiled
+        :func:`kangaroo_pin.estimation.kernels.joseph_symmetric`, equal to :meth:`_joseph_reference` to rounding."""
+        return joseph_symmetric(x, P, H, y, r)
+
+    def _joseph_reference(
+        self, x: np.ndarray, P: np.ndarray, H: np.ndarray, y: float, r: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_joseph` through :func:`joseph_scalar_update` (filterpy's arithmetic, bit for bit): the readable
+        reference."""
         xn, Pn = joseph_scalar_update(x, P, H.reshape(1, N_STATES), y, r, self._eye)
         return xn, 0.5 * (Pn + Pn.T)
 

@@ -17,7 +17,12 @@ positive, one call instead of three numpy reductions.
 the same numpy operations on the same shapes in the same order, without the wrapper's per-call work (argument
 checks, a ``scipy.linalg.inv`` of the 1 x 1 innovation variance, copies of the prior and the posterior, a deep copy
 of the reading): bit-identical to it (``tests/test_ekf_kernel_joseph.py``), about a third of its cost
-(benchmarks/results/ekf_kernel.json).
+(benchmarks/results/ekf_kernel.json). It stays the readable reference of :func:`joseph_symmetric`.
+
+:func:`joseph_symmetric` is the same update followed by the filter's symmetrisation ``(P' + P'^T) / 2``, compiled
+in one call (plain loops: the products in another order than OpenBLAS's, so equal to the reference to rounding,
+within 1e-12 relative, not bit for bit: ``tests/test_ekf_kernel_joseph.py``). The pitch EKF runs it for every IR
+and pitch update and for each stored update its delayed-reading replay re-applies.
 """
 
 from __future__ import annotations
@@ -143,3 +148,49 @@ def state_usable(x: np.ndarray, P: np.ndarray) -> bool:
         if not P[i, i] > 0.0:
             return False
     return True
+
+
+@njit(cache=True)
+def joseph_symmetric(x: np.ndarray, P: np.ndarray, H: np.ndarray, y: float, r: float) -> tuple[np.ndarray, np.ndarray]:
+    """(x', (P' + P'^T) / 2) of :func:`joseph_scalar_update` for the (n,) measurement row ``H``, innovation ``y``
+    and variance ``r`` (the reading's units squared), in new arrays; the inputs are not changed."""
+    n = x.shape[0]
+    pht = np.empty(n)
+    s = r
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += P[i, j] * H[j]
+        pht[i] = acc
+    hph = 0.0
+    for i in range(n):
+        hph += H[i] * pht[i]
+    si = 1.0 / (hph + s)
+    K = np.empty(n)
+    x_new = np.empty(n)
+    for i in range(n):
+        K[i] = pht[i] * si
+        x_new[i] = x[i] + K[i] * y
+    A = np.empty((n, n))  # I - K H
+    for i in range(n):
+        for j in range(n):
+            A[i, j] = (1.0 if i == j else 0.0) - K[i] * H[j]
+    AP = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            acc = 0.0
+            for k in range(n):
+                acc += A[i, k] * P[k, j]
+            AP[i, j] = acc
+    Pn = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            acc = 0.0
+            for k in range(n):
+                acc += AP[i, k] * A[j, k]
+            Pn[i, j] = acc + K[i] * r * K[j]
+    P_new = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            P_new[i, j] = 0.5 * (Pn[i, j] + Pn[j, i])
+    return x_new, P_new
