@@ -285,11 +285,9 @@ class _Channel:
         for k, spec in self.specs.items():
             ds = self.datasets[k]
             rows = [r[k] for r in self.pending]
-            data = (
-                np.array(rows, dtype=spec.dtype)
-                if spec.kind == "str"
-                else np.ascontiguousarray(np.stack(rows), dtype=spec.dtype)
-            )
+            # one np.array call builds the (n, *shape) block from scalars or equal-shape arrays alike: the values
+            # np.stack gives, at a tenth of its cost for scalars and a third for arrays (benchmarks/bench_runlog.py)
+            data = np.array(rows, dtype=spec.dtype)
             # HDF5's own extend / hyperslab write (what ds.resize and ds[start:stop] = data do, without h5py's
             # per-call selection machinery: about a third of a flush)
             ds.id.set_extent((stop, *spec.shape))
@@ -320,10 +318,13 @@ class RunLogWriter:
         flush_every: write buffered records after this many appends (all channels together).
         flush_interval_s: ... or when this much wall time has passed since the last write [s].
         chunk_rows: HDF5 chunk length along time.
+        events_at_once: an event flushes the log at once (default); False: events are buffered like other records
+            (a writer with rows every tick then bounds their loss to ``flush_every`` records or
+            ``flush_interval_s``, without an fsync per event).
 
     Records: ``append(channel, record)`` with ``record`` a dict of scalars, fixed-size arrays or strings that
     holds ``t_s`` (time [s], non-decreasing per channel). A channel's fields, shapes and kinds are fixed by its
-    first record. Events (``event(t_s, kind, detail)``) are written at once.
+    first record. Events (``event(t_s, kind, detail)``) are written at once unless ``events_at_once`` is False.
 
     The log is written to a hidden temporary file beside ``path`` and put in place (an atomic link, or with
     ``overwrite`` an atomic rename over the old file) at the first flush that writes records, or at a ``complete``
@@ -349,6 +350,7 @@ class RunLogWriter:
         flush_every: int = 500,
         flush_interval_s: float = 1.0,
         chunk_rows: int = 1024,
+        events_at_once: bool = True,
     ) -> None:
         if not isinstance(config, dict):
             raise RunLogError(f"config must be a dict, got {type(config).__name__}")
@@ -394,6 +396,7 @@ class RunLogWriter:
         self._flush_every = int(flush_every)
         self._flush_interval_s = float(flush_interval_s)
         self._chunk_rows = int(chunk_rows)
+        self._events_at_once = bool(events_at_once)
         self._n_pending = 0
         self._last_flush = time.monotonic()
         self._reserved_bytes = 0  # the file's size on disk, reserved ahead of HDF5's own end of allocation
@@ -438,7 +441,7 @@ class RunLogWriter:
         ch.pending.append(ch.check(record))
         self._n_pending += 1
         if (
-            channel == EVENTS_CHANNEL
+            (channel == EVENTS_CHANNEL and self._events_at_once)
             or self._n_pending >= self._flush_every
             or time.monotonic() - self._last_flush >= self._flush_interval_s
         ):
@@ -466,7 +469,8 @@ class RunLogWriter:
             _write_field_info(ch.datasets[field_name], field_name, info)
 
     def event(self, t_s: float, kind: str, detail: str = "", value: float = math.nan) -> None:
-        """Record a phase event or failure on the ``events`` channel (written at once), with the number it carries
+        """Record a phase event or failure on the ``events`` channel (written at once unless the writer was made
+        with ``events_at_once=False``), with the number it carries
         as ``value`` (NaN: none; its meaning and unit depend on the kind, e.g. a detection's estimated time [s]).
 
         Conventional kinds: ``touchdown``, ``liftoff`` (detail: ``left``/``right``/``both``), ``failure``

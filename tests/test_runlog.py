@@ -217,3 +217,20 @@ def test_read_while_a_run_is_in_progress(tmp_path: Path) -> None:
     finally:
         proc.kill()
         proc.wait()
+
+
+def test_buffered_events_wait_for_the_regular_flush(tmp_path: Path) -> None:
+    """events_at_once=False: an event is buffered like a row and written with the next flush (here the 10th
+    record); with the default, at once."""
+    for at_once in (True, False):
+        path = tmp_path / f"events_{at_once}.h5"
+        with RunLogWriter(path, CONFIG, flush_every=10, flush_interval_s=3600.0, events_at_once=at_once) as log:
+            log.append("truth", {"t_s": 0.0, "q": _q(0.0)})
+            log.event(0.0, "touchdown", "left")
+            events = log._channels["events"]
+            assert events.n_written == (1 if at_once else 0)
+            if not at_once:
+                for i in range(1, 9):
+                    log.append("truth", {"t_s": i * 0.002, "q": _q(i * 0.002)})  # the 10th record: a flush
+                assert events.n_written == 1 and log._channels["truth"].n_written == 9
+        assert [e[1] for e in read_run_log(path).events()] == ["touchdown"]

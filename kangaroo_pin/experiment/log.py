@@ -32,13 +32,22 @@ from kangaroo_pin.sim.truth import TruthDetail, TruthState
 if TYPE_CHECKING:
     from kangaroo_pin.experiment.setup import Experiment
 
-__all__ = ["RunLogger", "FLUSH_EVERY_RECORDS"]
+__all__ = ["RunLogger", "FLUSH_EVERY_RECORDS", "FLUSH_INTERVAL_S"]
 
 FLUSH_EVERY_RECORDS: int = 625
-"""Records between the log's flushes (or 1 s of wall time): 125 ticks of the five per-tick channels, the cadence
-the log had with four. A flush ends with an fsync, milliseconds on a disk, so flushing more often would slow the run
-(measured on the sensors channel alone: 55 us per record flushing every 100 records, 39 us every 500, 12 us
-without flushes)."""
+"""Records between the log's flushes (or :data:`FLUSH_INTERVAL_S` of wall time): 125 ticks of the five per-tick
+channels, the cadence the log had with four. A flush ends with an fsync, milliseconds on a disk, so flushing more
+often would slow the run (measured on the sensors channel alone: 55 us per record flushing every 100 records, 39 us
+every 500, 12 us without flushes)."""
+
+FLUSH_INTERVAL_S: float = 1.0
+"""The longest wall time between flushes while records are appended [s].
+
+Crash safety: events ride with the rows (``RunLogWriter(events_at_once=False)``; an fsync for each of the ~10
+events per simulated second cost a fifth of a logged run, docs/speed.md). So a killed process loses at most what
+was appended since the last flush: the last :data:`FLUSH_EVERY_RECORDS` records (125 ticks, 0.25 s simulated) or
+the last second of wall time, whichever is shorter, of rows and events alike. The failure event and the summary are
+flushed at once (:meth:`RunLogger.finish`)."""
 
 
 def state_std(estimate: PitchEstimate, i: int) -> float:
@@ -59,7 +68,13 @@ class RunLogger:
     ) -> None:
         metadata = run_provenance(experiment) if experiment is not None else {}
         self._writer = RunLogWriter(
-            path, to_dict(config), overwrite=overwrite, metadata=metadata, flush_every=FLUSH_EVERY_RECORDS
+            path,
+            to_dict(config),
+            overwrite=overwrite,
+            metadata=metadata,
+            flush_every=FLUSH_EVERY_RECORDS,
+            flush_interval_s=FLUSH_INTERVAL_S,
+            events_at_once=False,
         )
         for channel, fields in field_descriptions(experiment).items():
             for name, info in fields.items():
