@@ -132,7 +132,16 @@ class SensorSuite:
 
     Truth about the sensors themselves (current biases) is exposed for logs and tests:
     :attr:`gyro_bias_rad_per_s`, :attr:`accel_bias_m_per_s2` (including active bias-step faults).
+
+    Without faults, the IMU and encoder readings of a tick take a fast path in Python floats (one draw of the
+    tick's twelve IMU normals instead of four, the quantisation by ``round``) with the same IEEE operations in the
+    same order as the readable numpy code (:meth:`_sample_imu_reference`, :meth:`_sample_encoders_reference`),
+    which runs with faults, on a tick without an IMU reading, or when ``use_fast_path`` is False: bit for bit the
+    same readings, biases and random stream (``tests/test_sim_sensors_fast.py``).
     """
+
+    #: take the fault-free fast path where it applies (the readable numpy reference otherwise)
+    use_fast_path: bool = True
 
     def __init__(self, config: SensorSpecs, rng: np.random.Generator) -> None:
         if isinstance(config, SensorSpecs) and not isinstance(config, SensorSuiteConfig):
@@ -160,6 +169,16 @@ class SensorSuite:
         # the per-reading fault look-ups are skipped (adding the zero terms is kept as "+ 0.0": it turns a -0.0
         # reading into +0.0, as the full path does)
         self._no_faults = not config.faults
+        # the figures the fault-free fast path reads each tick (ImuConfig's sigmas are computed properties)
+        self._imu_period_s = imu.sample_period_s
+        self._walk_gyro, self._walk_accel = (
+            imu.gyro_bias_random_walk_rad_per_s_rts,
+            imu.accel_bias_random_walk_m_per_s2_rts,
+        )
+        self._sigma_gyro, self._sigma_accel = imu.gyro_sigma_rad_per_s, imu.accel_sigma_m_per_s2
+        self._lsb_gyro, self._lsb_accel = imu.gyro_lsb_rad_per_s, imu.accel_lsb_m_per_s2
+        self._range_gyro, self._range_accel = imu.gyro_range_rad_per_s, imu.accel_range_m_per_s2
+        self._enc_period_s, self._enc_resolution_rad = config.encoders.sample_period_s, config.encoders.resolution_rad
         self._homing = HomingSensors(config.homing, rng) if config.homing is not None else None
 
     # ------------------------------------------------------------------ truth about the sensors
@@ -204,6 +223,32 @@ class SensorSuite:
         return False, nxt
 
     def _sample_imu(self, t: float, dt: float, truth: SensorTruth) -> ImuSample | None:
+        if self._no_faults and dt > 0.0 and self.use_fast_path:
+            due, nxt = self._due(t, self._imu_next, self._imu_period_s)
+            if due:
+                self._imu_next = nxt
+                return self._sample_imu_fast(t, dt, truth)
+        return self._sample_imu_reference(t, dt, truth)
+
+    def _sample_imu_fast(self, t: float, dt: float, truth: SensorTruth) -> ImuSample:
+        """:meth:`_sample_imu_reference` without faults on a tick with a reading, in Python floats: the same draws
+        (``normal(0, s, 3)`` is ``0 + s * standard_normal``) and operations, so the same bits."""
+        z = self._rng.standard_normal(12).tolist()  # bias walks (gyro, accel), then reading noises (gyro, accel)
+        rt = math.sqrt(dt)
+        wg, wa = self._walk_gyro * rt, self._walk_accel * rt
+        sg, sa = self._sigma_gyro, self._sigma_accel
+        bg, ba = self._gyro_bias, self._accel_bias
+        bgl = [b + (0.0 + wg * zi) for b, zi in zip(bg.tolist(), z[0:3])]
+        bal = [b + (0.0 + wa * zi) for b, zi in zip(ba.tolist(), z[3:6])]
+        bg[0], bg[1], bg[2] = bgl
+        ba[0], ba[1], ba[2] = bal
+        tg, ta = _floats(truth.gyro_true_rad_per_s), _floats(truth.specific_force_true_m_per_s2)
+        lg, rg, la, ra = self._lsb_gyro, self._range_gyro, self._lsb_accel, self._range_accel
+        gyro = [_quantised((g + b + (0.0 + sg * zi)) + 0.0, lg, rg) for g, b, zi in zip(tg, bgl, z[6:9])]
+        accel = [_quantised((a + b + (0.0 + sa * zi)) + 0.0, la, ra) for a, b, zi in zip(ta, bal, z[9:12])]
+        return ImuSample(t_s=t, gyro_rad_per_s=np.array(gyro), accel_m_per_s2=np.array(accel))
+
+    def _sample_imu_reference(self, t: float, dt: float, truth: SensorTruth) -> ImuSample | None:
         cfg = self.config.imu
         rng = self._rng
         if dt > 0.0:  # biases walk whether or not a reading is taken
@@ -297,6 +342,16 @@ class SensorSuite:
 
     # ------------------------------------------------------------------ encoders
     def _sample_encoders(self, t: float, truth: SensorTruth) -> EncoderSample | None:
+        if self._no_faults and self.use_fast_path:
+            due, self._enc_next = self._due(t, self._enc_next, self._enc_period_s)
+            if not due:
+                return None
+            res, angles = self._enc_resolution_rad, truth.joint_angles_rad
+            q_l, q_r, q_t = (_quantised(float(angles.get(j, 0.0)) + 0.0, res, math.inf) for j in ACTUATED_JOINTS)
+            return EncoderSample(t_s=t, hip_left_rad=q_l, hip_right_rad=q_r, tail_rad=q_t)
+        return self._sample_encoders_reference(t, truth)
+
+    def _sample_encoders_reference(self, t: float, truth: SensorTruth) -> EncoderSample | None:
         cfg = self.config.encoders
         due, self._enc_next = self._due(t, self._enc_next, cfg.sample_period_s)
         if not due:
@@ -356,3 +411,21 @@ class SensorSuite:
 
     def _dropped(self, target: str, t: float) -> bool:
         return any(True for _ in self._faults(target, "dropout", t))
+
+
+def _floats(values: Any) -> list[float]:
+    """A vector's entries as Python floats (a float64 array's values unchanged)."""
+    if type(values) is np.ndarray and values.dtype == np.float64:
+        return values.tolist()
+    return np.asarray(values, dtype=float).tolist()
+
+
+def _quantised(value: float, lsb: float, limit: float) -> float:
+    """``value`` to the nearest multiple of ``lsb`` (ties to even), within +-``limit``: the value of
+    ``np.minimum(np.maximum(np.round(value / lsb) * lsb, -limit), limit)``, the sign of a zero included."""
+    r = value / lsb
+    if not math.isfinite(r):
+        return float(np.minimum(np.maximum(np.round(r) * lsb, -limit), limit))
+    n = round(r)
+    q = n * lsb if n else math.copysign(0.0, r) * lsb
+    return min(max(q, -limit), limit)
