@@ -10,10 +10,12 @@ dependencies shared, the package itself installed from the worktree), then alter
 same measurement for both, through the public API both trees have) on that tree's package. The tick is timed in
 wall and thread CPU time, each against the reference workload on the same clock (the 2 shared cores make wall time
 swing; CPU time is steadier). It reports each tree's median over the rounds and the ratio this tree / base, and
-the paired figure (``paired_ticks``): every tick of two closed-loop runs timed in thread CPU time, replayed five
-times per round, the minimum per tick over all replays and rounds of a tree, compared tick by tick; valid when
-both trees ran the same ticks (their command checksums agree, as for a bit-identical change). Contention only adds
-time, so this is the steadiest comparison on a shared machine.
+the paired figures: ``paired_ticks``, every tick of two closed-loop runs timed in thread CPU time, replayed five
+times per round, the minimum per tick over all replays and rounds of a tree, compared tick by tick, valid when
+both trees ran the same ticks (their command checksums agree, as for a bit-identical change); and
+``replayed_ticks``, the same on the sensor samples this tree recorded once (``bench_controller.record_samples``)
+fed to each tree's controller, so the ticks pair up even when a change moves rounding and the closed loops part.
+Contention only adds time, so these are the steadiest comparisons on a shared machine.
 
 Writes benchmarks/results/ab_speed.json and prints it.
 """
@@ -34,11 +36,13 @@ from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _results import write_results  # noqa: E402
+from bench_controller import record_samples  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 
 _PROBE = """
 import json, sys, time
+from pathlib import Path
 sys.path.insert(0, {bench!r})
 import kangaroo_pin
 import bench_controller as b
@@ -49,6 +53,7 @@ ref = 0.5 * (ref + b.reference_workload_us())
 ref_cpu = 0.5 * (ref_cpu + b.reference_workload_us(clock=time.thread_time))
 rtf = b.experiment_rtf()
 paired, checksum = b.paired_tick_cpu_us()
+replayed = b.replayed_tick_cpu_us(Path({samples!r}))
 c = tick["tick_cpu_us"]
 print("AB-RESULT " + json.dumps({{"reference_workload_us": ref, "reference_workload_cpu_us": ref_cpu,
     "tick_us_mean": tick["tick_us_mean"], "tick_us_median": tick["tick_us_median"], "tick_us_p99": tick["tick_us_p99"],
@@ -56,7 +61,7 @@ print("AB-RESULT " + json.dumps({{"reference_workload_us": ref, "reference_workl
     "rtf_unlogged": rtf["unlogged"]["real_time_factor"], "rtf_logged": rtf["logged"]["real_time_factor"],
     "rtf_cpu_unlogged": rtf["unlogged"]["real_time_factor_cpu"],
     "rtf_cpu_logged": rtf["logged"]["real_time_factor_cpu"], "paired_tick_cpu_us": paired,
-    "command_checksum_v": checksum}}))
+    "replayed_tick_cpu_us": replayed, "command_checksum_v": checksum}}))
 """
 
 FIGURES = (
@@ -88,8 +93,10 @@ def _python_for(commit: str, workdir: Path) -> tuple[Path, Path]:
     return python, tree
 
 
-def _measure(python: Path, tree: Path, seconds: float) -> dict[str, float]:
-    code = _PROBE.format(bench=str(ROOT / "benchmarks"), tree=str(tree.resolve()), seconds=seconds)
+def _measure(python: Path, tree: Path, seconds: float, samples: Path) -> dict[str, float]:
+    code = _PROBE.format(
+        bench=str(ROOT / "benchmarks"), tree=str(tree.resolve()), seconds=seconds, samples=str(samples)
+    )
     out = subprocess.run(
         [str(python), "-c", code], check=True, capture_output=True, text=True, cwd=tempfile.gettempdir()
     )
@@ -101,7 +108,7 @@ def _measure(python: Path, tree: Path, seconds: float) -> dict[str, float]:
     return r
 
 
-def _paired(base: np.ndarray, this: np.ndarray, checksums: list[float]) -> dict:
+def _paired(base: np.ndarray, this: np.ndarray, checksums: list[float] | None) -> dict:
     """The per-tick minimum CPU times of both trees over all rounds (the same ticks when the checksums agree):
     mean, median and p99 [us] and their ratios this / base."""
     figs = {
@@ -109,7 +116,9 @@ def _paired(base: np.ndarray, this: np.ndarray, checksums: list[float]) -> dict:
         "median": lambda a: float(np.median(a)),
         "p99": lambda a: float(np.percentile(a, 99)),
     }
-    out: dict = {"ticks": int(base.size), "same_ticks": len(checksums) == 1, "command_checksums_v": checksums}
+    out: dict = {"ticks": int(base.size)}
+    if checksums is not None:
+        out |= {"same_ticks": len(checksums) == 1, "command_checksums_v": checksums}
     for name, f in figs.items():
         out[f"base_us_{name}"], out[f"this_us_{name}"] = f(base), f(this)
         out[f"ratio_{name}"] = f(this) / f(base)
@@ -133,17 +142,20 @@ def main(argv: list[str] | None = None) -> dict:
     load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="kangaroo_ab_") as d:
         base_python, base_tree = _python_for(base_rev, Path(d))
+        samples = Path(d) / "samples.pickle"
+        record_samples(samples)
         try:
             runs: dict[str, list[dict[str, float]]] = {"base": [], "this": []}
             with tqdm(total=2 * args.rounds, desc="A/B rounds", file=sys.stderr) as bar:
                 for _ in range(args.rounds):
-                    runs["base"].append(_measure(base_python, base_tree, args.seconds))
+                    runs["base"].append(_measure(base_python, base_tree, args.seconds, samples))
                     bar.update(1)
-                    runs["this"].append(_measure(Path(sys.executable), ROOT, args.seconds))
+                    runs["this"].append(_measure(Path(sys.executable), ROOT, args.seconds, samples))
                     bar.update(1)
         finally:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base_tree)], check=False)
     paired = {k: np.min([r.pop("paired_tick_cpu_us") for r in v], axis=0) for k, v in runs.items()}
+    replayed = {k: np.min([r.pop("replayed_tick_cpu_us") for r in v], axis=0) for k, v in runs.items()}
     checksums = sorted({r["command_checksum_v"] for v in runs.values() for r in v})
     med = {k: {f: float(np.median([r[f] for r in v])) for f in FIGURES} for k, v in runs.items()}
     result = {
@@ -154,6 +166,7 @@ def main(argv: list[str] | None = None) -> dict:
         "median": med,
         "ratio_this_over_base": {f: med["this"][f] / med["base"][f] for f in FIGURES},
         "paired_ticks": _paired(paired["base"], paired["this"], checksums),
+        "replayed_ticks": _paired(replayed["base"], replayed["this"], None),
         "runs": runs,
         "load_avg_1min_after": os.getloadavg()[0],
         "note": "tick figures [us] per controller tick on closed-loop runs against the plant (wall, and thread CPU "

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import os
+import pickle
 import subprocess
 import sys
 import tempfile
@@ -121,6 +122,45 @@ def paired_tick_cpu_us(seeds: tuple[int, ...] = (0, 1), repeats: int = 5, ticks:
                 s = backend.step(cmd)
         best.extend(cur.tolist())
     return best, checksum
+
+
+def record_samples(path: Path, seeds: tuple[int, ...] = (0, 1), ticks: int = 1500) -> None:
+    """Pickle to ``path`` the sensor samples a controller received on closed-loop runs (``ticks`` per seed), for
+    :func:`replayed_tick_cpu_us`: the same inputs for any tree."""
+    from kangaroo_pin.control.controller import Controller, ControllerConfig
+    from kangaroo_pin.sim.backend_sim import SimBackend, SimConfig
+
+    runs = []
+    for seed in seeds:
+        backend = SimBackend(SimConfig(keep_truth_log=False))
+        ctl = Controller(ControllerConfig(mode="closed-loop"))
+        s = backend.reset(seed)
+        samples = [s]
+        for _ in range(ticks - 1):
+            s = backend.step(ctl.step(s))
+            samples.append(s)
+        runs.append(samples)
+    path.write_bytes(pickle.dumps(runs))
+
+
+def replayed_tick_cpu_us(path: Path, repeats: int = 5) -> list[float]:
+    """Thread CPU microseconds of each tick of a closed-loop controller fed the recorded samples at ``path``
+    (:func:`record_samples`), the minimum over ``repeats`` replays. Every tree gets the same inputs, so its ticks
+    pair up with another tree's one by one even when a change moves rounding (a closed loop's own runs part after
+    some strides); contention only adds time, so the per-tick minimum is the steadiest figure."""
+    from kangaroo_pin.control.controller import Controller, ControllerConfig
+
+    best: list[float] = []
+    for samples in pickle.loads(path.read_bytes()):
+        cur = np.full(len(samples), np.inf)
+        for _ in range(repeats):
+            ctl = Controller(ControllerConfig(mode="closed-loop"))
+            for i, s in enumerate(samples):
+                c0 = time.thread_time_ns()
+                ctl.step(s)
+                cur[i] = min(cur[i], (time.thread_time_ns() - c0) / 1e3)
+        best.extend(cur.tolist())
+    return best
 
 
 def experiment_rtf() -> dict:
