@@ -199,7 +199,7 @@ def _compare(args: argparse.Namespace, earlier: list[dict[str, Any]], runs: list
             args.out.write_text(json.dumps({"cases": rows, "spread_sigmas": SPREAD_SIGMAS, "runs": runs}, indent=2))
         return 1 if any(r["flags"] for r in rows) else 0
     diff = differences(earlier, runs)
-    print(f"{len(runs) - len(diff)}/{len(runs)} runs identical in every figure")
+    print(f"{len(earlier) - len(diff)}/{len(earlier)} runs identical in every figure")
     for line in diff:
         print(line)
     return 1 if diff else 0
