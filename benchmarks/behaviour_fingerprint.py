@@ -80,6 +80,8 @@ def differences(a: list[dict[str, Any]], b: list[dict[str, Any]]) -> list[str]:
 
 #: a median differs beyond the seed-to-seed spread when it is more than this many standard errors from the other
 SPREAD_SIGMAS = 3.0
+#: a completion count differs beyond the spread when it moved by more than this many binomial standard deviations
+COMPLETION_SIGMAS = 2.0
 #: the figures compared by their medians
 MEDIAN_FIGURES = ("pitch_rms_deg", "forward_speed_m_per_s")
 
@@ -104,9 +106,10 @@ def statistical_comparison(before: list[dict[str, Any]], after: list[dict[str, A
     median before and after with the standard error of their difference; ``flags`` says what changed beyond the
     spread.
 
-    Completions are flagged when the counts differ by more than :data:`SPREAD_SIGMAS` binomial standard
-    deviations of a difference of two counts at the pooled completion rate (so with every run complete on one
-    side, any failure on the other is flagged); a median when it moved by more than :data:`SPREAD_SIGMAS`
+    Completions are flagged when the completion rates differ by more than :data:`COMPLETION_SIGMAS` binomial
+    standard deviations of a difference of two counts at the pooled rate, and at all when every run before
+    completed, or every run failed (a spread of zero: one lost completion of ten is flagged); a median when it
+    moved by more than :data:`SPREAD_SIGMAS`
     standard errors of the difference of two medians (each 1.2533 s / sqrt(n) from its own runs' spread s), or
     at all when both sides' spreads are zero."""
     out = []
@@ -122,7 +125,8 @@ def statistical_comparison(before: list[dict[str, Any]], after: list[dict[str, A
         n = max(len(a), len(b), 1)
         p = (ca + cb) / max(len(a) + len(b), 1)
         sd = math.sqrt(2.0 * n * p * (1.0 - p))
-        if abs(ca / max(len(a), 1) - cb / max(len(b), 1)) * n > SPREAD_SIGMAS * sd:
+        ra, rb = ca / max(len(a), 1), cb / max(len(b), 1)
+        if (ra != rb and ra in (0.0, 1.0)) or abs(ra - rb) * n > COMPLETION_SIGMAS * sd:
             row["flags"].append(f"completed {ca}/{len(a)} -> {cb}/{len(b)}")
         for fig in MEDIAN_FIGURES:
             (ma, sa), (mb, sb) = _median_and_se([r[fig] for r in a]), _median_and_se([r[fig] for r in b])
@@ -196,7 +200,8 @@ def _compare(args: argparse.Namespace, earlier: list[dict[str, Any]], runs: list
         rows = statistical_comparison(earlier, runs)
         print(statistical_report(rows))
         if args.out is not None:
-            args.out.write_text(json.dumps({"cases": rows, "spread_sigmas": SPREAD_SIGMAS, "runs": runs}, indent=2))
+            sigmas = {"spread_sigmas": SPREAD_SIGMAS, "completion_sigmas": COMPLETION_SIGMAS}
+            args.out.write_text(json.dumps({"cases": rows, **sigmas, "runs": runs}, indent=2))
         return 1 if any(r["flags"] for r in rows) else 0
     diff = differences(earlier, runs)
     print(f"{len(earlier) - len(diff)}/{len(earlier)} runs identical in every figure")
