@@ -33,6 +33,7 @@ from kangaroo_pin.robot.ir_sensor import (
 from kangaroo_pin.robot.samples import EncoderSample, ImuSample, IrSample, SensorSample
 from kangaroo_pin.robot.sensor_specs import SensorSpecs
 from kangaroo_pin.sim.homing_sensors import HomingSensors, HomingSensorsConfig
+from kangaroo_pin.sim.sensor_kernels import imu_reading
 from kangaroo_pin.sim.sensor_truth import SensorTruth
 
 __all__ = ["FaultConfig", "SensorSuiteConfig", "SensorSuite"]
@@ -133,9 +134,10 @@ class SensorSuite:
     Truth about the sensors themselves (current biases) is exposed for logs and tests:
     :attr:`gyro_bias_rad_per_s`, :attr:`accel_bias_m_per_s2` (including active bias-step faults).
 
-    Without faults, the IMU and encoder readings of a tick take a fast path in Python floats (one draw of the
-    tick's twelve IMU normals instead of four, the quantisation by ``round``) with the same IEEE operations in the
-    same order as the readable numpy code (:meth:`_sample_imu_reference`, :meth:`_sample_encoders_reference`),
+    Without faults, the IMU and encoder readings of a tick take a fast path (the IMU's in one compiled call on one
+    draw of the tick's twelve normals instead of four numpy draws, :mod:`kangaroo_pin.sim.sensor_kernels`; the
+    encoders' in Python floats, quantised by ``round``) with the same IEEE operations in the same order as the
+    readable numpy code (:meth:`_sample_imu_reference`, :meth:`_sample_encoders_reference`),
     which runs with faults, on a tick without an IMU reading, or when ``use_fast_path`` is False: bit for bit the
     same readings, biases and random stream (``tests/test_sim_sensors_fast.py``).
     """
@@ -153,8 +155,10 @@ class SensorSuite:
         self.config: SensorSuiteConfig = config
         self._rng = rng
         imu = config.imu
-        self._gyro_bias = rng.normal(0.0, imu.gyro_initial_bias_std_rad_per_s, 3)
-        self._accel_bias = rng.normal(0.0, imu.accel_initial_bias_std_m_per_s2, 3)
+        gyro_bias = rng.normal(0.0, imu.gyro_initial_bias_std_rad_per_s, 3)
+        accel_bias = rng.normal(0.0, imu.accel_initial_bias_std_m_per_s2, 3)
+        self._biases = np.stack([gyro_bias, accel_bias])  # the fast path's kernel walks both rows in place
+        self._gyro_bias, self._accel_bias = self._biases[0], self._biases[1]  # views of its rows
         self._ir_next: dict[str, float | None] = {name: None for name in IR_SENSORS}
         self._ir_phase = {name: float(rng.uniform(0.0, config.ir.update_period_s)) for name in IR_SENSORS}
         self._history: deque[tuple[float, dict[str, float]]] = deque()
@@ -175,9 +179,12 @@ class SensorSuite:
             imu.gyro_bias_random_walk_rad_per_s_rts,
             imu.accel_bias_random_walk_m_per_s2_rts,
         )
-        self._sigma_gyro, self._sigma_accel = imu.gyro_sigma_rad_per_s, imu.accel_sigma_m_per_s2
-        self._lsb_gyro, self._lsb_accel = imu.gyro_lsb_rad_per_s, imu.accel_lsb_m_per_s2
-        self._range_gyro, self._range_accel = imu.gyro_range_rad_per_s, imu.accel_range_m_per_s2
+        self._imu_figures = np.array(
+            [
+                *(imu.gyro_sigma_rad_per_s, imu.gyro_lsb_rad_per_s, imu.gyro_range_rad_per_s),
+                *(imu.accel_sigma_m_per_s2, imu.accel_lsb_m_per_s2, imu.accel_range_m_per_s2),
+            ]
+        )
         self._enc_period_s, self._enc_resolution_rad = config.encoders.sample_period_s, config.encoders.resolution_rad
         self._homing = HomingSensors(config.homing, rng) if config.homing is not None else None
 
@@ -231,22 +238,23 @@ class SensorSuite:
         return self._sample_imu_reference(t, dt, truth)
 
     def _sample_imu_fast(self, t: float, dt: float, truth: SensorTruth) -> ImuSample:
-        """:meth:`_sample_imu_reference` without faults on a tick with a reading, in Python floats: the same draws
-        (``normal(0, s, 3)`` is ``0 + s * standard_normal``) and operations, so the same bits."""
-        z = self._rng.standard_normal(12).tolist()  # bias walks (gyro, accel), then reading noises (gyro, accel)
+        """:meth:`_sample_imu_reference` without faults on a tick with a reading, in one compiled call
+        (:func:`kangaroo_pin.sim.sensor_kernels.imu_reading`) on one draw of the tick's twelve normals: the same
+        draws (``normal(0, s, 3)`` is ``0 + s * standard_normal``) and operations, so the same bits."""
+        z = self._rng.standard_normal(12)  # bias walks (gyro, accel), then reading noises (gyro, accel)
         rt = math.sqrt(dt)
-        wg, wa = self._walk_gyro * rt, self._walk_accel * rt
-        sg, sa = self._sigma_gyro, self._sigma_accel
-        bg, ba = self._gyro_bias, self._accel_bias
-        bgl = [b + (0.0 + wg * zi) for b, zi in zip(bg.tolist(), z[0:3])]
-        bal = [b + (0.0 + wa * zi) for b, zi in zip(ba.tolist(), z[3:6])]
-        bg[0], bg[1], bg[2] = bgl
-        ba[0], ba[1], ba[2] = bal
-        tg, ta = _floats(truth.gyro_true_rad_per_s), _floats(truth.specific_force_true_m_per_s2)
-        lg, rg, la, ra = self._lsb_gyro, self._range_gyro, self._lsb_accel, self._range_accel
-        gyro = [_quantised((g + b + (0.0 + sg * zi)) + 0.0, lg, rg) for g, b, zi in zip(tg, bgl, z[6:9])]
-        accel = [_quantised((a + b + (0.0 + sa * zi)) + 0.0, la, ra) for a, b, zi in zip(ta, bal, z[9:12])]
-        return ImuSample(t_s=t, gyro_rad_per_s=np.array(gyro), accel_m_per_s2=np.array(accel))
+        out = np.empty((2, 3))
+        imu_reading(
+            z,
+            _float_vector(truth.gyro_true_rad_per_s),
+            _float_vector(truth.specific_force_true_m_per_s2),
+            self._biases,
+            self._walk_gyro * rt,
+            self._walk_accel * rt,
+            self._imu_figures,
+            out,
+        )
+        return ImuSample(t_s=t, gyro_rad_per_s=out[0], accel_m_per_s2=out[1])
 
     def _sample_imu_reference(self, t: float, dt: float, truth: SensorTruth) -> ImuSample | None:
         cfg = self.config.imu
@@ -413,11 +421,11 @@ class SensorSuite:
         return any(True for _ in self._faults(target, "dropout", t))
 
 
-def _floats(values: Any) -> list[float]:
-    """A vector's entries as Python floats (a float64 array's values unchanged)."""
-    if type(values) is np.ndarray and values.dtype == np.float64:
-        return values.tolist()
-    return np.asarray(values, dtype=float).tolist()
+def _float_vector(values: Any) -> np.ndarray:
+    """A 3-vector as a contiguous float64 array (a float64 array's values unchanged, not copied)."""
+    if type(values) is np.ndarray and values.dtype == np.float64 and values.flags.c_contiguous:
+        return values
+    return np.ascontiguousarray(values, dtype=np.float64)
 
 
 def _quantised(value: float, lsb: float, limit: float) -> float:
