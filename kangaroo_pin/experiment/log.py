@@ -44,10 +44,11 @@ FLUSH_INTERVAL_S: float = 1.0
 """The longest wall time between flushes while records are appended [s].
 
 Crash safety: events ride with the rows (``RunLogWriter(events_at_once=False)``; an fsync for each of the ~10
-events per simulated second cost a fifth of a logged run, docs/speed.md). So a killed process loses at most what
-was appended since the last flush: the last :data:`FLUSH_EVERY_RECORDS` records (125 ticks, 0.25 s simulated) or
-the last second of wall time, whichever is shorter, of rows and events alike. The failure event and the summary are
-flushed at once (:meth:`RunLogger.finish`)."""
+events per simulated second cost a fifth of a logged run, docs/speed.md). So a killed process loses what was
+appended since the last flush, rows and events alike: fewer than :data:`FLUSH_EVERY_RECORDS` records (125 ticks,
+0.25 s simulated) and, while the run appends every tick, those of the last second of wall time at most (a flush
+happens at the first append this long after the previous one). The failure event and the summary are flushed at
+once (:meth:`RunLogger.finish`)."""
 
 
 def state_std(estimate: PitchEstimate, i: int) -> float:
