@@ -23,12 +23,15 @@ import argparse
 import collections
 import json
 import os
+import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
 from kangaroo_pin.sweep import experiment_run_task, run_sweep, summarize
+from kangaroo_pin.sweep.provenance import code_identity
 
 OUT = Path(__file__).resolve().parent / "results" / "headline.json"
 
@@ -128,6 +131,84 @@ def sweep_runs(args: argparse.Namespace, params: list[dict]) -> list[dict]:
     )
 
 
+def add_sweep_options(ap: argparse.ArgumentParser, store: str) -> None:
+    """The sweep executor's options of a benchmark run through ``sweep_runs`` (``store``: the default store)."""
+    ap.add_argument("--workers", type=int, default=2, help="local worker processes, or LocalCluster workers")
+    ap.add_argument("--scheduler", default=None, help="Dask: local, tcp://HOST:PORT, or slurm/pbs/... (jobqueue)")
+    ap.add_argument("--scheduler-file", default=None, help="join the Dask scheduler that wrote this file")
+    ap.add_argument("--jobs", type=int, default=None, help="batch jobs to submit with --scheduler slurm/pbs/...")
+    ap.add_argument("--store", default=store, help="the sweep store (resume: run the same command)")
+    ap.add_argument("--reuse-stale", action="store_true", help="keep stored runs of other code")
+    ap.add_argument("--no-progress", action="store_true")
+
+
+def selected_cases(ap: argparse.ArgumentParser, spec: str | None, known: dict) -> list[str]:
+    """The cases ``--cases`` names ('|'-separated; None: all of ``known``), in that order; an unknown one is a usage
+    error naming the valid ones."""
+    cases = list(known) if spec is None else spec.split("|")
+    unknown = [c for c in cases if c not in known]
+    if unknown:
+        ap.error(f"unknown case(s) {unknown}; valid: {list(known)}")
+    return cases
+
+
+def case_items(
+    cases: list[str], table: dict[str, tuple[dict, int, int]], first_seed: int, max_seeds: int | None,
+    max_strides: int | None,
+) -> list[tuple[str, dict]]:  # fmt: skip
+    """(case, the ``run`` task's parameters) of every run of ``table``'s cases (case -> (fields, seeds, strides)),
+    each case's seeds from ``first_seed``, cut to ``max_seeds`` / ``max_strides`` for a reduced run."""
+    out = []
+    for c in cases:
+        fields, seeds, strides = table[c]
+        n = min(seeds, max_seeds) if max_seeds else seeds
+        s = min(strides, max_strides) if max_strides else strides
+        out += [(c, {**fields, "seed": first_seed + i, "strides": s}) for i in range(n)]
+    return out
+
+
+def sweep_cases(
+    args: argparse.Namespace, label: str, cases: list[str], table: dict[str, tuple[dict, int, int]],
+    row_of: Callable[[str, dict], dict], case_row: Callable[[str, list[dict], int], dict],
+) -> dict:  # fmt: skip
+    """Run ``cases`` of ``table`` through the sweep executor (each case's seeds from ``args.first_seed``, reduced by
+    ``args.max_seeds`` / ``args.max_strides``): the result's common part, its ``table`` (``case_row`` of each case's
+    runs) and ``runs`` (``row_of`` of each record), with the machine, the wall time, the sweep and the code that
+    measured it. ``label`` names the benchmark in the warning about tuning seeds."""
+    if args.first_seed < 10000:
+        print(
+            f"{label}: seeds from {args.first_seed} are tuning seeds; headline figures are on 10000 up", file=sys.stderr
+        )
+    jobs = case_items(cases, table, args.first_seed, args.max_seeds, args.max_strides)
+    t0 = time.perf_counter()
+    records = sweep_runs(args, [p for _, p in jobs])
+    wall = time.perf_counter() - t0
+    rows = [row_of(case, rec) for (case, _), rec in zip(jobs, records)]
+    strides = {case: p["strides"] for case, p in jobs}
+    return {
+        "machine": {"cpus": os.cpu_count(), "load_avg_1min": os.getloadavg()[0]},
+        "wall_time_s": wall,
+        "reduced": bool(args.max_seeds or args.max_strides),
+        "first_seed": args.first_seed,
+        "sweep": {
+            "store": args.store,
+            **{k: v for k, v in summarize(records).items() if k not in ("failures", "errors")},
+        },
+        "measured_at": code_identity(),
+        "table": [case_row(c, [r for r in rows if r["case"] == c], strides[c]) for c in cases],
+        "runs": rows,
+    }
+
+
+def write_result(path: Path, result: dict) -> None:
+    """``result`` as JSON at ``path``, through a temporary file renamed into place (a killed run never leaves half
+    a file)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(result, indent=1))
+    os.replace(tmp, path)
+
+
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20)
@@ -135,25 +216,16 @@ def _parser() -> argparse.ArgumentParser:
         "--first-seed", type=int, default=0, help="seeds FIRST..FIRST+N-1 (a headline figure: 10000, untuned seeds)"
     )
     ap.add_argument("--strides", type=int, default=300)
-    ap.add_argument("--workers", type=int, default=2, help="local worker processes, or LocalCluster workers")
     ap.add_argument("--cases", default=None, help="'|'-separated case names to re-measure (default: all)")
-    ap.add_argument("--scheduler", default=None, help="Dask: local, tcp://HOST:PORT, or slurm/pbs/... (jobqueue)")
-    ap.add_argument("--scheduler-file", default=None, help="join the Dask scheduler that wrote this file")
-    ap.add_argument("--jobs", type=int, default=None, help="batch jobs to submit with --scheduler slurm/pbs/...")
-    ap.add_argument("--store", default="sweeps/headline", help="the sweep store (resume: run the same command)")
-    ap.add_argument("--reuse-stale", action="store_true", help="keep stored runs of other code")
     ap.add_argument("--out", type=Path, default=OUT, help="the result file (default benchmarks/results/headline.json)")
-    ap.add_argument("--no-progress", action="store_true")
+    add_sweep_options(ap, "sweeps/headline")
     return ap
 
 
 def main(argv: list[str] | None = None) -> dict:
     ap = _parser()
     args = ap.parse_args(argv)
-    cases = list(CASES) if args.cases is None else args.cases.split("|")
-    unknown = [c for c in cases if c not in CASES]
-    if unknown:
-        ap.error(f"unknown case(s) {unknown}; valid: {list(CASES)}")
+    cases = selected_cases(ap, args.cases, CASES)
     out: Path = args.out
     previous = json.loads(out.read_text()) if args.cases is not None and out.exists() else None
     if args.cases is not None and previous is None:

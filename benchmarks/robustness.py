@@ -29,21 +29,25 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from headline import RUN_FIGURES, run_row, sweep_runs  # noqa: E402
+from headline import (  # noqa: E402
+    RUN_FIGURES,
+    add_sweep_options,
+    case_items,
+    run_row,
+    selected_cases,
+    sweep_cases,
+    write_result,
+)
 
 from kangaroo_pin.robot.conventions import PAPER_TOUCHDOWN  # noqa: E402
 from kangaroo_pin.rslip import periodic_landing_angle  # noqa: E402
-from kangaroo_pin.sweep import summarize  # noqa: E402
-from kangaroo_pin.sweep.provenance import code_identity  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "results" / "robustness.json"
 
@@ -105,13 +109,7 @@ def completion_target(case: str, seeds: int) -> int:
 
 def items(cases: list[str], first_seed: int, max_seeds: int | None, max_strides: int | None) -> list[tuple[str, dict]]:
     """(case, the ``run`` task's parameters) of every run."""
-    out = []
-    for c in cases:
-        fields, seeds, strides = CASES[c]
-        n = min(seeds, max_seeds) if max_seeds else seeds
-        s = min(strides, max_strides) if max_strides else strides
-        out += [(c, {**fields, "seed": first_seed + i, "strides": s}) for i in range(n)]
-    return out
+    return case_items(cases, CASES, first_seed, max_seeds, max_strides)
 
 
 def case_row(case: str, runs: list[dict], strides: int) -> dict[str, Any]:
@@ -153,14 +151,8 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--cases", default=None, help="'|'-separated case names (default: all)")
     ap.add_argument("--max-seeds", type=int, default=None, help="at most this many seeds a case (a reduced run)")
     ap.add_argument("--max-strides", type=int, default=None, help="at most this many strides a run (reduced)")
-    ap.add_argument("--workers", type=int, default=2, help="local worker processes, or LocalCluster workers")
-    ap.add_argument("--scheduler", default=None, help="Dask: local, tcp://HOST:PORT, or slurm/pbs/... (jobqueue)")
-    ap.add_argument("--scheduler-file", default=None, help="join the Dask scheduler that wrote this file")
-    ap.add_argument("--jobs", type=int, default=None, help="batch jobs to submit with --scheduler slurm/pbs/...")
-    ap.add_argument("--store", default="sweeps/robustness", help="the sweep store (resume: run the same command)")
-    ap.add_argument("--reuse-stale", action="store_true", help="keep stored runs of other code")
     ap.add_argument("--out", type=Path, default=OUT)
-    ap.add_argument("--no-progress", action="store_true")
+    add_sweep_options(ap, "sweeps/robustness")
     ap.add_argument(
         "--merge-with",
         type=Path,
@@ -197,48 +189,14 @@ def merge_earlier(result: dict[str, Any], earlier: dict[str, Any], cases_now: li
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap = _parser()
     args = ap.parse_args(argv)
-    cases = list(CASES) if args.cases is None else args.cases.split("|")
-    unknown = [c for c in cases if c not in CASES]
-    if unknown:
-        ap.error(f"unknown case(s) {unknown}; valid: {list(CASES)}")
-    if args.first_seed < 10000:
-        print(
-            f"robustness: seeds from {args.first_seed} are tuning seeds; headline figures are on 10000 up",
-            file=sys.stderr,
-        )
-    jobs = items(cases, args.first_seed, args.max_seeds, args.max_strides)
-    t0 = time.perf_counter()
-    records = sweep_runs(args, [p for _, p in jobs])
-    wall = time.perf_counter() - t0
-    rows = [run_row(case, rec) for (case, _), rec in zip(jobs, records)]
-    table = []
-    for c in cases:
-        runs = [r for r in rows if r["case"] == c]
-        strides = next(p["strides"] for case, p in jobs if case == c)
-        table.append(case_row(c, runs, strides))
-    reduced = bool(args.max_seeds or args.max_strides)
-    result = {
-        "machine": {"cpus": os.cpu_count(), "load_avg_1min": os.getloadavg()[0]},
-        "wall_time_s": wall,
-        "reduced": reduced,
-        "first_seed": args.first_seed,
-        "cases_not_run": [c for c in CASES if c not in cases],
-        "sweep": {
-            "store": args.store,
-            **{k: v for k, v in summarize(records).items() if k not in ("failures", "errors")},
-        },
-        "measured_at": code_identity(),
-        "figures_per_run": list(RUN_FIGURES),
-        "table": table,
-        "runs": rows,
-    }
+    cases = selected_cases(ap, args.cases, CASES)
+    result = sweep_cases(args, "robustness", cases, CASES, run_row, case_row)
+    result = {**result, "cases_not_run": [c for c in CASES if c not in cases], "figures_per_run": list(RUN_FIGURES)}
     if args.merge_with is not None:
         result = merge_earlier(result, json.loads(args.merge_with.read_text()), cases)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(result, indent=2))
-    os.replace(tmp, args.out)  # a killed run never leaves half a file
-    if reduced:
+    write_result(args.out, result)
+    table = result["table"]
+    if result["reduced"]:
         print("robustness: a REDUCED run (--max-seeds / --max-strides): not the issue's headline")
     for t in table:
         miss = [k for k, ok in t["meets"].items() if not ok]

@@ -24,19 +24,14 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from headline import sweep_runs  # noqa: E402
-
-from kangaroo_pin.sweep import summarize  # noqa: E402
-from kangaroo_pin.sweep.provenance import code_identity  # noqa: E402
+from headline import add_sweep_options, case_items, selected_cases, sweep_cases, write_result  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "results" / "running_3d.json"
 ROLL_RMS_MAX_DEG = 3.0
@@ -84,13 +79,7 @@ RUN_FIGURES_3D: tuple[str, ...] = (
 
 def items(cases: list[str], first_seed: int, max_seeds: int | None, max_strides: int | None) -> list[tuple[str, dict]]:
     """(case, the ``run`` task's parameters) of every run."""
-    out = []
-    for c in cases:
-        fields, seeds, strides = CASES[c]
-        n = min(seeds, max_seeds) if max_seeds else seeds
-        s = min(strides, max_strides) if max_strides else strides
-        out += [(c, {**fields, "seed": first_seed + i, "strides": s}) for i in range(n)]
-    return out
+    return case_items(cases, CASES, first_seed, max_seeds, max_strides)
 
 
 def run_row(case: str, record: dict) -> dict:
@@ -171,14 +160,8 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--cases", default=None, help="'|'-separated case names (default: all)")
     ap.add_argument("--max-seeds", type=int, default=None, help="at most this many seeds a case (a reduced run)")
     ap.add_argument("--max-strides", type=int, default=None, help="at most this many strides a run (reduced)")
-    ap.add_argument("--workers", type=int, default=2, help="local worker processes, or LocalCluster workers")
-    ap.add_argument("--scheduler", default=None, help="Dask: local, tcp://HOST:PORT, or slurm/pbs/... (jobqueue)")
-    ap.add_argument("--scheduler-file", default=None, help="join the Dask scheduler that wrote this file")
-    ap.add_argument("--jobs", type=int, default=None, help="batch jobs to submit with --scheduler slurm/pbs/...")
-    ap.add_argument("--store", default="sweeps/running_3d", help="the sweep store (resume: run the same command)")
-    ap.add_argument("--reuse-stale", action="store_true", help="keep stored runs of other code")
     ap.add_argument("--out", type=Path, default=OUT)
-    ap.add_argument("--no-progress", action="store_true")
+    add_sweep_options(ap, "sweeps/running_3d")
     ap.add_argument("--plot-only", action="store_true", help="only draw the paths figure from --out's result")
     return ap
 
@@ -190,46 +173,17 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         result = json.loads(args.out.read_text())
         plot_paths(result, args.out.with_name("running_3d_paths.png"))
         return result
-    cases = list(CASES) if args.cases is None else args.cases.split("|")
-    unknown = [c for c in cases if c not in CASES]
-    if unknown:
-        ap.error(f"unknown case(s) {unknown}; valid: {list(CASES)}")
-    if args.first_seed < 10000:
-        print(
-            f"running_3d: seeds from {args.first_seed} are tuning seeds; headline figures are on 10000 up",
-            file=sys.stderr,
-        )
-    jobs = items(cases, args.first_seed, args.max_seeds, args.max_strides)
-    t0 = time.perf_counter()
-    records = sweep_runs(args, [p for _, p in jobs])
-    wall = time.perf_counter() - t0
-    rows = [run_row(case, rec) for (case, _), rec in zip(jobs, records)]
-    table = []
-    for c in cases:
-        runs = [r for r in rows if r["case"] == c]
-        table.append(case_row(c, runs, next(p["strides"] for case, p in jobs if case == c)))
-    reduced = bool(args.max_seeds or args.max_strides)
+    cases = selected_cases(ap, args.cases, CASES)
+    result = sweep_cases(args, "running_3d", cases, CASES, run_row, case_row)
     result = {
-        "machine": {"cpus": os.cpu_count(), "load_avg_1min": os.getloadavg()[0]},
-        "wall_time_s": wall,
-        "reduced": reduced,
-        "first_seed": args.first_seed,
-        "sweep": {
-            "store": args.store,
-            **{k: v for k, v in summarize(records).items() if k not in ("failures", "errors")},
-        },
-        "measured_at": code_identity(),
+        **result,
         "targets": {"roll_rms_deg_max": ROLL_RMS_MAX_DEG, "heading_change_error_max": HEADING_ERROR_MAX},
         "figures_per_run": list(RUN_FIGURES_3D),
-        "table": table,
-        "runs": rows,
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(result, indent=1))
-    os.replace(tmp, args.out)  # a killed run never leaves half a file
+    write_result(args.out, result)
     plot_paths(result, args.out.with_name("running_3d_paths.png"))
-    if reduced:
+    table = result["table"]
+    if result["reduced"]:
         print("running_3d: a REDUCED run (--max-seeds / --max-strides): not the issue's headline")
     for t in table:
         he = t["heading_change_error_median"]
