@@ -92,18 +92,41 @@ class StanceConfig:
         pitch_integral_limit_rad: that shift's limit [rad].
         tail_return_limit_rad: at most this much tail return per stance [rad] (a far-off tail returns over
             several strides, gently).
+        liftoff_momentum_gain: the lift-off momentum target (:mod:`kangaroo_pin.control.flight_budget`): from
+            ``liftoff_momentum_from_fraction`` of the expected stance on, where the coming flight would leave the
+            tail (predicted from the centroidal angular momentum, the leg swing to the landing angle and the
+            pitch target) beyond ``flight_tail_band_rad``, the stance QP's pitch target is shifted to ask for the
+            momentum that keeps it inside, times this gain (0: off).
+        liftoff_momentum_from_fraction: where in the expected stance the shift starts [-].
+        flight_tail_band_rad: (lower, upper) tail angle the coming flight should end within [rad].
+        flight_tail_bias_rad: added to the predicted tail angle at the flight's end [rad]: the prediction's mean
+            error on the nominal plant (it takes the momentum map's coefficients as constant over the flight and
+            the springs at rest).
+        liftoff_momentum_shift_limit_rad: the shift's limit [rad].
     """
 
     stiff_fraction: float = 0.3
     pitch_integral_gain: float = 0.1
     pitch_integral_limit_rad: float = math.radians(5.0)
     tail_return_limit_rad: float = math.radians(25.0)
+    liftoff_momentum_gain: float = 0.0
+    liftoff_momentum_from_fraction: float = 0.5
+    flight_tail_band_rad: tuple[float, float] = (math.radians(20.0), math.radians(70.0))
+    flight_tail_bias_rad: float = math.radians(22.0)
+    liftoff_momentum_shift_limit_rad: float = math.radians(8.0)
 
     def __post_init__(self) -> None:
         check_range("stance.stiff_fraction", self.stiff_fraction, 0.0, 1.0)
         check_range("stance.pitch_integral_gain", self.pitch_integral_gain, 0.0, 10.0)
         check_range("stance.pitch_integral_limit_rad", self.pitch_integral_limit_rad, 0.0, 0.5, "rad")
         check_range("stance.tail_return_limit_rad", self.tail_return_limit_rad, 0.0, math.pi, "rad")
+        check_range("stance.liftoff_momentum_gain", self.liftoff_momentum_gain, 0.0, 20.0)
+        check_range("stance.liftoff_momentum_from_fraction", self.liftoff_momentum_from_fraction, 0.0, 1.0)
+        lo, hi = self.flight_tail_band_rad
+        if not lo <= hi:
+            raise ParameterError(f"stance.flight_tail_band_rad = {self.flight_tail_band_rad}: lower above upper")
+        check_range("stance.flight_tail_bias_rad", self.flight_tail_bias_rad, -1.0, 1.0, "rad")
+        check_range("stance.liftoff_momentum_shift_limit_rad", self.liftoff_momentum_shift_limit_rad, 0.0, 0.5, "rad")
 
 
 @dataclass(frozen=True)

@@ -241,6 +241,8 @@ class Controller:
         ctx.joint_angles_rad, ctx.joint_rates_rad_per_s = self._angles, self._rates.rate
         ctx.spring_rad, ctx.forward_speed_m_per_s = self._spring_est, self.entry.mean_forward_speed_m_per_s
         ctx.authority = self._authority
+        ctx.time_in_stance_s, ctx.expected_stance_s = time_in_stance, self.entry.stance_time_s
+        ctx.expected_flight_s, ctx.landing_hip_rad = self.entry.flight_time_s, self.entry.leg_stance.position(0.0)
         (t_l, t_r, t_t), qp_res = self.mode.correct(est, torques, bounds, stance, stiff, ctx)
         if qp_res is not None and not qp_res.solved:
             self.qp_failures += 1  # fallback: the servos' nominal torques, no correction

@@ -22,6 +22,7 @@ import numpy as np
 
 from kangaroo_pin.control.belief import BeliefModel, Estimate
 from kangaroo_pin.control.config import ControllerConfig, StanceConfig
+from kangaroo_pin.control.flight_budget import FlightTailBudgetModel, liftoff_pitch_target_shift, tail_overflow_rad
 from kangaroo_pin.control.pitch_observer import PitchDisturbanceObserver
 from kangaroo_pin.control.pitch_qp import PitchQp, QpResult, build_problem
 from kangaroo_pin.errors import ParameterError
@@ -34,10 +35,22 @@ Bounds = tuple[float, float]  # (min, max) torque [N m]
 class TickContext:
     """What the closed loop's correction reads of the controller's tick besides the estimate (the controller
     sets it each tick): the encoders' (hip left, hip right, tail) angles [rad] and rates [rad/s], the solved
-    spring deflection [rad] (0 in flight), the forward speed the model's root takes [m/s], and the authority the
-    estimate's health leaves the corrections (1 ok; :class:`~kangaroo_pin.control.config.HealthPolicyConfig`)."""
+    spring deflection [rad] (0 in flight), the forward speed the model's root takes [m/s], the authority the
+    estimate's health leaves the corrections (1 ok; :class:`~kangaroo_pin.control.config.HealthPolicyConfig`),
+    and of the stride being played: the time since the touchdown [s] (None in flight), the expected stance and
+    flight times [s] and the hip angle at the coming touchdown [rad]."""
 
-    __slots__ = ("joint_angles_rad", "joint_rates_rad_per_s", "spring_rad", "forward_speed_m_per_s", "authority")
+    __slots__ = (
+        "joint_angles_rad",
+        "joint_rates_rad_per_s",
+        "spring_rad",
+        "forward_speed_m_per_s",
+        "authority",
+        "time_in_stance_s",
+        "expected_stance_s",
+        "expected_flight_s",
+        "landing_hip_rad",
+    )
 
     def __init__(self) -> None:
         self.joint_angles_rad: np.ndarray = np.zeros(3)
@@ -45,6 +58,10 @@ class TickContext:
         self.spring_rad = 0.0
         self.forward_speed_m_per_s = 0.0
         self.authority = 1.0
+        self.time_in_stance_s: float | None = None
+        self.expected_stance_s = 0.0
+        self.expected_flight_s = 0.0
+        self.landing_hip_rad = 0.0
 
 
 class TailFeedforward:
@@ -143,11 +160,14 @@ class ClosedLoop(TailFeedforward):
         self.belief = belief
         self.qp = qp
         self.pitch_integral_rad = 0.0  # the stance pitch target's shift [rad]
+        self.budget = FlightTailBudgetModel(belief) if config.stance.liftoff_momentum_gain > 0.0 else None
+        self.liftoff_shift_rad = 0.0  # the lift-off momentum target's shift of the stance pitch target [rad]
         obs = config.observer  # None when off in both phases: the tick then does none of its work
         self.observer = PitchDisturbanceObserver(obs, config.control_period_s) if (obs.stance or obs.flight) else None
 
     def reset(self) -> None:
         self.pitch_integral_rad = 0.0
+        self.liftoff_shift_rad = 0.0
         if self.observer is not None:
             self.observer.reset()
 
@@ -241,12 +261,16 @@ class ClosedLoop(TailFeedforward):
         if a < 1.0:  # a degraded estimate: the corrections' bounds shrink towards none (the nominal torques)
             hip_lo, hip_hi = (min(a * hip_lo, 0.0), max(a * hip_hi, 0.0)) if hip_lo <= 0.0 <= hip_hi else (0.0, 0.0)
             tail_b = (min(a * tail_b[0], 0.0), max(a * tail_b[1], 0.0)) if tail_b[0] <= 0.0 <= tail_b[1] else (0.0, 0.0)
+        target = c.pitch_target_rad
+        if stance:
+            self.liftoff_shift_rad = self._liftoff_shift(q, v, ctx) if hip_correction else 0.0
+            target += self.liftoff_shift_rad - self.pitch_integral_rad
         problem = build_problem(
             self.qp.config,
             model,
             pitch_rad=float(est.pitch_rad),
             pitch_rate_rad_per_s=float(est.pitch_rate_rad_per_s),
-            target_rad=c.pitch_target_rad - (self.pitch_integral_rad if stance else 0.0),
+            target_rad=target,
             tail_rad=float(ctx.joint_angles_rad[2]),
             tail_rate_rad_per_s=float(ctx.joint_rates_rad_per_s[2]),
             tail_limits_rad=b.tail_limits_rad,
@@ -259,6 +283,29 @@ class ClosedLoop(TailFeedforward):
         if self.observer is not None:  # what the raw model predicts for the torques applied (nominal if not solved)
             self.observer.record((res.pitch_acc_predicted_rad_per_s2 if res.solved else model.g0) - d)
         return res
+
+    def _liftoff_shift(self, q: np.ndarray, v: np.ndarray, ctx: TickContext) -> float:
+        """The stance pitch target's shift [rad] for the lift-off momentum the coming flight's tail can take
+        (:mod:`kangaroo_pin.control.flight_budget`; ``stance.liftoff_momentum_gain``): 0 when off, before
+        ``stance.liftoff_momentum_from_fraction`` of the expected stance, or while the predicted tail stays
+        within its band."""
+        s = self.stance
+        t = ctx.time_in_stance_s
+        if self.budget is None or t is None or t < s.liftoff_momentum_from_fraction * ctx.expected_stance_s:
+            return 0.0
+        flight_s = ctx.expected_flight_s
+        b = self.budget.budget(
+            q,
+            v,
+            pitch_target_rad=self.config.pitch_target_rad,
+            landing_hip_rad=ctx.landing_hip_rad,
+            flight_time_s=flight_s,
+        )
+        over = tail_overflow_rad(b.tail_end_rad + s.flight_tail_bias_rad, s.flight_tail_band_rad)
+        qp = self.qp.config
+        shift = liftoff_pitch_target_shift(b, over, flight_s, qp.kp_per_s2, qp.kd_per_s, s.liftoff_momentum_gain)
+        lim = s.liftoff_momentum_shift_limit_rad * ctx.authority
+        return min(max(shift, -lim), lim)
 
 
 ModePolicy = TailFeedforward  # every mode's policy is one (OpenLoop and ClosedLoop derive from it)
