@@ -97,8 +97,8 @@ def run_blocks(variant: str, overrides: dict[str, Any], blocks: list[str], out: 
             print(f"{variant} {case} seed {seed}: {rec['strides_completed']} strides, {rec['pitch_rms_deg']:.2f} deg")
 
 
-def compare(variant: str, against: str, out: Path) -> None:
-    rows = load(out)
+def compare(variant: str, against: str, out: Path, seeds: range | None = None) -> None:
+    rows = [r for r in load(out) if seeds is None or r["seed"] in seeds]
     idx = {(r["variant"], r["case"], r["seed"], r["strides"]): r for r in rows}
     groups: dict[tuple[str, int], list[tuple[dict, dict]]] = {}
     for (v, case, seed, strides), r in idx.items():
@@ -137,10 +137,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--block", action="append", default=[], help="CASE:FIRST-LAST:STRIDES")
     ap.add_argument("--compare", default=None, help="variant to compare with --against")
     ap.add_argument("--against", default="defaults")
+    ap.add_argument("--seeds", default=None, help="compare only seeds FIRST-LAST")
     ap.add_argument("--out", type=Path, default=RESULTS / "robust_ab.jsonl")
     args = ap.parse_args(argv)
     if args.compare:
-        compare(args.compare, args.against, args.out)
+        seeds = None
+        if args.seeds:
+            first, last = (int(x) for x in args.seeds.split("-"))
+            seeds = range(first, last + 1)
+        compare(args.compare, args.against, args.out, seeds)
         return 0
     overrides = {k: parse_value(v) for k, v in (s.split("=", 1) for s in args.set)}
     run_blocks(args.variant, overrides, args.block, args.out)

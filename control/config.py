@@ -103,6 +103,11 @@ class StanceConfig:
             error on the nominal plant (it takes the momentum map's coefficients as constant over the flight and
             the springs at rest).
         liftoff_momentum_shift_limit_rad: the shift's limit [rad].
+        tail_return_measured_fraction: when > 0, the stance tail return lasts this fraction of the last measured
+            stance (when shorter than the database's, which is the template's) instead of the database's stance
+            time, so that it ends, the tail at rest, before the lift-off: a return cut short by an early lift-off
+            leaves the tail moving, and its momentum (c_t times its rate) goes into the flight (0: the
+            database's stance time).
     """
 
     stiff_fraction: float = 0.3
@@ -114,6 +119,7 @@ class StanceConfig:
     flight_tail_band_rad: tuple[float, float] = (math.radians(20.0), math.radians(70.0))
     flight_tail_bias_rad: float = math.radians(22.0)
     liftoff_momentum_shift_limit_rad: float = math.radians(8.0)
+    tail_return_measured_fraction: float = 0.0
 
     def __post_init__(self) -> None:
         check_range("stance.stiff_fraction", self.stiff_fraction, 0.0, 1.0)
@@ -126,6 +132,7 @@ class StanceConfig:
         if not lo <= hi:
             raise ParameterError(f"stance.flight_tail_band_rad = {self.flight_tail_band_rad}: lower above upper")
         check_range("stance.flight_tail_bias_rad", self.flight_tail_bias_rad, -1.0, 1.0, "rad")
+        check_range("stance.tail_return_measured_fraction", self.tail_return_measured_fraction, 0.0, 1.0)
         check_range("stance.liftoff_momentum_shift_limit_rad", self.liftoff_momentum_shift_limit_rad, 0.0, 0.5, "rad")
 
 

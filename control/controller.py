@@ -489,8 +489,9 @@ class Controller:
         self.phase.expected_stance_s, self.phase.expected_flight_s = e.stance_time_s, e.flight_time_s
         start = e.settings.tail_start_rad
         qt, qdt = self.mode.stance_tail_start(self._angles[2], self._rates.rate[2], self._tail_ref_rate, start)
+        duration = self.mode.stance_tail_duration(e.stance_time_s, self.phase.measured_stance_s)
         self._tail_stance = TailStanceProfile(
-            qt, qdt, self.mode.stance_tail_target(qt, start), e.stance_time_s, e.settings.tail_stance_slow_fraction
+            qt, qdt, self.mode.stance_tail_target(qt, start), duration, e.settings.tail_stance_slow_fraction
         )
 
     def _on_liftoff(self, t_event: float, t_now: float) -> None:

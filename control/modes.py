@@ -97,6 +97,10 @@ class TailFeedforward:
         """Offset added to the flight tail law [rad]: none (the law is played as stored)."""
         return 0.0
 
+    def stance_tail_duration(self, database_stance_s: float, measured_stance_s: float | None) -> float:
+        """How long the stance tail return lasts [s]: the database's stance time."""
+        return database_stance_s
+
     def hips_stiff(self, stance: bool, time_in_stance_s: float | None, expected_stance_s: float) -> bool:
         """Whether the hips use the stiff gains this tick: always in playback."""
         return True
@@ -184,6 +188,13 @@ class ClosedLoop(TailFeedforward):
     def flight_tail_offset(self, tail_rad: float, law_start_rad: float) -> float:
         # the law's shape, from where the tail is (the QP corrects on top)
         return float(tail_rad) - law_start_rad
+
+    def stance_tail_duration(self, database_stance_s: float, measured_stance_s: float | None) -> float:
+        # ends before an earlier lift-off than the template's (stance.tail_return_measured_fraction)
+        f = self.stance.tail_return_measured_fraction
+        if f <= 0.0 or measured_stance_s is None or not measured_stance_s > 0.0:
+            return database_stance_s
+        return f * min(database_stance_s, measured_stance_s)
 
     def hips_stiff(self, stance: bool, time_in_stance_s: float | None, expected_stance_s: float) -> bool:
         # stiff in flight and in the first part of the stance; then weak, so that the QP's hip torque turns the body

@@ -14,6 +14,8 @@ from kangaroo_pin.control.flight_budget import (
     liftoff_pitch_target_shift,
     tail_overflow_rad,
 )
+from kangaroo_pin.control.modes import make_mode
+from kangaroo_pin.control.pitch_qp import PitchQp
 from kangaroo_pin.errors import ParameterError
 from kangaroo_pin.model import load_robot
 from kangaroo_pin.momentum import centroidal_momentum
@@ -90,3 +92,15 @@ def test_the_lift_off_momentum_target_is_off_by_default_and_validated() -> None:
         StanceConfig(flight_tail_band_rad=(1.0, 0.5))
     with pytest.raises(ParameterError, match="liftoff_momentum_gain"):
         StanceConfig(liftoff_momentum_gain=-1.0)
+
+
+def test_the_stance_tail_return_can_be_timed_on_the_measured_stance(belief: BeliefModel) -> None:
+    """Off (the default): the database's stance time. On: the fraction of the last measured stance when that was
+    shorter (the return then ends, the tail at rest, before an early lift-off), never longer than the database's."""
+    default = make_mode(ControllerConfig(), belief, PitchQp(ControllerConfig().qp))
+    assert default.stance_tail_duration(0.15, 0.12) == 0.15
+    cfg = ControllerConfig(stance=StanceConfig(tail_return_measured_fraction=0.9))
+    mode = make_mode(cfg, belief, PitchQp(cfg.qp))
+    assert mode.stance_tail_duration(0.15, 0.12) == pytest.approx(0.108)
+    assert mode.stance_tail_duration(0.15, 0.20) == pytest.approx(0.135)
+    assert mode.stance_tail_duration(0.15, None) == 0.15
