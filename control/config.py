@@ -100,8 +100,9 @@ class StanceConfig:
         liftoff_momentum_from_fraction: where in the expected stance the shift starts [-].
         flight_tail_band_rad: (lower, upper) tail angle the coming flight should end within [rad].
         flight_tail_bias_rad: added to the predicted tail angle at the flight's end [rad]: the prediction's mean
-            error on the nominal plant (it takes the momentum map's coefficients as constant over the flight and
-            the springs at rest).
+            error on the nominal plant (it takes the momentum map's coefficients as constant over the flight).
+        flight_budget_spring_rate: the prediction counts the springs' release rate (the solved deflection's
+            difference over the stance ticks; without it the prediction is 20-29 deg low on the nominal plant).
         liftoff_momentum_shift_limit_rad: the shift's limit [rad].
         tail_return_measured_fraction: when > 0, the stance tail return lasts this fraction of the last measured
             stance (when shorter than the database's, which is the template's) instead of the database's stance
@@ -117,7 +118,8 @@ class StanceConfig:
     liftoff_momentum_gain: float = 0.0
     liftoff_momentum_from_fraction: float = 0.5
     flight_tail_band_rad: tuple[float, float] = (math.radians(20.0), math.radians(70.0))
-    flight_tail_bias_rad: float = math.radians(22.0)
+    flight_tail_bias_rad: float = math.radians(5.0)
+    flight_budget_spring_rate: bool = True
     liftoff_momentum_shift_limit_rad: float = math.radians(8.0)
     tail_return_measured_fraction: float = 0.0
 

@@ -87,6 +87,33 @@ class FlightTailBudgetModel:
         return FlightTailBudget(k_y, ip, c_t, d_tail, tail_now + d_tail)
 
 
+class SpringRate:
+    """The leg springs' deflection rate in stance [rad/s]: the difference of the solved deflection (the one that
+    puts the rim on the ground, :meth:`BeliefModel.stance_spring_angle`) over consecutive stance ticks; no
+    encoder measures it. At lift-off the springs release at ~11 rad/s (nominal plant): left out, the momentum they
+    carry made the flight's predicted tail end 20-29 deg low; with it, 2-8 deg."""
+
+    def __init__(self) -> None:
+        self._last: tuple[float, float] | None = None
+        self.rate_rad_per_s = 0.0
+
+    def reset(self) -> None:
+        """Not in stance (a flight tick): the next stance starts the difference afresh."""
+        self._last = None
+        self.rate_rad_per_s = 0.0
+
+    def update(self, t_s: float, spring_rad: float) -> float:
+        """A stance tick at ``t_s`` [s] with the solved deflection ``spring_rad`` [rad]; returns the rate [rad/s]
+        (0 on a stance's first tick)."""
+        last = self._last
+        if last is not None and t_s > last[0]:
+            self.rate_rad_per_s = (spring_rad - last[1]) / (t_s - last[0])
+        else:  # a stance's first tick (or its clock restarted: a cancelled lift-off resumes the stance)
+            self.rate_rad_per_s = 0.0
+        self._last = (t_s, spring_rad)
+        return self.rate_rad_per_s
+
+
 def tail_overflow_rad(tail_end_rad: float, band_rad: tuple[float, float]) -> float:
     """How far ``tail_end_rad`` lies beyond ``band_rad`` (lower, upper) [rad]: positive above, negative below,
     0 inside."""

@@ -22,7 +22,12 @@ import numpy as np
 
 from kangaroo_pin.control.belief import BeliefModel, Estimate
 from kangaroo_pin.control.config import ControllerConfig, StanceConfig
-from kangaroo_pin.control.flight_budget import FlightTailBudgetModel, liftoff_pitch_target_shift, tail_overflow_rad
+from kangaroo_pin.control.flight_budget import (
+    FlightTailBudgetModel,
+    SpringRate,
+    liftoff_pitch_target_shift,
+    tail_overflow_rad,
+)
 from kangaroo_pin.control.pitch_observer import PitchDisturbanceObserver
 from kangaroo_pin.control.pitch_qp import PitchQp, QpResult, build_problem
 from kangaroo_pin.errors import ParameterError
@@ -165,6 +170,7 @@ class ClosedLoop(TailFeedforward):
         self.qp = qp
         self.pitch_integral_rad = 0.0  # the stance pitch target's shift [rad]
         self.budget = FlightTailBudgetModel(belief) if config.stance.liftoff_momentum_gain > 0.0 else None
+        self.spring_rate = SpringRate()
         self.liftoff_shift_rad = 0.0  # the lift-off momentum target's shift of the stance pitch target [rad]
         obs = config.observer  # None when off in both phases: the tick then does none of its work
         self.observer = PitchDisturbanceObserver(obs, config.control_period_s) if (obs.stance or obs.flight) else None
@@ -172,6 +178,7 @@ class ClosedLoop(TailFeedforward):
     def reset(self) -> None:
         self.pitch_integral_rad = 0.0
         self.liftoff_shift_rad = 0.0
+        self.spring_rate.reset()
         if self.observer is not None:
             self.observer.reset()
 
@@ -273,7 +280,11 @@ class ClosedLoop(TailFeedforward):
             hip_lo, hip_hi = (min(a * hip_lo, 0.0), max(a * hip_hi, 0.0)) if hip_lo <= 0.0 <= hip_hi else (0.0, 0.0)
             tail_b = (min(a * tail_b[0], 0.0), max(a * tail_b[1], 0.0)) if tail_b[0] <= 0.0 <= tail_b[1] else (0.0, 0.0)
         target = c.pitch_target_rad
+        if not stance:
+            self.spring_rate.reset()
         if stance:
+            if self.budget is not None and ctx.time_in_stance_s is not None:
+                self.spring_rate.update(ctx.time_in_stance_s, ctx.spring_rad)
             self.liftoff_shift_rad = self._liftoff_shift(q, v, ctx) if hip_correction else 0.0
             target += self.liftoff_shift_rad - self.pitch_integral_rad
         problem = build_problem(
@@ -305,6 +316,9 @@ class ClosedLoop(TailFeedforward):
         if self.budget is None or t is None or t < s.liftoff_momentum_from_fraction * ctx.expected_stance_s:
             return 0.0
         flight_s = ctx.expected_flight_s
+        if s.flight_budget_spring_rate:  # the springs' release: momentum no encoder sees (SpringRate)
+            v = v.copy()
+            v[list(self.belief.spring_v_indices)] = self.spring_rate.rate_rad_per_s
         b = self.budget.budget(
             q,
             v,

@@ -11,6 +11,7 @@ from kangaroo_pin.control.belief import BeliefModel
 from kangaroo_pin.control.config import ControllerConfig, StanceConfig
 from kangaroo_pin.control.flight_budget import (
     FlightTailBudgetModel,
+    SpringRate,
     liftoff_pitch_target_shift,
     tail_overflow_rad,
 )
@@ -104,3 +105,14 @@ def test_the_stance_tail_return_can_be_timed_on_the_measured_stance(belief: Beli
     assert mode.stance_tail_duration(0.15, 0.12) == pytest.approx(0.108)
     assert mode.stance_tail_duration(0.15, 0.20) == pytest.approx(0.135)
     assert mode.stance_tail_duration(0.15, None) == 0.15
+
+
+def test_the_spring_rate_is_the_solved_deflections_difference_and_restarts_each_stance() -> None:
+    rate = SpringRate()
+    assert rate.update(0.010, 0.10) == 0.0  # a stance's first tick: nothing to difference
+    assert rate.update(0.012, 0.08) == pytest.approx(-10.0)
+    assert rate.update(0.014, 0.07) == pytest.approx(-5.0)
+    assert rate.update(0.002, 0.0) == 0.0  # the stance clock restarted (a cancelled lift-off resumes a stance)
+    rate.reset()
+    assert rate.rate_rad_per_s == 0.0
+    assert rate.update(0.004, 0.05) == 0.0
