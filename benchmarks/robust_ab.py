@@ -13,7 +13,8 @@ the defaults run once and every candidate is compared with them on exactly the s
 
 ``--compare`` prints, per case and seed block, the strides completed in all, the runs completed, the draws where
 the candidate lasted longer / shorter, the mean of log((strides + 1) / (strides_default + 1)) as a factor, and
-the median pitch RMS of the runs both completed. Tuning seeds only (0-999): headline figures come from 10,000 up.
+the median pitch RMS of the runs both completed. Tuning seeds (0-999) unless ``--untuned`` (seeds from 10,000,
+which nobody tunes on: measure an accepted change there once, for its headline figures).
 """
 
 from __future__ import annotations
@@ -81,13 +82,13 @@ def load(out: Path) -> list[dict[str, Any]]:
     return [json.loads(line) for line in out.read_text().splitlines() if line.strip()]
 
 
-def run_blocks(variant: str, overrides: dict[str, Any], blocks: list[str], out: Path) -> None:
+def run_blocks(variant: str, overrides: dict[str, Any], blocks: list[str], out: Path, untuned: bool = False) -> None:
     done = {(r["variant"], r["case"], r["seed"], r["strides"]) for r in load(out)}
     for text in blocks:
         case, seeds, strides = parse_block(text)
         for seed in seeds:
-            if seed >= 1000:
-                raise SystemExit("tuning seeds only (0-999)")
+            if (seed >= 1000) != untuned or 1000 <= seed < 10000:
+                raise SystemExit("tuning seeds 0-999, or with --untuned the seeds from 10,000 (a headline figure)")
             if (variant, case, seed, strides) in done:
                 continue
             rec = one_run(case, seed, strides, overrides)
@@ -138,6 +139,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--compare", default=None, help="variant to compare with --against")
     ap.add_argument("--against", default="defaults")
     ap.add_argument("--seeds", default=None, help="compare only seeds FIRST-LAST")
+    ap.add_argument("--untuned", action="store_true", help="measure on seeds from 10,000 (once, for a headline)")
     ap.add_argument("--out", type=Path, default=RESULTS / "robust_ab.jsonl")
     args = ap.parse_args(argv)
     if args.compare:
@@ -148,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
         compare(args.compare, args.against, args.out, seeds)
         return 0
     overrides = {k: parse_value(v) for k, v in (s.split("=", 1) for s in args.set)}
-    run_blocks(args.variant, overrides, args.block, args.out)
+    run_blocks(args.variant, overrides, args.block, args.out, args.untuned)
     return 0
 
 
