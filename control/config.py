@@ -96,7 +96,7 @@ class StanceConfig:
             ``liftoff_momentum_from_fraction`` of the expected stance on, where the coming flight would leave the
             tail (predicted from the centroidal angular momentum, the leg swing to the landing angle and the
             pitch target) beyond ``flight_tail_band_rad``, the stance QP's pitch target is shifted to ask for the
-            momentum that keeps it inside, times this gain (0: off).
+            momentum that keeps it inside, times this gain (0: off; the gains measured: docs/control.md).
         liftoff_momentum_from_fraction: where in the expected stance the shift starts [-].
         flight_tail_band_rad: (lower, upper) tail angle the coming flight should end within [rad].
         flight_tail_bias_rad: added to the predicted tail angle at the flight's end [rad]: the prediction's mean
@@ -115,7 +115,7 @@ class StanceConfig:
     pitch_integral_gain: float = 0.1
     pitch_integral_limit_rad: float = math.radians(5.0)
     tail_return_limit_rad: float = math.radians(25.0)
-    liftoff_momentum_gain: float = 0.0
+    liftoff_momentum_gain: float = 4.0
     liftoff_momentum_from_fraction: float = 0.5
     flight_tail_band_rad: tuple[float, float] = (math.radians(20.0), math.radians(70.0))
     flight_tail_bias_rad: float = math.radians(5.0)

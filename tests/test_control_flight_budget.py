@@ -87,8 +87,8 @@ def test_overflow_is_signed_distance_beyond_the_band() -> None:
     assert tail_overflow_rad(0.1, band) == pytest.approx(-0.2)
 
 
-def test_the_lift_off_momentum_target_is_off_by_default_and_validated() -> None:
-    assert ControllerConfig().stance.liftoff_momentum_gain == 0.0
+def test_the_lift_off_momentum_target_is_on_by_default_and_validated() -> None:
+    assert ControllerConfig().stance.liftoff_momentum_gain == 4.0
     with pytest.raises(ParameterError, match="flight_tail_band_rad"):
         StanceConfig(flight_tail_band_rad=(1.0, 0.5))
     with pytest.raises(ParameterError, match="liftoff_momentum_gain"):
