@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from kangaroo_pin.config_io import apply_overrides
 from kangaroo_pin.control.belief import BeliefModel
 from kangaroo_pin.control.config import ControllerConfig, StanceConfig
 from kangaroo_pin.control.flight_budget import (
@@ -18,6 +19,7 @@ from kangaroo_pin.control.flight_budget import (
 from kangaroo_pin.control.modes import make_mode
 from kangaroo_pin.control.pitch_qp import PitchQp
 from kangaroo_pin.errors import ParameterError
+from kangaroo_pin.experiment import ExperimentConfig, run_experiment
 from kangaroo_pin.model import load_robot
 from kangaroo_pin.momentum import centroidal_momentum
 from kangaroo_pin.robot.drives import HIP_MOTOR, TAIL_MOTOR
@@ -116,3 +118,20 @@ def test_the_spring_rate_is_the_solved_deflections_difference_and_restarts_each_
     rate.reset()
     assert rate.rate_rad_per_s == 0.0
     assert rate.update(0.004, 0.05) == 0.0
+
+
+@pytest.mark.slow
+def test_softer_legs_hold_with_the_lift_off_momentum_target_and_fall_without() -> None:
+    """Leg stiffness -20 % (seed 0, a tuning seed): without the target the tail's touchdown angle creeps up to its
+    stop and the front strikes after ~33 strides (docs/control.md, "The lift-off momentum target"); with it the
+    run holds."""
+
+    def strides(gain: float) -> int:
+        cfg = apply_overrides(
+            ExperimentConfig(strides=45, seed=0),
+            {"plant.leg_stiffness_scale": 0.8, "controller.stance.liftoff_momentum_gain": gain},
+        )
+        return int(run_experiment(cfg, None, progress=False).summary()["strides_completed"])
+
+    assert strides(0.0) < 40
+    assert strides(4.0) == 45
