@@ -366,7 +366,9 @@ def test_a_false_liftoff_on_a_yielding_ground_is_cancelled_and_its_stride_update
     from kangaroo_pin.experiment import ExperimentConfig
     from kangaroo_pin.experiment.setup import build_experiment
 
-    cfg = apply_overrides(ExperimentConfig(strides=5, seed=0), {"plant.ground_sinkage_m": 0.015})
+    # the scenario as traced without the lift-off momentum target (with it the first stance's contacts differ)
+    overrides = {"plant.ground_sinkage_m": 0.015, "controller.stance.liftoff_momentum_gain": 0.0}
+    cfg = apply_overrides(ExperimentConfig(strides=5, seed=0), overrides)
     exp = build_experiment(cfg)
     ctl, backend = exp.controller, exp.backend
     sample = backend.reset(cfg.seed)
