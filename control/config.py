@@ -92,18 +92,50 @@ class StanceConfig:
         pitch_integral_limit_rad: that shift's limit [rad].
         tail_return_limit_rad: at most this much tail return per stance [rad] (a far-off tail returns over
             several strides, gently).
+        liftoff_momentum_gain: the lift-off momentum target (:mod:`kangaroo_pin.control.flight_budget`): from
+            ``liftoff_momentum_from_fraction`` of the expected stance on, where the coming flight would leave the
+            tail (predicted from the centroidal angular momentum, the leg swing to the landing angle and the
+            pitch target) beyond ``flight_tail_band_rad``, the stance QP's pitch target is shifted to ask for the
+            momentum that keeps it inside, times this gain (0: off; the gains measured: docs/control.md).
+        liftoff_momentum_from_fraction: where in the expected stance the shift starts [-].
+        flight_tail_band_rad: (lower, upper) tail angle the coming flight should end within [rad].
+        flight_tail_bias_rad: added to the predicted tail angle at the flight's end [rad]: the prediction's mean
+            error on the nominal plant (it takes the momentum map's coefficients as constant over the flight).
+        flight_budget_spring_rate: the prediction counts the springs' release rate (the solved deflection's
+            difference over the stance ticks; without it the prediction is 20-29 deg low on the nominal plant).
+        liftoff_momentum_shift_limit_rad: the shift's limit [rad].
+        tail_return_measured_fraction: when > 0, the stance tail return lasts this fraction of the last measured
+            stance (when shorter than the database's, which is the template's) instead of the database's stance
+            time, so that it ends, the tail at rest, before the lift-off: a return cut short by an early lift-off
+            leaves the tail moving, and its momentum (c_t times its rate) goes into the flight (0: the
+            database's stance time).
     """
 
     stiff_fraction: float = 0.3
     pitch_integral_gain: float = 0.1
     pitch_integral_limit_rad: float = math.radians(5.0)
     tail_return_limit_rad: float = math.radians(25.0)
+    liftoff_momentum_gain: float = 4.0
+    liftoff_momentum_from_fraction: float = 0.5
+    flight_tail_band_rad: tuple[float, float] = (math.radians(20.0), math.radians(70.0))
+    flight_tail_bias_rad: float = math.radians(5.0)
+    flight_budget_spring_rate: bool = True
+    liftoff_momentum_shift_limit_rad: float = math.radians(8.0)
+    tail_return_measured_fraction: float = 0.0
 
     def __post_init__(self) -> None:
         check_range("stance.stiff_fraction", self.stiff_fraction, 0.0, 1.0)
         check_range("stance.pitch_integral_gain", self.pitch_integral_gain, 0.0, 10.0)
         check_range("stance.pitch_integral_limit_rad", self.pitch_integral_limit_rad, 0.0, 0.5, "rad")
         check_range("stance.tail_return_limit_rad", self.tail_return_limit_rad, 0.0, math.pi, "rad")
+        check_range("stance.liftoff_momentum_gain", self.liftoff_momentum_gain, 0.0, 20.0)
+        check_range("stance.liftoff_momentum_from_fraction", self.liftoff_momentum_from_fraction, 0.0, 1.0)
+        lo, hi = self.flight_tail_band_rad
+        if not lo <= hi:
+            raise ParameterError(f"stance.flight_tail_band_rad = {self.flight_tail_band_rad}: lower above upper")
+        check_range("stance.flight_tail_bias_rad", self.flight_tail_bias_rad, -1.0, 1.0, "rad")
+        check_range("stance.tail_return_measured_fraction", self.tail_return_measured_fraction, 0.0, 1.0)
+        check_range("stance.liftoff_momentum_shift_limit_rad", self.liftoff_momentum_shift_limit_rad, 0.0, 0.5, "rad")
 
 
 @dataclass(frozen=True)
