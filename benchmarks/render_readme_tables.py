@@ -36,7 +36,9 @@ def render_robustness() -> str:
         "which nobody tuned on; through the sweep executor; every run in `benchmarks/results/robustness.json`). "
         "Targets: the nominal 50 of 50 with pitch RMS <= 1 deg; every other case 19 of 20 (95 of 100 draws); "
         "median pitch RMS <= 2 deg; forward speed within 5 % of the condition's R-SLIP speed. "
-        + "; ".join(f"{', '.join(p['cases'])}: at {_commit(p)}" for p in parts)
+        + "; ".join(
+            f"{', '.join(p['cases'])}: at {_commit(p)}" + (f" ({p['note']})" if p.get("note") else "") for p in parts
+        )
         + (f". Not measured: {', '.join(r['cases_not_run'])}." if r.get("cases_not_run") else "."),
         "",
         "| case | completed | strides asked | strides min / median | pitch RMS median [deg] | speed error median | "
