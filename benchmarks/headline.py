@@ -142,6 +142,17 @@ def add_sweep_options(ap: argparse.ArgumentParser, store: str) -> None:
     ap.add_argument("--no-progress", action="store_true")
 
 
+def add_case_set_options(ap: argparse.ArgumentParser, out: Path, store: str) -> None:
+    """The options of a case-set benchmark run by :func:`sweep_cases`: the seeds (each case's from
+    ``--first-seed``), the cases, a reduced run's limits, the result file (``out``) and the sweep's (``store``)."""
+    ap.add_argument("--first-seed", type=int, default=10000, help="each case's first seed (headline: 10000 up)")
+    ap.add_argument("--cases", default=None, help="'|'-separated case names (default: all)")
+    ap.add_argument("--max-seeds", type=int, default=None, help="at most this many seeds a case (a reduced run)")
+    ap.add_argument("--max-strides", type=int, default=None, help="at most this many strides a run (reduced)")
+    ap.add_argument("--out", type=Path, default=out)
+    add_sweep_options(ap, store)
+
+
 def selected_cases(ap: argparse.ArgumentParser, spec: str | None, known: dict) -> list[str]:
     """The cases ``--cases`` names ('|'-separated; None: all of ``known``), in that order; an unknown one is a usage
     error naming the valid ones."""

@@ -38,7 +38,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from headline import (  # noqa: E402
     RUN_FIGURES,
-    add_sweep_options,
+    add_case_set_options,
     case_items,
     run_row,
     selected_cases,
@@ -147,12 +147,7 @@ def case_row(case: str, runs: list[dict], strides: int) -> dict[str, Any]:
 
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--first-seed", type=int, default=10000, help="each case's first seed (headline: 10000 up)")
-    ap.add_argument("--cases", default=None, help="'|'-separated case names (default: all)")
-    ap.add_argument("--max-seeds", type=int, default=None, help="at most this many seeds a case (a reduced run)")
-    ap.add_argument("--max-strides", type=int, default=None, help="at most this many strides a run (reduced)")
-    ap.add_argument("--out", type=Path, default=OUT)
-    add_sweep_options(ap, "sweeps/robustness")
+    add_case_set_options(ap, OUT, "sweeps/robustness")
     ap.add_argument(
         "--merge-with",
         type=Path,

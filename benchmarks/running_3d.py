@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from headline import add_sweep_options, case_items, selected_cases, sweep_cases, write_result  # noqa: E402
+from headline import add_case_set_options, case_items, selected_cases, sweep_cases, write_result  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "results" / "running_3d.json"
 ROLL_RMS_MAX_DEG = 3.0
@@ -156,12 +156,7 @@ def plot_paths(result: dict[str, Any], out_png: Path) -> None:
 
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--first-seed", type=int, default=10000, help="each case's first seed (headline: 10000 up)")
-    ap.add_argument("--cases", default=None, help="'|'-separated case names (default: all)")
-    ap.add_argument("--max-seeds", type=int, default=None, help="at most this many seeds a case (a reduced run)")
-    ap.add_argument("--max-strides", type=int, default=None, help="at most this many strides a run (reduced)")
-    ap.add_argument("--out", type=Path, default=OUT)
-    add_sweep_options(ap, "sweeps/running_3d")
+    add_case_set_options(ap, OUT, "sweeps/running_3d")
     ap.add_argument("--plot-only", action="store_true", help="only draw the paths figure from --out's result")
     return ap
 
