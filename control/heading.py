@@ -93,23 +93,20 @@ def gyro_bias_from_rest(gyro_readings_rad_per_s: np.ndarray) -> np.ndarray:
 
 
 class HeadingIntegrator:
-    """The believed heading [rad], the world yaw rate of the bias-corrected gyro integrated tick by tick.
+    """The believed heading [rad], the world yaw rate of the body rates (the gyro less its bias,
+    :func:`gyro_bias_from_rest`) integrated tick by tick."""
 
-    Args:
-        gyro_bias_rad_per_s: the gyro's bias (3,) [rad/s] (:func:`gyro_bias_from_rest`), taken off every reading.
-    """
-
-    def __init__(self, gyro_bias_rad_per_s: np.ndarray) -> None:
-        self.gyro_bias_rad_per_s = np.asarray(gyro_bias_rad_per_s, dtype=float).copy()
+    def __init__(self) -> None:
         self.heading_rad = 0.0
         self._t_last: float | None = None
         self._rate_last = 0.0
 
-    def update(self, t_s: float, gyro_rad_per_s: np.ndarray, roll_rad: float, pitch_rad: float) -> float:
-        """One gyro reading at ``t_s`` [s] with the body's roll and pitch [rad] (the pitch EKF's); returns the
+    def update(self, t_s: float, body_rate_rad_per_s: np.ndarray, roll_rad: float, pitch_rad: float) -> float:
+        """The body rates (3,) [rad/s] (the gyro less its bias) at ``t_s`` [s] with the body's roll and pitch
+        [rad] (the pitch EKF's); returns the
         heading [rad]. The rate is integrated by the trapezoid between readings; a reading that is not finite, or a
         stamp that does not advance, leaves the heading as it is."""
-        w = np.asarray(gyro_rad_per_s, dtype=float) - self.gyro_bias_rad_per_s
+        w = body_rate_rad_per_s
         cos_pitch = math.cos(pitch_rad)
         if not (np.all(np.isfinite(w)) and math.isfinite(t_s) and math.isfinite(roll_rad)) or cos_pitch < 0.1:
             return self.heading_rad

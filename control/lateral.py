@@ -112,6 +112,7 @@ class LateralLayer:
 
     Attributes:
         turn_offset_rad: the legs' flight offset delta now [rad] (left +delta, right -delta).
+        gyro_bias_rad_per_s: the gyro's bias (3,) [rad/s] from the calibration at rest (zeros without one).
         heading: the believed heading (the bias-corrected gyro integrated; :class:`HeadingIntegrator`).
         roll: the believed roll (:class:`~kangaroo_pin.control.roll_estimate.RollEstimator`).
         reference: the commanded path's heading and rate (:class:`HeadingReference`).
@@ -129,8 +130,9 @@ class LateralLayer:
         """Start over: no calibration, the heading at 0, the path's starting rate."""
         self.roll_rate_bias_rad_per_s = 0.0
         self._bias_started = False
-        self.heading = HeadingIntegrator(np.zeros(3))
-        self.roll = RollEstimator(np.zeros(3), self.config.roll_stride_gain)
+        self.gyro_bias_rad_per_s = np.zeros(3)  # from the calibration at rest (calibrate)
+        self.heading = HeadingIntegrator()
+        self.roll = RollEstimator(self.config.roll_stride_gain)
         self._stride_start: tuple[float, float] | None = None  # (time [s], heading [rad]) at the last lift-off
         self.yaw_rate_command_rad_per_s = self.reference.rate_rad_per_s(0.0)
         self.turn_offset_rad = self._offset(self.yaw_rate_command_rad_per_s)
@@ -139,8 +141,7 @@ class LateralLayer:
         """The gyro's readings (n, 3) [rad/s] with the robot held still: their mean is its bias, taken off the
         heading's rates and the roll rate's (whose running mean then starts there). Returns the bias [rad/s]."""
         bias = gyro_bias_from_rest(gyro_readings_rad_per_s)
-        self.heading = HeadingIntegrator(bias)
-        self.roll = RollEstimator(bias, self.config.roll_stride_gain)
+        self.gyro_bias_rad_per_s = bias
         self.roll_rate_bias_rad_per_s, self._bias_started = float(bias[0]), True
         return bias
 
@@ -161,8 +162,9 @@ class LateralLayer:
                 self.roll_rate_bias_rad_per_s, self._bias_started = roll_rate, True
             self.roll_rate_bias_rad_per_s += self._bias_gain * (roll_rate - self.roll_rate_bias_rad_per_s)
         pitch = pitch_rad if math.isfinite(pitch_rad) else 0.0
-        roll = self.roll.update(t_s, gyro_rad_per_s, accel_m_per_s2, pitch)
-        self.heading.update(t_s, gyro_rad_per_s, roll, pitch)
+        body_rate = np.asarray(gyro_rad_per_s, dtype=float) - self.gyro_bias_rad_per_s
+        roll = self.roll.update(t_s, body_rate, accel_m_per_s2, pitch)
+        self.heading.update(t_s, body_rate, roll, pitch)
 
     def on_liftoff(self, t_s: float, forward_speed_m_per_s: float) -> None:
         """At a lift-off (``t_s`` [s]): the roll's stride correction (with the forward speed [m/s] and the stride's

@@ -47,14 +47,12 @@ class RollEstimator:
     """The roll [rad] (positive: the left side up, about the body's x) from the gyro and the accelerometer.
 
     Args:
-        gyro_bias_rad_per_s: the gyro's bias (3,) [rad/s], taken off every reading.
         stride_gain: the share of the accelerometer's stride correction applied at each stride (0-1).
     """
 
-    def __init__(self, gyro_bias_rad_per_s: np.ndarray, stride_gain: float = 0.3) -> None:
+    def __init__(self, stride_gain: float = 0.3) -> None:
         if not 0.0 <= stride_gain <= 1.0:
             raise ParameterError(f"stride_gain must be in [0, 1]; got {stride_gain!r}")
-        self.gyro_bias_rad_per_s = np.asarray(gyro_bias_rad_per_s, dtype=float).copy()
         self.stride_gain = stride_gain
         self.roll_rad = 0.0
         self._t_last: float | None = None
@@ -66,10 +64,13 @@ class RollEstimator:
         self._pitch_sum = 0.0
         self._n = 0
 
-    def update(self, t_s: float, gyro_rad_per_s: np.ndarray, f_body_m_per_s2: np.ndarray, pitch_rad: float) -> float:
-        """One IMU reading at ``t_s`` [s]: gyro (3,) [rad/s], specific force (3,) [m/s^2], the estimated pitch
-        [rad]. Returns the roll [rad]. A reading that is not finite, or a stamp that does not advance, is skipped."""
-        w = np.asarray(gyro_rad_per_s, dtype=float) - self.gyro_bias_rad_per_s
+    def update(
+        self, t_s: float, body_rate_rad_per_s: np.ndarray, f_body_m_per_s2: np.ndarray, pitch_rad: float
+    ) -> float:
+        """One IMU reading at ``t_s`` [s]: the body rates (3,) [rad/s] (the gyro less its bias), specific force
+        (3,) [m/s^2], the estimated pitch [rad]. Returns the roll [rad]. A reading that is not finite, or a stamp
+        that does not advance, is skipped."""
+        w = body_rate_rad_per_s
         f = np.asarray(f_body_m_per_s2, dtype=float)
         ok = np.all(np.isfinite(w)) and np.all(np.isfinite(f)) and math.isfinite(pitch_rad) and math.isfinite(t_s)
         if not ok or abs(pitch_rad) > 1.4 or (self._t_last is not None and t_s <= self._t_last):

@@ -49,27 +49,25 @@ def _body_rate(t: float, h: float = 1e-6) -> np.ndarray:
 
 
 def test_the_heading_integrates_the_world_yaw_rate_of_pitched_and_rolled_body_rates() -> None:
-    bias = np.array([0.003, -0.002, 0.01])
-    heading = HeadingIntegrator(bias)
+    heading = HeadingIntegrator()
     dt = 0.002
     for k in range(2501):  # 5 s
         t = k * dt
         roll, pitch, _ = _attitude(t)
-        heading.update(t, _body_rate(t) + bias, roll, pitch)
+        heading.update(t, _body_rate(t), roll, pitch)
     assert heading.heading_rad == pytest.approx(_attitude(5.0)[2], abs=1e-4)
     naive = sum(_body_rate(k * dt)[2] * dt for k in range(2500))  # the body z rate alone is not the yaw rate
     assert abs(naive - _attitude(5.0)[2]) > 1e-2
 
 
 def test_the_roll_follows_the_gyro_between_strides() -> None:
-    bias = np.array([0.004, 0.0, -0.003])
-    est = RollEstimator(bias, stride_gain=0.0)
+    est = RollEstimator(stride_gain=0.0)
     est.roll_rad = _attitude(0.0)[0]
     dt = 0.002
     for k in range(1001):
         t = k * dt
         _, pitch, _ = _attitude(t)
-        est.update(t, _body_rate(t) + bias, np.array([0.0, 0.0, 9.81]), pitch)
+        est.update(t, _body_rate(t), np.array([0.0, 0.0, 9.81]), pitch)
     assert est.roll_rad == pytest.approx(_attitude(2.0)[0], abs=2e-4)
 
 
@@ -80,7 +78,7 @@ def test_the_stride_mean_specific_force_gives_the_roll_with_the_centripetal_term
         f = R.T @ np.array([0.0, a_y, g])
         assert roll_from_mean_specific_force(f, a_y, pitch, g) == pytest.approx(roll, abs=1e-12)
     # an estimate 2 deg off is pulled by stride_gain of the difference at each stride
-    est = RollEstimator(np.zeros(3), stride_gain=0.5)
+    est = RollEstimator(stride_gain=0.5)
     est.roll_rad = math.radians(2.0)
     R = pin.utils.rpyToMatrix(0.0, 0.05, 0.0)
     for k in range(10):
