@@ -33,6 +33,7 @@ the controller's fallback for an unsolved tick is no correction (the servos' nom
 from __future__ import annotations
 
 import math
+import signal
 import time
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -302,6 +303,19 @@ def _constraint_rows(
     return (r0, r1), (l0, l1, l2), (max(u0, l0), max(u1, l1), max(u2, l2))
 
 
+#: OSQP's status when a SIGINT landed in its solve (``osqp.constant("OSQP_SIGINT")``). OSQP's C code installs its own
+#: SIGINT handler for the length of a solve and puts the old one back afterwards: a Ctrl-C that lands there never
+#: reaches Python's handler, and a run would go on to its end. :func:`deliver_swallowed_interrupt` sends it again.
+OSQP_INTERRUPTED: int = int(osqp.constant("OSQP_SIGINT"))
+
+
+def deliver_swallowed_interrupt(status_val: int) -> None:
+    """Send this process the SIGINT an OSQP solve caught (status :data:`OSQP_INTERRUPTED`) once OSQP's handler is
+    gone, so the caller's handler (Python's ``KeyboardInterrupt``, or :mod:`kangaroo_pin.interrupts`) sees it."""
+    if status_val == OSQP_INTERRUPTED:
+        signal.raise_signal(signal.SIGINT)
+
+
 #: What the fast path uses of OSQP's compiled solver object (``OSQP()._solver``); :func:`fast_path_available`.
 FAST_PATH_ATTRIBUTES: tuple[str, ...] = ("update_data_vec", "update_data_mat", "solve", "info", "solution")
 
@@ -328,6 +342,7 @@ def _osqp_solve_private(
     ext.update_data_mat(P_x=Px, P_i=None, A_x=Ax, A_i=None)
     ext.solve()
     info = ext.info
+    deliver_swallowed_interrupt(int(info.status_val))
     return info.status_val, info.status, ext.solution.x, info.solve_time, info.prim_res, info.dual_res, info.iter
 
 
@@ -338,6 +353,7 @@ def _osqp_solve_public(
     solver.update(q=q, l=lo, u=up, Px=Px, Ax=Ax)
     res = solver.solve(raise_error=False)
     info = res.info
+    deliver_swallowed_interrupt(int(info.status_val))
     return info.status_val, info.status, res.x, info.solve_time, info.prim_res, info.dual_res, info.iter
 
 
