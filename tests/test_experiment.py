@@ -154,7 +154,7 @@ def _state(t, x=0.0, z=0.3, pitch=0.0, vx=1.0, contacts=()):
 
 
 def test_judge_counts_strides_from_touchdown_to_touchdown():
-    judge = Judge(CANDIDATE_NAMES, stride_period_s=0.4)
+    judge = Judge(CANDIDATE_NAMES, stride_period_s=0.4, flight_time_s=0.2)
     legs = ("arc_left",)
     seq = [
         _state(0.0),
@@ -173,8 +173,36 @@ def test_judge_counts_strides_from_touchdown_to_touchdown():
     assert judge.estimate_errors_rad[-1] == pytest.approx(0.01 - 0.02)
 
 
+def test_judge_takes_a_short_break_in_the_contact_for_a_bounce_not_a_stride():
+    """A break shorter than a quarter of the gait's flight (0.05 s here) continues the stance: no stride, and the
+    stride that follows has the whole stance and its own flight; the stall rule counts from the stride's touchdown."""
+    judge = Judge(CANDIDATE_NAMES, stride_period_s=0.4, flight_time_s=0.2)
+    legs = ("arc_left",)
+    seq = [
+        _state(0.0, z=0.3),
+        _state(0.10, contacts=legs),  # the first touchdown
+        _state(0.12),  # a 30 ms break: a bounce
+        _state(0.15, contacts=legs),
+        _state(0.30, x=0.3, z=0.3),  # lift-off
+        _state(0.34, x=0.34, contacts=legs),  # after 40 ms: a bounce too
+        _state(0.36, x=0.36, z=0.3),
+        _state(0.56, x=0.56, contacts=legs),  # after a 0.2 s flight: the stride
+    ]
+    for st in seq:
+        judge.observe(st, 0.0)
+    assert judge.strides == 1 and judge.bounces == 2
+    row = judge.rows[0]
+    assert (row.touchdown_s, row.stance_time_s, row.flight_time_s) == pytest.approx((0.10, 0.26, 0.20))
+    assert judge.failure(_state(0.56 + 1.7)) is None  # 1.7 s from the stride's touchdown, not from a bounce's
+    assert judge.failure(_state(0.56 + 1.71)) is not None
+    chatter = Judge(CANDIDATE_NAMES, stride_period_s=0.4, flight_time_s=0.2)
+    for k in range(200):  # 2 ms on, 2 ms off for 0.8 s: the contact chattering on a yielding ground
+        chatter.observe(_state(0.002 * k, contacts=legs if k % 2 else ()), 0.0)
+    assert chatter.strides == 0 and chatter.bounces == 99
+
+
 def test_judge_failure_rules():
-    judge = Judge(CANDIDATE_NAMES, stride_period_s=0.4)
+    judge = Judge(CANDIDATE_NAMES, stride_period_s=0.4, flight_time_s=0.2)
     assert judge.failure(_state(0.0)) is None
     assert judge.failure(_state(0.0, pitch=math.radians(46))) == "body pitch beyond 45 deg (46.0 deg)"
     assert (

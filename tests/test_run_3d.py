@@ -121,12 +121,12 @@ def _rolled(roll_rad: float, yaw_rad: float = 0.0) -> np.ndarray:
 
 
 def test_the_3d_judge_fails_a_roll_beyond_its_limit_and_a_body_corner() -> None:
-    judge = Judge(CANDIDATE_NAMES_3D, 0.37, free_flyer=True)
+    judge = Judge(CANDIDATE_NAMES_3D, 0.37, 0.2, free_flyer=True)
     judge.observe(_state(_rolled(ROLL_LIMIT_RAD - 0.01)), 0.0)
     assert judge.failure(_state(_rolled(ROLL_LIMIT_RAD - 0.01))) is None
     judge.observe(_state(_rolled(-(ROLL_LIMIT_RAD + 0.01))), 0.0)
     assert "roll beyond 30 deg" in (judge.failure(_state(_rolled(0.0))) or "")
-    corner = Judge(CANDIDATE_NAMES_3D, 0.37, free_flyer=True)
+    corner = Judge(CANDIDATE_NAMES_3D, 0.37, 0.2, free_flyer=True)
     st = _state(_rolled(0.0), ("arc_left", "body_front_bottom_left"))
     corner.observe(st, 0.0)
     assert corner.failure(st) == "body_front_bottom_left hit the ground"
@@ -134,7 +134,7 @@ def test_the_3d_judge_fails_a_roll_beyond_its_limit_and_a_body_corner() -> None:
 
 def test_the_3d_judge_unwraps_the_heading() -> None:
     """Yaw across +-180 deg: the heading keeps counting (a circle is 360 deg, not 0)."""
-    judge = Judge(CANDIDATE_NAMES_3D, 0.37, free_flyer=True)
+    judge = Judge(CANDIDATE_NAMES_3D, 0.37, 0.2, free_flyer=True)
     for yaw_deg in np.arange(0.0, 400.0, 10.0):
         judge.observe(_state(_rolled(0.0, math.radians(yaw_deg))), 0.0)
     assert math.degrees(judge.headings_rad[-1]) == pytest.approx(390.0)

@@ -213,7 +213,7 @@ def test_sitting_on_the_arcs_and_the_tail_is_a_stable_rest():
 
 def test_the_judge_lets_a_sitting_robot_rest_on_its_tail_only():
     names = CANDIDATE_NAMES
-    judge = Judge(names, 0.35)
+    judge = Judge(names, 0.35, 0.2)
 
     class State:
         pitch_rad, vx_m_per_s, t_s = -0.4, -0.3, 10.0

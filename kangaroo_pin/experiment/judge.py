@@ -1,6 +1,10 @@
 """Judging a run from the truth: strides (truth touchdown to truth touchdown) and the failure rules.
 
-A stride is counted at a touchdown of either leg's arc that follows a touchdown and a lift-off. A run fails when
+A stride is counted at a touchdown of either leg's arc that follows a touchdown and a flight of at least
+:data:`MIN_FLIGHT_FRACTION` of the commanded gait's flight time. A shorter break in the legs' contact is a bounce,
+not a stride: the stance goes on through it. On a yielding ground the contact chatters at impact (2-15 ms on and
+off: counted as strides, a 15 mm ground's first landing made six) and a failing gait makes hops of 30-40 ms that
+leave the leg no swing. A run fails when
 the body pitches beyond 45 deg, a contact candidate other than the legs' arcs (body corners, tail tip) touches
 the ground, the robot moves backwards faster than 0.2 m/s, or no touchdown comes for three stride periods plus
 0.5 s. While the controller's safe stop sits the robot down, the tail tip is a support (the robot sits on the
@@ -30,6 +34,7 @@ __all__ = [
     "LEG_CONTACTS",
     "SITTING_CONTACTS",
     "BACKWARDS_LIMIT_M_PER_S",
+    "MIN_FLIGHT_FRACTION",
 ]
 
 PITCH_LIMIT_RAD: float = math.radians(45.0)
@@ -43,6 +48,9 @@ SITTING_CONTACTS: tuple[str, ...] = (*LEG_CONTACTS, "tail_tip")
 """The contact candidates a robot sitting down in a safe stop rests on."""
 BACKWARDS_LIMIT_M_PER_S: float = -0.2
 """A forward velocity below this fails the run [m/s]."""
+MIN_FLIGHT_FRACTION: float = 0.25
+"""The shortest flight of a stride, as a share of the commanded gait's flight time: 0.05 s at the nominal gait, whose
+flights measure 0.19-0.21 s; a quarter of the flight leaves the leg a quarter of its swing."""
 
 
 @dataclass
@@ -64,10 +72,14 @@ class Judge:
     Args:
         contact_names: the backend's contact candidates (``TruthBackend.contact_names``).
         stride_period_s: the commanded gait's stride period [s] (for the stall rule).
+        flight_time_s: the commanded gait's flight time [s]; a stride's flight lasts at least
+            :data:`MIN_FLIGHT_FRACTION` of it (``min_flight_s``).
         free_flyer: the backend simulates the 3-D plant (q holds a position and a unit quaternion).
 
     Attributes:
         strides: strides completed so far; ``rows`` their figures.
+        bounces: breaks in the legs' contact too short to be a stride's flight (``min_flight_s``; the stance goes
+            on through them).
         times_s, pitches_rad, estimate_errors_rad: per tick, the time, the true pitch and the estimate's error
             (estimate - truth).
         in_stance: a leg touched the ground in the last physics step of the last tick.
@@ -75,7 +87,14 @@ class Judge:
         path_xy_m: on the 3-D plant, the base's (x, y) at the start and at each truth touchdown [m].
     """
 
-    def __init__(self, contact_names: tuple[str, ...], stride_period_s: float, *, free_flyer: bool = False) -> None:
+    def __init__(
+        self,
+        contact_names: tuple[str, ...],
+        stride_period_s: float,
+        flight_time_s: float,
+        *,
+        free_flyer: bool = False,
+    ) -> None:
         self._legs = tuple(contact_names.index(n) for n in LEG_CONTACTS)
         self._others = np.array([i for i, n in enumerate(contact_names) if n not in LEG_CONTACTS], dtype=np.intp)
         self._not_sitting = np.array(
@@ -83,7 +102,9 @@ class Judge:
         )
         self._names = contact_names
         self._stall_s = 3.0 * stride_period_s + 0.5
+        self.min_flight_s = MIN_FLIGHT_FRACTION * flight_time_s
         self.strides = 0
+        self.bounces = 0
         self.rows: list[StrideRow] = []
         self.times_s: list[float] = []
         self.pitches_rad: list[float] = []
@@ -125,7 +146,9 @@ class Judge:
         legs = bool(contact[self._legs[0]] or contact[self._legs[1]])
         self._apex = max(self._apex, state.z_m)
         touchdown, liftoff = legs and not self.in_stance, not legs and self.in_stance
-        if touchdown:
+        if touchdown and self._is_bounce(t):
+            self.bounces += 1
+        elif touchdown:
             if self._last_td is not None and self._last_lo is not None:
                 self.strides += 1
                 self.rows.append(
@@ -147,6 +170,11 @@ class Judge:
             self._last_lo = t
         self.in_stance = legs
         return touchdown, liftoff
+
+    def _is_bounce(self, t_s: float) -> bool:
+        """A touchdown at ``t_s`` [s] ends a break of the contact too short to be a stride's flight."""
+        lo, td = self._last_lo, self._last_td
+        return lo is not None and td is not None and lo > td and t_s - lo < self.min_flight_s
 
     def _stride_distance_m(self, state: TruthState) -> float:
         """The base's travel since the last touchdown [m]: along x (sagittal), in the plane (3-D)."""

@@ -353,7 +353,7 @@ def run_realtime(
     backend = cast(RealtimeBackend, exp.backend)
     logger = RunLogger(Path(out_dir) / LOG_FILE_NAME, exp.config, overwrite=overwrite) if out_dir is not None else None
     ctl = exp.controller
-    judge = Judge(backend.contact_names, ctl.nominal_entry.period_s)
+    judge = Judge(backend.contact_names, ctl.nominal_entry.period_s, ctl.nominal_entry.flight_time_s)
     bar = tqdm(total=exp.config.strides, desc="real-time strides", file=sys.stderr, leave=False) if progress else None
     link = _Link()
     t_wall = time.perf_counter()

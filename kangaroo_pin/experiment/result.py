@@ -26,7 +26,8 @@ class ExperimentResult:
     what the homing before the run found (:mod:`kangaroo_pin.experiment.homing_run`; empty without homing).
     ``three_d``: on the 3-D plant (``config.model == "3d"``), its figures (:func:`three_d_figures`: roll RMS and
     maximum [deg], heading change [deg], the path in the plane [m]), which the summary carries at its top level;
-    empty on the sagittal plant."""
+    empty on the sagittal plant. ``contact_bounces``: breaks in the legs' contact too short to be a stride's flight
+    (:class:`~kangaroo_pin.experiment.judge.Judge`; not counted as strides)."""
 
     config: ExperimentConfig
     strides_completed: int
@@ -52,6 +53,7 @@ class ExperimentResult:
     realtime: dict[str, Any] = field(default_factory=dict)
     homing: dict[str, Any] = field(default_factory=dict)
     three_d: dict[str, Any] = field(default_factory=dict)
+    contact_bounces: int = 0
 
     @property
     def ok(self) -> bool:
@@ -72,6 +74,7 @@ class ExperimentResult:
                 "seed": c.seed,
                 "strides_requested": c.strides,
                 "strides_completed": self.strides_completed,
+                "contact_bounces": self.contact_bounces,
                 "completed": self.ok,
                 "failure_cause": self.failure_cause,
                 "failure_time_s": self.failure_time_s,
@@ -165,6 +168,7 @@ def result_from_judge(
     return ExperimentResult(
         config=config,
         strides_completed=judge.strides,
+        contact_bounces=judge.bounces,
         failure_cause=failure,
         failure_time_s=failure_t,
         sim_time_s=sim_time_s,

@@ -136,7 +136,12 @@ def run(
         else None
     )
     ctl, backend = exp.controller, exp.backend
-    judge = Judge(backend.contact_names, ctl.nominal_entry.period_s, free_flyer=exp.config.model == "3d")
+    judge = Judge(
+        backend.contact_names,
+        ctl.nominal_entry.period_s,
+        ctl.nominal_entry.flight_time_s,
+        free_flyer=exp.config.model == "3d",
+    )
     bar = (
         tqdm(
             total=exp.config.strides,
