@@ -17,6 +17,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -278,3 +279,62 @@ def test_run_against_a_silent_port_fails_with_exit_1_and_says_what_to_start(tmp_
         assert main(["run", "--backend", url, "--strides", "1", "--out", str(tmp_path), "--no-plots"]) == 1
     err = capsys.readouterr().err
     assert "no answer from the board" in err and "kangaroo robot-sim --port" in err
+
+
+def test_the_truth_of_a_board_simulating_another_model_is_refused() -> None:
+    """A 3-D board's truth (11 contact candidates) read by a run of the sagittal model (7) says so, instead of the
+    judge reading the contacts by the wrong names (a top corner taken for the tail tip)."""
+    from kangaroo_pin.errors import LinkError
+    from kangaroo_pin.experiment.realtime import NetworkTruthBackend
+    from kangaroo_pin.robot import protocol
+    from kangaroo_pin.sim.plant import CANDIDATE_NAMES, CANDIDATE_NAMES_3D
+
+    n = len(CANDIDATE_NAMES_3D)
+    truth = protocol.TruthPacket(
+        1,
+        False,
+        0.0,
+        0.0,
+        0.3,
+        0.0,
+        0.0,
+        np.zeros(14),
+        np.zeros(13),
+        np.zeros(n, bool),
+        np.zeros(3),
+        np.zeros((n, 3)),
+        0.0,
+    )
+    backend = NetworkTruthBackend("127.0.0.1", 9)
+    try:
+        assert backend.contact_names == CANDIDATE_NAMES
+        with pytest.raises(LinkError, match="11 contact candidates and this run's model 7"):
+            backend.on_packet(protocol.Packet(protocol.TRUTH, 1, truth))
+    finally:
+        backend.close()
+    three_d = NetworkTruthBackend("127.0.0.1", 9, contact_names=CANDIDATE_NAMES_3D)
+    try:
+        three_d.on_packet(protocol.Packet(protocol.TRUTH, 1, truth))
+        assert three_d.truth_state().contact_active.shape == (n,)
+    finally:
+        three_d.close()
+
+
+def test_loopback_lockstep_judges_a_3d_run_as_3d(robot_sim_lockstep):
+    """The 3-D model across the wire: the judge has the 3-D plant's contacts and rules, and the summary the roll and
+    the heading (no gyro calibration: the protocol has no stand phase for it yet)."""
+    proc, url = robot_sim_lockstep
+    config = ExperimentConfig(
+        strides=5,
+        model="3d",
+        controller=replace(
+            ExperimentConfig().controller,
+            lateral=replace(ExperimentConfig().controller.lateral, enabled=True, gyro_calibration_s=0.0),
+        ),
+    )
+    result = run_realtime_experiment(config, url, settings=RealtimeSettings(lockstep=True), progress=False)
+    proc.communicate(timeout=60)
+    s = result.summary()
+    assert s["completed"] and s["strides_completed"] == 5, s["failure_cause"]
+    assert 0.0 <= s["roll_rms_deg"] < 3.0 and math.isfinite(s["heading_change_deg"])
+    assert len(result.three_d["path_xy_m"]) == 7  # the start, the first touchdown and each stride's touchdown

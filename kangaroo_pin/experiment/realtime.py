@@ -48,6 +48,7 @@ from kangaroo_pin.experiment.runner import (
     judged_result,
     log_safe_stop_stage,
     log_tick,
+    new_judge,
     push_if_due,
     run_end,
 )
@@ -58,7 +59,7 @@ from kangaroo_pin.robot.network_backend import LinkStats, NetworkBackend, parse_
 from kangaroo_pin.robot.protocol import Packet, TruthPacket
 from kangaroo_pin.robot.samples import MotorCommand, SensorSample
 from kangaroo_pin.runlog import LOG_FILE_NAME
-from kangaroo_pin.sim.plant import CANDIDATE_NAMES
+from kangaroo_pin.sim.plant import CANDIDATE_NAMES, CANDIDATE_NAMES_3D
 from kangaroo_pin.sim.truth import TruthBackend, TruthDetail, TruthState
 
 __all__ = [
@@ -124,16 +125,21 @@ class NetworkTruthBackend(NetworkBackend):
     """A NetworkBackend that is also a TruthBackend, from the simulated board's TRUTH packets (simulation only).
 
     The truth is the newest TRUTH packet received (the board sends it at each tick, before that tick's sensor
-    packet, never delayed or lost); LinkError if none has come.
+    packet, never delayed or lost); LinkError if none has come. ``contact_names``: the board's plant's contact
+    candidates in the order of its truth's ``contact_active`` (CANDIDATE_NAMES for the sagittal plant,
+    CANDIDATE_NAMES_3D for the 3-D one); a truth with another number of them is refused with a LinkError.
     """
 
-    def __init__(self, host: str, port: int, **kwargs: Any) -> None:
+    def __init__(
+        self, host: str, port: int, *, contact_names: tuple[str, ...] = CANDIDATE_NAMES, **kwargs: Any
+    ) -> None:
         super().__init__(host, port, **kwargs)
         self._truth: TruthPacket | None = None
+        self._contact_names = tuple(contact_names)
 
     @property
     def contact_names(self) -> tuple[str, ...]:
-        return CANDIDATE_NAMES
+        return self._contact_names
 
     @property
     def truth_diverged(self) -> bool:
@@ -150,6 +156,12 @@ class NetworkTruthBackend(NetworkBackend):
     def on_packet(self, packet: Packet) -> None:
         body = packet.body
         if packet.kind == protocol.TRUTH and isinstance(body, TruthPacket):
+            if len(body.contact_active) != len(self._contact_names):
+                raise LinkError(
+                    f"the board's truth has {len(body.contact_active)} contact candidates and this run's model "
+                    f"{len(self._contact_names)} ({', '.join(self._contact_names)}): the board simulates another "
+                    "model (the sagittal plant has 7, the 3-D one 11)"
+                )
             if self._truth is None or body.sensor_seq >= self._truth.sensor_seq:
                 self._truth = body
 
@@ -178,7 +190,10 @@ def network_backend_factory(url: str, **kwargs: Any) -> BackendFactory:
     host, port = parse_udp_url(url)
 
     def factory(sim_config: Any, robot: Any = None, terrain: Any = None) -> NetworkTruthBackend:
-        return NetworkTruthBackend(host, port, control_period_s=sim_config.control_period_s, **kwargs)
+        names = CANDIDATE_NAMES_3D if getattr(robot, "root", None) == "free-flyer" else CANDIDATE_NAMES
+        return NetworkTruthBackend(
+            host, port, control_period_s=sim_config.control_period_s, contact_names=names, **kwargs
+        )
 
     return factory
 
@@ -353,7 +368,7 @@ def run_realtime(
     backend = cast(RealtimeBackend, exp.backend)
     logger = RunLogger(Path(out_dir) / LOG_FILE_NAME, exp.config, overwrite=overwrite) if out_dir is not None else None
     ctl = exp.controller
-    judge = Judge(backend.contact_names, ctl.nominal_entry.period_s, ctl.nominal_entry.flight_time_s)
+    judge = new_judge(exp)
     bar = tqdm(total=exp.config.strides, desc="real-time strides", file=sys.stderr, leave=False) if progress else None
     link = _Link()
     t_wall = time.perf_counter()

@@ -46,6 +46,8 @@ __all__ = [
     "log_tick",
     "log_safe_stop_stage",
     "push_if_due",
+    "new_judge",
+    "calibrate_gyro_at_rest",
 ]
 
 
@@ -135,13 +137,8 @@ def run(
         if out_dir is not None
         else None
     )
-    ctl, backend = exp.controller, exp.backend
-    judge = Judge(
-        backend.contact_names,
-        ctl.nominal_entry.period_s,
-        ctl.nominal_entry.flight_time_s,
-        free_flyer=exp.config.model == "3d",
-    )
+    backend = exp.backend
+    judge = new_judge(exp)
     bar = (
         tqdm(
             total=exp.config.strides,
@@ -217,6 +214,13 @@ def _loop(exp: Experiment, judge: Judge, logger: RunLogger | None, viewer: Any, 
         if end is not None:
             return end
     return Outcome(tick, "time limit reached before the requested strides", state.t_s)
+
+
+def new_judge(exp: Experiment) -> Judge:
+    """The judge of ``exp``'s run: its backend's contact candidates, the commanded gait's period and flight time,
+    and on the 3-D model the 3-D rules (roll limit, heading, the path)."""
+    entry = exp.controller.nominal_entry
+    return Judge(exp.backend.contact_names, entry.period_s, entry.flight_time_s, free_flyer=exp.config.model == "3d")
 
 
 def calibrate_gyro_at_rest(ctl: Controller, backend: Any) -> None:
