@@ -320,21 +320,39 @@ def test_the_truth_of_a_board_simulating_another_model_is_refused() -> None:
         three_d.close()
 
 
-def test_loopback_lockstep_judges_a_3d_run_as_3d(robot_sim_lockstep):
-    """The 3-D model across the wire: the judge has the 3-D plant's contacts and rules, and the summary the roll and
-    the heading (no gyro calibration: the protocol has no stand phase for it yet)."""
-    proc, url = robot_sim_lockstep
+@pytest.fixture
+def robot_sim_lockstep_two_episodes():
+    yield from _start_robot_sim("--lockstep", "--episodes", "2")
+
+
+def test_loopback_lockstep_judges_a_3d_run_as_3d_after_its_gyro_calibration_on_the_stand(
+    robot_sim_lockstep_two_episodes,
+):
+    """The 3-D model across the wire: first a stand episode gives the gyro's readings at rest (the controller's 1 s
+    calibration), whose mean is the board's gyro bias within the noise's; then the run, which the judge judges
+    with the 3-D plant's contacts and rules, and whose summary has the roll and the heading."""
+    proc, url = robot_sim_lockstep_two_episodes
     config = ExperimentConfig(
         strides=5,
         model="3d",
         controller=replace(
-            ExperimentConfig().controller,
-            lateral=replace(ExperimentConfig().controller.lateral, enabled=True, gyro_calibration_s=0.0),
+            ExperimentConfig().controller, lateral=replace(ExperimentConfig().controller.lateral, enabled=True)
         ),
     )
+    exp = build_experiment(config)  # the board's plant and sensors for this seed, in process
+    exp.backend.reset(config.seed)
+    bias = exp.backend.gyro_at_rest(1.0).mean(axis=0)  # the in-process stand: the bias and 500 readings' noise
     result = run_realtime_experiment(config, url, settings=RealtimeSettings(lockstep=True), progress=False)
-    proc.communicate(timeout=60)
+    out, _ = proc.communicate(timeout=60)
+    stand, run = json.loads(out)["episodes"]
+    assert stand["end"] == run["end"] == "bye"
     s = result.summary()
     assert s["completed"] and s["strides_completed"] == 5, s["failure_cause"]
     assert 0.0 <= s["roll_rms_deg"] < 3.0 and math.isfinite(s["heading_change_deg"])
     assert len(result.three_d["path_xy_m"]) == 7  # the start, the first touchdown and each stride's touchdown
+    calibrated = result.config.controller.lateral.gyro_calibration_s
+    assert calibrated == 1.0 and stand["ticks"] >= 500
+    # each mean has the noise of 500 readings (0.8 deg/s each): the two differ by 0.05 deg/s 1 sigma per axis; the
+    # bias itself is 3 deg/s 1 sigma
+    assert np.abs(np.degrees(bias)).max() > 1.0  # the premise: a bias an uncalibrated run would carry
+    assert np.abs(np.array(s["gyro_bias_calibrated_deg_per_s"]) - np.degrees(bias)).max() < 0.2

@@ -58,6 +58,7 @@ from kangaroo_pin.robot.homing_switches import EncoderOffsets
 from kangaroo_pin.robot.network_backend import LinkStats, NetworkBackend, parse_udp_url
 from kangaroo_pin.robot.protocol import Packet, TruthPacket
 from kangaroo_pin.robot.samples import MotorCommand, SensorSample
+from kangaroo_pin.robot.stand_gyro import gyro_at_rest_on_stand
 from kangaroo_pin.runlog import LOG_FILE_NAME
 from kangaroo_pin.sim.plant import CANDIDATE_NAMES, CANDIDATE_NAMES_3D
 from kangaroo_pin.sim.truth import TruthBackend, TruthDetail, TruthState
@@ -302,7 +303,9 @@ def run_realtime_experiment(
     homing's, added to every encoder reading; ``homing_report``: the summary's ``homing`` group
     (:func:`~kangaroo_pin.experiment.homing_run.run_homed_experiment`); ``operator``: the operator link
     (:class:`~kangaroo_pin.experiment.operator_link.OperatorLink`): the run waits for its start, then it is ticked
-    each tick."""
+    each tick. When the controller asks for a gyro calibration (the 3-D controller's
+    ``controller.lateral.gyro_calibration_s``) a stand episode takes the gyro's readings first
+    (:mod:`kangaroo_pin.robot.stand_gyro`)."""
     config = config or ExperimentConfig()
     db = load_database(database) if isinstance(database, (str, Path)) else database
     settings = settings or RealtimeSettings()
@@ -311,6 +314,14 @@ def run_realtime_experiment(
     assert isinstance(backend, NetworkTruthBackend)
     backend.config_json = to_json(replace(exp.config, randomize=False), indent=None)  # the draw, not a new one
     backend.encoder_offsets, backend.homing_report = encoder_offsets, homing_report
+    if exp.controller.gyro_calibration_s > 0.0:  # the 3-D controller's gyro bias, from a stand episode first
+        backend.gyro_rest_readings = gyro_at_rest_on_stand(
+            url,
+            config.seed,
+            exp.controller.gyro_calibration_s,
+            config_json=backend.config_json,
+            control_period_s=backend.control_period_s,
+        )
     return run_realtime(
         exp, out_dir, settings=settings, progress=progress, overwrite=overwrite, viewer=viewer, operator=operator
     )

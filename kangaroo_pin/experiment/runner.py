@@ -255,9 +255,10 @@ def run_end(exp: Experiment, judge: Judge, state: TruthState, tick: int) -> Outc
 def judged_result(
     exp: Experiment, judge: Judge, outcome: Outcome, sim_time_s: float, wall_time_s: float, out_dir: str | Path | None
 ) -> ExperimentResult:
-    """The result of a finished loop: the judge's figures and the controller's counts [s for the times]."""
+    """The result of a finished loop: the judge's figures and the controller's counts [s for the times]; a 3-D run's
+    figures add the gyro bias its calibration at rest found (``gyro_bias_calibrated_deg_per_s``, zeros without)."""
     ctl = exp.controller
-    return result_from_judge(
+    result = result_from_judge(
         exp.config,
         judge,
         failure=outcome.failure,
@@ -273,6 +274,11 @@ def judged_result(
         stopped_t=ctl.safe_stop.stopped_s,
         homing=getattr(exp.backend, "homing_report", None),  # set by a homed backend (experiment.homing_run)
     )
+    if result.three_d and ctl.lateral is not None:
+        result.three_d["gyro_bias_calibrated_deg_per_s"] = [
+            math.degrees(float(b)) for b in ctl.lateral.gyro_bias_rad_per_s
+        ]
+    return result
 
 
 def log_safe_stop_stage(logger: RunLogger, ctl: Controller, t_s: float, last_stage: str) -> str:

@@ -113,6 +113,9 @@ class NetworkBackend:
         self.stand = stand
         self.encoder_offsets = encoder_offsets
         self.homing_report: dict[str, Any] | None = None  # what homing found, for the run's summary (set by the runner)
+        #: the gyro's readings (n, 3) [rad/s] on the stand before this run (kangaroo_pin.robot.stand_gyro), for
+        #: :meth:`gyro_at_rest`; None: none were taken
+        self.gyro_rest_readings: np.ndarray | None = None
         try:
             self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             self._sock.connect((host, port))  # a connected UDP socket only receives from the board's address
@@ -205,6 +208,18 @@ class NetworkBackend:
             return None
         self.last_sensor_seq = self._newest_seq
         return self._homed(packet.sample)
+
+    def gyro_at_rest(self, duration_s: float) -> np.ndarray:
+        """The gyro's readings (n, 3) [rad/s] taken on the stand before this run (``gyro_rest_readings``, from
+        :func:`kangaroo_pin.robot.stand_gyro.gyro_at_rest_on_stand` over ``duration_s``); LinkError if none were
+        taken (a board cannot hold the robot still in the middle of an episode)."""
+        if self.gyro_rest_readings is None:
+            raise LinkError(
+                f"no gyro readings at rest for a {duration_s:g} s calibration: take them on the stand before the run "
+                "(kangaroo_pin.robot.stand_gyro.gyro_at_rest_on_stand; the real-time runner does when the controller "
+                "asks for a calibration)"
+            )
+        return self.gyro_rest_readings
 
     def push(self, impulse_world_ns: np.ndarray) -> None:
         """Ask the simulated board for an impulsive push [N s, world axes] (a real board ignores it)."""
