@@ -17,6 +17,7 @@ path in the plane), draws the paths (running_3d_paths.png beside it) and prints 
     python benchmarks/running_3d.py [--workers 2] [--cases "NAME|NAME"] [--store sweeps/running_3d]
     python benchmarks/running_3d.py --max-seeds 2 --max-strides 20        # a reduced run, labelled as such
     python benchmarks/running_3d.py --plot-only                           # the paths figure again
+    python benchmarks/running_3d.py --disturbed      # pushes from every side, uneven across: running_3d_disturbed.json
 """
 
 from __future__ import annotations
@@ -56,6 +57,20 @@ CASES: dict[str, tuple[dict[str, Any], int, int]] = {
     "circle 40 deg/s": (_turn(40.0), 20, 100),
     "figure-eight 20 deg/s": (_turn(20.0, "figure-eight"), 20, 100),
 }
+
+_PUSHES = {"disturbances.pushes": True, "disturbances.push_impulse_ns": 0.5}
+
+#: ``--disturbed``: the 3-D robot against what the sagittal headline's disturbances become in 3-D (no target in
+#: issue 20; judged by the same rules): pushes from every direction in space, ground uneven along and across
+#: (``terrain(..., model="3d")``), both in a turn.
+DISTURBED_CASES: dict[str, tuple[dict[str, Any], int, int]] = {
+    "straight, pushes 0.5 N s": ({**_3D, **_PUSHES}, 20, 100),
+    "straight, ground 5 mm": ({**_3D, "plant.terrain_amplitude_m": 0.005}, 20, 100),
+    "circle 20 deg/s, pushes 0.5 N s": ({**_turn(20.0), **_PUSHES}, 20, 100),
+    "circle 20 deg/s, ground 5 mm": ({**_turn(20.0), "plant.terrain_amplitude_m": 0.005}, 20, 100),
+}
+OUT_DISTURBED = OUT.with_name("running_3d_disturbed.json")
+ALL_CASES = {**CASES, **DISTURBED_CASES}
 
 RUN_FIGURES_3D: tuple[str, ...] = (
     "strides_completed",
@@ -99,13 +114,16 @@ def case_row(case: str, runs: list[dict], strides: int) -> dict[str, Any]:
     roll = np.array([r["roll_rms_deg"] for r in runs])
     herr = [r["heading_change_error"] for r in runs if r["heading_change_error"] is not None]
     completed = int(sum(r["completed"] for r in runs))
-    meets = {"completion": completed == CASES[case][1] == len(runs), "roll_rms": bool(np.all(roll <= ROLL_RMS_MAX_DEG))}
+    meets = {
+        "completion": completed == ALL_CASES[case][1] == len(runs),
+        "roll_rms": bool(np.all(roll <= ROLL_RMS_MAX_DEG)),
+    }
     if herr:
         meets["heading"] = bool(np.all(np.abs(herr) <= HEADING_ERROR_MAX))
     return {
         "case": case,
         "seeds": len(runs),
-        "seeds_planned": CASES[case][1],
+        "seeds_planned": ALL_CASES[case][1],
         "strides_requested": strides,
         "runs_completed": completed,
         "strides_min": int(n.min()),
@@ -158,25 +176,34 @@ def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_case_set_options(ap, OUT, "sweeps/running_3d")
     ap.add_argument("--plot-only", action="store_true", help="only draw the paths figure from --out's result")
+    ap.add_argument(
+        "--disturbed",
+        action="store_true",
+        help=f"the disturbed cases instead ({', '.join(DISTURBED_CASES)}); default --out {OUT_DISTURBED.name}",
+    )
     return ap
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap = _parser()
     args = ap.parse_args(argv)
+    table = DISTURBED_CASES if args.disturbed else CASES
+    if args.disturbed and args.out == OUT:
+        args.out = OUT_DISTURBED
+    png = args.out.with_name("running_3d_disturbed_paths.png" if args.disturbed else "running_3d_paths.png")
     if args.plot_only:
         result = json.loads(args.out.read_text())
-        plot_paths(result, args.out.with_name("running_3d_paths.png"))
+        plot_paths(result, png)
         return result
-    cases = selected_cases(ap, args.cases, CASES)
-    result = sweep_cases(args, "running_3d", cases, CASES, run_row, case_row)
+    cases = selected_cases(ap, args.cases, table)
+    result = sweep_cases(args, "running_3d", cases, table, run_row, case_row)
     result = {
         **result,
         "targets": {"roll_rms_deg_max": ROLL_RMS_MAX_DEG, "heading_change_error_max": HEADING_ERROR_MAX},
         "figures_per_run": list(RUN_FIGURES_3D),
     }
     write_result(args.out, result)
-    plot_paths(result, args.out.with_name("running_3d_paths.png"))
+    plot_paths(result, png)
     table = result["table"]
     if result["reduced"]:
         print("running_3d: a REDUCED run (--max-seeds / --max-strides): not the issue's headline")
@@ -184,7 +211,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         he = t["heading_change_error_median"]
         miss = [k for k, ok in t["meets"].items() if not ok]
         print(
-            f"{t['case']:22s} completed {t['runs_completed']:2d}/{t['seeds']:<2d} strides min {t['strides_min']:3d} of "
+            f"{t['case']:32s} completed {t['runs_completed']:2d}/{t['seeds']:<2d} strides min {t['strides_min']:3d} of "
             f"{t['strides_requested']}  roll RMS med/max {t['roll_rms_deg_median']:.2f}/{t['roll_rms_deg_max']:.2f}"
             f" deg  pitch RMS med {t['pitch_rms_deg_median']:.2f}  heading err med "
             f"{'-' if he is None else f'{100 * he:+.1f} %'}  heading err RMS med "

@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-from kangaroo_pin.sim.terrain import FlatGround, SumOfSinesGround, Terrain
+from kangaroo_pin.sim.terrain import FlatGround, SumOfSinesGround, SumOfSinesGround2D, Terrain
 
 __all__ = ["terrain_definition", "terrain_from_definition"]
 
@@ -34,7 +34,8 @@ def terrain_definition(terrain: Terrain | None) -> dict[str, Any]:
 
 
 def terrain_from_definition(definition: dict[str, Any] | None) -> Terrain | None:
-    """The ground a :func:`terrain_definition` describes (flat ground, or the sum of sines with its ramp and slope);
+    """The ground a :func:`terrain_definition` describes (flat ground, the sum of sines with its ramp and slope, or
+    the 3-D model's sums of sines in x and y);
     None for a ground it cannot rebuild (a height function, an unknown class, no definition)."""
     if not definition:
         return None
@@ -47,6 +48,10 @@ def terrain_from_definition(definition: dict[str, Any] | None) -> Terrain | None
             for key in ("wavenumbers_per_m", "phases_rad"):
                 fields[key] = tuple(fields.get(key, ()))
             return SumOfSinesGround(**fields)
+        if kind == "SumOfSinesGround2D":
+            for key in ("wavenumbers_x_per_m", "phases_x_rad", "wavenumbers_y_per_m", "phases_y_rad"):
+                fields[key] = tuple(fields.get(key, ()))
+            return SumOfSinesGround2D(**fields)
     except (TypeError, ValueError):
         return None
     return None

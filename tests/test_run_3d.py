@@ -219,3 +219,61 @@ def test_kangaroo_run_model_3d_logs_and_reports(tmp_path: Path, capsys) -> None:
     assert "needs a --turn-rate" in capsys.readouterr().err
     assert main(["run", "--turn-rate", "10", "--strides", "1", "--out", str(tmp_path / "t"), "--no-plots"]) == 2
     assert "--turn-rate needs --model 3d" in capsys.readouterr().err
+
+
+def test_the_3d_ground_is_uneven_across_too_within_the_same_peak_to_peak() -> None:
+    """terrain(..., model="3d"): sines along x and y, the peak-to-peak within twice the amplitude; the sagittal ground
+    and an inclined 3-D one are the sagittal sines; the log's definition rebuilds it."""
+    from kangaroo_pin.experiment.config import PlantSetup
+    from kangaroo_pin.experiment.setup import terrain
+    from kangaroo_pin.sim.terrain import SumOfSinesGround, SumOfSinesGround2D
+    from kangaroo_pin.terrain_io import terrain_definition, terrain_from_definition
+
+    plant = PlantSetup(terrain_amplitude_m=0.01)
+    ground = terrain(plant, 3, "3d")
+    assert isinstance(ground, SumOfSinesGround2D) and isinstance(terrain(plant, 3), SumOfSinesGround)
+    x, y = np.meshgrid(np.linspace(1.0, 40.0, 400), np.linspace(-5.0, 5.0, 101))
+    h = np.array([[ground.height_xy_m(float(a), float(b)) for a, b in zip(xr, yr)] for xr, yr in zip(x, y)])
+    assert np.ptp(h) <= 2 * 0.01 and np.ptp(h) > 0.01  # within twice the amplitude, and most of it used
+    across = np.ptp(h[:, 200])  # at one x, along y: the ground varies across
+    assert across > 0.004
+    assert ground.height_xy_m(-0.5, 2.0) == 0.0  # level behind the ramp, where the robot lands
+    assert isinstance(terrain(PlantSetup(terrain_amplitude_m=0.01, terrain_slope_rad=0.02), 3, "3d"), SumOfSinesGround)
+    rebuilt = terrain_from_definition(json.loads(json.dumps(terrain_definition(ground))))
+    assert rebuilt == ground
+
+
+def test_pushes_on_the_3d_model_come_from_every_direction_and_the_sagittal_ones_are_unchanged() -> None:
+    from kangaroo_pin.experiment.setup import PushSchedule
+
+    sag, spatial = PushSchedule(1.0, 4000.0, 5), PushSchedule(1.0, 4000.0, 5, three_d=True)
+    assert sag.times_s == spatial.times_s  # the same times
+    rng = np.random.default_rng(5 + 7)
+    rng.uniform(0.5, 4000.0, size=2000)  # the times' draw: the sagittal directions follow as before
+    p_sag = np.array([sag.due(t)[0] for t in list(sag.times_s)])
+    angles = rng.uniform(0, 2 * np.pi, len(p_sag))
+    assert np.array_equal(p_sag, np.stack([np.cos(angles), np.zeros_like(angles), np.sin(angles)], axis=1))
+    p = np.array([spatial.due(t)[0] for t in list(spatial.times_s)])
+    assert np.allclose(np.linalg.norm(p, axis=1), 1.0)
+    # uniform on the sphere: each axis's mean 0 and mean square 1/3 (2000 pushes: 1 sigma 0.013 and 0.007)
+    assert np.abs(p.mean(axis=0)).max() < 0.06 and np.abs((p**2).mean(axis=0) - 1 / 3).max() < 0.03
+
+
+def test_a_3d_run_on_ground_uneven_across_with_pushes_from_every_side_keeps_running() -> None:
+    s = run_experiment(
+        apply_overrides(
+            ExperimentConfig(),
+            {
+                "model": "3d",
+                "controller.lateral.enabled": True,
+                "plant.terrain_amplitude_m": 0.003,
+                "disturbances.pushes": True,
+                "disturbances.push_impulse_ns": 0.3,
+                "strides": 12,
+                "seed": 1,
+            },
+        ),
+        progress=False,
+    ).summary()
+    assert s["completed"], s["failure_cause"]
+    assert s["roll_rms_deg"] < 3.0

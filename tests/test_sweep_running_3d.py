@@ -61,3 +61,15 @@ def test_the_heading_target_is_judged_on_the_commanded_change() -> None:
     assert r3.case_row("circle 10 deg/s", [late] * 20, 100)["meets"] == {
         "completion": True, "roll_rms": False, "heading": False,
     }  # fmt: skip
+
+
+def test_the_disturbed_3d_cases_run_with_their_own_result_file(tmp_path: Path) -> None:
+    r3 = _running_3d()
+    out = tmp_path / "d.json"
+    common = ["--max-seeds", "1", "--max-strides", "2", "--workers", "0", "--store", str(tmp_path / "s"), "--out"]
+    result = r3.main(["--disturbed", "--cases", "straight, pushes 0.5 N s", *common, str(out), "--no-progress"])
+    (row,) = result["table"]
+    assert row["case"] == "straight, pushes 0.5 N s" and row["seeds_planned"] == 20 and row["runs_completed"] == 1
+    assert (tmp_path / "running_3d_disturbed_paths.png").is_file()
+    with pytest.raises(SystemExit):  # the headline's cases are not among the disturbed ones
+        r3.main(["--disturbed", "--cases", "straight", *common, str(out)])

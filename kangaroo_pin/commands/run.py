@@ -417,7 +417,7 @@ def _live_viewer(args: argparse.Namespace, cfg: ExperimentConfig) -> Any:
     from kangaroo_pin.model import load_robot
     from kangaroo_pin.viz import LiveViewer
 
-    ground = terrain((randomized_config(cfg) if cfg.randomize else cfg).plant, cfg.seed)  # the run's ground
+    ground = terrain((randomized_config(cfg) if cfg.randomize else cfg).plant, cfg.seed, cfg.model)  # the run's ground
     period = None if args.fast or args.backend != "sim" else cfg.controller.control_period_s  # a show() per tick
     robot = load_robot("free-flyer" if cfg.model == "3d" else "sagittal")
     viewer = LiveViewer(robot, open_browser=False, terrain=ground, real_time_step_s=period, camera=args.view_camera)

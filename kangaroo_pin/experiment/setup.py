@@ -28,7 +28,7 @@ from kangaroo_pin.sim.backend_sim import SensorMounting, SimBackend, SimConfig, 
 from kangaroo_pin.sim.initial import InitialCondition, TouchdownCondition
 from kangaroo_pin.sim.plant import PlantConfig
 from kangaroo_pin.sim.sensors import FaultConfig, SensorSuiteConfig
-from kangaroo_pin.sim.terrain import FlatGround, SumOfSinesGround, Terrain
+from kangaroo_pin.sim.terrain import FlatGround, SumOfSinesGround, SumOfSinesGround2D, Terrain
 from kangaroo_pin.sim.truth import TruthBackend
 
 __all__ = [
@@ -136,15 +136,32 @@ def _urdf_plant(urdf: str | Path, plant: PlantSetup, root: RootKind = "sagittal"
     return load_robot(root, urdf_path=urdf)
 
 
-def terrain(plant: PlantSetup, seed: int) -> Terrain:
+def terrain(plant: PlantSetup, seed: int, model: str = "sagittal") -> Terrain:
     """Flat ground, or three sines (:data:`TERRAIN_WAVELENGTHS_M`, random phases from ``seed``) whose peak-to-peak
     stays within twice ``terrain_amplitude_m``, and the incline ``terrain_slope_rad``, both ramped in from 0.2 m
-    behind the start (the robot lands on level ground)."""
+    behind the start (the robot lands on level ground).
+
+    For the 3-D model (``model="3d"``) uneven level ground varies across too: the same three sines along x and
+    three more along y (the same wavelengths, their own phases), six of a sixth of the amplitude each, so the
+    peak-to-peak still stays within twice it (:class:`~kangaroo_pin.sim.terrain.SumOfSinesGround2D`). With an
+    incline the 3-D ground is the sagittal one (uneven along x only)."""
     if plant.terrain_amplitude_m <= 0 and plant.terrain_slope_rad == 0.0:
         return FlatGround()
     rng = np.random.default_rng(seed + 1000)
     k = 2 * np.pi / np.array(TERRAIN_WAVELENGTHS_M)  # wavenumbers [rad/m]
     ph = rng.uniform(0, 2 * np.pi, 3)
+    if model == "3d" and plant.terrain_slope_rad == 0.0:
+        ph_y = rng.uniform(0, 2 * np.pi, 3)
+        wavenumbers = tuple(float(x) for x in k)
+        return SumOfSinesGround2D(
+            plant.terrain_amplitude_m / 6.0,
+            wavenumbers,
+            tuple(float(x) for x in ph),
+            wavenumbers,
+            tuple(float(x) for x in ph_y),
+            ramp_start_m=-0.2,
+            ramp_length_m=1.0,
+        )
     return SumOfSinesGround(
         plant.terrain_amplitude_m / 3.0,
         tuple(float(x) for x in k),
@@ -172,19 +189,26 @@ def sensor_config(disturbances: Disturbances) -> SensorSuiteConfig:
 
 class PushSchedule:
     """Random pushes: about one per 2 s of ``max_time_s`` at uniform times after 0.5 s, each ``impulse_ns`` in a
-    uniformly random direction of the sagittal plane, all drawn from ``default_rng(seed + 7)``."""
+    uniformly random direction of the sagittal plane, all drawn from ``default_rng(seed + 7)``; with
+    ``three_d`` (the 3-D model) a uniformly random direction in space instead (sideways pushes too)."""
 
-    def __init__(self, impulse_ns: float, max_time_s: float, seed: int) -> None:
+    def __init__(self, impulse_ns: float, max_time_s: float, seed: int, *, three_d: bool = False) -> None:
         self.impulse_ns = impulse_ns
+        self.three_d = three_d
         self._rng = np.random.default_rng(seed + 7)
         self.times_s = sorted(self._rng.uniform(0.5, max_time_s, size=max(1, int(max_time_s / 2.0))))
 
     def due(self, t_s: float) -> tuple[np.ndarray, float] | None:
-        """The next push (impulse [N s] in world axes, direction [rad] from +x towards +z) if it is due at ``t_s``."""
+        """The next push (impulse [N s] in world axes, and its direction's angle [rad] from +x towards +z in the
+        sagittal plane; in 3-D its azimuth from +x towards +y) if it is due at ``t_s``."""
         if not self.times_s or t_s < self.times_s[0]:
             return None
         self.times_s.pop(0)
         ang = self._rng.uniform(0, 2 * np.pi)
+        if self.three_d:  # uniform on the sphere: the azimuth, and the height z uniform in [-1, 1]
+            z = self._rng.uniform(-1.0, 1.0)
+            r = math.sqrt(1.0 - z * z)
+            return self.impulse_ns * np.array([r * math.cos(ang), r * math.sin(ang), z]), ang
         return self.impulse_ns * np.array([math.cos(ang), 0.0, math.sin(ang)]), ang
 
 
@@ -240,11 +264,11 @@ def build_experiment(
     )
     factory = backend_factory or SimBackend
     plant = plant_robot(config.plant, root) if urdf is None else _urdf_plant(urdf, config.plant, root)
-    backend = factory(sim_cfg, robot=plant, terrain=terrain(config.plant, config.seed))
+    backend = factory(sim_cfg, robot=plant, terrain=terrain(config.plant, config.seed, config.model))
     max_time = config.max_time_s or (config.strides * ctl.nominal_entry.period_s * 2.5 + 1.0)
     n_ticks = int(math.ceil(max_time / backend.control_period_s))
     d = config.disturbances
-    pushes = PushSchedule(d.push_impulse_ns, max_time, config.seed) if d.pushes else None
+    pushes = PushSchedule(d.push_impulse_ns, max_time, config.seed, three_d=config.model == "3d") if d.pushes else None
     return Experiment(
         config=config, controller=ctl, backend=backend, max_time_s=max_time, n_ticks=n_ticks, pushes=pushes
     )
