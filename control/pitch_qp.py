@@ -7,8 +7,11 @@ Two steps, as in mink's ``build_ik`` / ``solve_ik``:
 * :func:`build_problem` turns the pitch model (:mod:`kangaroo_pin.control.pitch_model`: pitch_acc = g0 + g_t
   dtau_t + g_h dtau_h, tail_acc = a0 + k_tt dtau_t + k_th dtau_h), the estimated state and the bounds into the
   QP's matrices and vectors (:class:`PitchQpProblem`), pure arithmetic;
-* :meth:`PitchQp.solve_problem` hands them to OSQP (set up once, warm-started) and reads the answer back
-  (:class:`QpResult`). :meth:`PitchQp.solve` does both.
+* :meth:`PitchQp.solve_problem` solves them and reads the answer back (:class:`QpResult`). :meth:`PitchQp.solve`
+  does both. The solver is ``PitchQpConfig.solver``: ``"exact"`` (the default), the exact active-set solve of
+  :mod:`kangaroo_pin.control.qp_kernels` (two variables, three rows: the minimiser is one of a few closed-form
+  candidates), or ``"osqp"``, OSQP (set up once, warm-started; ADMM to its 1e-6 tolerances), the reference the
+  exact solve is held to (``tests/test_qp_kernels.py``).
 
 Target: pitch_acc* = -kp (pitch - target) - kd pitch_rate. Cost: w_p (pitch_acc - pitch_acc*)^2 + w_t dtau_t^2
 + w_h dtau_h^2. Constraints (rows of A; its sparsity is fixed, its values change every tick):
@@ -25,8 +28,8 @@ intersects (the stop has priority). If the tail is already too close to a stop t
 solved: the answer is the most braking the drives can give (an exact corner of the boxes). So the limits stay
 hard, no slack is needed, and the problem is always feasible.
 
-Invalid data (non-finite numbers, a lower bound above an upper one) are never handed to OSQP: OSQP 1.x keeps the
-previous data and reports "solved" when an update fails validation. Callers must check :attr:`QpResult.solved`;
+Invalid data (non-finite numbers, a lower bound above an upper one) are never handed to a solver (OSQP 1.x keeps
+the previous data and reports "solved" when an update fails validation). Callers must check :attr:`QpResult.solved`;
 the controller's fallback for an unsolved tick is no correction (the servos' nominal torques alone).
 """
 
@@ -42,11 +45,17 @@ import osqp
 import scipy.sparse as sp
 
 from kangaroo_pin.control.pitch_model import PitchModel, constrained_operator, pitch_model
-from kangaroo_pin.errors import check_range
+from kangaroo_pin.control.qp_kernels import STATUS_SOLVED, solve_exact
+from kangaroo_pin.errors import ParameterError, check_range
 
 CONSTRAINT_NAMES: tuple[str, ...] = ("tail_stop", "tail_velocity", "tail_torque", "hip_torque")
+#: The solvers ``PitchQpConfig.solver`` can name (module docstring).
+QP_SOLVERS: tuple[str, ...] = ("exact", "osqp")
 #: OSQP's infinity: bounds are clipped to +-this (``osqp.constant("OSQP_INFTY")``; a test checks it).
 OSQP_INFINITY: float = 1e30
+#: OSQP's absolute and relative tolerances (its termination criteria; the exact solve is held to OSQP within them).
+OSQP_EPS_ABS: float = 1e-6
+OSQP_EPS_REL: float = 1e-6
 
 __all__ = [
     "CONSTRAINT_NAMES",
@@ -54,6 +63,7 @@ __all__ = [
     "PitchQp",
     "PitchQpConfig",
     "PitchQpProblem",
+    "QP_SOLVERS",
     "QpResult",
     "build_problem",
     "constrained_operator",
@@ -74,6 +84,7 @@ class PitchQpConfig:
         stop_horizon_s: horizon of the tail-stop row [s]; stop_margin_rad: kept off each stop [rad].
         tail_velocity_limit_rad_per_s: the tail rate bound [rad/s].
         hip_correction_limit_nm: |dtau_h| bound in stance [N m].
+        solver: ``"exact"`` (the compiled exact active-set solve) or ``"osqp"`` (module docstring).
     """
 
     kp_per_s2: float = 150.0
@@ -86,8 +97,11 @@ class PitchQpConfig:
     stop_margin_rad: float = math.radians(4.0)
     tail_velocity_limit_rad_per_s: float = 25.0
     hip_correction_limit_nm: float = 6.0
+    solver: str = "exact"
 
     def __post_init__(self) -> None:
+        if self.solver not in QP_SOLVERS:
+            raise ParameterError(f"qp.solver = {self.solver!r}; valid solvers: {', '.join(QP_SOLVERS)}")
         check_range("kp_per_s2", self.kp_per_s2, 0.0, 1e5)
         check_range("kd_per_s", self.kd_per_s, 0.0, 1e4)
         check_range("stop_horizon_s", self.stop_horizon_s, 0.0, 1.0, "s", low_open=True)
@@ -142,17 +156,18 @@ class QpResult:
     """What the QP returned. Never act on ``x`` unless ``solved``.
 
     Attributes:
-        solved: OSQP reported an optimal solution and the inputs were valid.
-        status: OSQP's status text, or why the problem was not handed to it.
+        solved: the solver reported an optimal solution and the inputs were valid.
+        status: the solver's status text, or why the problem was not handed to it.
         x: (tail torque correction, hip torque correction for each hip) [N m]; NaN when not solved.
-        solve_time_s: OSQP's solve time [s] (0 when not run).
-        primal_residual, dual_residual: OSQP's residuals.
+        solve_time_s: the solve's time [s] (OSQP's own figure; the exact solve's call, wall time; 0 when not run).
+        primal_residual, dual_residual: the solver's residuals (the largest bound violation; ||P x + q + A^T y||_inf
+            with the multipliers y; the exact solve's are rounding).
         active: names of the constraints at a bound.
         pitch_acc_target_rad_per_s2 / pitch_acc_predicted_rad_per_s2: what the cost tracked and what the model
             predicts with the correction (NaN when not solved).
         stop_reachable: False when no admissible torque could keep the tail off its stop margin this tick
             (the QP then brakes as hard as the drives allow).
-        iterations: OSQP's ADMM iterations.
+        iterations: OSQP's ADMM iterations (0 for the exact solve).
     """
 
     solved: bool
@@ -342,11 +357,13 @@ def _osqp_solve_public(
 
 
 class PitchQp:
-    """The OSQP problem, set up once; :meth:`solve_problem` updates its data and warm-starts from the last
-    solution. ``solves`` and ``failures`` count the calls and the unsolved answers.
+    """The pitch QP's solver: the exact solve, or the OSQP problem set up once, whose data :meth:`solve_problem`
+    updates and warm-starts from the last solution (``config.solver``). ``solves`` and ``failures`` count the
+    calls and the unsolved answers.
 
     OSQP is driven through :func:`_osqp_solve_private` (its compiled solver object) when that is available, else
-    through its public API: the same solver, the same numbers.
+    through its public API: the same solver, the same numbers. It is set up for either solver (a user may switch
+    ``solver`` for a comparison without building another controller).
     """
 
     def __init__(self, config: PitchQpConfig | None = None) -> None:
@@ -364,8 +381,8 @@ class PitchQp:
             verbose=False,
             warm_starting=True,
             polishing=False,
-            eps_abs=1e-6,
-            eps_rel=1e-6,
+            eps_abs=OSQP_EPS_ABS,
+            eps_rel=OSQP_EPS_REL,
             max_iter=10000,
             adaptive_rho_interval=25,
         )
@@ -384,7 +401,7 @@ class PitchQp:
         return self.solve_problem(build_problem(self.config, model, **state))  # type: ignore[arg-type]
 
     def solve_problem(self, p: PitchQpProblem) -> QpResult:
-        """Solve a built problem: (dtau_t, dtau_h) [N m] with what OSQP reported (see :class:`QpResult`)."""
+        """Solve a built problem: (dtau_t, dtau_h) [N m] with what the solver reported (see :class:`QpResult`)."""
         self.solves += 1
         target = p.pitch_acc_target_rad_per_s2
         if p.error:
@@ -407,6 +424,47 @@ class PitchQp:
                 False,
                 0,
             )
+        solved, status, x0, x1, solve_time, prim_res, dual_res, iters = (
+            self._solve_exact(p) if self.config.solver == "exact" else self._solve_osqp(p)
+        )
+        if not solved:
+            self.failures += 1
+            return QpResult(
+                False, status, np.full(2, np.nan), solve_time, prim_res, dual_res, (), target, iterations=iters
+            )
+        if p.pinned[0]:
+            x0 = 0.0
+        if p.pinned[1]:
+            x1 = 0.0
+        active = _active_constraints(p, x0, x1)
+        return QpResult(
+            True,
+            status,
+            np.array([x0 + ft, x1 + fh]),
+            solve_time,
+            prim_res,
+            dual_res,
+            active,
+            target,
+            g0 + g_t * x0 + g_h * x1,
+            True,
+            iters,
+        )
+
+    def _solve_exact(self, p: PitchQpProblem) -> tuple[bool, str, float, float, float, float, float, int]:
+        """The exact solve (:func:`kangaroo_pin.control.qp_kernels.solve_exact`): (solved, status, x0, x1,
+        solve time [s], primal residual, dual residual, iterations)."""
+        (p00, p01, p11), (q0, q1), (r0, r1) = p.P_upper, p.q, p.accel_row
+        (l0, l1, l2), (u0, u1, u2) = p.lower, p.upper
+        t0 = time.perf_counter()
+        st, x0, x1, _, _, _, prim, dual = solve_exact(p00, p01, p11, q0, q1, r0, r1, l0, l1, l2, u0, u1, u2)
+        wall = time.perf_counter() - t0
+        if st != STATUS_SOLVED:
+            return False, "primal infeasible", math.nan, math.nan, wall, math.nan, math.nan, 0
+        return True, "solved", x0, x1, wall, prim, dual, 0
+
+    def _solve_osqp(self, p: PitchQpProblem) -> tuple[bool, str, float, float, float, float, float, int]:
+        """OSQP's solve, warm-started: (solved, status, x0, x1, solve time [s], residuals, iterations)."""
         ql, qu, qq, Px, Ax = self._l, self._u, self._q, self._Px, self._Ax
         (qq[0], qq[1]), (ql[0], ql[1], ql[2]), (qu[0], qu[1], qu[2]) = p.q, p.lower, p.upper
         r0, r1 = p.accel_row
@@ -417,40 +475,12 @@ class PitchQp:
             self._solver, qq, ql, qu, Px, Ax
         )
         wall = time.perf_counter() - t0
+        x0 = x1 = math.nan
         if xs is not None:
             x0, x1 = float(xs[0]), float(xs[1])
-        solved = status_val == 1 and xs is not None and math.isfinite(x0) and math.isfinite(x1)
-        if not solved:
-            self.failures += 1
-            return QpResult(
-                False,
-                str(status),
-                np.full(2, np.nan),
-                float(solve_time),
-                float(prim_res),
-                float(dual_res),
-                (),
-                target,
-                iterations=int(iters),
-            )
-        if p.pinned[0]:
-            x0 = 0.0
-        if p.pinned[1]:
-            x1 = 0.0
-        active = _active_constraints(p, x0, x1)
-        return QpResult(
-            True,
-            str(status),
-            np.array([x0 + ft, x1 + fh]),
-            float(solve_time) or wall,
-            float(prim_res),
-            float(dual_res),
-            active,
-            target,
-            g0 + g_t * x0 + g_h * x1,
-            True,
-            int(iters),
-        )
+        solved = status_val == 1 and math.isfinite(x0) and math.isfinite(x1)
+        t = float(solve_time) if not solved else (float(solve_time) or wall)
+        return solved, str(status), x0, x1, t, float(prim_res), float(dual_res), int(iters)
 
 
 def _active_constraints(p: PitchQpProblem, x0: float, x1: float) -> tuple[str, ...]:
