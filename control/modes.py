@@ -29,7 +29,7 @@ from kangaroo_pin.control.flight_budget import (
     tail_overflow_rad,
 )
 from kangaroo_pin.control.pitch_observer import PitchDisturbanceObserver
-from kangaroo_pin.control.pitch_qp import PitchQp, QpResult, build_problem
+from kangaroo_pin.control.pitch_qp import PitchQp, QpResult
 from kangaroo_pin.errors import ParameterError
 from kangaroo_pin.estimation.imu_input import FLAG_IMU_MISSING
 
@@ -287,8 +287,7 @@ class ClosedLoop(TailFeedforward):
                 self.spring_rate.update(ctx.time_in_stance_s, ctx.spring_rad)
             self.liftoff_shift_rad = self._liftoff_shift(q, v, ctx) if hip_correction else 0.0
             target += self.liftoff_shift_rad - self.pitch_integral_rad
-        problem = build_problem(
-            self.qp.config,
+        res = self.qp.solve(
             model,
             pitch_rad=float(est.pitch_rad),
             pitch_rate_rad_per_s=float(est.pitch_rate_rad_per_s),
@@ -301,7 +300,6 @@ class ClosedLoop(TailFeedforward):
             control_period_s=c.control_period_s,
             stance=stance,
         )
-        res = self.qp.solve_problem(problem)
         if self.observer is not None:  # what the raw model predicts for the torques applied (nominal if not solved)
             self.observer.record((res.pitch_acc_predicted_rad_per_s2 if res.solved else model.g0) - d)
         return res

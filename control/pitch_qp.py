@@ -45,7 +45,14 @@ import osqp
 import scipy.sparse as sp
 
 from kangaroo_pin.control.pitch_model import PitchModel, constrained_operator, pitch_model
-from kangaroo_pin.control.qp_kernels import STATUS_SOLVED, solve_exact
+from kangaroo_pin.control.qp_kernels import (
+    BUILT_BRAKING,
+    BUILT_INVALID,
+    BUILT_SOLVED,
+    STATUS_SOLVED,
+    build_and_solve,
+    solve_exact,
+)
 from kangaroo_pin.errors import ParameterError, check_range
 
 CONSTRAINT_NAMES: tuple[str, ...] = ("tail_stop", "tail_velocity", "tail_torque", "hip_torque")
@@ -395,10 +402,63 @@ class PitchQp:
         self._osqp_solve = _osqp_solve_private if fast_path_available(self._solver) else _osqp_solve_public
         self.solves = 0
         self.failures = 0
+        self._kernel_config_of: PitchQpConfig | None = None
+        self._kernel_config_array = np.zeros(9)
 
-    def solve(self, model: PitchModel, **state: float | bool | tuple[float, float]) -> QpResult:
-        """:func:`build_problem` with this QP's config and the keyword arguments, then :meth:`solve_problem`."""
-        return self.solve_problem(build_problem(self.config, model, **state))  # type: ignore[arg-type]
+    def solve(
+        self,
+        model: PitchModel,
+        *,
+        pitch_rad: float,
+        pitch_rate_rad_per_s: float,
+        target_rad: float,
+        tail_rad: float,
+        tail_rate_rad_per_s: float,
+        tail_limits_rad: tuple[float, float],
+        tail_torque_bounds_nm: tuple[float, float],
+        hip_torque_bounds_nm: tuple[float, float],
+        control_period_s: float,
+        stance: bool = False,
+    ) -> QpResult:
+        """:func:`build_problem` with this QP's config and the keyword arguments (its arguments), then
+        :meth:`solve_problem`. With the exact solver both in one compiled call
+        (:func:`kangaroo_pin.control.qp_kernels.build_and_solve`, equal to the two within 1e-12)."""
+        state = (pitch_rad, pitch_rate_rad_per_s, target_rad, tail_rad, tail_rate_rad_per_s)
+        bounds = (tail_limits_rad, tail_torque_bounds_nm, hip_torque_bounds_nm, control_period_s, stance)
+        if self.config.solver != "exact":
+            return self.solve_problem(_build(self.config, model, state, bounds))
+        (lim_lo, lim_hi), (tl, th), (hl, hh) = tail_limits_rad, tail_torque_bounds_nm, hip_torque_bounds_nm
+        t0 = time.perf_counter()
+        kind, x0, x1, pred, target, mask, velocity, prim, dual = build_and_solve(
+            self._kernel_config(), model.g0, model.g_t, model.g_h, model.a0, model.k_tt, model.k_th,
+            pitch_rad, pitch_rate_rad_per_s, target_rad, tail_rad, tail_rate_rad_per_s, lim_lo, lim_hi,
+            tl, th, hl, hh, control_period_s, stance,
+        )  # fmt: skip
+        wall = time.perf_counter() - t0
+        if kind == BUILT_INVALID:  # the readable path says what is wrong (and counts it)
+            return self.solve_problem(_build(self.config, model, state, bounds))
+        self.solves += 1
+        if kind == BUILT_BRAKING:
+            return QpResult(
+                True, "braking at the tail stop", np.array([x0, x1]), 0.0, 0.0, 0.0, ("tail_stop",), target, pred,
+                False, 0,
+            )  # fmt: skip
+        if kind != BUILT_SOLVED:
+            self.failures += 1
+            return QpResult(False, "primal infeasible", np.full(2, np.nan), wall, prim, dual, (), target)
+        active = _ACTIVE_NAMES[velocity][mask]
+        return QpResult(True, "solved", np.array([x0, x1]), wall, prim, dual, active, target, pred, True, 0)
+
+    def _kernel_config(self) -> np.ndarray:
+        """The config's numbers in :func:`~kangaroo_pin.control.qp_kernels.build_and_solve`'s order (cached)."""
+        c = self.config
+        if self._kernel_config_of is not c:
+            self._kernel_config_array = np.array(
+                [c.kp_per_s2, c.kd_per_s, c.w_pitch, c.w_tail, c.w_tail_stance, c.w_hip, c.stop_horizon_s,
+                 c.stop_margin_rad, c.tail_velocity_limit_rad_per_s]
+            )  # fmt: skip
+            self._kernel_config_of = c
+        return self._kernel_config_array
 
     def solve_problem(self, p: PitchQpProblem) -> QpResult:
         """Solve a built problem: (dtau_t, dtau_h) [N m] with what the solver reported (see :class:`QpResult`)."""
@@ -481,6 +541,37 @@ class PitchQp:
         solved = status_val == 1 and math.isfinite(x0) and math.isfinite(x1)
         t = float(solve_time) if not solved else (float(solve_time) or wall)
         return solved, str(status), x0, x1, t, float(prim_res), float(dual_res), int(iters)
+
+
+def _build(config: PitchQpConfig, model: PitchModel, state: tuple, bounds: tuple) -> PitchQpProblem:
+    """:func:`build_problem` on :meth:`PitchQp.solve`'s packed arguments."""
+    pitch, pitch_rate, target, tail, tail_rate = state
+    limits, tail_box, hip_box, period, stance = bounds
+    return build_problem(
+        config,
+        model,
+        pitch_rad=pitch,
+        pitch_rate_rad_per_s=pitch_rate,
+        target_rad=target,
+        tail_rad=tail,
+        tail_rate_rad_per_s=tail_rate,
+        tail_limits_rad=limits,
+        tail_torque_bounds_nm=tail_box,
+        hip_torque_bounds_nm=hip_box,
+        control_period_s=period,
+        stance=stance,
+    )
+
+
+def _active_names(accel_limit: str) -> tuple[tuple[str, ...], ...]:
+    """The active constraints' names for each of :func:`~kangaroo_pin.control.qp_kernels.build_and_solve`'s
+    active-set bit masks (in :func:`_active_constraints`' order)."""
+    names = (accel_limit, "tail_torque", "hip_torque")
+    return tuple(tuple(n for k, n in enumerate(names) if mask >> k & 1) for mask in range(8))
+
+
+#: by "the acceleration row stands for the velocity limit", then by active-set bits
+_ACTIVE_NAMES = (_active_names("tail_stop"), _active_names("tail_velocity"))
 
 
 def _active_constraints(p: PitchQpProblem, x0: float, x1: float) -> tuple[str, ...]:

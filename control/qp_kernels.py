@@ -18,9 +18,13 @@ few candidates (at most 1 + 6 + 12) rather than by ADMM iterations to a toleranc
 Both return the multipliers in OSQP's convention (y_i > 0 at an upper bound, < 0 at a lower one) and the
 residuals OSQP reports (primal: the largest bound violation; dual: ||P x + q + A^T y||_inf), so the KKT conditions
 of an answer can be checked (at a degenerate vertex, three bounds through one point, the multipliers are not
-unique: the kernel's are those of the pair it met first, stationary but not always of the right signs). ``tests/test_qp_kernels.py`` holds the kernel to the reference within 1e-12 on
-problems recorded from closed-loop runs and random ones, both to OSQP within OSQP's own tolerance, and the kernel
-to the KKT conditions.
+unique: the kernel's are those of the pair it met first, stationary but not always of the right signs).
+``tests/test_qp_kernels.py`` holds the kernel to the reference within 1e-12 on problems recorded from closed-loop
+runs and random ones, both to OSQP within OSQP's own tolerance, and the kernel to the KKT conditions.
+
+:func:`build_and_solve` is the whole tick's QP in one call: :func:`~kangaroo_pin.control.pitch_qp.build_problem`'s
+arithmetic (its readable reference), :func:`solve_exact` and the answer's active set, equal to
+``PitchQp.solve_problem(build_problem(...))`` within 1e-12 (the same test module).
 
 Bounds at or beyond :data:`INFINITY` (OSQP's infinity, which :func:`~kangaroo_pin.control.pitch_qp.build_problem`
 clips to) are absent. The problem must be feasible (``build_problem`` guarantees it): when no candidate is, the
@@ -211,3 +215,119 @@ def solve_exact(
     prim = max(0.0, l0 - ax, ax - u0, l1 - bx0, bx0 - u1, l2 - bx1, bx1 - u2)
     dual = max(abs(g0 + r0 * y0 + y1), abs(g1 + r1 * y0 + y2))
     return STATUS_SOLVED, bx0, bx1, y0, y1, y2, prim, dual
+
+
+#: :func:`build_and_solve`'s outcomes.
+BUILT_SOLVED: int = 1
+BUILT_BRAKING: int = 2
+BUILT_INVALID: int = -1
+BUILT_INFEASIBLE: int = -3
+#: :func:`build_and_solve`'s active-set bits: the acceleration row, the tail torque, the hip torque.
+ACTIVE_ACCEL, ACTIVE_TAIL, ACTIVE_HIP = 1, 2, 4
+
+
+@njit(cache=True)
+def _near(a: float, b: float, u: float) -> bool:
+    return abs(a - b) <= 1e-6 * max(1.0, abs(u))
+
+
+@njit(cache=True)
+def build_and_solve(
+    cfg: np.ndarray,
+    g0: float,
+    g_t: float,
+    g_h: float,
+    a0: float,
+    k_tt: float,
+    k_th: float,
+    pitch: float,
+    pitch_rate: float,
+    target_rad: float,
+    tail: float,
+    tail_rate: float,
+    tail_lo: float,
+    tail_hi: float,
+    tl: float,
+    th: float,
+    hl: float,
+    hh: float,
+    period: float,
+    stance: bool,
+) -> tuple[int, float, float, float, float, int, bool, float, float]:
+    """:func:`kangaroo_pin.control.pitch_qp.build_problem`, the exact solve (:func:`solve_exact`) and the answer's
+    active set (``pitch_qp._active_constraints``) in one compiled call, the same arithmetic in the same order.
+
+    Args:
+        cfg: (kp [1/s^2], kd [1/s], w_pitch, w_tail, w_tail_stance, w_hip, stop horizon [s], stop margin [rad],
+            tail velocity limit [rad/s]) of :class:`~kangaroo_pin.control.pitch_qp.PitchQpConfig`.
+        g0 .. k_th: the pitch model; the rest: ``build_problem``'s arguments in its order.
+    Returns (outcome, x0, x1 [N m, with the pinned corrections], predicted pitch acceleration [rad/s^2], its
+    target [rad/s^2], active bits, the acceleration row stands for the velocity limit, primal and dual residuals).
+    ``BUILT_INVALID``: the data are invalid (``build_problem`` says how); ``BUILT_BRAKING``: the braking corner.
+    """
+    kp, kd, wp, w_tail, w_tail_stance, w_hip, Th, margin, vmax = (
+        cfg[0], cfg[1], cfg[2], cfg[3], cfg[4], cfg[5], cfg[6], cfg[7], cfg[8]
+    )  # fmt: skip
+    nan = math.nan
+    target = -(kp * (pitch - target_rad) + kd * pitch_rate)
+    if tl > th or hl > hh:
+        return BUILT_INVALID, nan, nan, nan, target, 0, False, nan, nan
+    pin_t, pin_h = (th - tl) <= 1e-12, (hh - hl) <= 1e-12
+    ft = fh = 0.0
+    if pin_t or pin_h:  # pitch_qp._pin_fixed
+        ft, fh = (tl if pin_t else 0.0), (hl if pin_h else 0.0)
+        g0, a0 = g0 + g_t * ft + g_h * fh, a0 + k_tt * ft + k_th * fh
+        if pin_t:
+            g_t, k_tt, tl, th = 0.0, 0.0, 0.0, 0.0
+        if pin_h:
+            g_h, k_th, hl, hh = 0.0, 0.0, 0.0, 0.0
+    p00 = 2.0 * (wp * g_t * g_t + (w_tail_stance if stance else w_tail))
+    p01 = 2.0 * wp * g_t * g_h
+    p11 = 2.0 * (wp * g_h * g_h + w_hip)
+    e0 = 2.0 * wp * (g0 - target)
+    q0, q1 = e0 * g_t, e0 * g_h
+    s = p00 + p01 + p11 + q0 + q1 + a0 + k_tt + k_th + tl + th + hl + hh + tail + tail_rate
+    if not math.isfinite(s) or not (math.isfinite(p00) and math.isfinite(p01) and math.isfinite(p11)):
+        return BUILT_INVALID, nan, nan, nan, target, 0, False, nan, nan
+    h2 = 0.5 * Th * Th
+    y_lo = a0 + (0 + min(k_tt * tl, k_tt * th) + min(k_th * hl, k_th * hh))
+    y_hi = a0 + (0 + max(k_tt * tl, k_tt * th) + max(k_th * hl, k_th * hh))
+    drift = tail + tail_rate * Th
+    s_lo, s_hi = (tail_lo + margin - drift) / h2, (tail_hi - margin - drift) / h2
+    if not (s_lo <= y_hi and s_hi >= y_lo):  # the braking corner
+        up = s_lo > y_hi
+        x0 = (th if k_tt >= 0 else tl) if up else (tl if k_tt >= 0 else th)
+        x1 = (hh if k_th >= 0 else hl) if up else (hl if k_th >= 0 else hh)
+        return BUILT_BRAKING, x0 + ft, x1 + fh, g0 + g_t * x0 + g_h * x1, target, ACTIVE_ACCEL, False, 0.0, 0.0
+    s_lo, s_hi = max(s_lo, y_lo), min(s_hi, y_hi)
+    v_lo, v_hi = (-vmax - tail_rate) / period, (vmax - tail_rate) / period
+    velocity = False
+    if v_lo <= s_hi and v_hi >= s_lo:
+        velocity = not (s_lo > v_lo or s_hi < v_hi)
+        v_lo, v_hi = max(v_lo, s_lo), min(v_hi, s_hi)
+    else:
+        v_lo, v_hi = s_lo, s_hi
+    nk = math.hypot(k_tt, k_th)  # pitch_qp._constraint_rows
+    if nk > 1e-9:
+        r0, r1, r2, r3 = k_tt / nk, k_th / nk, (v_lo - a0) / nk, (v_hi - a0) / nk
+    else:
+        r0, r1, r2, r3 = 1.0, 0.0, -math.inf, math.inf
+    l0, l1, l2 = min(max(r2, -INFINITY), INFINITY), min(max(tl, -INFINITY), INFINITY), min(max(hl, -INFINITY), INFINITY)
+    u0, u1, u2 = min(max(r3, -INFINITY), INFINITY), min(max(th, -INFINITY), INFINITY), min(max(hh, -INFINITY), INFINITY)
+    u0, u1, u2 = max(u0, l0), max(u1, l1), max(u2, l2)
+    st, x0, x1, _, _, _, prim, dual = solve_exact(p00, p01, p11, q0, q1, r0, r1, l0, l1, l2, u0, u1, u2)
+    if st != STATUS_SOLVED:
+        return BUILT_INFEASIBLE, nan, nan, nan, target, 0, velocity, nan, nan
+    if pin_t:
+        x0 = 0.0
+    if pin_h:
+        x1 = 0.0
+    ax = r0 * x0 + r1 * x1
+    active = 0
+    if _near(ax, l0, u0) or _near(ax, u0, u0):
+        active |= ACTIVE_ACCEL
+    if _near(x0, l1, u1) or _near(x0, u1, u1):
+        active |= ACTIVE_TAIL
+    if _near(x1, l2, u2) or _near(x1, u2, u2):
+        active |= ACTIVE_HIP
+    return BUILT_SOLVED, x0 + ft, x1 + fh, g0 + g_t * x0 + g_h * x1, target, active, velocity, prim, dual

@@ -103,10 +103,11 @@ def test_the_fallback_acts_on_an_unsolved_qp(monkeypatch):
         s = backend.reset(3)
         if failing:
 
-            def unsolved(problem):
+            def unsolved(*args, **kwargs):
                 return QpResult(False, "forced failure", np.full(2, np.nan), 0.0, math.nan, math.nan, (), 0.0)
 
             monkeypatch.setattr(ctl.qp, "solve_problem", unsolved)
+            monkeypatch.setattr(ctl.qp, "solve", unsolved)
         records = []
         for _ in range(40):
             s = backend.step(ctl.step(s))

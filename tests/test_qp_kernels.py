@@ -217,3 +217,72 @@ def test_solver_is_checked() -> None:
     with pytest.raises(ParameterError, match="valid solvers: exact, osqp"):
         PitchQpConfig(solver="qpoases")
     assert PitchQpConfig().solver == "exact"
+
+
+def _same_answer(fused: QpResult, ref: QpResult) -> None:
+    """The fused call's answer is the readable path's: the same verdict, status and active set, the numbers
+    within 1e-12."""
+    assert (fused.solved, fused.status, fused.active, fused.stop_reachable) == (
+        ref.solved,
+        ref.status,
+        ref.active,
+        ref.stop_reachable,
+    )
+    assert fused.pitch_acc_target_rad_per_s2 == ref.pitch_acc_target_rad_per_s2
+    if ref.solved:
+        assert np.abs(fused.x - ref.x).max() <= 1e-12 * max(1.0, np.abs(ref.x).max())
+        pred = ref.pitch_acc_predicted_rad_per_s2
+        assert abs(fused.pitch_acc_predicted_rad_per_s2 - pred) <= 1e-12 * max(1.0, abs(pred))
+
+
+@pytest.fixture(scope="module")
+def recorded_calls() -> list[tuple[PitchModel, dict]]:
+    """(model, keyword arguments) of every PitchQp.solve call of 1.2 s of a closed-loop run (the exact solver)."""
+    backend = SimBackend(SimConfig(keep_truth_log=False))
+    ctl = Controller(ControllerConfig(mode="closed-loop"))
+    seen: list[tuple[PitchModel, dict]] = []
+    solve = ctl.qp.solve
+
+    def record(model: PitchModel, **kwargs) -> QpResult:
+        seen.append((model, kwargs))
+        return solve(model, **kwargs)
+
+    ctl.qp.solve = record  # type: ignore[method-assign]
+    s = backend.reset(1)
+    for _ in range(600):
+        s = backend.step(ctl.step(s))
+    return seen
+
+
+def test_fused_build_and_solve_equals_build_then_solve_on_a_closed_loop_run(recorded_calls) -> None:
+    assert len(recorded_calls) > 500
+    fused, ref = PitchQp(), PitchQp()
+    for model, kwargs in recorded_calls:
+        _same_answer(fused.solve(model, **kwargs), ref.solve_problem(build_problem(ref.config, model, **kwargs)))
+    assert (fused.solves, fused.failures) == (ref.solves, ref.failures)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    states,
+    st.sampled_from([(0.0, 0.0), (0.0, 0.5 * math.pi), (0.3, 0.2)]),
+    st.sampled_from([None, "nan", "bounds"]),
+)
+def test_fused_build_and_solve_equals_build_then_solve(s, hip_box, bad) -> None:
+    """On built problems of every kind: pinned boxes, braking corners, inconsistent bounds and non-finite data."""
+    model = PitchModel(s["g0"], s["g_t"], s["g_h"], s["a0"], s["k_tt"], s["k_th"])
+    kwargs = {
+        "pitch_rad": s["pitch"],
+        "pitch_rate_rad_per_s": s["pitch_rate"],
+        "target_rad": 0.05,
+        "tail_rad": math.nan if bad == "nan" else s["tail"],
+        "tail_rate_rad_per_s": s["tail_rate"],
+        "tail_limits_rad": (0.0, 0.5 * math.pi),
+        "tail_torque_bounds_nm": (s["tau_lo"], s["tau_hi"]),
+        "hip_torque_bounds_nm": (hip_box[0] * -s["hip"], hip_box[1] * s["hip"]) if bad != "bounds" else (1.0, -1.0),
+        "control_period_s": 0.002,
+        "stance": s["stance"],
+    }
+    fused, ref = PitchQp(), PitchQp()
+    _same_answer(fused.solve(model, **kwargs), ref.solve_problem(build_problem(ref.config, model, **kwargs)))
+    assert (fused.solves, fused.failures) == (ref.solves, ref.failures)
