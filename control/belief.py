@@ -105,6 +105,7 @@ class BeliefModel:
         self._no_rows = np.zeros((0, m.nv))
         self._no_drift = np.zeros(0)
         self._a0 = np.zeros(m.nv)
+        self._nv = m.nv
 
     def imu_touchdown_height_m(self, beta_rad: float) -> float:
         """Height of the IMU above flat ground at a touchdown at landing angle ``beta_rad``, body level [m]."""
@@ -157,7 +158,7 @@ class BeliefModel:
         if stance:
             for i in self._iq_springs:
                 q[i] = spring_rad
-        v = np.zeros(self.robot.nv)
+        v = np.zeros(self._nv)
         v[0] = forward_speed_m_per_s
         v[1] = est.vertical_velocity_m_per_s if math.isfinite(est.vertical_velocity_m_per_s) else 0.0
         v[self.pitch_index] = est.pitch_rate_rad_per_s

@@ -54,6 +54,7 @@ from kangaroo_pin.control.qp_kernels import (
     solve_exact,
 )
 from kangaroo_pin.errors import ParameterError, check_range
+from kangaroo_pin.estimation.kernels import frozen_record
 
 CONSTRAINT_NAMES: tuple[str, ...] = ("tail_stop", "tail_velocity", "tail_torque", "hip_torque")
 #: The solvers ``PitchQpConfig.solver`` can name (module docstring).
@@ -158,7 +159,7 @@ class PitchQpProblem(NamedTuple):
     error_constraints: tuple[str, ...] = ()
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True)
 class QpResult:
     """What the QP returned. Never act on ``x`` unless ``solved``.
 
@@ -446,8 +447,22 @@ class PitchQp:
         if kind != BUILT_SOLVED:
             self.failures += 1
             return QpResult(False, "primal infeasible", np.full(2, np.nan), wall, prim, dual, (), target)
-        active = _ACTIVE_NAMES[velocity][mask]
-        return QpResult(True, "solved", np.array([x0, x1]), wall, prim, dual, active, target, pred, True, 0)
+        return frozen_record(  # QpResult(...) without its per-field __init__ (estimation.kernels.frozen_record)
+            QpResult,
+            {
+                "solved": True,
+                "status": "solved",
+                "x": np.array([x0, x1]),
+                "solve_time_s": wall,
+                "primal_residual": prim,
+                "dual_residual": dual,
+                "active": _ACTIVE_NAMES[velocity][mask],
+                "pitch_acc_target_rad_per_s2": target,
+                "pitch_acc_predicted_rad_per_s2": pred,
+                "stop_reachable": True,
+                "iterations": 0,
+            },
+        )
 
     def _kernel_config(self) -> np.ndarray:
         """The config's numbers in :func:`~kangaroo_pin.control.qp_kernels.build_and_solve`'s order (cached)."""

@@ -58,6 +58,7 @@ from kangaroo_pin.estimation.imu_input import (
 from kangaroo_pin.estimation.ir_pair import solve_pitch_height
 from kangaroo_pin.estimation.ir_supervisor import IrSupervisor
 from kangaroo_pin.estimation.kernels import (
+    frozen_record,
     joseph_scalar_update,
     joseph_symmetric,
     predict,
@@ -912,20 +913,23 @@ class PitchEkf:
         health = self._assess(t)
         x0, x1, x2, x3, x4 = self._x.tolist()
         rate = float(omega - x1) if FLAG_IMU_MISSING not in flags else self._history_pitch_rate()
-        est = PitchEstimate(
-            t_s=t,
-            pitch_rad=x0,
-            pitch_rate_rad_per_s=rate,
-            gyro_bias_rad_per_s=x1,
-            height_m=x2,
-            vertical_velocity_m_per_s=x3,
-            accel_bias_z_m_per_s2=x4,
-            covariance=self._P.copy(),
-            phase=self._phase,
-            used=tuple(used),
-            rejections=tuple(rej),
-            flags=frozenset(flags),
-            health=health,
+        est = frozen_record(  # PitchEstimate(...) without its per-field __init__ (kernels.frozen_record)
+            PitchEstimate,
+            {
+                "t_s": t,
+                "pitch_rad": x0,
+                "pitch_rate_rad_per_s": rate,
+                "gyro_bias_rad_per_s": x1,
+                "height_m": x2,
+                "vertical_velocity_m_per_s": x3,
+                "accel_bias_z_m_per_s2": x4,
+                "covariance": self._P.copy(),
+                "phase": self._phase,
+                "used": tuple(used),
+                "rejections": tuple(rej),
+                "flags": frozenset(flags),
+                "health": health,
+            },
         )
         self._last_estimate = est
         return est
@@ -971,6 +975,8 @@ class PitchEkf:
 
 def _as_time(value) -> float:
     """A stamp as a float [s] (NaN when it is not a real number)."""
+    if type(value) is float:  # the usual case, first
+        return value
     if isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, (bool, np.bool_)):
         try:
             return float(value)

@@ -23,11 +23,17 @@ of the reading): bit-identical to it (``tests/test_ekf_kernel_joseph.py``), abou
 in one call (plain loops: the products in another order than OpenBLAS's, so equal to the reference to rounding,
 within 1e-12 relative, not bit for bit: ``tests/test_ekf_kernel_joseph.py``). The pitch EKF runs it for every IR
 and pitch update and for each stored update its delayed-reading replay re-applies.
+
+:func:`frozen_record` builds a frozen dataclass's instance (the tick's estimate, the QP's result) from every field
+by name without the generated ``__init__``, which sets each field through ``object.__setattr__`` (about 0.3 us a
+field: 4 us of a tick's 13-field estimate); its reference is ``cls(**values)``, which it equals field for field
+(``tests/test_record_fast.py``).
 """
 
 from __future__ import annotations
 
 import math
+from typing import Any, TypeVar
 
 import numpy as np
 from numba import njit
@@ -35,6 +41,16 @@ from numba import njit
 from kangaroo_pin import compile_notice
 
 compile_notice.install()
+
+_Record = TypeVar("_Record")
+
+
+def frozen_record(cls: type[_Record], values: dict[str, Any]) -> _Record:
+    """``cls(**values)`` for a frozen dataclass without ``__post_init__`` or slots, ``values`` naming every field
+    (module docstring): the instance's ``__dict__`` filled at once."""
+    obj = object.__new__(cls)
+    obj.__dict__.update(values)
+    return obj
 
 
 @njit(cache=True)

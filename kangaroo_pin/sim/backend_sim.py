@@ -308,10 +308,12 @@ class SimBackend:
             gyro = self._imu_mount_rotation.T @ gyro
             f_spec = self._imu_mount_rotation.T @ f_spec
         ranges = {}
-        body_rotation = d.oMi[ROOT_JOINT_ID].rotation
         for name, fid, offset in zip(IR_FRAMES, self._fid_ir, self._ir_offsets_body):
             P = pin.updateFramePlacement(m, d, fid)
-            origin = np.array(P.translation) if offset is None else np.array(P.translation) + body_rotation @ offset
+            if offset is None:
+                origin = np.array(P.translation)
+            else:
+                origin = np.array(P.translation) + d.oMi[ROOT_JOINT_ID].rotation @ offset
             ranges[name] = float(
                 self.terrain.ray_distance_m(origin, np.array(P.rotation[:, 0]), self.config.ir_max_range_m)
             )
