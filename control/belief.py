@@ -29,6 +29,7 @@ import pinocchio as pin
 
 from kangaroo_pin.control.belief_kernels import pitch_model_rows, rolling_velocity
 from kangaroo_pin.control.pitch_model import PitchModel, pitch_model
+from kangaroo_pin.kernel_entry import entry_point
 from kangaroo_pin.model import KangarooModel
 from kangaroo_pin.params import LegGeometry
 from kangaroo_pin.robot.conventions import ACTUATED_JOINTS, HIP_JOINTS, SPRING_JOINTS, TAIL_JOINT
@@ -106,6 +107,12 @@ class BeliefModel:
         self._no_drift = np.zeros(0)
         self._a0 = np.zeros(m.nv)
         self._nv = m.nv
+        # the kernel's entry point for Pinocchio's M^-1 and b and these buffers (kangaroo_pin.kernel_entry)
+        pin.computeMinverse(m, self.data, self._q_nominal)
+        b = pin.nonLinearEffects(m, self.data, self._q_nominal, self._a0)
+        self._pitch_model_rows = entry_point(
+            pitch_model_rows, self.data.Minv, b, self._tau, self._J, self._drift, 0, 0, 0, 0, 0.0
+        )
 
     def imu_touchdown_height_m(self, beta_rad: float) -> float:
         """Height of the IMU above flat ground at a touchdown at landing angle ``beta_rad``, body level [m]."""
@@ -229,7 +236,7 @@ class BeliefModel:
         b = pin.nonLinearEffects(m, d, q, v)
         ih = self.hip_v_indices
         return PitchModel(
-            *pitch_model_rows(d.Minv, b, tau, J, drift, self.pitch_index, self.tail_v_index, ih[0], ih[1], 1e-8)
+            *self._pitch_model_rows(d.Minv, b, tau, J, drift, self.pitch_index, self.tail_v_index, ih[0], ih[1], 1e-8)
         )
 
     def _rolling_rows(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

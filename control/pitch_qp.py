@@ -55,6 +55,7 @@ from kangaroo_pin.control.qp_kernels import (
 )
 from kangaroo_pin.errors import ParameterError, check_range
 from kangaroo_pin.estimation.kernels import frozen_record
+from kangaroo_pin.kernel_entry import entry_point
 
 CONSTRAINT_NAMES: tuple[str, ...] = ("tail_stop", "tail_velocity", "tail_torque", "hip_torque")
 #: The solvers ``PitchQpConfig.solver`` can name (module docstring).
@@ -405,6 +406,8 @@ class PitchQp:
         self.failures = 0
         self._kernel_config_of: PitchQpConfig | None = None
         self._kernel_config_array = np.zeros(9)
+        # the kernel's entry point: its one array is the config's above, the rest floats and a bool
+        self._build_and_solve = entry_point(build_and_solve, self._kernel_config_array, *([0.0] * 18), False)
 
     def solve(
         self,
@@ -430,7 +433,7 @@ class PitchQp:
             return self.solve_problem(_build(self.config, model, state, bounds))
         (lim_lo, lim_hi), (tl, th), (hl, hh) = tail_limits_rad, tail_torque_bounds_nm, hip_torque_bounds_nm
         t0 = time.perf_counter()
-        kind, x0, x1, pred, target, mask, velocity, prim, dual = build_and_solve(
+        kind, x0, x1, pred, target, mask, velocity, prim, dual = self._build_and_solve(
             self._kernel_config(), model.g0, model.g_t, model.g_h, model.a0, model.k_tt, model.k_th,
             pitch_rad, pitch_rate_rad_per_s, target_rad, tail_rad, tail_rate_rad_per_s, lim_lo, lim_hi,
             tl, th, hl, hh, control_period_s, stance,

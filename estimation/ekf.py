@@ -65,6 +65,7 @@ from kangaroo_pin.estimation.kernels import (
     propagate_covariance,
     state_usable,
 )
+from kangaroo_pin.kernel_entry import entry_point
 from kangaroo_pin.robot.ir_sensor import (
     ADC_MAX_CODE,
     ir_distance_from_code,
@@ -238,8 +239,11 @@ class PitchEkf:
         self._F = np.eye(N_STATES)
         propagate_covariance(self._F, self._F, self._F, np.empty((N_STATES, N_STATES)))  # load the compiled
         # kernels now (the first call in a process takes milliseconds), not on the first tick
-        predict(self._F[0], self._F, self._F, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, np.empty(N_STATES), self._F.copy())
-        state_usable(self._F[0], self._F)
+        # the kernels' entry points for the filter's own float64 arrays (kangaroo_pin.kernel_entry)
+        x5, P5 = np.zeros(N_STATES), np.eye(N_STATES)
+        self._predict_kernel = entry_point(predict, x5, P5, P5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, x5, P5)
+        self._joseph_kernel = entry_point(joseph_symmetric, x5, P5, x5, 0.0, 0.0)
+        self._state_usable = entry_point(state_usable, x5, P5)
         self._x0 = np.array(
             [
                 cfg.initial_pitch_rad,
@@ -390,7 +394,7 @@ class PitchEkf:
             flags |= self._pending_flags
             self._pending_flags.clear()
         # one sum is finite only if every element is (an overflow to inf counts as a failure too)
-        if not state_usable(self._x, self._P):
+        if not self._state_usable(self._x, self._P):
             return self._numerical_failure(sample, "state or covariance not finite / not positive")
         return self._finish(t, reading.omega, rej, flags, used)
 
@@ -609,7 +613,7 @@ class PitchEkf:
         bit-identical to :meth:`_predict_reference`)."""
         xn = np.empty(N_STATES)
         Pn = np.empty((N_STATES, N_STATES))
-        predict(x, P, self._process_noise(dt), dt, omega, fx, fz, gyro_extra, accel_extra, self._g, xn, Pn)
+        self._predict_kernel(x, P, self._process_noise(dt), dt, omega, fx, fz, gyro_extra, accel_extra, self._g, xn, Pn)
         return xn, Pn
 
     def _predict_reference(
@@ -668,7 +672,7 @@ class PitchEkf:
         """Scalar measurement update with innovation ``y`` and variance ``r``, filterpy's
         ExtendedKalmanFilter.update (Joseph form), then symmetrised: the compiled
         :func:`kangaroo_pin.estimation.kernels.joseph_symmetric`, equal to :meth:`_joseph_reference` to rounding."""
-        return joseph_symmetric(x, P, H, y, r)
+        return self._joseph_kernel(x, P, H, y, r)
 
     def _joseph_reference(
         self, x: np.ndarray, P: np.ndarray, H: np.ndarray, y: float, r: float

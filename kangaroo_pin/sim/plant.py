@@ -29,6 +29,7 @@ import numpy as np
 import pinocchio as pin
 
 from kangaroo_pin.errors import ParameterError, SimulationError, check_range
+from kangaroo_pin.kernel_entry import entry_point
 from kangaroo_pin.model import KangarooModel
 from kangaroo_pin.params import LegGeometry
 from kangaroo_pin.robot.conventions import ACTUATED_JOINTS, SPRING_JOINTS, TAIL_JOINT
@@ -446,6 +447,30 @@ class Plant:
         for jid in self._bodies:
             views += [d.oMi[int(jid)].rotation, d.oMi[int(jid)].translation]
         self._oMi_views = tuple(views)
+        self._init_kernel_entries()
+
+    def _init_kernel_entries(self) -> None:
+        """The smooth step's kernels as entry points for these float64 buffers, the drive tables and Pinocchio's
+        accelerations (:mod:`kangaroo_pin.kernel_entry`: the same code without numba's per-call dispatch)."""
+        q, z, st = self.q, self._v_next, self._stages
+        self._k_torques = entry_point(
+            generalized_torques, q, self.v, self.volts, self._drives, self._idx, self._tau, self._drive_out
+        )
+        self._k_stage = entry_point(_rk.rk_stage, q, z, z, z, 0.0, st[0], st[1])
+        self._k_combine = entry_point(_rk.rk4_combine, q, z, st, z, z, z, z, 0.0, self._q_next, z, self._shadow)
+        self._k_unchanged = entry_point(_rk.state_unchanged, q, self.v, self._shadow)
+        if self._three_d:
+            return
+        # the 2-D contact path's (its buffers are fixed; nact an int)
+        self._k_pack = entry_point(_c.pack_placements, *self._oMi_views, self._H)
+        self._k_geometry = entry_point(
+            _c.step_geometry, self._H, self._Jview, q, self.v, self._cand_int, self._cand_local, self._mask,
+            self._P, self._terrain, self._geom, self._rows, self._act, self._flags,
+        )  # fmt: skip
+        self._k_contact = entry_point(
+            _c.contact_step, self._Minv_view, q, self.v, z, self._geom, self._rows, self._act, 0, self._flags,
+            self._P, self._q_next, self._v_next, self.contact_impulses, self._info,
+        )  # fmt: skip
 
     # ------------------------------------------------------------------ last-step outputs
     @property
@@ -548,7 +573,7 @@ class Plant:
 
     # ------------------------------------------------------------------ physics
     def _torques(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        generalized_torques(q, v, self.volts, self._drives, self._idx, self._tau, self._drive_out)
+        self._k_torques(q, v, self.volts, self._drives, self._idx, self._tau, self._drive_out)
         return self._tau
 
     def _integrate(self, q: np.ndarray, v: np.ndarray, h: float) -> np.ndarray:
@@ -559,9 +584,10 @@ class Plant:
     def _geometry_and_classify(self, q: np.ndarray, v: np.ndarray) -> int:
         pin.computeJointJacobians(self.model, self.data, q)
         H = self._H
-        _c.pack_placements(*self._oMi_views, H)  # type: ignore[call-arg]  # (numba's Dispatcher stub: no *args)
         if self._three_d:
+            _c.pack_placements(*self._oMi_views, H)  # type: ignore[call-arg]  # (numba's Dispatcher stub: no *args)
             return self._geometry_and_classify_3d(q, v)
+        self._k_pack(*self._oMi_views, H)
         if not self.terrain.is_flat:
             ter = self._terrain
             _c.anchor_abscissae(H, self._cand_int[:, 0], self._cand_local, ter[0])
@@ -575,7 +601,7 @@ class Plant:
                     self._names,
                     self._rate_names,
                 )
-        return _c.step_geometry(
+        return self._k_geometry(
             H,
             self._Jview,
             q,
@@ -625,7 +651,7 @@ class Plant:
 
     def step(self) -> None:
         """Advance the state by one physics step dt."""
-        if self._skip > 0 and _rk.state_unchanged(self.q, self.v, self._shadow):
+        if self._skip > 0 and self._k_unchanged(self.q, self.v, self._shadow):
             self._skip -= 1  # certainly clear of ground and stops (see clearance_accel_bound_m_per_s2)
             self._step_rk4()
         else:
@@ -650,7 +676,7 @@ class Plant:
     def _step_rk4(self) -> None:
         m, d, dt = self.model, self.data, self.config.dt_s
         q0, v0 = self.q, self.v
-        gt = generalized_torques
+        gt = self._k_torques
         volts, drives, idx, tau, out = self.volts, self._drives, self._idx, self._tau, self._drive_out
         aba = pin.aba
         gt(q0, v0, volts, drives, idx, tau, out)
@@ -659,7 +685,7 @@ class Plant:
         if self._euclidean:
             st = self._stages
             q2, v2, q3, v3, q4, v4 = st
-            stage = _rk.rk_stage
+            stage = self._k_stage
             stage(q0, v0, v0, a1, 0.5 * dt, q2, v2)
             gt(q2, v2, volts, drives, idx, tau, out)
             a2 = aba(m, d, q2, v2, tau)
@@ -669,7 +695,7 @@ class Plant:
             stage(q0, v0, v3, a3, dt, q4, v4)
             gt(q4, v4, volts, drives, idx, tau, out)
             a4 = aba(m, d, q4, v4, tau)
-            s = _rk.rk4_combine(q0, v0, st, a1, a2, a3, a4, dt, self._q_next, self._v_next, self._shadow)
+            s = self._k_combine(q0, v0, st, a1, a2, a3, a4, dt, self._q_next, self._v_next, self._shadow)
         else:
             q2 = self._integrate(q0, v0, 0.5 * dt)
             v2 = v0 + 0.5 * dt * a1
@@ -706,7 +732,7 @@ class Plant:
         # for a non-Euclidean q (free flyer) the kernel's own q update is meaningless: it goes to scratch and
         # pin.integrate does it; the kernel still reads the tail angle from q for the stop rows
         q_out = self._q_next if self._euclidean else self._scratch_q
-        s = _c.contact_step(
+        s = self._k_contact(
             self._Minv_view,
             q,
             v,
