@@ -25,6 +25,7 @@ from typing import Any, Literal
 import numpy as np
 
 from kangaroo_pin.errors import ParameterError, check_range
+from kangaroo_pin.kernel_entry import entry_point
 from kangaroo_pin.robot.conventions import ACTUATED_JOINTS, IR_SENSORS
 from kangaroo_pin.robot.ir_sensor import (
     adc_code_from_voltage,
@@ -186,6 +187,11 @@ class SensorSuite:
             ]
         )
         self._enc_period_s, self._enc_resolution_rad = config.encoders.sample_period_s, config.encoders.resolution_rad
+        # the fast path's kernel as its entry point for these buffers and 3-vectors (kangaroo_pin.kernel_entry)
+        v3 = np.zeros(3)
+        self._imu_reading = entry_point(
+            imu_reading, np.zeros(12), v3, v3, self._biases, 0.0, 0.0, self._imu_figures, np.empty((2, 3))
+        )
         self._homing = HomingSensors(config.homing, rng) if config.homing is not None else None
 
     # ------------------------------------------------------------------ truth about the sensors
@@ -257,7 +263,7 @@ class SensorSuite:
         z = self._rng.standard_normal(12)  # bias walks (gyro, accel), then reading noises (gyro, accel)
         rt = math.sqrt(dt)
         out = np.empty((2, 3))
-        imu_reading(
+        self._imu_reading(
             z,
             _float_vector(truth.gyro_true_rad_per_s),
             _float_vector(truth.specific_force_true_m_per_s2),
@@ -435,10 +441,10 @@ class SensorSuite:
 
 
 def _float_vector(values: Any) -> np.ndarray:
-    """A 3-vector as a contiguous float64 array (a float64 array's values unchanged, not copied)."""
-    if type(values) is np.ndarray and values.dtype == np.float64 and values.flags.c_contiguous:
+    """A 3-vector as a contiguous float64 array of shape (3,) (a float64 array's values unchanged, not copied)."""
+    if type(values) is np.ndarray and values.dtype == np.float64 and values.flags.c_contiguous and values.ndim == 1:
         return values
-    return np.ascontiguousarray(values, dtype=np.float64)
+    return np.ascontiguousarray(values, dtype=np.float64).reshape(3)
 
 
 def _quantised(value: float, lsb: float, limit: float) -> float:
