@@ -91,7 +91,7 @@ def tick_timings(seconds: float = 3.0, seeds: int = 3) -> dict:
         "tick_us_p99": ws["p99"],
         "tick_us_max": ws["max"],
         "tick_cpu_us": cs,
-        "osqp_solve_us_mean": float(np.mean(qp_us)) if qp_us else None,
+        "qp_solve_us_mean": float(np.mean(qp_us)) if qp_us else None,  # the exact solve (or OSQP: qp.solver)
         "ekf_update_us_mean": float(np.mean(ekf_us)),
         "budget_us": 2000.0,
     }

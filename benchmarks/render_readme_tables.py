@@ -123,7 +123,7 @@ def render() -> str:
         "",
         f"Controller tick (`python benchmarks/bench_controller.py`): {ct['tick_us_mean']:.0f} us mean, "
         f"{ct['tick_us_median']:.0f} us median, {ct['tick_us_p99']:.0f} us p99 (issue 18's target: 100 us mean, "
-        f"300 us p99; the robot's budget is 2000 us), of which OSQP's solve {ct['osqp_solve_us_mean']:.0f} us and "
+        f"300 us p99; the robot's budget is 2000 us), of which the QP's solve {ct['qp_solve_us_mean']:.0f} us and "
         f"the EKF "
         f"{ct['ekf_update_us_mean']:.0f} us; {ct['tick_over_reference']:.0f}x the time of one Pinocchio ABA + "
         f"computeMinverse timed in the same run ({ct['reference_workload_us']:.1f} us; absolute times on this "
