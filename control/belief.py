@@ -110,8 +110,9 @@ class BeliefModel:
         # the kernel's entry point for Pinocchio's M^-1 and b and these buffers (kangaroo_pin.kernel_entry)
         pin.computeMinverse(m, self.data, self._q_nominal)
         b = pin.nonLinearEffects(m, self.data, self._q_nominal, self._a0)
+        self._Minv = self.data.Minv  # a persistent view: computeMinverse writes into it
         self._pitch_model_rows = entry_point(
-            pitch_model_rows, self.data.Minv, b, self._tau, self._J, self._drift, 0, 0, 0, 0, 0.0
+            pitch_model_rows, self._Minv, b, self._tau, self._J, self._drift, 0, 0, 0, 0, 0.0
         )
 
     def imu_touchdown_height_m(self, beta_rad: float) -> float:
@@ -236,7 +237,9 @@ class BeliefModel:
         b = pin.nonLinearEffects(m, d, q, v)
         ih = self.hip_v_indices
         return PitchModel(
-            *self._pitch_model_rows(d.Minv, b, tau, J, drift, self.pitch_index, self.tail_v_index, ih[0], ih[1], 1e-8)
+            *self._pitch_model_rows(
+                self._Minv, b, tau, J, drift, self.pitch_index, self.tail_v_index, ih[0], ih[1], 1e-8
+            )
         )
 
     def _rolling_rows(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
