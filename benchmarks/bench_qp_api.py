@@ -1,16 +1,17 @@
 """Benchmark the pitch QP's OSQP call: the public API (``OSQP.update`` + ``OSQP.solve``) against the compiled
 solver object underneath it (``OSQP()._solver``: ``update_data_vec`` / ``update_data_mat`` / ``solve``).
 
-The problems are the ones a closed-loop run really builds (recorded from the controller on seed 0), replayed in
-the same order through two PitchQp instances that differ only in the OSQP path, alternating rounds so that both
-see the same machine load. Reports the per-tick cost of ``PitchQp.solve_problem`` on each path, the public one as
-a ratio to the private one, and whether both give bit-identical solutions.
+The problems are the ones a closed-loop run really builds (recorded from the controller on seed 0, with OSQP as the
+QP's solver), replayed in the same order through two PitchQp instances that differ only in the OSQP path,
+alternating rounds so that both see the same machine load. Reports the per-tick cost of ``PitchQp.solve_problem``
+on each path, the public one as a ratio to the private one, and whether both give bit-identical solutions.
 
 Writes benchmarks/results/qp_api.json and prints it.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import sys
 import time
@@ -20,16 +21,20 @@ import numpy as np
 
 from kangaroo_pin.control import pitch_qp
 from kangaroo_pin.control.controller import Controller, ControllerConfig
-from kangaroo_pin.control.pitch_qp import PitchQp, PitchQpProblem
+from kangaroo_pin.control.pitch_qp import PitchQp, PitchQpConfig, PitchQpProblem
 from kangaroo_pin.sim.backend_sim import SimBackend, SimConfig
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _results import parse_cli, write_results  # noqa: E402
 
+#: the QP set up with OSQP (the exact solve is the default: PitchQpConfig.solver)
+OSQP_CONFIG = PitchQpConfig(solver="osqp")
+
 
 def recorded_problems(seconds: float = 3.0, seed: int = 0) -> list[PitchQpProblem]:
-    """The QP problems of a closed-loop run, in tick order."""
-    ctl = Controller(ControllerConfig(mode="closed-loop"))
+    """The QP problems of a closed-loop run driven by OSQP, in tick order."""
+    cfg = ControllerConfig(mode="closed-loop")
+    ctl = Controller(dataclasses.replace(cfg, qp=OSQP_CONFIG))
     problems: list[PitchQpProblem] = []
     solve_problem = ctl.qp.solve_problem
 
@@ -63,7 +68,7 @@ def main(rounds: int = 7) -> dict:
     for _ in range(rounds):
         solutions = {}
         for name, fn in (("private", pitch_qp._osqp_solve_private), ("public", pitch_qp._osqp_solve_public)):
-            qp = PitchQp()
+            qp = PitchQp(OSQP_CONFIG)
             qp._osqp_solve = fn
             dt, solutions[name] = replay(qp, problems)
             per_path[name].append(dt)
