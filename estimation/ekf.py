@@ -58,12 +58,14 @@ from kangaroo_pin.estimation.imu_input import (
 from kangaroo_pin.estimation.ir_pair import solve_pitch_height
 from kangaroo_pin.estimation.ir_supervisor import IrSupervisor
 from kangaroo_pin.estimation.kernels import (
+    frozen_record,
     joseph_scalar_update,
     joseph_symmetric,
     predict,
     propagate_covariance,
     state_usable,
 )
+from kangaroo_pin.kernel_entry import entry_point
 from kangaroo_pin.robot.ir_sensor import (
     ADC_MAX_CODE,
     ir_distance_from_code,
@@ -237,8 +239,11 @@ class PitchEkf:
         self._F = np.eye(N_STATES)
         propagate_covariance(self._F, self._F, self._F, np.empty((N_STATES, N_STATES)))  # load the compiled
         # kernels now (the first call in a process takes milliseconds), not on the first tick
-        predict(self._F[0], self._F, self._F, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, np.empty(N_STATES), self._F.copy())
-        state_usable(self._F[0], self._F)
+        # the kernels' entry points for the filter's own float64 arrays (kangaroo_pin.kernel_entry)
+        x5, P5 = np.zeros(N_STATES), np.eye(N_STATES)
+        self._predict_kernel = entry_point(predict, x5, P5, P5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, x5, P5)
+        self._joseph_kernel = entry_point(joseph_symmetric, x5, P5, x5, 0.0, 0.0)
+        self._state_usable = entry_point(state_usable, x5, P5)
         self._x0 = np.array(
             [
                 cfg.initial_pitch_rad,
@@ -389,7 +394,7 @@ class PitchEkf:
             flags |= self._pending_flags
             self._pending_flags.clear()
         # one sum is finite only if every element is (an overflow to inf counts as a failure too)
-        if not state_usable(self._x, self._P):
+        if not self._state_usable(self._x, self._P):
             return self._numerical_failure(sample, "state or covariance not finite / not positive")
         return self._finish(t, reading.omega, rej, flags, used)
 
@@ -608,7 +613,7 @@ class PitchEkf:
         bit-identical to :meth:`_predict_reference`)."""
         xn = np.empty(N_STATES)
         Pn = np.empty((N_STATES, N_STATES))
-        predict(x, P, self._process_noise(dt), dt, omega, fx, fz, gyro_extra, accel_extra, self._g, xn, Pn)
+        self._predict_kernel(x, P, self._process_noise(dt), dt, omega, fx, fz, gyro_extra, accel_extra, self._g, xn, Pn)
         return xn, Pn
 
     def _predict_reference(
@@ -667,7 +672,7 @@ class PitchEkf:
         """Scalar measurement update with innovation ``y`` and variance ``r``, filterpy's
         ExtendedKalmanFilter.update (Joseph form), then symmetrised: the compiled
         :func:`kangaroo_pin.estimation.kernels.joseph_symmetric`, equal to :meth:`_joseph_reference` to rounding."""
-        return joseph_symmetric(x, P, H, y, r)
+        return self._joseph_kernel(x, P, H, y, r)
 
     def _joseph_reference(
         self, x: np.ndarray, P: np.ndarray, H: np.ndarray, y: float, r: float
@@ -912,20 +917,23 @@ class PitchEkf:
         health = self._assess(t)
         x0, x1, x2, x3, x4 = self._x.tolist()
         rate = float(omega - x1) if FLAG_IMU_MISSING not in flags else self._history_pitch_rate()
-        est = PitchEstimate(
-            t_s=t,
-            pitch_rad=x0,
-            pitch_rate_rad_per_s=rate,
-            gyro_bias_rad_per_s=x1,
-            height_m=x2,
-            vertical_velocity_m_per_s=x3,
-            accel_bias_z_m_per_s2=x4,
-            covariance=self._P.copy(),
-            phase=self._phase,
-            used=tuple(used),
-            rejections=tuple(rej),
-            flags=frozenset(flags),
-            health=health,
+        est = frozen_record(  # PitchEstimate(...) without its per-field __init__ (kernels.frozen_record)
+            PitchEstimate,
+            {
+                "t_s": t,
+                "pitch_rad": x0,
+                "pitch_rate_rad_per_s": rate,
+                "gyro_bias_rad_per_s": x1,
+                "height_m": x2,
+                "vertical_velocity_m_per_s": x3,
+                "accel_bias_z_m_per_s2": x4,
+                "covariance": self._P.copy(),
+                "phase": self._phase,
+                "used": tuple(used),
+                "rejections": tuple(rej),
+                "flags": frozenset(flags),
+                "health": health,
+            },
         )
         self._last_estimate = est
         return est
@@ -971,6 +979,8 @@ class PitchEkf:
 
 def _as_time(value) -> float:
     """A stamp as a float [s] (NaN when it is not a real number)."""
+    if type(value) is float:  # the usual case, first
+        return value
     if isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, (bool, np.bool_)):
         try:
             return float(value)
