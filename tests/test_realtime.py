@@ -345,7 +345,7 @@ def test_loopback_lockstep_judges_a_3d_run_as_3d_after_its_gyro_calibration_on_t
     result = run_realtime_experiment(config, url, settings=RealtimeSettings(lockstep=True), progress=False)
     out, _ = proc.communicate(timeout=60)
     stand, run = json.loads(out)["episodes"]
-    assert stand["end"] == run["end"] == "bye"
+    assert run["end"] == "bye" and stand["end"] in ("bye", "a new reset")  # the stand's bye may be the 1 % lost
     s = result.summary()
     assert s["completed"] and s["strides_completed"] == 5, s["failure_cause"]
     assert 0.0 <= s["roll_rms_deg"] < 3.0 and math.isfinite(s["heading_change_deg"])
