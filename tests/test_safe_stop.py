@@ -242,12 +242,14 @@ def test_a_requested_stop_sits_the_robot_down_and_ends_the_run(tmp_path):
     assert all(d.endswith("requested at 3 s") for d in stages)
 
 
-def test_a_lost_imu_stops_the_robot_instead_of_a_fall():
-    """The catalogue's 1 s IMU dropout, which the gait alone does not survive on this seed: the robot sits down."""
+@pytest.mark.parametrize("seed", [3, 5])
+def test_a_lost_imu_stops_the_robot_instead_of_a_fall(seed: int):
+    """The catalogue's 1 s IMU dropout, which the gait alone does not survive on these seeds (the premise, checked:
+    which seeds those are moves with the controller): the robot sits down."""
     case = {c.name: c for c in fault_catalogue(3.0)}["imu_dropout_1s"]
-    res = closed_loop_fault_run(case, seed=2, strides=30)
-    assert res.outcome == "stopped_safely", res
     gait_only = closed_loop_fault_run(
-        case, seed=2, strides=30, overrides=("controller.safe_stop.imu_missing_for_s=inf",)
+        case, seed=seed, strides=30, overrides=("controller.safe_stop.imu_missing_for_s=inf",)
     )
     assert gait_only.outcome == "fell"
+    res = closed_loop_fault_run(case, seed=seed, strides=30)
+    assert res.outcome == "stopped_safely", res
