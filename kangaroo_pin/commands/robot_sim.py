@@ -98,6 +98,7 @@ def _serve(args: argparse.Namespace) -> int:
         homing_sensors=homing,
         lockstep_delay_ticks=args.lockstep_delay_ticks if args.lockstep else None,
     )
+    server.warm_up()  # the plants' compiled kernels, before the first reset waits on them
     print(f"robot-sim: serving on udp://{server.host}:{server.port}", flush=True)
     try:
         reports = server.serve(args.episodes)

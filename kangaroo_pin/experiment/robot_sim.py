@@ -203,6 +203,16 @@ class RobotSimServer:
         self._pending_reset: tuple[Address, int, ResetPacket] | None = None
         self._tx_seq = 0
 
+    def warm_up(self) -> None:
+        """Load (on a fresh install: compile) the sagittal and the 3-D plants' kernels now, before serving: an
+        episode builds its plant after the reset arrives, and a first compile there takes longer than the stack
+        waits for the reset's answer (``NetworkBackend.reply_timeout_s``, 2 s)."""
+        for model in ("sagittal", "3d"):
+            backend = build_experiment(ExperimentConfig(model=model), urdf=self.urdf).backend
+            backend.reset(0)
+            backend.step(MotorCommand())
+            backend.close()
+
     # ------------------------------------------------------------------ serving
     def serve(self, episodes: int | None = None) -> list[EpisodeReport]:
         """Serve episodes until ``episodes`` have ended (None: until interrupted); their reports."""

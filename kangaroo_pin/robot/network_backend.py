@@ -76,6 +76,11 @@ class LinkStats:
         }
 
 
+BYE_COPIES: int = 3
+"""How many times :meth:`NetworkBackend.close` sends its bye (with 1 % loss each way, one copy is lost once in a
+hundred episodes, three once in a million)."""
+
+
 class NetworkBackend:
     """A robot I/O board at ``host:port`` over UDP, as a Backend.
 
@@ -172,11 +177,13 @@ class NetworkBackend:
         return sample
 
     def close(self) -> None:
-        """Tell the board the episode is over and release the socket (idempotent)."""
+        """Tell the board the episode is over and release the socket (idempotent). The bye goes out
+        :data:`BYE_COPIES` times: the link may lose one, and the board ignores a bye between episodes."""
         if self._closed:
             return
         try:
-            self._send_datagram(protocol.encode(protocol.BYE, self._next_seq()))
+            for _ in range(BYE_COPIES):
+                self._send_datagram(protocol.encode(protocol.BYE, self._next_seq()))
         except LinkError:
             pass
         self._sock.close()
