@@ -91,10 +91,10 @@ class StanceConfig:
             stance is taken out over a few strides instead of leaving the robot in a pitched gait.
         pitch_integral_limit_rad: that shift's limit [rad].
         tail_return_limit_rad: at most this much tail return per stance [rad] (a far-off tail returns over
-            several strides, gently). The return's reaction on the body is held by the stance's hips, and their
-            correction pushes along the ground: a large return alternating with the flights' tail excursions
-            made the forward speed alternate stride by stride (docs/control.md, "The stance tail return"); 25 deg
-            until that was traced, 0.15 rad (8.6 deg) since.
+            several strides, gently). The return's reaction on the body is held by the stance's hips, whose
+            correction pushes along the ground: 0.15 rad keeps the lighter body's and the softer legs' forward
+            speed from alternating stride by stride (both then hold), but fails 1.2 m/s, so it is not the default
+            (docs/control.md, "The stance tail return").
         liftoff_momentum_gain: the lift-off momentum target (:mod:`kangaroo_pin.control.flight_budget`): from
             ``liftoff_momentum_from_fraction`` of the expected stance on, where the coming flight would leave the
             tail (predicted from the centroidal angular momentum, the leg swing to the landing angle and the
@@ -117,7 +117,7 @@ class StanceConfig:
     stiff_fraction: float = 0.3
     pitch_integral_gain: float = 0.1
     pitch_integral_limit_rad: float = math.radians(5.0)
-    tail_return_limit_rad: float = 0.15
+    tail_return_limit_rad: float = math.radians(25.0)
     liftoff_momentum_gain: float = 4.0
     liftoff_momentum_from_fraction: float = 0.5
     flight_tail_band_rad: tuple[float, float] = (math.radians(20.0), math.radians(70.0))

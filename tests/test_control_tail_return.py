@@ -1,4 +1,5 @@
-"""The stance tail return's limit (``stance.tail_return_limit_rad``): docs/control.md, "The stance tail return"."""
+"""The stance tail return's limit (``stance.tail_return_limit_rad``, 25 deg by default; 0.15 rad measured as an option):
+docs/control.md, "The stance tail return"."""
 
 from __future__ import annotations
 
@@ -7,12 +8,7 @@ import statistics
 import pytest
 
 from kangaroo_pin.config_io import apply_overrides
-from kangaroo_pin.control.config import StanceConfig
 from kangaroo_pin.experiment import ExperimentConfig, run_experiment
-
-
-def test_the_default_return_limit_is_the_traced_one() -> None:
-    assert StanceConfig().tail_return_limit_rad == pytest.approx(0.15)
 
 
 @pytest.mark.slow
