@@ -8,7 +8,19 @@ import statistics
 import pytest
 
 from kangaroo_pin.config_io import apply_overrides
+from kangaroo_pin.control.config import ControllerConfig, StanceConfig
+from kangaroo_pin.control.controller import Controller
 from kangaroo_pin.experiment import ExperimentConfig, run_experiment
+
+
+def test_a_smaller_limit_caps_the_stance_return() -> None:
+    """The option measured (0.15 rad): a far-off tail returns at most that much a stance; a near one all the way."""
+    assert StanceConfig().tail_return_limit_rad == pytest.approx(0.4363, abs=1e-4)  # the default: 25 deg
+    policy = Controller(ControllerConfig(stance=StanceConfig(tail_return_limit_rad=0.15))).mode
+    start = 0.785  # the flight-start angle [rad]
+    assert policy.stance_tail_target(start + 0.5, start) == pytest.approx(start + 0.5 - 0.15)
+    assert policy.stance_tail_target(start - 0.5, start) == pytest.approx(start - 0.5 + 0.15)
+    assert policy.stance_tail_target(start + 0.1, start) == pytest.approx(start)
 
 
 @pytest.mark.slow
