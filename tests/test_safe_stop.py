@@ -242,7 +242,7 @@ def test_a_requested_stop_sits_the_robot_down_and_ends_the_run(tmp_path):
     assert all(d.endswith("requested at 3 s") for d in stages)
 
 
-@pytest.mark.parametrize("seed", [3, 5])
+@pytest.mark.parametrize("seed", [2, 3])
 def test_a_lost_imu_stops_the_robot_instead_of_a_fall(seed: int):
     """The catalogue's 1 s IMU dropout, which the gait alone does not survive on these seeds (the premise, checked:
     which seeds those are moves with the controller): the robot sits down."""
