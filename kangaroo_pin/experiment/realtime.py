@@ -51,6 +51,7 @@ from kangaroo_pin.experiment.runner import (
     new_judge,
     push_if_due,
     run_end,
+    run_experiment,
 )
 from kangaroo_pin.experiment.setup import BackendFactory, Experiment, build_experiment
 from kangaroo_pin.robot import protocol
@@ -309,6 +310,7 @@ def run_realtime_experiment(
     config = config or ExperimentConfig()
     db = load_database(database) if isinstance(database, (str, Path)) else database
     settings = settings or RealtimeSettings()
+    warm_up_controller(config, db)
     exp = build_experiment(config, network_backend_factory(url), urdf=urdf, database=db)
     backend = exp.backend
     assert isinstance(backend, NetworkTruthBackend)
@@ -325,6 +327,20 @@ def run_realtime_experiment(
     return run_realtime(
         exp, out_dir, settings=settings, progress=progress, overwrite=overwrite, viewer=viewer, operator=operator
     )
+
+
+def warm_up_controller(config: ExperimentConfig, database: GaitDatabase | None = None) -> None:
+    """One stride of ``config``'s controller against the in-process simulation, thrown away: it loads (on a fresh
+    install, compiles) every kernel the controller's ticks call, which would otherwise happen in the board's episode
+    and hold the stack silent for longer than the board's 2 s idle timeout."""
+    warm = replace(
+        config,
+        strides=1,
+        randomize=False,
+        disturbances=replace(config.disturbances, pushes=False),
+        controller=replace(config.controller, lateral=replace(config.controller.lateral, gyro_calibration_s=0.0)),
+    )
+    run_experiment(warm, None, progress=False, database=database)
 
 
 class OperatorTick(Protocol):
