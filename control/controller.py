@@ -33,12 +33,13 @@ from kangaroo_pin.control.modes import Bounds, ModePolicy, Reference, TickContex
 from kangaroo_pin.control.phase import FLIGHT, STANCE, PhaseDetector, PhaseEvent
 from kangaroo_pin.control.pitch_qp import PitchQp, QpResult
 from kangaroo_pin.control.safe_stop import STOP_REQUESTED, SafeStop
-from kangaroo_pin.control.servo import RateEstimator, torque_limits, voltage_for_torque
+from kangaroo_pin.control.servo import Drive, RateEstimator, torque_limits, voltage_for_torque
 from kangaroo_pin.control.trajectories import LegFlightProfile, QuinticSwing, TailStanceProfile
 from kangaroo_pin.errors import ControlError, DatabaseError, ParameterError
 from kangaroo_pin.estimation import PitchEkf, PitchEstimate
 from kangaroo_pin.estimation.ekf import FLAG_IMU_MISSING, FLAG_SAMPLE_REJECTED
 from kangaroo_pin.estimation.health import HEALTH_LOST, HEALTH_OK
+from kangaroo_pin.estimation.kernels import frozen_record
 from kangaroo_pin.model import KangarooModel, load_robot
 from kangaroo_pin.robot.conventions import hip_angle_for_landing_angle
 from kangaroo_pin.robot.samples import MotorCommand, SensorSample
@@ -152,8 +153,13 @@ class Controller:
             self.config.phase, e.stance_time_s, e.flight_time_s, FLIGHT, t0_s - 0.5 * e.flight_time_s
         )
         self._rates = RateEstimator(3)
-        self._rates_prev: np.ndarray | None = None
+        self._rates_prev: tuple[float, ...] | None = None
         self._angles = np.array([e.leg_stance.position(0.0), e.leg_stance.position(0.0), e.settings.tail_start_rad])
+        self._angle_values: tuple[float, ...] = tuple(self._angles.tolist())  # the same angles as floats [rad]
+        c = self.config
+        self._hip_drive, self._tail_drive = Drive(c.hip_motor), Drive(c.tail_motor)
+        self._landing_entry: GaitEntry | None = None  # the entry whose landing hip angle is _landing_hip_rad
+        self._landing_hip_rad = 0.0
         self._stance_t0: float | None = None
         self._flight_t0: float | None = None
         self._leg_flight: LegFlightProfile | QuinticSwing | None = None
@@ -242,7 +248,7 @@ class Controller:
         ctx.spring_rad, ctx.forward_speed_m_per_s = self._spring_est, self.entry.mean_forward_speed_m_per_s
         ctx.authority = self._authority
         ctx.time_in_stance_s, ctx.expected_stance_s = time_in_stance, self.entry.stance_time_s
-        ctx.expected_flight_s, ctx.landing_hip_rad = self.entry.flight_time_s, self.entry.leg_stance.position(0.0)
+        ctx.expected_flight_s, ctx.landing_hip_rad = self.entry.flight_time_s, self._landing_hip()
         (t_l, t_r, t_t), qp_res = self.mode.correct(est, torques, bounds, stance, stiff, ctx)
         if qp_res is not None and not qp_res.solved:
             self.qp_failures += 1  # fallback: the servos' nominal torques, no correction
@@ -251,24 +257,25 @@ class Controller:
             self.lateral.observe(t, gyro, sample.imu.accel_m_per_s2, float(est.pitch_rad))
             if stance:
                 t_l, t_r = self.lateral.stance_torques(t_l, t_r, float(gyro[0]), (bounds[0], bounds[1]))
-        e_l, e_r, e_t = emf.tolist()
-        c = self.config
-        v_l = voltage_for_torque(c.hip_motor, t_l, e_l)
-        v_r = voltage_for_torque(c.hip_motor, t_r, e_r)
-        v_t = voltage_for_torque(c.tail_motor, t_t, e_t)
-        self.last = TickRecord(
-            t,
-            self.phase.phase,
-            hq,
-            tail_ref[0],
-            (t_l + t_r) / 2.0,
-            t_t,
-            np.array((v_l, v_r, v_t)),
-            float(est.pitch_rad),
-            float(est.pitch_rate_rad_per_s),
-            qp_res,
+        e_l, e_r, e_t = emf
+        hip = self._hip_drive
+        v_l, v_r, v_t = hip.voltage(t_l, e_l), hip.voltage(t_r, e_r), self._tail_drive.voltage(t_t, e_t)
+        self.last = frozen_record(  # TickRecord(...) without its per-field __init__ (estimation.kernels)
+            TickRecord,
+            {
+                "t_s": t,
+                "phase": self.phase.phase,
+                "hip_ref_rad": hq,
+                "tail_ref_rad": tail_ref[0],
+                "hip_torque_nm": (t_l + t_r) / 2.0,
+                "tail_torque_nm": t_t,
+                "volts": np.array((v_l, v_r, v_t)),
+                "pitch_est_rad": float(est.pitch_rad),
+                "pitch_rate_est_rad_per_s": float(est.pitch_rate_rad_per_s),
+                "qp": qp_res,
+            },
         )
-        return MotorCommand(v_l, v_r, v_t)
+        return frozen_record(MotorCommand, {"hip_left_v": v_l, "hip_right_v": v_r, "tail_v": v_t})
 
     @property
     def gyro_calibration_s(self) -> float:
@@ -322,10 +329,12 @@ class Controller:
             self._speed_loop = ForwardSpeedLoop(self.stabilizer)
         self.nominal_entry, self.speed_setpoint_m_per_s, self.landing_trim_rad = entry, speed_m_per_s, trim_rad
 
-    def _stop_tick(self, t: float, sample: SensorSample, est: PitchEstimate, emf: np.ndarray) -> MotorCommand:
+    def _stop_tick(
+        self, t: float, sample: SensorSample, est: PitchEstimate, emf: tuple[float, float, float]
+    ) -> MotorCommand:
         """A tick of the safe stop: the joints on their encoders to the stop's references (:mod:`.safe_stop`)."""
         hip_ref, hip_gains, tail_ref, tail_gains = self.safe_stop.references(t)
-        angles, rates = self._angles.tolist(), self._rates.rate.tolist()
+        angles, rates = list(self._angle_values), list(self._rates.rate_values)
         c = self.config
         torques = []
         body_rate = float(est.pitch_rate_rad_per_s) if math.isfinite(est.pitch_rate_rad_per_s) else 0.0
@@ -336,7 +345,7 @@ class Controller:
             lo, hi = torque_limits(motor, rates[i])
             tau = g.kp_nm_per_rad * (ref - angles[i]) - g.kd_nms_per_rad * rates[i] + damp[i]
             torques.append(min(max(tau, lo), hi))
-        e_l, e_r, e_t = emf.tolist()
+        e_l, e_r, e_t = emf
         volts = np.array(
             (
                 voltage_for_torque(c.hip_motor, torques[0], e_l),
@@ -359,18 +368,31 @@ class Controller:
         )
         return MotorCommand(*volts.tolist())
 
-    def _read_encoders(self, sample: SensorSample, clock_shift_s: float = 0.0) -> np.ndarray:
+    def _read_encoders(self, sample: SensorSample, clock_shift_s: float = 0.0) -> tuple[float, float, float]:
         """Update the joint angles and rates from the encoders (their stamp plus ``clock_shift_s`` [s], the
         estimator clock's correction of the sample's stamp); the rates the back-EMF is computed for: the encoder
-        difference is the rate half a tick ago, extrapolated one tick, r_k + (r_k - r_(k-1)) [rad/s]."""
-        if sample.encoders is not None:
-            enc = sample.encoders
-            self._angles = np.array([enc.hip_left_rad, enc.hip_right_rad, enc.tail_rad])
-            self._rates.update(enc.t_s + clock_shift_s, self._angles)
-        rates = self._rates.rate
-        emf = 2.0 * rates - self._rates_prev if self._rates_prev is not None else rates
-        self._rates_prev = rates.copy()
-        return emf
+        difference is the rate half a tick ago, extrapolated one tick, r_k + (r_k - r_(k-1)) [rad/s]. In plain
+        floats (numpy's element-wise arithmetic on 3 entries is the same IEEE operations at ten times the cost);
+        the arrays ``_angles`` and the rate estimator's ``rate`` are kept for the mode and the belief model."""
+        enc = sample.encoders
+        if enc is not None:
+            angles = (float(enc.hip_left_rad), float(enc.hip_right_rad), float(enc.tail_rad))
+            self._angle_values = angles
+            self._angles = np.array(angles)
+            self._rates.update_values(enc.t_s + clock_shift_s, angles)
+        r_l, r_r, r_t = rates = self._rates.rate_values
+        prev = self._rates_prev
+        self._rates_prev = rates
+        if prev is None:
+            return r_l, r_r, r_t
+        return 2.0 * r_l - prev[0], 2.0 * r_r - prev[1], 2.0 * r_t - prev[2]
+
+    def _landing_hip(self) -> float:
+        """The played entry's landing hip angle (its stance profile at 0) [rad], evaluated once per entry."""
+        e = self.entry
+        if e is not self._landing_entry:
+            self._landing_entry, self._landing_hip_rad = e, e.leg_stance.position(0.0)
+        return self._landing_hip_rad
 
     @staticmethod
     def _phase_signal(sample: SensorSample, est: PitchEstimate) -> float | None:
@@ -391,7 +413,7 @@ class Controller:
         """In stance: the spring deflection that puts the rim on the ground (0 otherwise), once per tick for the
         QP's model and the forward-speed estimate, and this tick's forward-speed sample."""
         self._spring_est = 0.0
-        hip_mean = 0.5 * (float(self._angles[0]) + float(self._angles[1]))
+        hip_mean = 0.5 * (self._angle_values[0] + self._angle_values[1])
         if stance and math.isfinite(est.height_m):
             self._spring_est = self.belief.stance_spring_angle(float(est.pitch_rad), hip_mean, float(est.height_m))
         if stance and sample.imu is not None and FLAG_IMU_MISSING not in est.flags:
@@ -420,12 +442,11 @@ class Controller:
         hq_l, hq_r = hip_angles_rad
         tq, tqd, tqdd = tail_ref
         # plain floats from here on (the same IEEE arithmetic as on the arrays, without the per-element overhead)
-        a_l, a_r, a_t = self._angles.tolist()
-        r_l, r_r, r_t = self._rates.rate.tolist()
+        a_l, a_r, a_t = self._angle_values
+        r_l, r_r, r_t = self._rates.rate_values
         ff_h = self.belief.hip_inertia_kg_m2 * hqdd
-        c = self.config
-        b_l, b_r = torque_limits(c.hip_motor, r_l), torque_limits(c.hip_motor, r_r)
-        b_t = torque_limits(c.tail_motor, r_t)
+        hip = self._hip_drive
+        b_l, b_r, b_t = hip.limits(r_l), hip.limits(r_r), self._tail_drive.limits(r_t)
         t_l = g.kp_nm_per_rad * (hq_l - a_l) + g.kd_nms_per_rad * (hqd - r_l) + ff_h
         t_r = g.kp_nm_per_rad * (hq_r - a_r) + g.kd_nms_per_rad * (hqd - r_r) + ff_h
         t_t = gt.kp_nm_per_rad * (tq - a_t) + gt.kd_nms_per_rad * (tqd - r_t) + self.belief.tail_inertia_kg_m2 * tqdd

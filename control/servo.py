@@ -48,24 +48,65 @@ def torque_limits(motor: MotorParams, joint_rate_rad_per_s: float) -> tuple[floa
     return k * i_lo, k * i_hi
 
 
+class Drive:
+    """One drive's :func:`voltage_for_torque` and :func:`torque_limits` with the motor's constants read once: the
+    same IEEE operations in the same order on the same values (the products ``gear_ratio * k_t`` and
+    ``gear_efficiency * gear_ratio * k_t`` taken once instead of on every call), so bit for bit the functions'
+    answers (``tests/test_servo_fast.py``); the controller calls it six times a tick."""
+
+    __slots__ = ("motor", "_n_kt", "_k", "_i_max_a", "_r_ohm", "_v_max")
+
+    def __init__(self, motor: MotorParams) -> None:
+        self.motor = motor
+        self._n_kt = motor.gear_ratio * motor.torque_constant_nm_per_a
+        self._k = motor.gear_efficiency * self._n_kt
+        self._i_max_a = motor.current_limit_a
+        self._r_ohm = motor.terminal_resistance_ohm
+        self._v_max = motor.supply_voltage_v
+
+    def voltage(self, torque_nm: float, joint_rate_rad_per_s: float) -> float:
+        """:func:`voltage_for_torque` of this drive [V]."""
+        i = torque_nm / self._k
+        i = min(max(i, -self._i_max_a), self._i_max_a)
+        v = self._r_ohm * i + self._n_kt * joint_rate_rad_per_s
+        return min(max(v, -self._v_max), self._v_max)
+
+    def limits(self, joint_rate_rad_per_s: float) -> tuple[float, float]:
+        """:func:`torque_limits` of this drive [N m]."""
+        emf = self._n_kt * joint_rate_rad_per_s
+        i_hi = min((self._v_max - emf) / self._r_ohm, self._i_max_a)
+        i_lo = max((-self._v_max - emf) / self._r_ohm, -self._i_max_a)
+        return self._k * i_lo, self._k * i_hi
+
+
 class RateEstimator:
     """Joint rates from encoder angles: the difference over the tick, unfiltered [rad/s].
 
     (A low-pass on it was measured worse, docs/control.md: with the drives' back-EMF every rad/s of rate error is
     0.84 N m of torque error, so a lagging rate acts as hidden damping.)
+
+    ``rate`` is the array of the last rates, ``rate_values`` the same as a tuple of floats (the controller's
+    arithmetic on plain floats: the same IEEE operations as numpy's element-wise ones).
     """
 
     def __init__(self, n: int) -> None:
-        self._prev: np.ndarray | None = None
+        self._prev: tuple[float, ...] | None = None
         self._t: float | None = None
         self.rate = np.zeros(n)
+        self.rate_values: tuple[float, ...] = (0.0,) * n
 
-    def update(self, t_s: float, angles_rad: np.ndarray) -> np.ndarray:
+    def update(self, t_s: float, angles_rad: np.ndarray | tuple[float, ...]) -> np.ndarray:
         """The rates after encoder angles ``angles_rad`` [rad] read at ``t_s`` [s] (unchanged on the first sample
         or a non-increasing time)."""
-        angles = np.asarray(angles_rad, dtype=float)
-        if self._prev is not None and self._t is not None and t_s > self._t:
-            self.rate = (angles - self._prev) / (t_s - self._t)
-        self._prev = angles.copy()
+        return self.update_values(t_s, tuple(np.asarray(angles_rad, dtype=float).ravel().tolist()))
+
+    def update_values(self, t_s: float, angles_rad: tuple[float, ...]) -> np.ndarray:
+        """:meth:`update` on a tuple of floats [rad] (no conversion)."""
+        prev, t_prev = self._prev, self._t
+        if prev is not None and t_prev is not None and t_s > t_prev:
+            dt = t_s - t_prev
+            self.rate_values = tuple([(a - p) / dt for a, p in zip(angles_rad, prev, strict=True)])
+            self.rate = np.array(self.rate_values)
+        self._prev = angles_rad
         self._t = t_s
         return self.rate
