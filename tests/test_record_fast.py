@@ -10,11 +10,12 @@ import math
 import numpy as np
 import pytest
 
-from kangaroo_pin.control.controller import Controller, ControllerConfig
+from kangaroo_pin.control.controller import Controller, ControllerConfig, TickRecord
 from kangaroo_pin.control.pitch_qp import PitchModel, PitchQp, QpResult
 from kangaroo_pin.estimation.ekf import PitchEstimate
 from kangaroo_pin.estimation.health import Health
 from kangaroo_pin.estimation.kernels import frozen_record
+from kangaroo_pin.robot.samples import MotorCommand
 from kangaroo_pin.sim.backend_sim import SimBackend, SimConfig
 
 RECORDS = {
@@ -46,6 +47,19 @@ RECORDS = {
         "stop_reachable": True,
         "iterations": 0,
     },
+    TickRecord: {
+        "t_s": 1.5,
+        "phase": "stance",
+        "hip_ref_rad": 0.2,
+        "tail_ref_rad": 1.1,
+        "hip_torque_nm": -3.0,
+        "tail_torque_nm": 0.5,
+        "volts": np.array([1.0, 2.0, -3.0]),
+        "pitch_est_rad": 0.01,
+        "pitch_rate_est_rad_per_s": -0.3,
+        "qp": None,
+    },
+    MotorCommand: {"hip_left_v": 1.0, "hip_right_v": -2.0, "tail_v": 0.25},
 }
 
 
@@ -61,6 +75,8 @@ def test_frozen_record_equals_the_constructor(cls) -> None:
     with pytest.raises(dataclasses.FrozenInstanceError):
         fast.t_s = 0.0  # type: ignore[misc]
     assert repr(fast) == repr(ref)
+    if cls is MotorCommand:
+        assert fast == ref and hash(fast) == hash(ref)
 
 
 def _all_fields(obj) -> bool:
@@ -73,8 +89,11 @@ def test_the_estimates_and_qp_results_of_a_closed_loop_run_carry_every_field() -
     s = backend.reset(0)
     qps = 0
     for _ in range(300):
-        s = backend.step(ctl.step(s))
+        cmd = ctl.step(s)
+        assert _all_fields(cmd) and cmd == MotorCommand(*ctl.last.volts.tolist())  # type: ignore[union-attr]
+        s = backend.step(cmd)
         assert _all_fields(ctl.ekf._last_estimate)
+        assert ctl.last is None or _all_fields(ctl.last)
         if ctl.last is not None and ctl.last.qp is not None:
             qps += 1
             assert _all_fields(ctl.last.qp)
