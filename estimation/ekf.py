@@ -288,7 +288,11 @@ class PitchEkf:
         self._t_last_accel_update = -math.inf
         self._low_f_count = 0
         self._phase = PHASE_UNKNOWN
-        self._pitch_innov: deque[tuple[float, float]] = deque(maxlen=cfg.bias_fault_window)
+        # the bias-step detector's window: each IR innovation's clipped pitch term and its variance, as two float
+        # deques (``sum`` over each adds the same floats in the same order as over a deque of pairs, without a
+        # generator's per-item frame)
+        self._innov_terms: deque[float] = deque(maxlen=cfg.bias_fault_window)
+        self._innov_vars: deque[float] = deque(maxlen=cfg.bias_fault_window)
         self._last_estimate: PitchEstimate | None = None
         self._pending_flags: set[str] = set()
         self._conditions: set[str] = set()
@@ -805,12 +809,17 @@ class PitchEkf:
     def _replay_after(self, j: int, x: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Re-run the history after entry ``j`` from its new posterior (x, P); returns the newest posterior."""
         hist = self._history
+        kernel, noise, g = self._predict_kernel, self._process_noise, self._g
         for k in range(j + 1, len(hist)):
             ek = hist[k]
-            if ek.dt > 0.0:
-                x, P = self._predict(x, P, ek.dt, ek.omega, ek.fx, ek.fz, ek.gyro_var_extra, ek.accel_var_extra)
-            for u in ek.updates:
-                x, P = self._apply(x, P, u)
+            dt = ek.dt
+            if dt > 0.0:  # self._predict(x, P, dt, ...) inlined: the same kernel on the same arguments
+                xn, Pn = np.empty(N_STATES), np.empty((N_STATES, N_STATES))
+                kernel(x, P, noise(dt), dt, ek.omega, ek.fx, ek.fz, ek.gyro_var_extra, ek.accel_var_extra, g, xn, Pn)
+                x, P = xn, Pn
+            if ek.updates:
+                for u in ek.updates:
+                    x, P = self._apply(x, P, u)
             ek.x, ek.P = x, P
         return x, P
 
@@ -827,13 +836,16 @@ class PitchEkf:
         if sd <= 0.0:
             return
         term = max(-4.0 * sd, min(4.0 * sd, a * y))
-        self._pitch_innov.append((term, sd * sd))
-        if len(self._pitch_innov) < self.config.bias_fault_window:
+        terms, variances = self._innov_terms, self._innov_vars
+        terms.append(term)
+        variances.append(sd * sd)
+        if len(terms) < self.config.bias_fault_window:
             return
-        num = sum(v[0] for v in self._pitch_innov)
-        den = sum(v[1] for v in self._pitch_innov)
+        num = sum(terms)
+        den = sum(variances)
         if abs(num) / math.sqrt(den) > self._bias_fault_z:
-            self._pitch_innov.clear()
+            terms.clear()
+            variances.clear()
             self._pending_flags.add(FLAG_BIAS_FAULT)
             self._count(self.flag_counts, FLAG_BIAS_FAULT)
             d = np.zeros(N_STATES)
@@ -909,8 +921,9 @@ class PitchEkf:
 
     # ------------------------------------------------------------------ output
     def _finish(self, t: float, omega: float, rej: list[Rejection], flags: set[str], used: list[str]) -> PitchEstimate:
+        counts = self.flag_counts  # self._count inlined (every tick)
         for f in flags:
-            self._count(self.flag_counts, f)
+            counts[f] = counts.get(f, 0) + 1
         for r in rej:
             if r.source in ("imu", "accel", "sample"):
                 self._count(self.rejection_counts, r.reason)
