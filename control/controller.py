@@ -33,7 +33,7 @@ from kangaroo_pin.control.modes import Bounds, ModePolicy, Reference, TickContex
 from kangaroo_pin.control.phase import FLIGHT, STANCE, PhaseDetector, PhaseEvent
 from kangaroo_pin.control.pitch_qp import PitchQp, QpResult
 from kangaroo_pin.control.safe_stop import STOP_REQUESTED, SafeStop
-from kangaroo_pin.control.servo import Drive, RateEstimator, torque_limits, voltage_for_torque
+from kangaroo_pin.control.servo import RateEstimator, torque_limits, voltage_for_torque
 from kangaroo_pin.control.trajectories import LegFlightProfile, QuinticSwing, TailStanceProfile
 from kangaroo_pin.errors import ControlError, DatabaseError, ParameterError
 from kangaroo_pin.estimation import PitchEkf, PitchEstimate
@@ -156,8 +156,6 @@ class Controller:
         self._rates_prev: tuple[float, ...] | None = None
         self._angles = np.array([e.leg_stance.position(0.0), e.leg_stance.position(0.0), e.settings.tail_start_rad])
         self._angle_values: tuple[float, ...] = tuple(self._angles.tolist())  # the same angles as floats [rad]
-        c = self.config
-        self._hip_drive, self._tail_drive = Drive(c.hip_motor), Drive(c.tail_motor)
         self._landing_entry: GaitEntry | None = None  # the entry whose landing hip angle is _landing_hip_rad
         self._landing_hip_rad = 0.0
         self._stance_t0: float | None = None
@@ -258,8 +256,10 @@ class Controller:
             if stance:
                 t_l, t_r = self.lateral.stance_torques(t_l, t_r, float(gyro[0]), (bounds[0], bounds[1]))
         e_l, e_r, e_t = emf
-        hip = self._hip_drive
-        v_l, v_r, v_t = hip.voltage(t_l, e_l), hip.voltage(t_r, e_r), self._tail_drive.voltage(t_t, e_t)
+        c = self.config
+        v_l = voltage_for_torque(c.hip_motor, t_l, e_l)
+        v_r = voltage_for_torque(c.hip_motor, t_r, e_r)
+        v_t = voltage_for_torque(c.tail_motor, t_t, e_t)
         self.last = frozen_record(  # TickRecord(...) without its per-field __init__ (estimation.kernels)
             TickRecord,
             {
@@ -445,8 +445,9 @@ class Controller:
         a_l, a_r, a_t = self._angle_values
         r_l, r_r, r_t = self._rates.rate_values
         ff_h = self.belief.hip_inertia_kg_m2 * hqdd
-        hip = self._hip_drive
-        b_l, b_r, b_t = hip.limits(r_l), hip.limits(r_r), self._tail_drive.limits(r_t)
+        c = self.config
+        b_l, b_r = torque_limits(c.hip_motor, r_l), torque_limits(c.hip_motor, r_r)
+        b_t = torque_limits(c.tail_motor, r_t)
         t_l = g.kp_nm_per_rad * (hq_l - a_l) + g.kd_nms_per_rad * (hqd - r_l) + ff_h
         t_r = g.kp_nm_per_rad * (hq_r - a_r) + g.kd_nms_per_rad * (hqd - r_r) + ff_h
         t_t = gt.kp_nm_per_rad * (tq - a_t) + gt.kd_nms_per_rad * (tqd - r_t) + self.belief.tail_inertia_kg_m2 * tqdd

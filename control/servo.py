@@ -48,37 +48,6 @@ def torque_limits(motor: MotorParams, joint_rate_rad_per_s: float) -> tuple[floa
     return k * i_lo, k * i_hi
 
 
-class Drive:
-    """One drive's :func:`voltage_for_torque` and :func:`torque_limits` with the motor's constants read once: the
-    same IEEE operations in the same order on the same values (the products ``gear_ratio * k_t`` and
-    ``gear_efficiency * gear_ratio * k_t`` taken once instead of on every call), so bit for bit the functions'
-    answers (``tests/test_servo_fast.py``); the controller calls it six times a tick."""
-
-    __slots__ = ("motor", "_n_kt", "_k", "_i_max_a", "_r_ohm", "_v_max")
-
-    def __init__(self, motor: MotorParams) -> None:
-        self.motor = motor
-        self._n_kt = motor.gear_ratio * motor.torque_constant_nm_per_a
-        self._k = motor.gear_efficiency * self._n_kt
-        self._i_max_a = motor.current_limit_a
-        self._r_ohm = motor.terminal_resistance_ohm
-        self._v_max = motor.supply_voltage_v
-
-    def voltage(self, torque_nm: float, joint_rate_rad_per_s: float) -> float:
-        """:func:`voltage_for_torque` of this drive [V]."""
-        i = torque_nm / self._k
-        i = min(max(i, -self._i_max_a), self._i_max_a)
-        v = self._r_ohm * i + self._n_kt * joint_rate_rad_per_s
-        return min(max(v, -self._v_max), self._v_max)
-
-    def limits(self, joint_rate_rad_per_s: float) -> tuple[float, float]:
-        """:func:`torque_limits` of this drive [N m]."""
-        emf = self._n_kt * joint_rate_rad_per_s
-        i_hi = min((self._v_max - emf) / self._r_ohm, self._i_max_a)
-        i_lo = max((-self._v_max - emf) / self._r_ohm, -self._i_max_a)
-        return self._k * i_lo, self._k * i_hi
-
-
 class RateEstimator:
     """Joint rates from encoder angles: the difference over the tick, unfiltered [rad/s].
 

@@ -1,29 +1,13 @@
-"""The controller's plain-float servo arithmetic (control/servo.py: Drive, RateEstimator.update_values; the
-controller's encoder read) gives the readable numpy and function answers bit for bit."""
+"""The controller's plain-float encoder arithmetic (control/servo.py: RateEstimator.update_values; the controller's
+encoder read and back-EMF rates) gives the numpy answers bit for bit."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from kangaroo_pin.control.controller import Controller, ControllerConfig
-from kangaroo_pin.control.servo import Drive, RateEstimator, torque_limits, voltage_for_torque
+from kangaroo_pin.control.servo import RateEstimator
 from kangaroo_pin.sim.backend_sim import SimBackend, SimConfig
-
-
-def test_drive_equals_the_functions_bit_for_bit() -> None:
-    c = ControllerConfig()
-    rng = np.random.default_rng(0)
-    for motor in (c.hip_motor, c.tail_motor):
-        d = Drive(motor)
-        rates = np.concatenate([rng.normal(0.0, 20.0, 400), [0.0, motor.no_load_speed_rad_per_s, -1e3, 1e3]])
-        torques = np.concatenate([rng.normal(0.0, 20.0, 400), [0.0, 1e3, -1e3, 0.5]])
-        clipped = 0
-        for tau, rate in zip(torques.tolist(), rates.tolist(), strict=True):
-            assert d.limits(rate) == torque_limits(motor, rate)
-            v = d.voltage(tau, rate)
-            assert v == voltage_for_torque(motor, tau, rate)
-            clipped += abs(v) == motor.supply_voltage_v
-        assert 0 < clipped < len(rates)  # both the clipped and the linear branch were exercised
 
 
 def test_rate_estimator_floats_equal_numpy_bit_for_bit() -> None:
