@@ -53,19 +53,29 @@ class RateEstimator:
 
     (A low-pass on it was measured worse, docs/control.md: with the drives' back-EMF every rad/s of rate error is
     0.84 N m of torque error, so a lagging rate acts as hidden damping.)
+
+    ``rate`` is the array of the last rates, ``rate_values`` the same as a tuple of floats (the controller's
+    arithmetic on plain floats: the same IEEE operations as numpy's element-wise ones).
     """
 
     def __init__(self, n: int) -> None:
-        self._prev: np.ndarray | None = None
+        self._prev: tuple[float, ...] | None = None
         self._t: float | None = None
         self.rate = np.zeros(n)
+        self.rate_values: tuple[float, ...] = (0.0,) * n
 
-    def update(self, t_s: float, angles_rad: np.ndarray) -> np.ndarray:
+    def update(self, t_s: float, angles_rad: np.ndarray | tuple[float, ...]) -> np.ndarray:
         """The rates after encoder angles ``angles_rad`` [rad] read at ``t_s`` [s] (unchanged on the first sample
         or a non-increasing time)."""
-        angles = np.asarray(angles_rad, dtype=float)
-        if self._prev is not None and self._t is not None and t_s > self._t:
-            self.rate = (angles - self._prev) / (t_s - self._t)
-        self._prev = angles.copy()
+        return self.update_values(t_s, tuple(np.asarray(angles_rad, dtype=float).ravel().tolist()))
+
+    def update_values(self, t_s: float, angles_rad: tuple[float, ...]) -> np.ndarray:
+        """:meth:`update` on a tuple of floats [rad] (no conversion)."""
+        prev, t_prev = self._prev, self._t
+        if prev is not None and t_prev is not None and t_s > t_prev:
+            dt = t_s - t_prev
+            self.rate_values = tuple([(a - p) / dt for a, p in zip(angles_rad, prev, strict=True)])
+            self.rate = np.array(self.rate_values)
+        self._prev = angles_rad
         self._t = t_s
         return self.rate
