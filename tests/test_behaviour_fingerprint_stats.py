@@ -3,23 +3,16 @@ median moved beyond the seed-to-seed spread is flagged, a move within it is not.
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from pathlib import Path
 
 import numpy as np
+from benchmark_module import load_benchmark  # tests/ is on sys.path (rootdir conftest)
 
 BENCHMARKS = Path(__file__).resolve().parent.parent / "benchmarks"
 
 
 def _fingerprint_module():
-    """benchmarks/behaviour_fingerprint.py as a module (it imports headline.py and _results.py beside it)."""
-    sys.path.insert(0, str(BENCHMARKS))
-    spec = importlib.util.spec_from_file_location("behaviour_fingerprint", BENCHMARKS / "behaviour_fingerprint.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("behaviour_fingerprint")
 
 
 _fp = _fingerprint_module()

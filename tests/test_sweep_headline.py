@@ -3,9 +3,10 @@ from the records."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
+
+from benchmark_module import load_benchmark  # tests/ is on sys.path (rootdir conftest)
 
 from kangaroo_pin.sweep import load_results, params_key
 
@@ -13,10 +14,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def _headline():
-    spec = importlib.util.spec_from_file_location("headline", ROOT / "benchmarks" / "headline.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("headline")
 
 
 def test_the_headline_is_a_resumable_sweep(tmp_path: Path) -> None:

@@ -3,20 +3,16 @@ which code measured it, the table in the case set's order."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
 from pathlib import Path
+
+from benchmark_module import load_benchmark  # tests/ is on sys.path (rootdir conftest)
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
 def _robustness():
-    sys.path.insert(0, str(ROOT / "benchmarks"))  # robustness.py imports headline.py and _results.py beside it
-    spec = importlib.util.spec_from_file_location("robustness", ROOT / "benchmarks" / "robustness.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("robustness")
 
 
 def test_a_part_measured_now_merges_with_the_earlier_cases(tmp_path: Path) -> None:

@@ -3,22 +3,17 @@ a reduced run that does not claim the completion target, the paths figure beside
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
 from pathlib import Path
 
 import pytest
+from benchmark_module import load_benchmark  # tests/ is on sys.path (rootdir conftest)
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
 def _running_3d():
-    sys.path.insert(0, str(ROOT / "benchmarks"))  # running_3d.py imports headline.py beside it
-    spec = importlib.util.spec_from_file_location("running_3d", ROOT / "benchmarks" / "running_3d.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("running_3d")
 
 
 def test_a_reduced_3d_run_reports_each_case_and_claims_no_target(tmp_path: Path) -> None:

@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parent.parent
 TESTS = sorted((ROOT / "tests").glob("test_*.py"))
 FIRST_PARTY = {"kangaroo_pin", "control", "estimation", "tests", "conftest", "_results"} | {
     p.stem
-    for p in Path(__file__).parent.glob("test_*.py")  # a test module may import a sibling's helpers
+    for p in Path(__file__).parent.glob("*.py")  # a test may import a sibling: a test module or a helper of tests/
 }
 
 
