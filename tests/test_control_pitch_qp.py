@@ -8,7 +8,13 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
+from pitch_qp_cases import (  # tests/ is on sys.path (rootdir conftest)
+    QP_STATES,
+    TAIL_LIMITS_RAD,
+    flight_arguments,
+    model_of,
+    solve_arguments_of,
+)
 
 from kangaroo_pin import load_robot
 from kangaroo_pin.control.pitch_qp import (
@@ -16,10 +22,11 @@ from kangaroo_pin.control.pitch_qp import (
     PitchQp,
     PitchQpConfig,
     build_problem,
+    constrained_operator,
     pitch_model,
 )
 
-TAIL_LIMITS = (0.0, 0.5 * math.pi)
+TAIL_LIMITS = TAIL_LIMITS_RAD
 
 
 @pytest.fixture(scope="module")
@@ -70,54 +77,19 @@ def test_stance_model_keeps_the_contact_points_still(robot):
     tau = np.zeros(robot.nv)
     tau[it] = 1.0
     model = pitch_model(m, d, q, v, tau, ip=ip, it=it, ih=ih, contact_jacobian=J)
-    from kangaroo_pin.control.pitch_qp import constrained_operator
-
-    Minv = np.linalg.inv(pin.crba(m, d, q) + np.triu(pin.crba(m, d, q), 1).T * 0)
-    Minv = np.linalg.inv(np.triu(pin.crba(m, d, q)) + np.triu(pin.crba(m, d, q), 1).T)
+    M_upper = pin.crba(m, d, q)  # Pinocchio fills the upper triangle
+    Minv = np.linalg.inv(np.triu(M_upper) + np.triu(M_upper, 1).T)
     K = constrained_operator(Minv, J)
     assert np.allclose(J @ K, 0.0, atol=1e-6)  # any torque: the contact points do not accelerate
     assert model.g_t != 0.0 and model.g_h != 0.0
 
 
-states = st.fixed_dictionaries(
-    {
-        "g0": st.floats(-50, 50),
-        "g_t": st.floats(-40, 40),
-        "g_h": st.floats(-40, 40),
-        "a0": st.floats(-300, 300),
-        "k_tt": st.floats(5, 200),
-        "k_th": st.floats(-50, 50),
-        "pitch": st.floats(-0.6, 0.6),
-        "pitch_rate": st.floats(-5, 5),
-        "tail": st.floats(0.0, 0.5 * math.pi),
-        "tail_rate": st.floats(-20, 20),
-        "tau_lo": st.floats(-6, 0),
-        "tau_hi": st.floats(0, 6),
-        "hip": st.floats(0, 4),
-        "stance": st.booleans(),
-    }
-)
-
-
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(states)
+@given(QP_STATES)
 def test_qp_never_violates_the_tail_limits(s):
     qp = PitchQp(PitchQpConfig())
     c = qp.config
-    model = PitchModel(s["g0"], s["g_t"], s["g_h"], s["a0"], s["k_tt"], s["k_th"])
-    res = qp.solve(
-        model,
-        pitch_rad=s["pitch"],
-        pitch_rate_rad_per_s=s["pitch_rate"],
-        target_rad=0.0,
-        tail_rad=s["tail"],
-        tail_rate_rad_per_s=s["tail_rate"],
-        tail_limits_rad=TAIL_LIMITS,
-        tail_torque_bounds_nm=(s["tau_lo"], s["tau_hi"]),
-        hip_torque_bounds_nm=(-s["hip"], s["hip"]),
-        control_period_s=0.002,
-        stance=s["stance"],
-    )
+    res = qp.solve(model_of(s), **solve_arguments_of(s))
     assert res.solved, res.status
     dt_t, dt_h = res.x
     tol = 1e-4
@@ -153,18 +125,7 @@ def test_qp_never_violates_the_tail_limits(s):
 def test_qp_tracks_the_pitch_target_when_nothing_binds():
     qp = PitchQp(PitchQpConfig(w_tail=1e-9))
     model = PitchModel(0.0, -10.0, 0.0, 0.0, 50.0, 0.0)
-    res = qp.solve(
-        model,
-        pitch_rad=0.02,
-        pitch_rate_rad_per_s=0.0,
-        target_rad=0.0,
-        tail_rad=0.8,
-        tail_rate_rad_per_s=0.0,
-        tail_limits_rad=TAIL_LIMITS,
-        tail_torque_bounds_nm=(-6, 6),
-        hip_torque_bounds_nm=(0, 0),
-        control_period_s=0.002,
-    )
+    res = qp.solve(model, **flight_arguments())
     assert res.solved and res.active == ("hip_torque",)
     assert res.pitch_acc_predicted_rad_per_s2 == pytest.approx(res.pitch_acc_target_rad_per_s2, rel=1e-3)
     assert res.pitch_acc_target_rad_per_s2 == pytest.approx(-150.0 * 0.02)
@@ -173,30 +134,11 @@ def test_qp_tracks_the_pitch_target_when_nothing_binds():
 def test_qp_reports_bad_inputs_as_unsolved_and_counts_them():
     qp = PitchQp()
     model = PitchModel(float("nan"), -10.0, 0.0, 0.0, 50.0, 0.0)
-    res = qp.solve(
-        model,
-        pitch_rad=0.0,
-        pitch_rate_rad_per_s=0.0,
-        target_rad=0.0,
-        tail_rad=0.8,
-        tail_rate_rad_per_s=0.0,
-        tail_limits_rad=TAIL_LIMITS,
-        tail_torque_bounds_nm=(-6, 6),
-        hip_torque_bounds_nm=(0, 0),
-        control_period_s=0.002,
-    )
+    res = qp.solve(model, **flight_arguments(pitch_rad=0.0))
     assert not res.solved and "non-finite" in res.status and np.all(np.isnan(res.x))
     res = qp.solve(
         PitchModel(0.0, -10.0, 0.0, 0.0, 50.0, 0.0),
-        pitch_rad=0.0,
-        pitch_rate_rad_per_s=0.0,
-        target_rad=0.0,
-        tail_rad=0.8,
-        tail_rate_rad_per_s=0.0,
-        tail_limits_rad=TAIL_LIMITS,
-        tail_torque_bounds_nm=(2.0, -2.0),
-        hip_torque_bounds_nm=(0, 0),
-        control_period_s=0.002,
+        **flight_arguments(pitch_rad=0.0, tail_torque_bounds_nm=(2.0, -2.0)),
     )
     assert not res.solved and "tail_torque" in res.status
     assert qp.failures == 2 and qp.solves == 2
@@ -204,20 +146,15 @@ def test_qp_reports_bad_inputs_as_unsolved_and_counts_them():
 
 # ---------------------------------------------------------------- building the problem apart from solving it
 def _state(**over):
-    s = dict(
-        pitch_rad=0.02,
-        pitch_rate_rad_per_s=0.1,
-        target_rad=0.0,
-        tail_rad=0.8,
-        tail_rate_rad_per_s=0.0,
-        tail_limits_rad=TAIL_LIMITS,
-        tail_torque_bounds_nm=(-5.0, 4.0),
-        hip_torque_bounds_nm=(-2.0, 3.0),
-        control_period_s=0.002,
-        stance=False,
+    return flight_arguments(
+        **{
+            "pitch_rate_rad_per_s": 0.1,
+            "tail_torque_bounds_nm": (-5.0, 4.0),
+            "hip_torque_bounds_nm": (-2.0, 3.0),
+            "stance": False,
+            **over,
+        }
     )
-    s.update(over)
-    return s
 
 
 def test_built_problem_is_the_cost_and_rows_of_the_pitch_model():

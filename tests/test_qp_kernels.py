@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from pitch_qp_cases import QP_STATES, model_of, solve_arguments_of  # tests/ is on sys.path (rootdir conftest)
 
 from kangaroo_pin.control.controller import Controller, ControllerConfig
 from kangaroo_pin.control.pitch_qp import (
@@ -157,46 +158,12 @@ def test_osqp_agrees_with_the_exact_solve_within_its_tolerance_on_random_problem
     assert compared > 250
 
 
-states = st.fixed_dictionaries(
-    {
-        "g0": st.floats(-50, 50),
-        "g_t": st.floats(-40, 40),
-        "g_h": st.floats(-40, 40),
-        "a0": st.floats(-300, 300),
-        "k_tt": st.floats(5, 200),
-        "k_th": st.floats(-50, 50),
-        "pitch": st.floats(-0.6, 0.6),
-        "pitch_rate": st.floats(-5, 5),
-        "tail": st.floats(0.0, 0.5 * math.pi),
-        "tail_rate": st.floats(-20, 20),
-        "tau_lo": st.floats(-6, 0),
-        "tau_hi": st.floats(0, 6),
-        "hip": st.floats(0, 4),
-        "stance": st.booleans(),
-    }
-)
-
-
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(states)
+@given(QP_STATES)
 def test_exact_and_osqp_solvers_give_the_same_answer_on_built_problems(s) -> None:
     """Through PitchQp on problems build_problem makes (pins, braking, the acceleration row): the same verdict,
     corrections within OSQP's tolerance, the same predicted pitch acceleration to that tolerance."""
-    model = PitchModel(s["g0"], s["g_t"], s["g_h"], s["a0"], s["k_tt"], s["k_th"])
-    p = build_problem(
-        PitchQpConfig(),
-        model,
-        pitch_rad=s["pitch"],
-        pitch_rate_rad_per_s=s["pitch_rate"],
-        target_rad=0.0,
-        tail_rad=s["tail"],
-        tail_rate_rad_per_s=s["tail_rate"],
-        tail_limits_rad=(0.0, 0.5 * math.pi),
-        tail_torque_bounds_nm=(s["tau_lo"], s["tau_hi"]),
-        hip_torque_bounds_nm=(-s["hip"], s["hip"]),
-        control_period_s=0.002,
-        stance=s["stance"],
-    )
+    p = build_problem(PitchQpConfig(), model_of(s), **solve_arguments_of(s))
     exact = PitchQp(PitchQpConfig(solver="exact")).solve_problem(p)
     ref = PitchQp(PitchQpConfig(solver="osqp")).solve_problem(p)
     assert exact.solved and exact.iterations == 0
@@ -264,25 +231,19 @@ def test_fused_build_and_solve_equals_build_then_solve_on_a_closed_loop_run(reco
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
-    states,
+    QP_STATES,
     st.sampled_from([(0.0, 0.0), (0.0, 0.5 * math.pi), (0.3, 0.2)]),
     st.sampled_from([None, "nan", "bounds"]),
 )
 def test_fused_build_and_solve_equals_build_then_solve(s, hip_box, bad) -> None:
     """On built problems of every kind: pinned boxes, braking corners, inconsistent bounds and non-finite data."""
-    model = PitchModel(s["g0"], s["g_t"], s["g_h"], s["a0"], s["k_tt"], s["k_th"])
-    kwargs = {
-        "pitch_rad": s["pitch"],
-        "pitch_rate_rad_per_s": s["pitch_rate"],
+    model = model_of(s)
+    kwargs = solve_arguments_of(s) | {
         "target_rad": 0.05,
-        "tail_rad": math.nan if bad == "nan" else s["tail"],
-        "tail_rate_rad_per_s": s["tail_rate"],
-        "tail_limits_rad": (0.0, 0.5 * math.pi),
-        "tail_torque_bounds_nm": (s["tau_lo"], s["tau_hi"]),
         "hip_torque_bounds_nm": (hip_box[0] * -s["hip"], hip_box[1] * s["hip"]) if bad != "bounds" else (1.0, -1.0),
-        "control_period_s": 0.002,
-        "stance": s["stance"],
     }
+    if bad == "nan":
+        kwargs["tail_rad"] = math.nan
     fused, ref = PitchQp(), PitchQp()
     _same_answer(fused.solve(model, **kwargs), ref.solve_problem(build_problem(ref.config, model, **kwargs)))
     assert (fused.solves, fused.failures) == (ref.solves, ref.failures)
