@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from kangaroo_pin.errors import ParameterError
+from kangaroo_pin.robot.drives import MotorParams
 from kangaroo_pin.robot.ir_sensor import (
     ADC_MAX_CODE,
     AdcConfig,
@@ -188,6 +189,11 @@ def test_encoders_quantise_to_counts():
     step = 2 * math.pi / 4096
     assert e.hip_left_rad == pytest.approx(round(0.3 / step) * step)
     assert abs(e.tail_rad - 0.7) <= step / 2
+
+
+def test_default_encoder_counts_are_the_drives_motor_encoder_through_the_gearhead():
+    """500 lines x 4 (quadrature) per motor turn, times the drives' gear ratio: 66 000 counts per joint turn."""
+    assert EncoderConfig().counts_per_rev == 500 * 4 * MotorParams().gear_ratio == 66_000
 
 
 # ---------------------------------------------------------------------------------------------- faults

@@ -11,8 +11,8 @@ to generate them; the noise *simulation* (random draws, biases, faults) lives in
   (ez.analog.com thread 13821); the ADIS16364 figures (0.044, +/-5 g, 0.27 mg/sqrt(Hz), 8 mg initial accel bias) are
   from its datasheet as recalled, not re-checked against the document here. The robot reads it at 500 Hz.
 * IR range sensors and their ADC: :mod:`kangaroo_pin.robot.ir_sensor`.
-* Encoders: ``counts_per_rev`` at the joint (default 40 000: a 500-line quadrature encoder, x4, behind a 20:1
-  gearbox).
+* Encoders: ``counts_per_rev`` at the joint (default 66 000: a 500-line quadrature encoder on the motor, x4, behind
+  the drives' 33:1 gearhead, :mod:`kangaroo_pin.robot.drives`).
 """
 
 from __future__ import annotations
@@ -23,6 +23,9 @@ from dataclasses import dataclass, field
 from kangaroo_pin.errors import ParameterError, check_range
 from kangaroo_pin.robot.conventions import STANDARD_GRAVITY_M_PER_S2
 from kangaroo_pin.robot.ir_sensor import AdcConfig, IrConfig
+
+ENCODER_LINES = 500  # the motors' encoder, lines per motor revolution (quadrature: 4 counts a line)
+GEARHEAD_RATIO = 33  # the drives' GP 32 C gearhead (DriveConfig.gear_ratio), motor turns per joint turn
 
 _DEG = math.pi / 180.0
 _MG = 1e-3 * STANDARD_GRAVITY_M_PER_S2
@@ -98,7 +101,7 @@ class EncoderConfig:
         sample_period_s: read period [s].
     """
 
-    counts_per_rev: int = 40_000
+    counts_per_rev: int = ENCODER_LINES * 4 * GEARHEAD_RATIO
     sample_period_s: float = 0.002
 
     def __post_init__(self) -> None:

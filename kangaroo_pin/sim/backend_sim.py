@@ -50,7 +50,6 @@ from kangaroo_pin.errors import ParameterError, SimulationError, check_range
 from kangaroo_pin.model import KangarooModel, load_robot
 from kangaroo_pin.robot.conventions import ACTUATED_JOINTS
 from kangaroo_pin.robot.samples import MotorCommand, SensorSample
-from kangaroo_pin.robot.sensor_specs import EncoderConfig
 from kangaroo_pin.sim.initial import InitialCondition, TouchdownCondition
 from kangaroo_pin.sim.plant import ROOT_JOINT_ID, Plant, PlantConfig, PlantDiverged, TruthSample
 from kangaroo_pin.sim.sensor_truth import SensorTruth
@@ -72,8 +71,9 @@ SensorSuiteFactory = Callable[[SensorSuiteConfig, np.random.Generator], SensorSu
 
 
 def default_sensor_config() -> SensorSuiteConfig:
-    """The sensor suite's defaults with encoder counts matching the drives: 500 lines x4 x 33:1 gearhead."""
-    return SensorSuiteConfig(encoders=EncoderConfig(counts_per_rev=500 * 4 * 33))
+    """The simulated robot's sensor suite: the datasheet defaults (encoder counts matching the drives: 500 lines x4
+    x 33:1 gearhead)."""
+    return SensorSuiteConfig()
 
 
 @dataclass(frozen=True)
