@@ -85,7 +85,7 @@ from kangaroo_pin.estimation.imu_input import IMU_BEYOND_FULL_SCALE, IMU_FROZEN
 from kangaroo_pin.estimation.imu_input_3d import ImuInput3d, ImuReading3d
 from kangaroo_pin.estimation.ir_supervisor import IrSupervisor
 from kangaroo_pin.estimation.kernels import joseph_scalar_update, propagate_covariance
-from kangaroo_pin.robot.ir_sensor import ADC_MAX_CODE, ir_distance_from_code, ir_range_sigma_m, ir_valid_code_range
+from kangaroo_pin.robot.ir_sensor import ADC_MAX_CODE, ir_distance_from_code, ir_valid_code_range
 from kangaroo_pin.robot.samples import IrSample, SensorSample
 
 __all__ = ["AttitudeEkfConfig", "AttitudeEstimate", "AttitudeEkf", "ZERO_RATE"]
@@ -547,7 +547,7 @@ class AttitudeEkf:
         i = self.geometry.index(name)
         x, P = self._prior_at(j)
         pred, H = ir_range_and_jacobian(x, self.geometry.lever_arm_m[i], self.geometry.beam[i])
-        r = max(ir_range_sigma_m(max(pred, 1e-3), base.sensors.ir, base.sensors.adc), base.ir_sigma_floor_m) ** 2
+        r = base.ir_variance_m2(pred)
         y = z - pred
         nis = y * y / (float(H @ P @ H) + r)
         passed = nis <= self._gate

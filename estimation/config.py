@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from kangaroo_pin.errors import ParameterError, check_range
 from kangaroo_pin.robot.conventions import GRAVITY_M_PER_S2
 from kangaroo_pin.robot.conventions import STANDARD_GRAVITY_M_PER_S2 as STANDARD_GRAVITY
+from kangaroo_pin.robot.ir_sensor import ir_range_sigma_m
 from kangaroo_pin.robot.sensor_specs import SensorSpecs
 
 _DEG = math.pi / 180.0
@@ -65,6 +66,10 @@ class PitchEkfConfig:
         gate_probability: chi-square gate; an innovation with NIS above chi2.ppf(gate_probability, 1) is rejected.
         history_s: how far back a delayed measurement may reach [s] (must exceed the IR latency).
         ir_sigma_floor_m: floor on an IR reading's std [m] (curve/reflectance mismatch not in the noise model).
+        ir_ground_std_m: the ground's height under a beam's spot off the flat ground the IR model assumes, as a
+            std [m], added to each reading's variance (:meth:`ir_variance_m2`). The pair's pitch is measured
+            against the ground between the two spots (0.36 m apart), so on uneven ground a reading carries the
+            ground's shape as well as the body's pitch; 0 models a flat floor.
 
     Accelerometer (gravity direction) update: only when quasi-static, i.e. over the last ``static_window_s``
     every |f| is within ``static_accel_tolerance_m_per_s2`` of g, the gyro's spread (std) stays under
@@ -137,6 +142,7 @@ class PitchEkfConfig:
     gate_probability: float = 0.99999
     history_s: float = 0.06
     ir_sigma_floor_m: float = 0.0005
+    ir_ground_std_m: float = 0.0
 
     static_window_s: float = 0.1
     static_accel_tolerance_m_per_s2: float = 0.3
@@ -197,6 +203,7 @@ class PitchEkfConfig:
             "accel_bias_random_walk_m_per_s2_rts",
             "vertical_accel_extra_std_m_per_s2",
             "ir_sigma_floor_m",
+            "ir_ground_std_m",
             "missing_gyro_std_rad_per_s",
             "missing_accel_std_m_per_s2",
             "saturation_accel_std_m_per_s2",
@@ -266,6 +273,15 @@ class PitchEkfConfig:
     def tick_s(self) -> float:
         """Nominal sample period [s] (the IMU's read period)."""
         return self.sensors.imu.sample_period_s
+
+    def ir_variance_m2(self, predicted_range_m: float) -> float:
+        """The variance [m^2] of an IR reading whose predicted range is ``predicted_range_m`` [m]: the sensor's
+        (output noise and ADC quantisation at that range, :func:`~kangaroo_pin.robot.ir_sensor.ir_range_sigma_m`,
+        floored at ``ir_sigma_floor_m``) plus the ground's unevenness (``ir_ground_std_m``)."""
+        sensor_std = max(
+            ir_range_sigma_m(max(predicted_range_m, 1e-3), self.sensors.ir, self.sensors.adc), self.ir_sigma_floor_m
+        )
+        return sensor_std * sensor_std + self.ir_ground_std_m * self.ir_ground_std_m
 
     @classmethod
     def matched_to(cls, sensors: SensorSpecs, **overrides) -> PitchEkfConfig:

@@ -69,7 +69,6 @@ from kangaroo_pin.kernel_entry import entry_point
 from kangaroo_pin.robot.ir_sensor import (
     ADC_MAX_CODE,
     ir_distance_from_code,
-    ir_range_sigma_m,
     ir_valid_code_range,
 )
 from kangaroo_pin.robot.samples import IrSample, SensorSample
@@ -728,7 +727,7 @@ class PitchEkf:
         i = self.geometry.index(name)
         x, P = self._prior_at(j)
         pred, H = self._ir_model(x, i)
-        r = max(ir_range_sigma_m(max(pred, 1e-3), cfg.sensors.ir, cfg.sensors.adc), cfg.ir_sigma_floor_m) ** 2
+        r = cfg.ir_variance_m2(pred)
         y = z - pred
         S = float(H @ P @ H) + r
         nis = y * y / S
