@@ -142,7 +142,7 @@ class PitchEkfConfig:
     gate_probability: float = 0.99999
     history_s: float = 0.06
     ir_sigma_floor_m: float = 0.0005
-    ir_ground_std_m: float = 0.0
+    ir_ground_std_m: float = 0.008
 
     static_window_s: float = 0.1
     static_accel_tolerance_m_per_s2: float = 0.3

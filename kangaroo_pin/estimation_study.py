@@ -39,11 +39,12 @@ def nees_monte_carlo(
 
     Args:
         trajectory: a TruthTrajectory (e.g. hopping_trajectory(HoppingConfig(stand_s=0))).
-        config: the filter config to test (default PitchEkfConfig()).
+        config: the filter config to test (default ``PitchEkfConfig(ir_ground_std_m=0)``: the defaults with the
+            IR model's ground term off, matched to the synthetic hop's flat floor).
         initial_std: (5,) initial 1-sigma errors (default: 2 deg, the IMU's bias spread, 2 cm, 0.2 m/s, the
             accelerometer's spread).
     """
-    base = config or PitchEkfConfig()
+    base = config or PitchEkfConfig(ir_ground_std_m=0.0)
     geometry = geometry or sensor_geometry_from_model()
     imu = dataclasses.replace(
         base.sensors.imu,

@@ -210,8 +210,9 @@ def test_sagittal_case_agrees_with_the_pitch_ekf(seed):
     its gyro biases from zero-rate updates while standing, which the sagittal filter does not."""
     tr = hopping_trajectory(HoppingConfig())
     run = simulate_sensors(tr, rng=np.random.default_rng(seed))
-    pitch2 = np.array([e.pitch_rad for e in map(PitchEkf().update, run.samples)])
-    ekf3 = AttitudeEkf()
+    flat_floor = PitchEkfConfig(ir_ground_std_m=0.0)  # the synthetic hop's ground
+    pitch2 = np.array([e.pitch_rad for e in map(PitchEkf(flat_floor).update, run.samples)])
+    ekf3 = AttitudeEkf(AttitudeEkfConfig(base=flat_floor))
     est3 = [ekf3.update(s) for s in run.samples]
     pitch3 = np.array([e.pitch_rad for e in est3])
     hop = _hopping(tr)
@@ -243,7 +244,7 @@ def test_nees_over_monte_carlo_runs_is_inside_the_chi_square_band():
     filter started from the truth plus a draw from its initial covariance: the run- and time-averaged NEES of the
     11-state error lies inside the two-sided 95 % band of chi2(11 x 12) / 12 = [8.50, 13.81] (the slow study below
     runs 100)."""
-    base = PitchEkfConfig(gyro_bias_random_walk_rad_per_s_rts=0.007 * DEG)
+    base = PitchEkfConfig(gyro_bias_random_walk_rad_per_s_rts=0.007 * DEG, ir_ground_std_m=0.0)  # a flat floor
     cfg = AttitudeEkfConfig(base=base, gyro_bias_random_walk_xz_rad_per_s_rts=0.007 * DEG)
     res = nees_monte_carlo_3d(12, 0, Hopping3dConfig(base=HoppingConfig(run_s=0.5)), cfg)
     lo, hi = res.bounds

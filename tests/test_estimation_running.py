@@ -145,6 +145,7 @@ def _nees_with_mismatch(traj, geometry, filter_sensors, true_sensors, runs=10):
             PitchEkfConfig(),
             sensors=filter_sensors,
             ir_sigma_floor_m=0.0,
+            ir_ground_std_m=0.0,  # the synthetic hop's flat floor
             initial_pitch_rad=float(x0[0]),
             initial_height_m=float(x0[2]),
             initial_vertical_velocity_m_per_s=float(x0[3]),
@@ -186,16 +187,21 @@ def test_outlier_spikes_are_gated(hop, geometry, running_mask):
     assert ekf.rejection_counts.get("ir_gated", 0) + ekf.rejection_counts.get("ir_out_of_sensor_range", 0) > 20
 
 
-def test_gyro_bias_step_is_tracked_within_a_second(hop, geometry, running_mask):
+@pytest.mark.parametrize(("ground_std_m", "within_s"), [(0.0, 1.0), (PitchEkfConfig().ir_ground_std_m, 1.5)])
+def test_gyro_bias_step_is_tracked_within_a_second(hop, geometry, running_mask, ground_std_m, within_s):
+    """A 2 deg/s step of the gyro's bias is re-learned within a second by the filter matched to the synthetic hop's
+    flat floor; the default's ground term (which trusts each IR reading less) takes about half as long again."""
     t0, step = 2.5, 2.0 * DEG
     faults = (FaultConfig("gyro", "bias_step", t0, magnitude=step, axis=1),)
+    cfg = PitchEkfConfig(ir_ground_std_m=ground_std_m)
     for seed in (5, 6):
-        run, ekf, log = run_ekf(hop, geometry, SensorSuiteConfig(faults=faults), seed=seed)
+        run, ekf, log = run_ekf(hop, geometry, SensorSuiteConfig(faults=faults), seed=seed, config=cfg)
         truth = run.truth_states()
         t = hop.t_s
         b_err = log.states[:, 1] - truth[:, 1]
         assert abs(np.mean(b_err[(t >= t0 - 0.5) & (t < t0)])) < 0.25 * step  # tracked before
-        assert abs(np.mean(b_err[(t >= t0 + 1.0) & (t < t0 + 1.5)])) < 0.25 * step  # and again within 1 s
+        settled = (t >= t0 + within_s) & (t < t0 + within_s + 0.3)
+        assert abs(np.mean(b_err[settled])) < 0.25 * step  # and again within the time
         err = np.abs(log.pitch_rad - hop.pitch_rad)
         assert np.max(err[t >= t0]) < 1.5 * DEG  # no divergence
-        assert np.sqrt(np.mean(err[t >= t0 + 1.0] ** 2)) < 0.5 * DEG
+        assert np.sqrt(np.mean(err[t >= t0 + within_s] ** 2)) < 0.5 * DEG
