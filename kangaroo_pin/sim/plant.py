@@ -422,7 +422,13 @@ class Plant:
         # outputs of the last step (truth)
         self.contact_impulses = np.zeros((nc, 3))  # (n, t1, t2) [N s]
         self._info = np.zeros(2)
-        self._drive_out = np.zeros((3, 3))
+        # the smooth step's work table (rk4_kernels: W's rows); the voltages, torques, drive outputs and drive
+        # table are views of it, so the fused RK4 kernels read and write them through one argument
+        nd = self._drives.shape[0] - 1
+        self._work = np.zeros(_rk.work_table_shape(m.nv, nd))
+        self._work[_rk.DRIVES :, : self._drives.shape[1]] = self._drives
+        self._drives = self._work[_rk.DRIVES :, : self._drives.shape[1]]
+        self._drive_out = self._work[_rk.OUT : _rk.OUT + 3, :3]
         self.last_step_contact = False
         self.work_drives_j = 0.0
         self.work_damping_j = 0.0
@@ -430,11 +436,15 @@ class Plant:
         self.q = pin.neutral(m)
         self.v = np.zeros(m.nv)
         self.t = 0.0
-        self.volts = np.zeros(3)
-        self._tau = np.zeros(m.nv)
+        self.volts = self._work[_rk.VOLTS, :nd]
+        self._tau = self._work[_rk.TAU, : m.nv]
         self._q_next = self.q.copy()
         self._v_next = np.zeros(m.nv)
         self._stages = np.zeros((6, m.nv))
+        nv = m.nv
+        self._q2, self._v2, self._q3, self._v3, self._q4, self._v4 = (
+            self._work[r, :nv] for r in (_rk.Q2, _rk.V2, _rk.Q3, _rk.V3, _rk.Q4, _rk.V4)
+        )
         self._scratch_q = np.zeros(m.nq)
         self._shadow = np.full(2 * m.nv, np.nan)  # (q, v) after the last RK4 step: detects outside edits
         self._rk4 = self.config.smooth_integrator == "rk4"
@@ -459,6 +469,10 @@ class Plant:
         self._k_stage = entry_point(_rk.rk_stage, q, z, z, z, 0.0, st[0], st[1])
         self._k_combine = entry_point(_rk.rk4_combine, q, z, st, z, z, z, z, 0.0, self._q_next, z, self._shadow)
         self._k_unchanged = entry_point(_rk.state_unchanged, q, self.v, self._shadow)
+        W, idx = self._work, self._idx
+        self._k_rk_start = entry_point(_rk.rk4_start, q, self.v, W, idx)
+        self._k_rk_next = entry_point(_rk.rk4_next, W, idx, z, 1, 0.0)
+        self._k_rk_finish = entry_point(_rk.rk4_finish, W, z, 0.0, self._q_next, z, self._shadow)
         if self._three_d:
             return
         # the 2-D contact path's (its buffers are fixed; nact an int)
@@ -674,6 +688,35 @@ class Plant:
         self.work_damping_j += float(self._drive_out[2, 1]) * dt
 
     def _step_rk4(self) -> None:
+        if not self._euclidean:
+            self._step_rk4_reference()
+            return
+        m, d, dt = self.model, self.data, self.config.dt_s
+        q0, v0, W, idx, tau = self.q, self.v, self._work, self._idx, self._tau
+        aba, nxt = pin.aba, self._k_rk_next
+        self._k_rk_start(q0, v0, W, idx)
+        a1 = aba(m, d, q0, v0, tau)
+        self._account(dt)
+        nxt(W, idx, a1, 1, dt)
+        a = aba(m, d, self._q2, self._v2, tau)
+        nxt(W, idx, a, 2, dt)
+        a = aba(m, d, self._q3, self._v3, tau)
+        nxt(W, idx, a, 3, dt)
+        a = aba(m, d, self._q4, self._v4, tau)
+        s = self._k_rk_finish(W, a, dt, self._q_next, self._v_next, self._shadow)
+        if not s < self._speed2:
+            self._diverged(self._q_next, self._v_next, a1)
+        self._swap()
+        if self.last_step_contact or self._info[0] != 0.0:
+            self.contact_impulses[:] = 0.0
+            self._info[:] = 0.0
+        self.last_step_contact = False
+        self.smooth_steps += 1
+
+    def _step_rk4_reference(self) -> None:
+        """The RK4 step with one kernel call per stage update and torque evaluation (:func:`rk_stage`,
+        :func:`generalized_torques`, :func:`rk4_combine`): the readable reference of the fused path (Euclidean q),
+        and the path of a non-Euclidean q (free flyer, ``pin.integrate``)."""
         m, d, dt = self.model, self.data, self.config.dt_s
         q0, v0 = self.q, self.v
         gt = self._k_torques
