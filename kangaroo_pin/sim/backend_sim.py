@@ -247,8 +247,7 @@ class SimBackend:
             if self._latency_steps:
                 self._steps_capturing()
             else:
-                for _ in range(self._substeps):
-                    plant.step()
+                plant.advance(self._substeps)
         except PlantDiverged as exc:
             self._failed = exc
             raise

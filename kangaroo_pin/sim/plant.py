@@ -103,6 +103,12 @@ class PlantConfig:
             for as many steps as no candidate could close its gap even accelerating towards the ground at this
             bound (100 g; the leg tips reach ~200 m/s^2 under full drive torque) [m/s^2]; 0 disables the skip.
         clearance_tail_accel_bound_rad_per_s2: the same bound for the tail approaching a stop [rad/s^2].
+        merge_clear_steps: in :meth:`Plant.advance` (a control period of n steps; SimBackend's tick), while the
+            clearance skip covers all n steps, take them as one RK4 step of n dt (2 ms at the defaults: 4 ABA
+            instead of 16). RK4's error grows as the step's fourth power: over a 0.25 s flight 2.3e-5 rad and 2.8e-3
+            rad/s, both on the leg spring ringing at 190 rad/s (3e-4 of its swing), against 1.0e-7 rad at 0.5 ms
+            (tests/test_speed4_merged_steps.py); the contact steps' own error is first order (0.37 % of the
+            lift-off velocity at 0.5 ms, docs/sim.md). False: always n steps of dt.
         ground_sinkage_m: 0 (default) = rigid ground; > 0 = a compliant ground (grass, a mat) that yields this much
             under the whole robot's weight standing on its two legs (0-0.05 m): each contact gets the normal
             stiffness k = M g / (2 sinkage), M the plant model's total mass (see :func:`ground_stiffness_n_per_m`).
@@ -132,6 +138,7 @@ class PlantConfig:
     solver_tolerance: float = 1e-10
     clearance_accel_bound_m_per_s2: float = 1000.0
     clearance_tail_accel_bound_rad_per_s2: float = 5000.0
+    merge_clear_steps: bool = True
     ground_sinkage_m: float = 0.0
     ground_damping_ratio: float = 0.5
     lateral_compliance_ratio: float = 0.25
@@ -448,6 +455,7 @@ class Plant:
         self._scratch_q = np.zeros(m.nq)
         self._shadow = np.full(2 * m.nv, np.nan)  # (q, v) after the last RK4 step: detects outside edits
         self._rk4 = self.config.smooth_integrator == "rk4"
+        self._merge = self.config.merge_clear_steps and self._rk4 and self.model.nq == m.nv
         self._speed2 = self.config.max_speed**2
         # persistent views into pin.Data (Pinocchio updates them in place)
         d = self.data
@@ -679,6 +687,22 @@ class Plant:
         self.t += self.config.dt_s
         self.steps += 1
 
+    def advance(self, n_steps: int) -> None:
+        """Advance the state by ``n_steps`` physics steps dt: as one RK4 step of n_steps dt while the clearance skip
+        certainly covers them all (``PlantConfig.merge_clear_steps``, Euclidean q, RK4), else step by step. The
+        time advances by dt n_steps times either way (the same clock)."""
+        dt = self.config.dt_s
+        if self._merge and self._skip >= n_steps and self._k_unchanged(self.q, self.v, self._shadow):
+            self._skip -= n_steps
+            self._step_rk4(n_steps * dt)
+            for _ in range(n_steps):
+                self.t += dt
+            self.steps += n_steps
+            self.smooth_steps += n_steps - 1
+        else:
+            for _ in range(n_steps):
+                self.step()
+
     def _swap(self) -> None:
         self.q, self._q_next = self._q_next, self.q
         self.v, self._v_next = self._v_next, self.v
@@ -687,11 +711,13 @@ class Plant:
         self.work_drives_j += float(self._drive_out[2, 0]) * dt
         self.work_damping_j += float(self._drive_out[2, 1]) * dt
 
-    def _step_rk4(self) -> None:
+    def _step_rk4(self, h_s: float | None = None) -> None:
+        """One RK4 step of ``h_s`` [s] (default dt)."""
         if not self._euclidean:
             self._step_rk4_reference()
             return
-        m, d, dt = self.model, self.data, self.config.dt_s
+        m, d = self.model, self.data
+        dt = self.config.dt_s if h_s is None else h_s
         q0, v0, W, idx, tau = self.q, self.v, self._work, self._idx, self._tau
         aba, nxt = pin.aba, self._k_rk_next
         self._k_rk_start(q0, v0, W, idx)
