@@ -80,6 +80,7 @@ STANDARD_CHANNELS: tuple[str, ...] = ("truth", "sensors", "estimate", "command",
 EVENTS_CHANNEL: str = "events"
 _LIBVER = ("v108", "v108")
 _NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+_INT64_MIN, _INT64_MAX = -(2**63), 2**63 - 1
 
 
 class RunLogError(KangarooError):
@@ -182,6 +183,23 @@ def _field_spec(channel: str, name: str, value: Any) -> _FieldSpec:
     return _FieldSpec(kind, tuple(int(s) for s in arr.shape))
 
 
+def _fast_acceptor(name: str, spec: _FieldSpec) -> tuple[str, frozenset[type], tuple[int, ...], Any]:
+    """(the field's name, the scalar types kept as they are, shape, the array dtype kept as it is) of a field, for
+    :meth:`_Channel.check_fast`: float, bool, int (within int64) and str scalars of their kind, arrays of the
+    field's shape and exact dtype."""
+    scalar: frozenset[type] = frozenset()
+    if not spec.shape:
+        kept = {
+            "float": frozenset({float, np.float64}),
+            "bool": frozenset({bool, np.bool_}),
+            "int": frozenset({int}),  # within int64 (check_fast's range check)
+            "str": frozenset({str}),
+        }
+        scalar = kept.get(spec.kind, scalar)
+    dtype = np.dtype(spec.dtype) if spec.kind in ("float", "bool", "int") else None
+    return name, scalar, spec.shape if spec.shape else (-1,), dtype
+
+
 class _Channel:
     """One channel's datasets and pending rows."""
 
@@ -208,7 +226,12 @@ class _Channel:
         group.attrs["fields"] = json.dumps(list(self.specs))
         group.attrs["n_records"] = 0
         self.n_written = 0
-        self.pending: list[dict[str, Any]] = []
+        # the pending rows by field (one list per field, in self.specs' order): what write_pending turns into blocks
+        self.keys = self.specs.keys()
+        self.columns: list[list[Any]] = [[] for _ in self.specs]
+        self.n_pending = 0
+        self._t_column = self.columns[list(self.specs).index("t_s")]
+        self._fast_plan = tuple(_fast_acceptor(k, spec) for k, spec in self.specs.items())
         self.last_t = -math.inf
         self.last_written_t: float | None = None
         self.row_bytes = sum(
@@ -223,10 +246,42 @@ class _Channel:
     def pending_bytes(self) -> int:
         """An upper bound of the bytes the pending rows take in the file [bytes]: their data, plus one new chunk
         per field (and its index) when they cross a chunk boundary; strings at up to 64 bytes each."""
-        if not self.pending:
+        if not self.n_pending:
             return 0
-        strings = sum(len(r[k]) for r in self.pending for k, s in self.specs.items() if s.kind == "str")
-        return len(self.pending) * self.row_bytes + strings + 2 * self.chunk_bytes + 4096
+        strings = sum(len(v) for col, s in zip(self.columns, self.specs.values()) if s.kind == "str" for v in col)
+        return self.n_pending * self.row_bytes + strings + 2 * self.chunk_bytes + 4096
+
+    def add(self, record: dict[str, Any]) -> None:
+        """Check ``record`` (:meth:`check`) and add it to the pending rows."""
+        values = self.check_fast(record)
+        if values is None:
+            values = self.check(record).values()
+        for col, v in zip(self.columns, values):
+            col.append(v)
+        self.n_pending += 1
+
+    def check_fast(self, record: dict[str, Any]) -> list[Any] | None:
+        """The record's values in field order when every one already has its field's type and shape, as
+        :meth:`check` keeps them (a float, bool or str scalar of a field of that kind, an array of the field's
+        shape and exact dtype), and its time is finite and not before the last: what :meth:`check` would return, without
+        its general conversions; None when any value needs them (or is wrong: :meth:`check` says what)."""
+        if record.keys() != self.keys:
+            return None
+        out = []
+        for k, scalar_types, shape, dtype in self._fast_plan:
+            v = record[k]
+            tv = type(v)
+            if (tv in scalar_types and (tv is not int or _INT64_MIN <= v <= _INT64_MAX)) or (
+                tv is np.ndarray and v.shape == shape and v.dtype is dtype
+            ):
+                out.append(v)
+            else:
+                return None
+        t = float(record["t_s"])
+        if not (math.isfinite(t) and t >= self.last_t):
+            return None
+        self.last_t = t
+        return out
 
     def check(self, record: dict[str, Any]) -> dict[str, Any]:
         if record.keys() != self.specs.keys():
@@ -278,13 +333,12 @@ class _Channel:
         return out
 
     def write_pending(self) -> None:
-        if not self.pending:
+        if not self.n_pending:
             return
-        n_new = len(self.pending)
+        n_new = self.n_pending
         start, stop = self.n_written, self.n_written + n_new
-        for k, spec in self.specs.items():
+        for (k, spec), rows in zip(self.specs.items(), self.columns):
             ds = self.datasets[k]
-            rows = [r[k] for r in self.pending]
             # one np.array call builds the (n, *shape) block from scalars or equal-shape arrays alike: the values
             # np.stack gives, at a tenth of its cost for scalars and a third for arrays (benchmarks/bench_runlog.py)
             data = np.array(rows, dtype=spec.dtype)
@@ -297,8 +351,13 @@ class _Channel:
         # the commit marker is updated last: a reader trusts only rows below n_records
         self.group.attrs["n_records"] = stop
         self.n_written = stop
-        self.last_written_t = float(self.pending[-1]["t_s"])
-        self.pending.clear()
+        self.last_written_t = float(self._t_column[-1])
+        self.clear_pending()
+
+    def clear_pending(self) -> None:
+        for col in self.columns:
+            col.clear()
+        self.n_pending = 0
 
 
 # ---------------------------------------------------------------------------------------------------- writer
@@ -419,6 +478,21 @@ class RunLogWriter:
 
     def append(self, channel: str, record: dict[str, Any]) -> None:
         """Buffer one record on ``channel`` (created by its first record); written at the next flush."""
+        ch = self._channels.get(channel) if type(channel) is str else None
+        if ch is not None and type(record) is dict and record.keys() == ch.keys and self._file is not None:
+            ch.add(record)  # a known channel (its name and fields checked at its first record)
+        else:
+            self._append_new(channel, record, ch)
+        self._n_pending += 1
+        if (
+            (channel == EVENTS_CHANNEL and self._events_at_once)
+            or self._n_pending >= self._flush_every
+            or time.monotonic() - self._last_flush >= self._flush_interval_s
+        ):
+            self.flush()
+
+    def _append_new(self, channel: str, record: dict[str, Any], ch: _Channel | None) -> None:
+        """append()'s checks of the channel's name, the record and its field names; the record added."""
         self._require_open()
         if not isinstance(channel, str) or not _NAME_RE.match(channel):
             raise RunLogError(
@@ -429,7 +503,6 @@ class RunLogWriter:
             raise RunLogSchemaError(
                 f"channel {channel!r}: a record is a dict holding the time t_s [s]; got {record!r:.200}"
             )
-        ch = self._channels.get(channel)
         if ch is None or record.keys() != ch.specs.keys():  # a known channel's own fields are valid names
             for k in record:
                 if not isinstance(k, str) or not _NAME_RE.match(k):
@@ -438,14 +511,7 @@ class RunLogWriter:
             group = self._channels_group.create_group(channel)
             ch = _Channel(group, channel, record, self._chunk_rows, self._field_info.get(channel, {}))
             self._channels[channel] = ch
-        ch.pending.append(ch.check(record))
-        self._n_pending += 1
-        if (
-            (channel == EVENTS_CHANNEL and self._events_at_once)
-            or self._n_pending >= self._flush_every
-            or time.monotonic() - self._last_flush >= self._flush_interval_s
-        ):
-            self.flush()
+        ch.add(record)
 
     def describe(
         self,
@@ -496,7 +562,7 @@ class RunLogWriter:
                 is closed; or another log took ``path`` meanwhile (without ``overwrite``).
         """
         self._require_open()
-        n_rows = sum(len(ch.pending) for ch in self._channels.values())
+        n_rows = sum(ch.n_pending for ch in self._channels.values())
         self._reserve(sum(ch.pending_bytes() for ch in self._channels.values()))
         try:
             for ch in self._channels.values():
@@ -533,7 +599,7 @@ class RunLogWriter:
         """Drop the unwritten records, close the file keeping what was flushed, and raise RunLogError."""
         t_last = max((t for ch in self._channels.values() if (t := ch.last_written_t) is not None), default=None)
         for ch in self._channels.values():
-            ch.pending.clear()
+            ch.clear_pending()
         self._broken = why
         kept = f"up to t = {t_last:.3f} s" if t_last is not None else "its config only"
         try:
