@@ -34,19 +34,20 @@ if TYPE_CHECKING:
 
 __all__ = ["RunLogger", "FLUSH_EVERY_RECORDS", "FLUSH_INTERVAL_S"]
 
-FLUSH_EVERY_RECORDS: int = 625
-"""Records between the log's flushes (or :data:`FLUSH_INTERVAL_S` of wall time): 125 ticks of the five per-tick
-channels, the cadence the log had with four. A flush ends with an fsync, milliseconds on a disk, so flushing more
-often would slow the run (measured on the sensors channel alone: 55 us per record flushing every 100 records, 39 us
-every 500, 12 us without flushes)."""
+FLUSH_EVERY_RECORDS: int = 2500
+"""Records between the log's flushes (or :data:`FLUSH_INTERVAL_S` of wall time): 500 ticks (1 s simulated) of the
+five per-tick channels. A flush costs about as much whatever its size (each field's HDF5 extend and write, and an
+fsync: milliseconds each on this machine's disk), so flushing more often slows the run: a synthetic log of the
+runner's five channels took 154 us a tick flushed every 125 ticks (625 records, the cadence before), 119 us every
+500 and 73 us flushed only at its close (benchmarks/bench_log_flush.py, medians of 3 at load 4.4)."""
 
 FLUSH_INTERVAL_S: float = 1.0
 """The longest wall time between flushes while records are appended [s].
 
 Crash safety: events ride with the rows (``RunLogWriter(events_at_once=False)``; an fsync for each of the ~10
 events per simulated second cost a fifth of a logged run, docs/speed.md). So a killed process loses what was
-appended since the last flush, rows and events alike: fewer than :data:`FLUSH_EVERY_RECORDS` records (125 ticks,
-0.25 s simulated) and, while the run appends every tick, those of the last second of wall time at most (a flush
+appended since the last flush, rows and events alike: fewer than :data:`FLUSH_EVERY_RECORDS` records (500 ticks,
+1 s simulated) and, while the run appends every tick, those of the last second of wall time at most (a flush
 happens at the first append this long after the previous one). The failure event and the summary are flushed at
 once (:meth:`RunLogger.finish`)."""
 
