@@ -17,7 +17,7 @@ both trees ran the same ticks (their command checksums agree, as for a bit-ident
 fed to each tree's controller, so the ticks pair up even when a change moves rounding and the closed loops part.
 Contention only adds time, so these are the steadiest comparisons on a shared machine.
 
-Writes benchmarks/results/ab_speed.json and prints it.
+Writes benchmarks/results/ab_speed.json (or ``--name NAME``: NAME.json) and prints it.
 """
 
 from __future__ import annotations
@@ -130,9 +130,14 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--base", required=True, help="the commit to compare against (any git revision)")
     ap.add_argument("--rounds", type=int, default=3, help="alternating rounds per tree (default 3)")
     ap.add_argument("--seconds", type=float, default=2.0, help="simulated seconds of timed ticks per seed")
+    ap.add_argument(
+        "--name", default="ab_speed", help="the result file's name: benchmarks/results/NAME.json (default ab_speed)"
+    )
     args = ap.parse_args(argv)
     if args.rounds < 1 or not 0.1 <= args.seconds <= 60:
         ap.error("--rounds must be >= 1 and --seconds within [0.1, 60]")
+    if not args.name.replace("_", "").isalnum():
+        ap.error(f"--name must be letters, digits and _ (a file name under benchmarks/results); got {args.name!r}")
     base_rev = subprocess.run(
         ["git", "-C", str(ROOT), "rev-parse", args.base], check=True, capture_output=True, text=True
     ).stdout.strip()
@@ -173,7 +178,7 @@ def main(argv: list[str] | None = None) -> dict:
         "time: cpu); rtf = simulated over wall (or process CPU) time of a 3 s closed-loop experiment without and "
         "with the HDF5 log; ratios < 1 for tick times and > 1 for rtf mean this tree is faster",
     }
-    return write_results("ab_speed", result)
+    return write_results(args.name, result)
 
 
 if __name__ == "__main__":
