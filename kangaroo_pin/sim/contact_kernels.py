@@ -711,7 +711,42 @@ def pack_placements(
             H[b, i, 3] = t[i]
 
 
+@numba.njit(cache=True)
+def pack_placement_table(T: np.ndarray, bodies: np.ndarray, H: np.ndarray) -> None:
+    """H[b] = the placement of joint bodies[b] from ``T`` (njoints, 12), a strided view of Pinocchio's data.oMi
+    (each SE3 its column-major rotation, then its translation: :func:`placement_table`); the same copies as
+    :func:`pack_placements`, from one array argument instead of eight."""
+    for b in range(bodies.shape[0]):
+        row = bodies[b]
+        for i in range(3):
+            for j in range(3):
+                H[b, i, j] = T[row, 3 * j + i]
+            H[b, i, 3] = T[row, 9 + i]
+
+
+def placement_table(data: Any, njoints: int) -> np.ndarray | None:
+    """A (njoints, 12) view of ``data.oMi``'s memory (Pinocchio keeps the SE3s in one std::vector: per joint the
+    3 x 3 rotation column-major, then the translation, 96 bytes apart), or None when the views of the placements do
+    not lie that way (another Pinocchio build): then the plant packs from the views (:func:`pack_placements`).
+    The view lives as long as ``data`` and sees every update Pinocchio makes in place."""
+    R0 = data.oMi[0].rotation
+    item = R0.itemsize
+    base = R0.__array_interface__["data"][0]
+    for k in range(njoints):
+        R, t = data.oMi[k].rotation, data.oMi[k].translation
+        if (
+            R.__array_interface__["data"][0] != base + k * 12 * item
+            or R.strides != (item, 3 * item)
+            or t.__array_interface__["data"][0] != base + (k * 12 + 9) * item
+            or t.strides != (item,)
+        ):
+            return None
+    return np.lib.stride_tricks.as_strided(R0, shape=(njoints, 12), strides=(12 * item, item), writeable=False)
+
+
 __all__ = [
+    "pack_placement_table",
+    "placement_table",
     "POINT",
     "ARC",
     "CIRCLE",

@@ -465,6 +465,8 @@ class Plant:
         for jid in self._bodies:
             views += [d.oMi[int(jid)].rotation, d.oMi[int(jid)].translation]
         self._oMi_views = tuple(views)
+        # the same placements as one strided view of data.oMi (None: packed from the views)
+        self._oMi_table = None if self._three_d else _c.placement_table(d, m.njoints)
         self._init_kernel_entries()
 
     def _init_kernel_entries(self) -> None:
@@ -485,6 +487,8 @@ class Plant:
             return
         # the 2-D contact path's (its buffers are fixed; nact an int)
         self._k_pack = entry_point(_c.pack_placements, *self._oMi_views, self._H)
+        if self._oMi_table is not None:
+            self._k_pack_table = entry_point(_c.pack_placement_table, self._oMi_table, self._bodies, self._H)
         self._k_geometry = entry_point(
             _c.step_geometry, self._H, self._Jview, q, self.v, self._cand_int, self._cand_local, self._mask,
             self._P, self._terrain, self._geom, self._rows, self._act, self._flags,
@@ -595,7 +599,11 @@ class Plant:
 
     # ------------------------------------------------------------------ physics
     def _torques(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        self._k_torques(q, v, self.volts, self._drives, self._idx, self._tau, self._drive_out)
+        """The drive and spring torques at (q, v) into self._tau (and the drive outputs); returns self._tau."""
+        if self._euclidean:  # through the work table (rk4_start: two array arguments fewer, the same arithmetic)
+            self._k_rk_start(q, v, self._work, self._idx)
+        else:
+            self._k_torques(q, v, self.volts, self._drives, self._idx, self._tau, self._drive_out)
         return self._tau
 
     def _integrate(self, q: np.ndarray, v: np.ndarray, h: float) -> np.ndarray:
@@ -609,7 +617,10 @@ class Plant:
         if self._three_d:
             _c.pack_placements(*self._oMi_views, H)  # type: ignore[call-arg]  # (numba's Dispatcher stub: no *args)
             return self._geometry_and_classify_3d(q, v)
-        self._k_pack(*self._oMi_views, H)
+        if self._oMi_table is not None:
+            self._k_pack_table(self._oMi_table, self._bodies, H)
+        else:
+            self._k_pack(*self._oMi_views, H)
         if not self.terrain.is_flat:
             ter = self._terrain
             _c.anchor_abscissae(H, self._cand_int[:, 0], self._cand_local, ter[0])
