@@ -182,6 +182,10 @@ class SimBackend:
         self._q_act = [self.robot.q_index(j) for j in ACTUATED_JOINTS]
         g = np.array(m.gravity.linear)
         self._gravity = g
+        # persistent views of the sensor frames' placements in pin.Data (updateFramePlacement writes them in place)
+        d = self._plant.data
+        self._imu_rotation = d.oMf[self._fid_imu].rotation
+        self._ir_frame_views = [(d.oMf[f].translation, d.oMf[f].rotation[:, 0]) for f in self._fid_ir]
         self._init_mounting(self.config.mounting)
 
     def _init_mounting(self, mounting: SensorMounting) -> None:
@@ -291,7 +295,36 @@ class SimBackend:
     def _imu_and_ir(self, interval_s: float | None = None) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
         """(gyro [rad/s], specific force [m/s^2], IR ranges [m]) as the mounted sensors sense them now (advances
         the accelerometer's finite difference, over ``interval_s`` since the last call; None: one control
-        period)."""
+        period). Reads the frames' placements through persistent views of pin.Data and the IMU's velocity from
+        the fresh Motion Pinocchio returns, without copying them (the reference: :meth:`_imu_and_ir_reference`)."""
+        plant = self._plant
+        m, d = plant.model, plant.data
+        pin.forwardKinematics(m, d, plant.q, plant.v)
+        pin.updateFramePlacement(m, d, self._fid_imu)
+        vel = pin.getFrameVelocity(m, d, self._fid_imu, pin.LOCAL_WORLD_ALIGNED)
+        rot_t = self._imu_rotation.T
+        v_imu = vel.linear  # a view of this call's own Motion: kept as the next difference's start
+        gyro = rot_t @ vel.angular
+        acc = (v_imu - self._v_imu_prev) / (self.config.control_period_s if interval_s is None else interval_s)
+        self._v_imu_prev = v_imu
+        f_spec = rot_t @ (acc - self._gravity)
+        if self._misaligned:
+            gyro = self._imu_mount_rotation.T @ gyro
+            f_spec = self._imu_mount_rotation.T @ f_spec
+        ranges = {}
+        max_range, terrain = self.config.ir_max_range_m, self.terrain
+        for name, fid, offset, (origin, axis) in zip(
+            IR_FRAMES, self._fid_ir, self._ir_offsets_body, self._ir_frame_views
+        ):
+            pin.updateFramePlacement(m, d, fid)
+            if offset is not None:
+                origin = origin + d.oMi[ROOT_JOINT_ID].rotation @ offset
+            ranges[name] = float(terrain.ray_distance_m(origin, axis, max_range))
+        return gyro, f_spec, ranges
+
+    def _imu_and_ir_reference(self, interval_s: float | None = None) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
+        """:meth:`_imu_and_ir` with copies of Pinocchio's frame quantities: its readable reference (the same
+        products on the same values, ``tests/test_speed4_sensor_truth.py``)."""
         plant = self._plant
         m, d = plant.model, plant.data
         pin.forwardKinematics(m, d, plant.q, plant.v)
