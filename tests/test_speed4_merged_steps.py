@@ -45,25 +45,25 @@ def test_merged_flight_matches_independent_integration(robot):
     assert plant.smooth_steps == plant.steps  # every step counted as a smooth one
 
 
-def test_merged_steps_leave_stance_and_the_first_steps_alone(robot):
-    """From 50 ms before touchdown: the steps near and on the ground are the unmerged ones, bit for bit, until the
-    first period the skip covers (after lift-off), and the stance is the same."""
+def test_merged_steps_keep_the_touchdown_and_the_stance(robot):
+    """From 50 ms before touchdown through the stance and into the next flight: the merged plant touches down in
+    the same tick as the unmerged one, has its contact steps in the same ticks, and ends within RK4's error."""
     v, a, b = PAPER_TOUCHDOWN.speed_m_per_s, PAPER_TOUCHDOWN.alpha_rad, PAPER_TOUCHDOWN.beta_rad
     q0, v0 = touchdown_state(robot, v, a, b, time_before_s=0.05)
     merged, plain = Plant(robot, PlantConfig()), Plant(robot, PlantConfig(merge_clear_steps=False))
     merged.set_state(q0, v0)
     plain.set_state(q0, v0)
-    first_merge, contact_seen = None, False
+    contact_ticks: dict[str, list[int]] = {"merged": [], "plain": []}
+    merged_ticks = 0
     for k in range(150):  # 0.3 s: the end of the flight, the stance, the next flight
-        skip_before = merged._skip
+        smooth_before = merged.smooth_steps
         merged.advance(4)
         plain.advance(4)
-        contact_seen |= bool(plain.contact_active.any())
-        if skip_before >= 4 and first_merge is None:
-            first_merge = k
-        if first_merge is None:
-            assert np.array_equal(merged.q, plain.q) and np.array_equal(merged.v, plain.v), k
-    assert contact_seen
-    assert first_merge is not None and first_merge > 0
-    assert merged.t == plain.t
-    np.testing.assert_allclose(merged.q, plain.q, atol=1e-4)  # the later flight, merged: within RK4's error
+        merged_ticks += merged.smooth_steps - smooth_before == 4 and not merged.last_step_contact
+        for name, p in (("merged", merged), ("plain", plain)):
+            if p.contact_active.any():
+                contact_ticks[name].append(k)
+    assert contact_ticks["merged"] == contact_ticks["plain"] and len(contact_ticks["plain"]) > 20
+    assert merged_ticks > 50
+    assert merged.t == plain.t and merged.steps == plain.steps
+    np.testing.assert_allclose(merged.q, plain.q, atol=1e-4)  # [m, rad]: the later flight, merged

@@ -105,9 +105,11 @@ class PlantConfig:
         clearance_tail_accel_bound_rad_per_s2: the same bound for the tail approaching a stop [rad/s^2].
         merge_clear_steps: in :meth:`Plant.advance` (a control period of n steps; SimBackend's tick), while the
             clearance skip covers all n steps, take them as one RK4 step of n dt (2 ms at the defaults: 4 ABA
-            instead of 16). RK4's error grows as the step's fourth power: over a 0.25 s flight 2.3e-5 rad and 2.8e-3
-            rad/s, both on the leg spring ringing at 190 rad/s (3e-4 of its swing), against 1.0e-7 rad at 0.5 ms
-            (tests/test_speed4_merged_steps.py); the contact steps' own error is first order (0.37 % of the
+            instead of 16); when it does not, check the contacts at the period's first step and take the rest as
+            one step if that check finds it clear (8 ABA instead of 16). RK4's error grows as the step's fourth
+            power: over a 0.25 s flight 2.3e-5 rad and 2.8e-3 rad/s, both on the leg spring ringing at 190 rad/s
+            (3e-4 of its swing), against 1.0e-7 rad at 0.5 ms (tests/test_speed4_merged_steps.py); the contact
+            steps' own error is first order (0.37 % of the
             lift-off velocity at 0.5 ms, docs/sim.md). False: always n steps of dt.
         ground_sinkage_m: 0 (default) = rigid ground; > 0 = a compliant ground (grass, a mat) that yields this much
             under the whole robot's weight standing on its two legs (0-0.05 m): each contact gets the normal
@@ -699,20 +701,36 @@ class Plant:
         self.steps += 1
 
     def advance(self, n_steps: int) -> None:
-        """Advance the state by ``n_steps`` physics steps dt: as one RK4 step of n_steps dt while the clearance skip
-        certainly covers them all (``PlantConfig.merge_clear_steps``, Euclidean q, RK4), else step by step. The
-        time advances by dt n_steps times either way (the same clock)."""
-        dt = self.config.dt_s
-        if self._merge and self._skip >= n_steps and self._k_unchanged(self.q, self.v, self._shadow):
-            self._skip -= n_steps
-            self._step_rk4(n_steps * dt)
-            for _ in range(n_steps):
-                self.t += dt
-            self.steps += n_steps
-            self.smooth_steps += n_steps - 1
-        else:
+        """Advance the state by ``n_steps`` physics steps dt (``PlantConfig.merge_clear_steps``, Euclidean q, RK4):
+        while the clearance skip certainly covers them all, as one RK4 step of n_steps dt; otherwise the first step
+        checks the contacts (at once, even if an earlier check's skip still covered it: a check is never wrong)
+        and, when that check finds the rest of the period certainly clear, the rest is one RK4 step, else step by
+        step. Without merging: n_steps steps. The time advances by dt n_steps times either way (the same clock)."""
+        if not self._merge:
             for _ in range(n_steps):
                 self.step()
+            return
+        if self._skip >= n_steps and self._k_unchanged(self.q, self.v, self._shadow):
+            self._merged_step(n_steps)
+            return
+        self._skip = 0
+        self.step()
+        rest = n_steps - 1
+        if rest > 0 and self._skip >= rest and self._k_unchanged(self.q, self.v, self._shadow):
+            self._merged_step(rest)
+            return
+        for _ in range(rest):
+            self.step()
+
+    def _merged_step(self, n_steps: int) -> None:
+        """One RK4 step of n_steps dt that the clearance skip covers."""
+        dt = self.config.dt_s
+        self._skip -= n_steps
+        self._step_rk4(n_steps * dt)
+        for _ in range(n_steps):
+            self.t += dt
+        self.steps += n_steps
+        self.smooth_steps += n_steps - 1
 
     def _swap(self) -> None:
         self.q, self._q_next = self._q_next, self.q
