@@ -44,7 +44,7 @@ import os
 import re
 import secrets
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -253,9 +253,8 @@ class _Channel:
 
     def add(self, record: dict[str, Any]) -> None:
         """Check ``record`` (:meth:`check`) and add it to the pending rows."""
-        values = self.check_fast(record)
-        if values is None:
-            values = self.check(record).values()
+        fast = self.check_fast(record)
+        values: Iterable[Any] = fast if fast is not None else self.check(record).values()
         for col, v in zip(self.columns, values):
             col.append(v)
         self.n_pending += 1
