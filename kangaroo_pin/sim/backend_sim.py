@@ -280,8 +280,17 @@ class SimBackend:
 
     def _steps_capturing(self) -> None:
         """One control period of physics steps, capturing the IMU and IR quantities at the steps that a tick's
-        reading, ``latency`` steps before its end, will want."""
+        reading, ``latency`` steps before its end, will want (a latency of whole periods captures at the period's
+        end, so the period is :meth:`Plant.advance` as without latency; another steps one by one)."""
         plant, n, lat = self._plant, self._substeps, self._latency_steps
+        if lat % n == 0:  # whole periods: the capture is at the period's end, so the period steps as without latency
+            plant.advance(n)
+            self._steps += n
+            elapsed = self._steps - self._last_capture
+            interval = None if elapsed == n else elapsed * self.config.plant.dt_s
+            self._captures.append((self._steps, self._imu_and_ir(interval)))
+            self._last_capture = self._steps
+            return
         for _ in range(n):
             plant.step()
             self._steps += 1
