@@ -47,9 +47,9 @@ def _rk4(robot, fused: bool) -> Callable[[], int]:
 
     def run() -> int:
         plant.set_state(q, v)
-        for _ in range(200):
+        for _ in range(1000):
             step()
-        return 200
+        return 1000
 
     return run
 
