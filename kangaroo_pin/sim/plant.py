@@ -103,6 +103,14 @@ class PlantConfig:
             for as many steps as no candidate could close its gap even accelerating towards the ground at this
             bound (100 g; the leg tips reach ~200 m/s^2 under full drive torque) [m/s^2]; 0 disables the skip.
         clearance_tail_accel_bound_rad_per_s2: the same bound for the tail approaching a stop [rad/s^2].
+        merge_clear_steps: in :meth:`Plant.advance` (a control period of n steps; SimBackend's tick), while the
+            clearance skip covers all n steps, take them as one RK4 step of n dt (2 ms at the defaults: 4 ABA
+            instead of 16); when it does not, check the contacts at the period's first step and take the rest as
+            one step if that check finds it clear (8 ABA instead of 16). RK4's error grows as the step's fourth
+            power: over a 0.25 s flight 2.3e-5 rad and 2.8e-3 rad/s, both on the leg spring ringing at 190 rad/s
+            (3e-4 of its swing), against 1.0e-7 rad at 0.5 ms (tests/test_speed4_merged_steps.py); the contact
+            steps' own error is first order (0.37 % of the
+            lift-off velocity at 0.5 ms, docs/sim.md). False: always n steps of dt.
         ground_sinkage_m: 0 (default) = rigid ground; > 0 = a compliant ground (grass, a mat) that yields this much
             under the whole robot's weight standing on its two legs (0-0.05 m): each contact gets the normal
             stiffness k = M g / (2 sinkage), M the plant model's total mass (see :func:`ground_stiffness_n_per_m`).
@@ -132,6 +140,7 @@ class PlantConfig:
     solver_tolerance: float = 1e-10
     clearance_accel_bound_m_per_s2: float = 1000.0
     clearance_tail_accel_bound_rad_per_s2: float = 5000.0
+    merge_clear_steps: bool = True
     ground_sinkage_m: float = 0.0
     ground_damping_ratio: float = 0.5
     lateral_compliance_ratio: float = 0.25
@@ -422,7 +431,13 @@ class Plant:
         # outputs of the last step (truth)
         self.contact_impulses = np.zeros((nc, 3))  # (n, t1, t2) [N s]
         self._info = np.zeros(2)
-        self._drive_out = np.zeros((3, 3))
+        # the smooth step's work table (rk4_kernels: W's rows); the voltages, torques, drive outputs and drive
+        # table are views of it, so the fused RK4 kernels read and write them through one argument
+        nd = self._drives.shape[0] - 1
+        self._work = np.zeros(_rk.work_table_shape(m.nv, nd))
+        self._work[_rk.DRIVES :, : self._drives.shape[1]] = self._drives
+        self._drives = self._work[_rk.DRIVES :, : self._drives.shape[1]]
+        self._drive_out = self._work[_rk.OUT : _rk.OUT + 3, :3]
         self.last_step_contact = False
         self.work_drives_j = 0.0
         self.work_damping_j = 0.0
@@ -430,14 +445,19 @@ class Plant:
         self.q = pin.neutral(m)
         self.v = np.zeros(m.nv)
         self.t = 0.0
-        self.volts = np.zeros(3)
-        self._tau = np.zeros(m.nv)
+        self.volts = self._work[_rk.VOLTS, :nd]
+        self._tau = self._work[_rk.TAU, : m.nv]
         self._q_next = self.q.copy()
         self._v_next = np.zeros(m.nv)
         self._stages = np.zeros((6, m.nv))
+        nv = m.nv
+        self._q2, self._v2, self._q3, self._v3, self._q4, self._v4 = (
+            self._work[r, :nv] for r in (_rk.Q2, _rk.V2, _rk.Q3, _rk.V3, _rk.Q4, _rk.V4)
+        )
         self._scratch_q = np.zeros(m.nq)
         self._shadow = np.full(2 * m.nv, np.nan)  # (q, v) after the last RK4 step: detects outside edits
         self._rk4 = self.config.smooth_integrator == "rk4"
+        self._merge = self.config.merge_clear_steps and self._rk4 and self.model.nq == m.nv
         self._speed2 = self.config.max_speed**2
         # persistent views into pin.Data (Pinocchio updates them in place)
         d = self.data
@@ -447,6 +467,8 @@ class Plant:
         for jid in self._bodies:
             views += [d.oMi[int(jid)].rotation, d.oMi[int(jid)].translation]
         self._oMi_views = tuple(views)
+        # the same placements as one strided view of data.oMi (None: packed from the views)
+        self._oMi_table = None if self._three_d else _c.placement_table(d, m.njoints)
         self._init_kernel_entries()
 
     def _init_kernel_entries(self) -> None:
@@ -459,10 +481,16 @@ class Plant:
         self._k_stage = entry_point(_rk.rk_stage, q, z, z, z, 0.0, st[0], st[1])
         self._k_combine = entry_point(_rk.rk4_combine, q, z, st, z, z, z, z, 0.0, self._q_next, z, self._shadow)
         self._k_unchanged = entry_point(_rk.state_unchanged, q, self.v, self._shadow)
+        W, idx = self._work, self._idx
+        self._k_rk_start = entry_point(_rk.rk4_start, q, self.v, W, idx)
+        self._k_rk_next = entry_point(_rk.rk4_next, W, idx, z, 1, 0.0)
+        self._k_rk_finish = entry_point(_rk.rk4_finish, W, z, 0.0, self._q_next, z, self._shadow)
         if self._three_d:
             return
         # the 2-D contact path's (its buffers are fixed; nact an int)
         self._k_pack = entry_point(_c.pack_placements, *self._oMi_views, self._H)
+        if self._oMi_table is not None:
+            self._k_pack_table = entry_point(_c.pack_placement_table, self._oMi_table, self._bodies, self._H)
         self._k_geometry = entry_point(
             _c.step_geometry, self._H, self._Jview, q, self.v, self._cand_int, self._cand_local, self._mask,
             self._P, self._terrain, self._geom, self._rows, self._act, self._flags,
@@ -573,7 +601,11 @@ class Plant:
 
     # ------------------------------------------------------------------ physics
     def _torques(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        self._k_torques(q, v, self.volts, self._drives, self._idx, self._tau, self._drive_out)
+        """The drive and spring torques at (q, v) into self._tau (and the drive outputs); returns self._tau."""
+        if self._euclidean:  # through the work table (rk4_start: two array arguments fewer, the same arithmetic)
+            self._k_rk_start(q, v, self._work, self._idx)
+        else:
+            self._k_torques(q, v, self.volts, self._drives, self._idx, self._tau, self._drive_out)
         return self._tau
 
     def _integrate(self, q: np.ndarray, v: np.ndarray, h: float) -> np.ndarray:
@@ -587,7 +619,10 @@ class Plant:
         if self._three_d:
             _c.pack_placements(*self._oMi_views, H)  # type: ignore[call-arg]  # (numba's Dispatcher stub: no *args)
             return self._geometry_and_classify_3d(q, v)
-        self._k_pack(*self._oMi_views, H)
+        if self._oMi_table is not None:
+            self._k_pack_table(self._oMi_table, self._bodies, H)
+        else:
+            self._k_pack(*self._oMi_views, H)
         if not self.terrain.is_flat:
             ter = self._terrain
             _c.anchor_abscissae(H, self._cand_int[:, 0], self._cand_local, ter[0])
@@ -665,6 +700,38 @@ class Plant:
         self.t += self.config.dt_s
         self.steps += 1
 
+    def advance(self, n_steps: int) -> None:
+        """Advance the state by ``n_steps`` physics steps dt (``PlantConfig.merge_clear_steps``, Euclidean q, RK4):
+        while the clearance skip certainly covers them all, as one RK4 step of n_steps dt; otherwise the first step
+        checks the contacts (at once, even if an earlier check's skip still covered it: a check is never wrong)
+        and, when that check finds the rest of the period certainly clear, the rest is one RK4 step, else step by
+        step. Without merging: n_steps steps. The time advances by dt n_steps times either way (the same clock)."""
+        if not self._merge:
+            for _ in range(n_steps):
+                self.step()
+            return
+        if self._skip >= n_steps and self._k_unchanged(self.q, self.v, self._shadow):
+            self._merged_step(n_steps)
+            return
+        self._skip = 0
+        self.step()
+        rest = n_steps - 1
+        if rest > 0 and self._skip >= rest and self._k_unchanged(self.q, self.v, self._shadow):
+            self._merged_step(rest)
+            return
+        for _ in range(rest):
+            self.step()
+
+    def _merged_step(self, n_steps: int) -> None:
+        """One RK4 step of n_steps dt that the clearance skip covers."""
+        dt = self.config.dt_s
+        self._skip -= n_steps
+        self._step_rk4(n_steps * dt)
+        for _ in range(n_steps):
+            self.t += dt
+        self.steps += n_steps
+        self.smooth_steps += n_steps - 1
+
     def _swap(self) -> None:
         self.q, self._q_next = self._q_next, self.q
         self.v, self._v_next = self._v_next, self.v
@@ -673,7 +740,38 @@ class Plant:
         self.work_drives_j += float(self._drive_out[2, 0]) * dt
         self.work_damping_j += float(self._drive_out[2, 1]) * dt
 
-    def _step_rk4(self) -> None:
+    def _step_rk4(self, h_s: float | None = None) -> None:
+        """One RK4 step of ``h_s`` [s] (default dt)."""
+        if not self._euclidean:
+            self._step_rk4_reference()
+            return
+        m, d = self.model, self.data
+        dt = self.config.dt_s if h_s is None else h_s
+        q0, v0, W, idx, tau = self.q, self.v, self._work, self._idx, self._tau
+        aba, nxt = pin.aba, self._k_rk_next
+        self._k_rk_start(q0, v0, W, idx)
+        a1 = aba(m, d, q0, v0, tau)
+        self._account(dt)
+        nxt(W, idx, a1, 1, dt)
+        a = aba(m, d, self._q2, self._v2, tau)
+        nxt(W, idx, a, 2, dt)
+        a = aba(m, d, self._q3, self._v3, tau)
+        nxt(W, idx, a, 3, dt)
+        a = aba(m, d, self._q4, self._v4, tau)
+        s = self._k_rk_finish(W, a, dt, self._q_next, self._v_next, self._shadow)
+        if not s < self._speed2:
+            self._diverged(self._q_next, self._v_next, a1)
+        self._swap()
+        if self.last_step_contact or self._info[0] != 0.0:
+            self.contact_impulses[:] = 0.0
+            self._info[:] = 0.0
+        self.last_step_contact = False
+        self.smooth_steps += 1
+
+    def _step_rk4_reference(self) -> None:
+        """The RK4 step with one kernel call per stage update and torque evaluation (:func:`rk_stage`,
+        :func:`generalized_torques`, :func:`rk4_combine`): the readable reference of the fused path (Euclidean q),
+        and the path of a non-Euclidean q (free flyer, ``pin.integrate``)."""
         m, d, dt = self.model, self.data, self.config.dt_s
         q0, v0 = self.q, self.v
         gt = self._k_torques
