@@ -11,6 +11,8 @@ Top level: the mode and the commanded touchdown condition (default: the paper's,
 * ``observer`` (:class:`~kangaroo_pin.control.pitch_observer.PitchObserverConfig`): the disturbance observer on
   the QP's pitch model;
 * ``gait`` (:class:`~kangaroo_pin.control.gait.GaitStabilizerConfig`): the landing-angle and forward-speed law;
+* ``replan`` (:class:`~kangaroo_pin.control.push_replan.PushReplanConfig`): the landing re-planned in flight
+  after a push;
 * ``phase`` (:class:`~kangaroo_pin.control.phase.PhaseDetectorConfig`): stance / flight detection;
 * ``ekf`` (:class:`~kangaroo_pin.estimation.PitchEkfConfig`): the pitch EKF;
 * ``health`` (:class:`HealthPolicyConfig`): what a degraded estimate changes (the corrections' authority);
@@ -35,6 +37,7 @@ from kangaroo_pin.control.lateral import LateralConfig
 from kangaroo_pin.control.phase import PhaseDetectorConfig
 from kangaroo_pin.control.pitch_observer import PitchObserverConfig
 from kangaroo_pin.control.pitch_qp import PitchQpConfig
+from kangaroo_pin.control.push_replan import PushReplanConfig
 from kangaroo_pin.control.safe_stop import SafeStopConfig
 from kangaroo_pin.control.servo import ServoGains
 from kangaroo_pin.errors import ParameterError, check_range
@@ -176,7 +179,8 @@ class ControllerConfig:
         lookup: how the gait database is read at the commanded condition.
         control_period_s: the tick [s].
         pitch_target_rad: the body pitch the closed loop holds [rad].
-        servo, stance, qp, observer, gait, phase, ekf, health, safe_stop, lateral: the groups (module docstring).
+        servo, stance, qp, observer, gait, replan, phase, ekf, health, safe_stop, lateral: the groups (module
+            docstring).
         hip_motor, tail_motor: the drives' figures as the controller knows them.
     """
 
@@ -192,6 +196,7 @@ class ControllerConfig:
     qp: PitchQpConfig = field(default_factory=PitchQpConfig)
     observer: PitchObserverConfig = field(default_factory=PitchObserverConfig)
     gait: GaitStabilizerConfig = field(default_factory=GaitStabilizerConfig)
+    replan: PushReplanConfig = field(default_factory=PushReplanConfig)
     phase: PhaseDetectorConfig = field(default_factory=PhaseDetectorConfig)
     ekf: PitchEkfConfig = field(default_factory=PitchEkfConfig)
     health: HealthPolicyConfig = field(default_factory=HealthPolicyConfig)
@@ -216,6 +221,7 @@ class ControllerConfig:
             ("qp", PitchQpConfig),
             ("observer", PitchObserverConfig),
             ("gait", GaitStabilizerConfig),
+            ("replan", PushReplanConfig),
             ("phase", PhaseDetectorConfig),
             ("ekf", PitchEkfConfig),
             ("health", HealthPolicyConfig),

@@ -26,13 +26,15 @@ import numpy as np
 from kangaroo_pin.control.belief import BeliefModel
 from kangaroo_pin.control.config import MODES, ControllerConfig, Mode, ServoConfig, StanceConfig
 from kangaroo_pin.control.database import GaitDatabase, GaitEntry, load_default_database
+from kangaroo_pin.control.flight_velocity import FlightVelocityIntegrator
 from kangaroo_pin.control.forward_speed import StanceForwardSpeed
-from kangaroo_pin.control.gait import ForwardSpeedLoop, GaitStabilizer
+from kangaroo_pin.control.gait import ForwardSpeedLoop, GaitStabilizer, time_to_touchdown_s, touchdown_vertical_speed
 from kangaroo_pin.control.lateral import LateralLayer
 from kangaroo_pin.control.modes import Bounds, ModePolicy, Reference, TickContext, make_mode
 from kangaroo_pin.control.phase import FLIGHT, STANCE, PhaseDetector, PhaseEvent
 from kangaroo_pin.control.pitch_qp import PitchQp, QpResult
-from kangaroo_pin.control.safe_stop import STOP_REQUESTED, SafeStop
+from kangaroo_pin.control.push_replan import FlightPlan, SwingShift, limited_shift_rad, replanned_touchdown
+from kangaroo_pin.control.safe_stop import STOP_IDLE, STOP_REQUESTED, SafeStop
 from kangaroo_pin.control.servo import RateEstimator, torque_limits, voltage_for_torque
 from kangaroo_pin.control.trajectories import LegFlightProfile, QuinticSwing, TailStanceProfile
 from kangaroo_pin.errors import ControlError, DatabaseError, ParameterError
@@ -93,8 +95,9 @@ class Controller:
         :class:`TickRecord`), estimate (the last PitchEstimate), events ((t_s, kind) of detected touchdowns and
         lift-offs and of gait-law notes), touchdowns, liftoffs (real ones: a cancelled one is taken back),
         cancelled_liftoffs (lift-offs found false: the legs loaded again inside the minimum flight time),
-        qp_failures, qp_solves, landing_angles (the gait law's choices [rad]), last_forward_speed_estimate (at the
-        last lift-off [m/s], or None).
+        qp_failures, qp_solves, landing_angles (the gait law's choices [rad], a re-plan in flight replacing its
+        flight's), last_forward_speed_estimate (at the last lift-off [m/s], or None), replans (landings re-planned
+        in flight after a push, :mod:`.push_replan`).
     """
 
     def __init__(
@@ -124,6 +127,12 @@ class Controller:
             )
             self._speed_loop = ForwardSpeedLoop(self.stabilizer)
         self._imu_touchdown_height_m = self.belief.imu_touchdown_height_m(self.entry.beta_rad)
+        # the in-flight re-plan after a push (control/push_replan.py); None: off
+        self._flight_dv = (
+            FlightVelocityIntegrator(c.control_period_s, c.ekf.sensors.imu.accel_range_m_per_s2)
+            if c.replan.enabled and self.stabilizer is not None
+            else None
+        )
         self._tick = TickContext()
         self.safe_stop = SafeStop(c.safe_stop)
         # the 3-D robot's roll damping and turning (control/lateral.py); None: the sagittal controller, bit for bit
@@ -160,7 +169,9 @@ class Controller:
         self._landing_hip_rad = 0.0
         self._stance_t0: float | None = None
         self._flight_t0: float | None = None
-        self._leg_flight: LegFlightProfile | QuinticSwing | None = None
+        self._leg_flight: LegFlightProfile | QuinticSwing | SwingShift | None = None
+        self._flight_plan: FlightPlan | None = None  # what the coming landing was chosen for (the re-plan's)
+        self.replans = 0
         self._leg_flight_t0 = 0.0  # the leg profile's start [s]: the lift-off, or a re-plan in flight (safe stop)
         self._tail_stance: TailStanceProfile | None = None
         self._tail_ref_rate = 0.0  # the tail reference's rate on the last tick [rad/s]
@@ -225,6 +236,8 @@ class Controller:
             self._brake_this_flight(t)
         if stop.in_control:
             return self._stop_tick(t, sample, est, emf)
+        if self._flight_dv is not None and self.phase.phase == FLIGHT:
+            self._replan_in_flight(sample, est, t)
         (hq, hqd, hqdd), tail_ref = self._references(t)
         stance = self.phase.phase == STANCE
         self._stance_belief(sample, est, stance)
@@ -514,11 +527,13 @@ class Controller:
             self._liftoff_snapshot = None
         self._flight_t0 = None
         self._leg_flight = None
+        self._flight_plan = None
 
     def _on_touchdown(self, t_event: float) -> None:
         """Play the condition chosen at lift-off; start the stance's forward-speed samples and tail return."""
         self.touchdowns += 1
         self._stance_t0 = t_event
+        self._flight_plan = None
         self.entry = e = self._next_entry
         self._speed.start(t_event)
         self.phase.expected_stance_s, self.phase.expected_flight_s = e.stance_time_s, e.flight_time_s
@@ -582,13 +597,82 @@ class Controller:
         if pred is None:
             return self._next_entry
         speed, alpha = pred
-        beta = st.landing_angle(alpha) + self._speed_loop.update(self.last_forward_speed_estimate)
+        speed_term = self._speed_loop.update(self.last_forward_speed_estimate)
+        beta = st.landing_angle(alpha) + speed_term
         try:
             self._next_entry = self.database.lookup(speed, alpha, beta, "interpolate", clamp=True)
         except DatabaseError:
             self.events.append((est.t_s, "gait: predicted condition not playable, commanded one kept"))
         self.landing_angles.append(self._next_entry.beta_rad)
+        if self._flight_dv is not None:
+            self._flight_dv.start()
+            self._flight_plan = FlightPlan.from_condition(speed, alpha, speed_term, self._com_relative_speed())
         return self._next_entry
+
+    def _replan_in_flight(self, sample: SensorSample, est: PitchEstimate, t: float) -> None:
+        """A flight tick of the re-plan (:mod:`.push_replan`): integrate the specific force; when the predicted
+        touchdown velocity departs from the plan's, re-choose the landing and shift the leg's swing to it."""
+        plan, dv, swing = self._flight_plan, self._flight_dv, self._leg_flight
+        if plan is None or dv is None or not isinstance(swing, LegFlightProfile | SwingShift):
+            return
+        if sample.imu is None or FLAG_IMU_MISSING in est.flags or not est.ok or self.safe_stop.stage != STOP_IDLE:
+            return
+        f = sample.imu.accel_m_per_s2
+        dv.add(float(est.pitch_rad), float(f[0]), float(f[2]), float(est.accel_bias_z_m_per_s2))
+        g, h_td, rc = self.belief.gravity_m_per_s2, self._imu_touchdown_height_m, self.config.replan
+        vz_td = touchdown_vertical_speed(est.height_m, est.vertical_velocity_m_per_s, h_td, g)
+        left = time_to_touchdown_s(est.height_m, est.vertical_velocity_m_per_s, h_td, g)
+        if vz_td is None or left is None or left < rc.min_flight_left_s or self.stabilizer is None:
+            return
+        change = dv.change
+        if plan.departure_m_per_s(change.imu_dvx_m_per_s, vz_td) < 0.5 * rc.departure_m_per_s:
+            return  # the COM's motion relative to the IMU is smaller than this (cheap test first)
+        com_rel = self._com_relative_speed()
+        dvx = change.imu_dvx_m_per_s + com_rel - plan.com_relative_vx_m_per_s
+        if plan.departure_m_per_s(dvx, vz_td) < rc.departure_m_per_s:
+            return
+        new = replanned_touchdown(self.stabilizer, plan, dvx, vz_td, com_rel)
+        now = t - self._leg_flight_t0
+        end = swing.end_s if isinstance(swing, SwingShift) else swing.flight_time_s
+        duration = min(end, now + left) - now
+        if duration < rc.min_flight_left_s:
+            return
+        old = self._next_entry
+        try:
+            entry = self.database.lookup(new.speed_m_per_s, new.alpha_rad, new.beta_rad, "interpolate", clamp=True)
+        except DatabaseError:
+            return
+        want = entry.leg_stance.position(0.0) - old.leg_stance.position(0.0)
+        shift = limited_shift_rad(want, duration, self.belief.hip_inertia_kg_m2, rc.max_swing_torque_nm)
+        if shift != want and want != 0.0:  # the swing cannot reach it: the landing angle it does reach
+            beta = old.beta_rad + (shift / want) * (entry.beta_rad - old.beta_rad)
+            entry = self.database.lookup(new.speed_m_per_s, new.alpha_rad, beta, "interpolate", clamp=True)
+            shift = entry.leg_stance.position(0.0) - old.leg_stance.position(0.0)
+        self._leg_flight = SwingShift(swing, shift, now, duration)
+        self._next_entry, self._flight_plan = entry, new.plan
+        if self.landing_angles:
+            self.landing_angles[-1] = entry.beta_rad
+        dv.start()
+        self.replans += 1
+        self.events.append(
+            (
+                t,
+                f"replan: dv_x {dvx:+.3f} m/s ({change.saturated_samples} saturated), alpha "
+                f"{math.degrees(new.alpha_rad):.1f} deg, beta {math.degrees(old.beta_rad):.1f} -> "
+                f"{math.degrees(entry.beta_rad):.1f} deg over {duration * 1e3:.0f} ms",
+            )
+        )
+
+    def _com_relative_speed(self) -> float:
+        """The COM's horizontal velocity relative to the IMU now [m/s] (the legs and tail swing against the body);
+        0 without an estimate."""
+        est = self._estimate
+        if est is None:
+            return 0.0
+        q, v = self.belief.estimated_configuration(
+            est, self._angles, self._rates.rate, self.phase.phase == STANCE, self._spring_est, 0.0
+        )
+        return self.belief.com_forward_speed(0.0, q, v)
 
     def _brake_this_flight(self, t: float) -> None:
         """A stop requested in flight: if enough of the flight is left for the leg to swing, re-plan its swing to

@@ -41,6 +41,30 @@ from kangaroo_pin.params import RSlipParams
 from kangaroo_pin.rslip import next_alpha
 
 
+def touchdown_vertical_speed(
+    height_m: float, vertical_velocity_m_per_s: float, touchdown_height_m: float, gravity_m_per_s2: float
+) -> float | None:
+    """The ballistic vertical speed [m/s, downwards positive] at ``touchdown_height_m`` [m] from the estimated height
+    [m] and vertical velocity [m/s, up positive]; None if the estimate is not finite or never reaches it."""
+    if not (math.isfinite(height_m) and math.isfinite(vertical_velocity_m_per_s)):
+        return None
+    vz2 = vertical_velocity_m_per_s**2 + 2.0 * gravity_m_per_s2 * (height_m - touchdown_height_m)
+    if vz2 <= 0:
+        return None
+    return math.sqrt(vz2)
+
+
+def time_to_touchdown_s(
+    height_m: float, vertical_velocity_m_per_s: float, touchdown_height_m: float, gravity_m_per_s2: float
+) -> float | None:
+    """The ballistic time [s] until the height falls to ``touchdown_height_m`` [m] from the estimated height [m]
+    and vertical velocity [m/s, up positive]; None if the estimate is not finite or never reaches it."""
+    vz = touchdown_vertical_speed(height_m, vertical_velocity_m_per_s, touchdown_height_m, gravity_m_per_s2)
+    if vz is None:
+        return None
+    return (vertical_velocity_m_per_s + vz) / gravity_m_per_s2
+
+
 @dataclass(frozen=True)
 class GaitStabilizerConfig:
     """The closed loop's stride-to-stride gait law (module docstring).
@@ -115,12 +139,9 @@ class GaitStabilizer:
         ``touchdown_height_m``; the commanded speed is taken as the touchdown speed (the forward speed estimated
         over the last stance in its place was measured worse, docs/control.md).
         """
-        if not (math.isfinite(height_m) and math.isfinite(vertical_velocity_m_per_s)):
+        vz = touchdown_vertical_speed(height_m, vertical_velocity_m_per_s, touchdown_height_m, gravity_m_per_s2)
+        if vz is None:
             return None
-        vz2 = vertical_velocity_m_per_s**2 + 2.0 * gravity_m_per_s2 * (height_m - touchdown_height_m)
-        if vz2 <= 0:
-            return None
-        vz = math.sqrt(vz2)
         lo, hi = self.config.alpha_range_rad
         a = math.asin(min(vz / self.speed_m_per_s, 1.0))
         return self.speed_m_per_s, min(max(a, lo), hi)

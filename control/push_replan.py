@@ -1,0 +1,177 @@
+"""The in-flight re-plan of the landing after a push: the touchdown condition re-predicted, the landing angle
+re-chosen by the gait law, the leg's swing shifted to it.
+
+At lift-off the gait law (:mod:`kangaroo_pin.control.gait`) chooses the coming touchdown's landing angle from the
+predicted touchdown: the commanded speed V and the velocity angle alpha from the EKF's vertical state, plus the
+forward-speed loop's term. That is a plan for a touchdown velocity (horizontal V cos(alpha), vertical
+V sin(alpha), downwards). A push in flight moves the velocity after it was made: the gait law meets the change
+only at the next lift-off, a stride late, and a forward push lands the robot faster and flatter than the leg was
+chosen for (docs/control.md, "In-flight re-plan after a push").
+
+In flight the robot's horizontal velocity is constant unless pushed, so the accelerometer's integral over the
+flight (:mod:`kangaroo_pin.control.flight_velocity`, the COM's motion relative to the IMU added) gives the
+horizontal change dv_x; the EKF gives the vertical velocity the robot will touch down with (a push's vertical part
+included). When the predicted touchdown velocity (V cos(alpha) + dv_x, v_z) departs from the plan's by more than
+``departure_m_per_s``, the same law is evaluated on it:
+
+    alpha' = atan2(v_z, V cos(alpha) + dv_x),   V' = |(V cos(alpha) + dv_x, v_z)|,
+    beta'  = beta_law(alpha') + speed term - k_p dv_x,
+
+the speed term being the forward-speed loop's at lift-off and ``k_p dv_x`` its proportional part's response to the
+changed forward speed (its integral is left to the next lift-off). The database entry for (V', alpha', beta') is
+played at the touchdown and the leg's flight reference is shifted to its landing hip angle by a minimum-jerk ramp
+(:class:`SwingShift`) that ends where the flight profile reaches its landing angle, leaving the touchdown rate
+unchanged. The shift is limited so that the ramp's peak acceleration times the hip's inertia stays within
+``max_swing_torque_nm`` of the drives' torque, and no re-plan starts with less than ``min_flight_left_s`` of the
+predicted flight left (the leg could not follow it).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+from kangaroo_pin.control.gait import GaitStabilizer
+from kangaroo_pin.errors import check_range
+
+#: The peak of the minimum-jerk ramp's second derivative, 10 / sqrt(3), per unit shift and unit duration squared.
+RAMP_PEAK_ACCELERATION = 10.0 / math.sqrt(3.0)
+
+
+@dataclass(frozen=True)
+class PushReplanConfig:
+    """The in-flight re-plan (module docstring).
+
+    Attributes:
+        enabled: re-plan the landing in flight when the predicted touchdown velocity departs from the plan.
+        departure_m_per_s: the departure that starts a re-plan: the norm of the change of the predicted
+            touchdown velocity (horizontal, vertical) against the plan's [m/s].
+        min_flight_left_s: no re-plan with less of the predicted flight left [s].
+        max_swing_torque_nm: the swing shift's peak acceleration times the hip's inertia stays within this [N m]
+            (the hip drives give about 6 N m).
+    """
+
+    enabled: bool = False
+    departure_m_per_s: float = 0.05
+    min_flight_left_s: float = 0.03
+    max_swing_torque_nm: float = 2.0
+
+    def __post_init__(self) -> None:
+        check_range("departure_m_per_s", self.departure_m_per_s, 0.005, 2.0, "m/s")
+        check_range("min_flight_left_s", self.min_flight_left_s, 0.004, 0.5, "s")
+        check_range("max_swing_torque_nm", self.max_swing_torque_nm, 0.0, 20.0, "N m", low_open=True)
+
+
+@dataclass(frozen=True)
+class FlightPlan:
+    """The touchdown a landing angle was chosen for, and what the choice added to the angle law.
+
+    Attributes:
+        touchdown_vx_m_per_s: the planned horizontal touchdown velocity, forward positive [m/s].
+        touchdown_vz_m_per_s: the planned vertical touchdown speed, downwards positive [m/s].
+        speed_term_rad: the forward-speed loop's term in the landing angle [rad].
+        com_relative_vx_m_per_s: the COM's horizontal velocity relative to the IMU when the plan was made [m/s]
+            (the flight's integral is the IMU's; this turns it into the COM's).
+    """
+
+    touchdown_vx_m_per_s: float
+    touchdown_vz_m_per_s: float
+    speed_term_rad: float
+    com_relative_vx_m_per_s: float
+
+    @classmethod
+    def from_condition(
+        cls, speed_m_per_s: float, alpha_rad: float, speed_term_rad: float, com_relative_vx_m_per_s: float
+    ) -> FlightPlan:
+        """The plan for a touchdown at ``speed_m_per_s`` [m/s] and velocity angle ``alpha_rad`` [rad]."""
+        return cls(
+            speed_m_per_s * math.cos(alpha_rad),
+            speed_m_per_s * math.sin(alpha_rad),
+            speed_term_rad,
+            com_relative_vx_m_per_s,
+        )
+
+    def departure_m_per_s(self, dvx_m_per_s: float, touchdown_vz_m_per_s: float) -> float:
+        """How far the touchdown velocity predicted now departs from the plan's [m/s]: the horizontal change
+        ``dvx_m_per_s`` and the vertical touchdown speed now ``touchdown_vz_m_per_s`` (downwards positive)."""
+        return math.hypot(dvx_m_per_s, touchdown_vz_m_per_s - self.touchdown_vz_m_per_s)
+
+
+@dataclass(frozen=True)
+class ReplannedTouchdown:
+    """The re-predicted touchdown condition [m/s, rad, rad] and the plan that now stands (for a later push)."""
+
+    speed_m_per_s: float
+    alpha_rad: float
+    beta_rad: float
+    plan: FlightPlan
+
+
+def replanned_touchdown(
+    stabilizer: GaitStabilizer,
+    plan: FlightPlan,
+    dvx_m_per_s: float,
+    touchdown_vz_m_per_s: float,
+    com_relative_vx_m_per_s: float,
+) -> ReplannedTouchdown:
+    """The gait law on the touchdown predicted now (module docstring): the plan's horizontal velocity plus the
+    flight's change ``dvx_m_per_s``, the vertical touchdown speed ``touchdown_vz_m_per_s`` (downwards positive) [m/s];
+    ``com_relative_vx_m_per_s``: the COM's velocity relative to the IMU now, recorded in the new plan [m/s]."""
+    vx = plan.touchdown_vx_m_per_s + dvx_m_per_s
+    vz = touchdown_vz_m_per_s
+    lo, hi = stabilizer.config.alpha_range_rad
+    alpha = min(max(math.atan2(vz, vx), lo), hi)
+    speed_term = plan.speed_term_rad - stabilizer.config.speed_feedback_rad_per_m_per_s * dvx_m_per_s
+    beta = stabilizer.landing_angle(alpha) + speed_term
+    return ReplannedTouchdown(math.hypot(vx, vz), alpha, beta, FlightPlan(vx, vz, speed_term, com_relative_vx_m_per_s))
+
+
+def limited_shift_rad(shift_rad: float, duration_s: float, inertia_kg_m2: float, max_torque_nm: float) -> float:
+    """``shift_rad`` [rad] limited so that a minimum-jerk ramp over ``duration_s`` [s] needs at most
+    ``max_torque_nm`` [N m] on a joint of inertia ``inertia_kg_m2`` [kg m^2] on top of the profile's own."""
+    if duration_s <= 0.0 or inertia_kg_m2 <= 0.0:
+        return 0.0
+    limit = max_torque_nm * duration_s**2 / (inertia_kg_m2 * RAMP_PEAK_ACCELERATION)
+    return min(max(shift_rad, -limit), limit)
+
+
+class JointProfile(Protocol):
+    """A joint reference: (angle, rate, acceleration) [rad, rad/s, rad/s^2] at a time [s] from its origin."""
+
+    def state(self, t: float) -> tuple[float, float, float]: ...
+
+
+@dataclass(frozen=True)
+class SwingShift:
+    """``base`` plus a minimum-jerk ramp of ``shift_rad`` [rad] from ``start_s`` over ``duration_s`` [s] (times on
+    ``base``'s clock): the ramp starts and ends at rest, so the reference stays continuous in angle, rate and
+    acceleration and ``base``'s rate at the ramp's end is kept; after the end the whole shift is held."""
+
+    base: JointProfile
+    shift_rad: float
+    start_s: float
+    duration_s: float
+
+    def __post_init__(self) -> None:
+        check_range("duration_s", self.duration_s, 0.0, 10.0, "s", low_open=True)
+
+    @property
+    def end_s(self) -> float:
+        """When the ramp has reached the whole shift [s, on ``base``'s clock]."""
+        return self.start_s + self.duration_s
+
+    def state(self, t: float) -> tuple[float, float, float]:
+        """(angle, rate, acceleration) at ``t`` [s, on ``base``'s clock] [rad, rad/s, rad/s^2]."""
+        q, qd, qdd = self.base.state(t)
+        T = self.duration_s
+        u = (t - self.start_s) / T
+        if u <= 0.0:
+            return q, qd, qdd
+        if u >= 1.0:
+            return q + self.shift_rad, qd, qdd
+        d = self.shift_rad
+        s = u**3 * (10.0 - 15.0 * u + 6.0 * u * u)
+        sd = 30.0 * u * u * (1.0 - u) ** 2 / T
+        sdd = 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u) / T**2
+        return q + d * s, qd + d * sd, qdd + d * sdd
