@@ -129,7 +129,9 @@ class Controller:
         self._imu_touchdown_height_m = self.belief.imu_touchdown_height_m(self.entry.beta_rad)
         # the in-flight re-plan after a push (control/push_replan.py); None: off
         self._flight_dv = (
-            FlightVelocityIntegrator(c.control_period_s, c.ekf.sensors.imu.accel_range_m_per_s2)
+            FlightVelocityIntegrator(
+                c.control_period_s, c.ekf.sensors.imu.accel_range_m_per_s2, c.replan.impulse_level_m_per_s2
+            )
             if c.replan.enabled and self.stabilizer is not None
             else None
         )
@@ -606,12 +608,12 @@ class Controller:
         self.landing_angles.append(self._next_entry.beta_rad)
         if self._flight_dv is not None:
             self._flight_dv.start()
-            self._flight_plan = FlightPlan.from_condition(speed, alpha, speed_term, self._com_relative_speed())
+            self._flight_plan = FlightPlan.from_condition(speed, alpha, speed_term)
         return self._next_entry
 
     def _replan_in_flight(self, sample: SensorSample, est: PitchEstimate, t: float) -> None:
-        """A flight tick of the re-plan (:mod:`.push_replan`): integrate the specific force; when the predicted
-        touchdown velocity departs from the plan's, re-choose the landing and shift the leg's swing to it."""
+        """A flight tick of the re-plan (:mod:`.push_replan`): integrate a push's readings; when their step exceeds
+        the departure, re-choose the landing for the touchdown predicted now and shift the leg's swing to it."""
         plan, dv, swing = self._flight_plan, self._flight_dv, self._leg_flight
         if plan is None or dv is None or not isinstance(swing, LegFlightProfile | SwingShift):
             return
@@ -619,19 +621,16 @@ class Controller:
             return
         f = sample.imu.accel_m_per_s2
         dv.add(float(est.pitch_rad), float(f[0]), float(f[2]), float(est.accel_bias_z_m_per_s2))
-        g, h_td, rc = self.belief.gravity_m_per_s2, self._imu_touchdown_height_m, self.config.replan
+        change, rc = dv.change, self.config.replan
+        if change.magnitude_m_per_s < rc.departure_m_per_s or self.stabilizer is None:
+            return
+        g, h_td = self.belief.gravity_m_per_s2, self._imu_touchdown_height_m
         vz_td = touchdown_vertical_speed(est.height_m, est.vertical_velocity_m_per_s, h_td, g)
         left = time_to_touchdown_s(est.height_m, est.vertical_velocity_m_per_s, h_td, g)
-        if vz_td is None or left is None or left < rc.min_flight_left_s or self.stabilizer is None:
+        if vz_td is None or left is None or left < rc.min_flight_left_s:
             return
-        change = dv.change
-        if plan.departure_m_per_s(change.imu_dvx_m_per_s, vz_td) < 0.5 * rc.departure_m_per_s:
-            return  # the COM's motion relative to the IMU is smaller than this (cheap test first)
-        com_rel = self._com_relative_speed()
-        dvx = change.imu_dvx_m_per_s + com_rel - plan.com_relative_vx_m_per_s
-        if plan.departure_m_per_s(dvx, vz_td) < rc.departure_m_per_s:
-            return
-        new = replanned_touchdown(self.stabilizer, plan, dvx, vz_td, com_rel)
+        dvx = change.dvx_m_per_s
+        new = replanned_touchdown(self.stabilizer, plan, dvx, vz_td)
         now = t - self._leg_flight_t0
         end = swing.end_s if isinstance(swing, SwingShift) else swing.flight_time_s
         duration = min(end, now + left) - now
@@ -662,17 +661,6 @@ class Controller:
                 f"{math.degrees(entry.beta_rad):.1f} deg over {duration * 1e3:.0f} ms",
             )
         )
-
-    def _com_relative_speed(self) -> float:
-        """The COM's horizontal velocity relative to the IMU now [m/s] (the legs and tail swing against the body);
-        0 without an estimate."""
-        est = self._estimate
-        if est is None:
-            return 0.0
-        q, v = self.belief.estimated_configuration(
-            est, self._angles, self._rates.rate, self.phase.phase == STANCE, self._spring_est, 0.0
-        )
-        return self.belief.com_forward_speed(0.0, q, v)
 
     def _brake_this_flight(self, t: float) -> None:
         """A stop requested in flight: if enough of the flight is left for the leg to swing, re-plan its swing to

@@ -8,11 +8,11 @@ V sin(alpha), downwards). A push in flight moves the velocity after it was made:
 only at the next lift-off, a stride late, and a forward push lands the robot faster and flatter than the leg was
 chosen for (docs/control.md, "In-flight re-plan after a push").
 
-In flight the robot's horizontal velocity is constant unless pushed, so the accelerometer's integral over the
-flight (:mod:`kangaroo_pin.control.flight_velocity`, the COM's motion relative to the IMU added) gives the
-horizontal change dv_x; the EKF gives the vertical velocity the robot will touch down with (a push's vertical part
-included). When the predicted touchdown velocity (V cos(alpha) + dv_x, v_z) departs from the plan's by more than
-``departure_m_per_s``, the same law is evaluated on it:
+In flight the robot's horizontal velocity is constant unless pushed, and a push shows on the accelerometer as a
+reading no joint of the robot can make (:mod:`kangaroo_pin.control.flight_velocity`): their integral gives the
+step (dv_x, dv_z); the EKF gives the vertical velocity the robot will touch down with (a push's vertical part
+included). When the step exceeds ``departure_m_per_s``, the same law is evaluated on the touchdown predicted now,
+(V cos(alpha) + dv_x, v_z):
 
     alpha' = atan2(v_z, V cos(alpha) + dv_x),   V' = |(V cos(alpha) + dv_x, v_z)|,
     beta'  = beta_law(alpha') + speed term - k_p dv_x,
@@ -45,8 +45,9 @@ class PushReplanConfig:
 
     Attributes:
         enabled: re-plan the landing in flight when the predicted touchdown velocity departs from the plan.
-        departure_m_per_s: the departure that starts a re-plan: the norm of the change of the predicted
-            touchdown velocity (horizontal, vertical) against the plan's [m/s].
+        departure_m_per_s: the velocity step seen in flight (its norm) that starts a re-plan [m/s].
+        impulse_level_m_per_s2: a reading is a push's when its world-frame specific force is at least this
+            [m/s^2] (the joints' reaction on the body reaches about 7 m/s^2; a 0.5 N s push gives 46).
         min_flight_left_s: no re-plan with less of the predicted flight left [s].
         max_swing_torque_nm: the swing shift's peak acceleration times the hip's inertia stays within this [N m]
             (the hip drives give about 6 N m).
@@ -54,11 +55,13 @@ class PushReplanConfig:
 
     enabled: bool = False
     departure_m_per_s: float = 0.05
+    impulse_level_m_per_s2: float = 15.0
     min_flight_left_s: float = 0.03
     max_swing_torque_nm: float = 2.0
 
     def __post_init__(self) -> None:
         check_range("departure_m_per_s", self.departure_m_per_s, 0.005, 2.0, "m/s")
+        check_range("impulse_level_m_per_s2", self.impulse_level_m_per_s2, 1.0, 49.0, "m/s^2")
         check_range("min_flight_left_s", self.min_flight_left_s, 0.004, 0.5, "s")
         check_range("max_swing_torque_nm", self.max_swing_torque_nm, 0.0, 20.0, "N m", low_open=True)
 
@@ -71,31 +74,16 @@ class FlightPlan:
         touchdown_vx_m_per_s: the planned horizontal touchdown velocity, forward positive [m/s].
         touchdown_vz_m_per_s: the planned vertical touchdown speed, downwards positive [m/s].
         speed_term_rad: the forward-speed loop's term in the landing angle [rad].
-        com_relative_vx_m_per_s: the COM's horizontal velocity relative to the IMU when the plan was made [m/s]
-            (the flight's integral is the IMU's; this turns it into the COM's).
     """
 
     touchdown_vx_m_per_s: float
     touchdown_vz_m_per_s: float
     speed_term_rad: float
-    com_relative_vx_m_per_s: float
 
     @classmethod
-    def from_condition(
-        cls, speed_m_per_s: float, alpha_rad: float, speed_term_rad: float, com_relative_vx_m_per_s: float
-    ) -> FlightPlan:
+    def from_condition(cls, speed_m_per_s: float, alpha_rad: float, speed_term_rad: float) -> FlightPlan:
         """The plan for a touchdown at ``speed_m_per_s`` [m/s] and velocity angle ``alpha_rad`` [rad]."""
-        return cls(
-            speed_m_per_s * math.cos(alpha_rad),
-            speed_m_per_s * math.sin(alpha_rad),
-            speed_term_rad,
-            com_relative_vx_m_per_s,
-        )
-
-    def departure_m_per_s(self, dvx_m_per_s: float, touchdown_vz_m_per_s: float) -> float:
-        """How far the touchdown velocity predicted now departs from the plan's [m/s]: the horizontal change
-        ``dvx_m_per_s`` and the vertical touchdown speed now ``touchdown_vz_m_per_s`` (downwards positive)."""
-        return math.hypot(dvx_m_per_s, touchdown_vz_m_per_s - self.touchdown_vz_m_per_s)
+        return cls(speed_m_per_s * math.cos(alpha_rad), speed_m_per_s * math.sin(alpha_rad), speed_term_rad)
 
 
 @dataclass(frozen=True)
@@ -109,22 +97,17 @@ class ReplannedTouchdown:
 
 
 def replanned_touchdown(
-    stabilizer: GaitStabilizer,
-    plan: FlightPlan,
-    dvx_m_per_s: float,
-    touchdown_vz_m_per_s: float,
-    com_relative_vx_m_per_s: float,
+    stabilizer: GaitStabilizer, plan: FlightPlan, dvx_m_per_s: float, touchdown_vz_m_per_s: float
 ) -> ReplannedTouchdown:
     """The gait law on the touchdown predicted now (module docstring): the plan's horizontal velocity plus the
-    flight's change ``dvx_m_per_s``, the vertical touchdown speed ``touchdown_vz_m_per_s`` (downwards positive) [m/s];
-    ``com_relative_vx_m_per_s``: the COM's velocity relative to the IMU now, recorded in the new plan [m/s]."""
+    flight's step ``dvx_m_per_s``, the vertical touchdown speed ``touchdown_vz_m_per_s`` (downwards positive) [m/s]."""
     vx = plan.touchdown_vx_m_per_s + dvx_m_per_s
     vz = touchdown_vz_m_per_s
     lo, hi = stabilizer.config.alpha_range_rad
     alpha = min(max(math.atan2(vz, vx), lo), hi)
     speed_term = plan.speed_term_rad - stabilizer.config.speed_feedback_rad_per_m_per_s * dvx_m_per_s
     beta = stabilizer.landing_angle(alpha) + speed_term
-    return ReplannedTouchdown(math.hypot(vx, vz), alpha, beta, FlightPlan(vx, vz, speed_term, com_relative_vx_m_per_s))
+    return ReplannedTouchdown(math.hypot(vx, vz), alpha, beta, FlightPlan(vx, vz, speed_term))
 
 
 def limited_shift_rad(shift_rad: float, duration_s: float, inertia_kg_m2: float, max_torque_nm: float) -> float:
