@@ -33,7 +33,13 @@ from kangaroo_pin.control.lateral import LateralLayer
 from kangaroo_pin.control.modes import Bounds, ModePolicy, Reference, TickContext, make_mode
 from kangaroo_pin.control.phase import FLIGHT, STANCE, PhaseDetector, PhaseEvent
 from kangaroo_pin.control.pitch_qp import PitchQp, QpResult
-from kangaroo_pin.control.push_replan import FlightPlan, SwingShift, limited_shift_rad, replanned_touchdown
+from kangaroo_pin.control.push_replan import (
+    FlightPlan,
+    SwingShift,
+    limited_shift_rad,
+    replanned_touchdown,
+    speed_sensitivity,
+)
 from kangaroo_pin.control.safe_stop import STOP_IDLE, STOP_REQUESTED, SafeStop
 from kangaroo_pin.control.servo import RateEstimator, torque_limits, voltage_for_torque
 from kangaroo_pin.control.trajectories import LegFlightProfile, QuinticSwing, TailStanceProfile
@@ -135,6 +141,9 @@ class Controller:
             if c.replan.enabled and self.stabilizer is not None
             else None
         )
+        self._replan_sigma = 0.0  # the template map's d alpha_next / dV [rad per m/s], for the re-plan only
+        if self._flight_dv is not None and self.stabilizer is not None:
+            self._replan_sigma = speed_sensitivity(self.stabilizer, self.database.rslip_params)
         self._tick = TickContext()
         self.safe_stop = SafeStop(c.safe_stop)
         # the 3-D robot's roll damping and turning (control/lateral.py); None: the sagittal controller, bit for bit
@@ -342,6 +351,8 @@ class Controller:
                 speed_m_per_s, c.alpha_rad, beta_rad, self.database.rslip_params, c.gait
             )
             self._speed_loop = ForwardSpeedLoop(self.stabilizer)
+            if self._flight_dv is not None:
+                self._replan_sigma = speed_sensitivity(self.stabilizer, self.database.rslip_params)
         self.nominal_entry, self.speed_setpoint_m_per_s, self.landing_trim_rad = entry, speed_m_per_s, trim_rad
 
     def _stop_tick(
@@ -630,7 +641,7 @@ class Controller:
         if vz_td is None or left is None or left < rc.min_flight_left_s:
             return
         dvx = change.dvx_m_per_s
-        new = replanned_touchdown(self.stabilizer, plan, dvx, vz_td)
+        new = replanned_touchdown(self.stabilizer, self._replan_sigma, plan, dvx, vz_td)
         now = t - self._leg_flight_t0
         end = swing.end_s if isinstance(swing, SwingShift) else swing.flight_time_s
         duration = min(end, now + left) - now

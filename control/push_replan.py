@@ -15,10 +15,15 @@ included). When the step exceeds ``departure_m_per_s``, the same law is evaluate
 (V cos(alpha) + dv_x, v_z):
 
     alpha' = atan2(v_z, V cos(alpha) + dv_x),   V' = |(V cos(alpha) + dv_x, v_z)|,
-    beta'  = beta_law(alpha') + speed term - k_p dv_x,
+    beta'  = beta_c + clamp((alpha_c - f0 - lambda (alpha' - alpha_c) - sigma (V' - V)) / rho) + speed term - k_p dv_x,
 
-the speed term being the forward-speed loop's at lift-off and ``k_p dv_x`` its proportional part's response to the
-changed forward speed (its integral is left to the next lift-off). The database entry for (V', alpha', beta') is
+the gait law's deadbeat on the template's stride map linearised at the commanded condition, here with the
+touchdown speed as an argument too (sigma = d alpha_next / dV, -0.55 rad per m/s at the paper's condition: a
+touchdown 0.1 m/s faster at the same angles lifts off 3 deg flatter, so the deadbeat landing angle falls by 17 deg
+per m/s, as the template's periodic landing angles do: 58.3 deg at 1.5 m/s, 53.3 at 1.8), the speed term being the
+forward-speed loop's at lift-off and ``k_p dv_x`` its proportional part's response to the changed forward speed
+(its integral is left to the next lift-off). At lift-off the law takes the commanded speed as the touchdown speed;
+the re-plan changes it by the step it saw. The database entry for (V', alpha', beta') is
 played at the touchdown and the leg's flight reference is shifted to its landing hip angle by a minimum-jerk ramp
 (:class:`SwingShift`) that ends where the flight profile reaches its landing angle, leaving the touchdown rate
 unchanged. The shift is limited so that the ramp's peak acceleration times the hip's inertia stays within
@@ -34,6 +39,8 @@ from typing import Protocol
 
 from kangaroo_pin.control.gait import GaitStabilizer
 from kangaroo_pin.errors import check_range
+from kangaroo_pin.params import RSlipParams
+from kangaroo_pin.rslip import next_alpha
 
 #: The peak of the minimum-jerk ramp's second derivative, 10 / sqrt(3), per unit shift and unit duration squared.
 RAMP_PEAK_ACCELERATION = 10.0 / math.sqrt(3.0)
@@ -96,18 +103,42 @@ class ReplannedTouchdown:
     plan: FlightPlan
 
 
+def speed_sensitivity(stabilizer: GaitStabilizer, rslip_params: RSlipParams, step_m_per_s: float = 1e-3) -> float:
+    """sigma = d alpha_next / dV of the template's stride map at the stabilizer's commanded condition [rad per m/s],
+    by central differences of ``step_m_per_s`` (two template strides: ~0.5 s, so built only with the re-plan on)."""
+    st = stabilizer
+    hi = next_alpha(st.speed_m_per_s + step_m_per_s, st.alpha_c_rad, st.beta_c_rad, rslip_params)
+    lo = next_alpha(st.speed_m_per_s - step_m_per_s, st.alpha_c_rad, st.beta_c_rad, rslip_params)
+    return (hi - lo) / (2.0 * step_m_per_s)
+
+
+def deadbeat_landing_angle(stabilizer: GaitStabilizer, sigma: float, speed_m_per_s: float, alpha_rad: float) -> float:
+    """The gait law's deadbeat landing angle [rad] for a touchdown at ``speed_m_per_s`` [m/s] and ``alpha_rad``
+    [rad] on the template's map linearised in the angle and the speed (``sigma`` [rad per m/s]), within
+    +-max_beta_change_rad of beta_c; at the commanded speed :meth:`GaitStabilizer.landing_angle`."""
+    st = stabilizer
+    m = st.config.max_beta_change_rad
+    if abs(st.rho) < 1e-9:
+        return st.beta_c_rad
+    miss = st.f0_rad + st.lam * (alpha_rad - st.alpha_c_rad) + sigma * (speed_m_per_s - st.speed_m_per_s)
+    d = (st.alpha_c_rad - miss) / st.rho
+    return st.beta_c_rad + min(max(d, -m), m)
+
+
 def replanned_touchdown(
-    stabilizer: GaitStabilizer, plan: FlightPlan, dvx_m_per_s: float, touchdown_vz_m_per_s: float
+    stabilizer: GaitStabilizer, sigma: float, plan: FlightPlan, dvx_m_per_s: float, touchdown_vz_m_per_s: float
 ) -> ReplannedTouchdown:
     """The gait law on the touchdown predicted now (module docstring): the plan's horizontal velocity plus the
-    flight's step ``dvx_m_per_s``, the vertical touchdown speed ``touchdown_vz_m_per_s`` (downwards positive) [m/s]."""
+    flight's step ``dvx_m_per_s``, the vertical touchdown speed ``touchdown_vz_m_per_s`` (downwards positive) [m/s];
+    ``sigma``: :func:`speed_sensitivity` [rad per m/s]."""
     vx = plan.touchdown_vx_m_per_s + dvx_m_per_s
     vz = touchdown_vz_m_per_s
     lo, hi = stabilizer.config.alpha_range_rad
     alpha = min(max(math.atan2(vz, vx), lo), hi)
     speed_term = plan.speed_term_rad - stabilizer.config.speed_feedback_rad_per_m_per_s * dvx_m_per_s
-    beta = stabilizer.landing_angle(alpha) + speed_term
-    return ReplannedTouchdown(math.hypot(vx, vz), alpha, beta, FlightPlan(vx, vz, speed_term))
+    speed = math.hypot(vx, vz)
+    beta = deadbeat_landing_angle(stabilizer, sigma, speed, alpha) + speed_term
+    return ReplannedTouchdown(speed, alpha, beta, FlightPlan(vx, vz, speed_term))
 
 
 def limited_shift_rad(shift_rad: float, duration_s: float, inertia_kg_m2: float, max_torque_nm: float) -> float:
