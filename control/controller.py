@@ -656,7 +656,10 @@ class Controller:
         shift = limited_shift_rad(want, duration, self.belief.hip_inertia_kg_m2, rc.max_swing_torque_nm)
         if shift != want and want != 0.0:  # the swing cannot reach it: the landing angle it does reach
             beta = old.beta_rad + (shift / want) * (entry.beta_rad - old.beta_rad)
-            entry = self.database.lookup(new.speed_m_per_s, new.alpha_rad, beta, "interpolate", clamp=True)
+            try:
+                entry = self.database.lookup(new.speed_m_per_s, new.alpha_rad, beta, "interpolate", clamp=True)
+            except DatabaseError:
+                return
             shift = entry.leg_stance.position(0.0) - old.leg_stance.position(0.0)
         self._leg_flight = SwingShift(swing, shift, now, duration)
         self._next_entry, self._flight_plan = entry, new.plan
