@@ -112,6 +112,11 @@ class StanceConfig:
             time, so that it ends, the tail at rest, before the lift-off: a return cut short by an early lift-off
             leaves the tail moving, and its momentum (c_t times its rate) goes into the flight (0: the
             database's stance time).
+        tail_return_mean_strides: the stance returns the mean of the last this many touchdown offsets (the tail's
+            angle at the touchdown minus its flight-start angle), within ``tail_return_limit_rad``
+            (:mod:`kangaroo_pin.control.tail_return`): 2 returns the same amount every stance, the mean the
+            flights need returned, and leaves their stride-to-stride alternation in the tail; 1 returns that
+            stance's offset alone (1 to 3: from 5 on the loop is unstable).
     """
 
     stiff_fraction: float = 0.3
@@ -125,6 +130,8 @@ class StanceConfig:
     flight_budget_spring_rate: bool = True
     liftoff_momentum_shift_limit_rad: float = math.radians(8.0)
     tail_return_measured_fraction: float = 0.0
+    tail_return_mean_gain: float = 0.0
+    tail_return_deviation_limit_rad: float = 0.0
 
     def __post_init__(self) -> None:
         check_range("stance.stiff_fraction", self.stiff_fraction, 0.0, 1.0)
@@ -138,6 +145,8 @@ class StanceConfig:
             raise ParameterError(f"stance.flight_tail_band_rad = {self.flight_tail_band_rad}: lower above upper")
         check_range("stance.flight_tail_bias_rad", self.flight_tail_bias_rad, -1.0, 1.0, "rad")
         check_range("stance.tail_return_measured_fraction", self.tail_return_measured_fraction, 0.0, 1.0)
+        check_range("stance.tail_return_mean_gain", self.tail_return_mean_gain, 0.0, 1.0)
+        check_range("stance.tail_return_deviation_limit_rad", self.tail_return_deviation_limit_rad, 0.0, math.pi, "rad")
         check_range("stance.liftoff_momentum_shift_limit_rad", self.liftoff_momentum_shift_limit_rad, 0.0, 0.5, "rad")
 
 

@@ -30,6 +30,7 @@ from kangaroo_pin.control.flight_budget import (
 )
 from kangaroo_pin.control.pitch_observer import PitchDisturbanceObserver
 from kangaroo_pin.control.pitch_qp import PitchQp, QpResult
+from kangaroo_pin.control.tail_return import StanceTailReturn
 from kangaroo_pin.errors import ParameterError
 from kangaroo_pin.estimation.imu_input import FLAG_IMU_MISSING
 
@@ -171,6 +172,10 @@ class ClosedLoop(TailFeedforward):
         self.pitch_integral_rad = 0.0  # the stance pitch target's shift [rad]
         self.budget = FlightTailBudgetModel(belief) if config.stance.liftoff_momentum_gain > 0.0 else None
         self.spring_rate = SpringRate()
+        st = config.stance
+        self.tail_return = StanceTailReturn(
+            st.tail_return_limit_rad, st.tail_return_mean_gain, st.tail_return_deviation_limit_rad
+        )
         self.liftoff_shift_rad = 0.0  # the lift-off momentum target's shift of the stance pitch target [rad]
         obs = config.observer  # None when off in both phases: the tick then does none of its work
         self.observer = PitchDisturbanceObserver(obs, config.control_period_s) if (obs.stance or obs.flight) else None
@@ -179,6 +184,7 @@ class ClosedLoop(TailFeedforward):
         self.pitch_integral_rad = 0.0
         self.liftoff_shift_rad = 0.0
         self.spring_rate.reset()
+        self.tail_return.reset()
         if self.observer is not None:
             self.observer.reset()
 
@@ -189,8 +195,8 @@ class ClosedLoop(TailFeedforward):
         return tail_rad, tail_reference_rate_rad_per_s
 
     def stance_tail_target(self, tail_rad: float, tail_start_rad: float) -> float:
-        lim = self.stance.tail_return_limit_rad  # a far-off tail returns over several strides, gently
-        return tail_rad + min(max(tail_start_rad - tail_rad, -lim), lim)
+        # a far-off tail returns over several strides, gently; the mean of the recent offsets (stance config)
+        return self.tail_return.target_rad(tail_rad, tail_start_rad)
 
     def flight_tail_offset(self, tail_rad: float, law_start_rad: float) -> float:
         # the law's shape, from where the tail is (the QP corrects on top)
