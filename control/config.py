@@ -112,11 +112,14 @@ class StanceConfig:
             time, so that it ends, the tail at rest, before the lift-off: a return cut short by an early lift-off
             leaves the tail moving, and its momentum (c_t times its rate) goes into the flight (0: the
             database's stance time).
-        tail_return_mean_strides: the stance returns the mean of the last this many touchdown offsets (the tail's
-            angle at the touchdown minus its flight-start angle), within ``tail_return_limit_rad``
-            (:mod:`kangaroo_pin.control.tail_return`): 2 returns the same amount every stance, the mean the
-            flights need returned, and leaves their stride-to-stride alternation in the tail; 1 returns that
-            stance's offset alone (1 to 3: from 5 on the loop is unstable).
+        tail_return_mean_gain: when > 0, the stance returns a running mean of the touchdown offsets (the tail's
+            angle at the touchdown minus its flight-start angle; this gain a touchdown) instead of the touchdown's
+            own offset, within ``tail_return_limit_rad`` (:mod:`kangaroo_pin.control.tail_return`): about the same
+            return every stance, the mean the flights need returned, their stride-to-stride alternation left in
+            the tail (0: the touchdown's offset returned; docs/control.md, "The stance tail return as a running
+            mean").
+        tail_return_deviation_limit_rad: with the running mean on, at most this much of the touchdown's departure
+            from the mean is returned on top of it, either way [rad].
     """
 
     stiff_fraction: float = 0.3

@@ -6,18 +6,20 @@ speed (docs/control.md, "The stance tail return"). The flights' tail excursions 
 tail touches down high after one flight, low after the next); a return of the whole touchdown offset makes the
 returns, and with them the forward speed, alternate too.
 
-:class:`StanceTailReturn` returns the **mean** of the last ``mean_strides`` touchdown offsets (each the tail's
-angle at a touchdown minus that stride's flight-start angle [rad]), within ``limit_rad``. With two strides the
-mean is blind to the stride-to-stride alternation (a period-2 offset averages to nothing), so every stance
-returns the same amount, the mean the flights need returned, and the alternation is left in the tail. A steady
-drift (every flight moving the tail by the same ``a``) is returned in full: the return settles at ``a``, the tail
-then touching down ``a`` from its start and lifting off at it.
+:class:`StanceTailReturn` returns a **running mean** of the touchdown offsets (each the tail's angle at a
+touchdown minus that stride's flight-start angle [rad]), plus at most ``deviation_limit_rad`` of the touchdown's
+own departure from that mean, within ``limit_rad``. With no deviation allowed, every stance returns about the same
+amount, the mean the flights need returned, and their stride-to-stride alternation is left in the tail (a period-2
+offset of amplitude b moves the mean by g b / (2 - g) only). A steady drift (every flight moving the tail by the
+same ``a``) is returned in full: the mean, and the return, settle at ``a``, the tail then touching down ``a`` from
+its start and lifting off at it.
 
-The loop, per stride (x the touchdown offset, r the return, e the next flight's excursion):
-``x[k+1] = x[k] - r[k] + e[k]`` with ``r[k] = mean(x[k-N+1..k])``. Its poles have magnitude 0 (N = 1, the whole
-offset returned), 0.71 (N = 2), 0.89 (N = 3); from N = 5 on the mean lags enough to make it unstable, so N is
-1 to 3. ``mean_strides = 1`` is the return of the touchdown offset alone, within the limit (the law before this
-module, bit for bit).
+The loop, per stride (x the touchdown offset, m the mean, r the return, e the next flight's excursion, g the
+gain), with no deviation: ``m[k] = m[k-1] + g (x[k] - m[k-1])``, ``r[k] = m[k]``, ``x[k+1] = x[k] - r[k] + e[k]``.
+Its poles are ``(1 - g) +- i sqrt(g (1 - g))``, of magnitude ``sqrt(1 - g)`` (0.84 a stride at g = 0.3): stable
+for every gain in (0, 1]. A deviation allowed adds damping (with the whole departure returned, r = x and the poles
+are 0). ``mean_gain = 0`` (and 1) return the touchdown's offset alone, within the limit: the law before this
+module, bit for bit.
 """
 
 from __future__ import annotations
