@@ -79,6 +79,15 @@ def test_the_limit_and_the_deviation_bound_the_return() -> None:
     assert StanceTailReturn(LIMIT_RAD, 0.5).commanded_return_rad(START_RAD - 0.2, START_RAD) == pytest.approx(-0.1)
 
 
+def test_a_touchdown_near_the_mean_is_returned_in_full() -> None:
+    """With 0.15 rad allowed beyond the mean, a touchdown within it is returned whole (the touchdown-offset law);
+    the alternation's larger departures are returned at most 0.15 rad beyond the mean."""
+    law = StanceTailReturn(LIMIT_RAD, 0.3, deviation_limit_rad=0.15)
+    assert law.commanded_return_rad(START_RAD + 0.1, START_RAD) == pytest.approx(0.1)  # mean 0.03
+    assert law.mean_offset_rad == pytest.approx(0.03)
+    assert law.commanded_return_rad(START_RAD + 0.5, START_RAD) == pytest.approx(0.171 + 0.15)  # mean 0.171
+
+
 @pytest.mark.parametrize(
     ("field", "value"),
     [("tail_return_mean_gain", -0.1), ("tail_return_mean_gain", 1.5), ("tail_return_deviation_limit_rad", -0.01)],
@@ -100,12 +109,16 @@ def test_the_closed_loop_policy_uses_the_mean_and_resets_it() -> None:
 @pytest.mark.slow
 def test_a_lighter_body_holds_with_the_mean_return() -> None:
     """Body mass -15 % (seed 0, a tuning seed), where the touchdown-offset return falls after about 20 strides:
-    with the running mean (gain 0.3) the run completes 60 strides at a pitch RMS under 1.5 deg."""
+    with the running mean (gain 0.3, 0.15 rad beyond it) the run completes 60 strides at a pitch RMS under 1.5 deg."""
 
     def run(gain: float):
         cfg = apply_overrides(
             ExperimentConfig(strides=60, seed=0),
-            {"plant.body_mass_scale": 0.85, "controller.stance.tail_return_mean_gain": gain},
+            {
+                "plant.body_mass_scale": 0.85,
+                "controller.stance.tail_return_mean_gain": gain,
+                "controller.stance.tail_return_deviation_limit_rad": 0.15,
+            },
         )
         return run_experiment(cfg, None, progress=False)
 
