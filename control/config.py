@@ -93,8 +93,9 @@ class StanceConfig:
         tail_return_limit_rad: at most this much tail return per stance [rad] (a far-off tail returns over
             several strides, gently). The return's reaction on the body is held by the stance's hips, whose
             correction pushes along the ground: 0.15 rad keeps the lighter body's and the softer legs' forward
-            speed from alternating stride by stride (both then hold), but fails 1.2 m/s, so it is not the default
-            (docs/control.md, "The stance tail return").
+            speed from alternating stride by stride (both then hold) with the running mean off, but fails 1.2 m/s
+            (docs/control.md, "The stance tail return"); the running mean below bounds only what departs from
+            the mean.
         liftoff_momentum_gain: the lift-off momentum target (:mod:`kangaroo_pin.control.flight_budget`): from
             ``liftoff_momentum_from_fraction`` of the expected stance on, where the coming flight would leave the
             tail (predicted from the centroidal angular momentum, the leg swing to the landing angle and the
@@ -113,13 +114,14 @@ class StanceConfig:
             leaves the tail moving, and its momentum (c_t times its rate) goes into the flight (0: the
             database's stance time).
         tail_return_mean_gain: when > 0, the stance returns a running mean of the touchdown offsets (the tail's
-            angle at the touchdown minus its flight-start angle; this gain a touchdown) instead of the touchdown's
-            own offset, within ``tail_return_limit_rad`` (:mod:`kangaroo_pin.control.tail_return`): about the same
-            return every stance, the mean the flights need returned, their stride-to-stride alternation left in
-            the tail (0: the touchdown's offset returned; docs/control.md, "The stance tail return as a running
-            mean").
+            angle at the touchdown minus its flight-start angle; this gain a touchdown) plus at most
+            ``tail_return_deviation_limit_rad`` of the touchdown's departure from it, within
+            ``tail_return_limit_rad`` (:mod:`kangaroo_pin.control.tail_return`): the mean the flights need
+            returned, whatever its size, and their stride-to-stride alternation bounded (0: the touchdown's
+            offset returned, the law before; docs/control.md, "The stance tail return as a running mean").
         tail_return_deviation_limit_rad: with the running mean on, at most this much of the touchdown's departure
-            from the mean is returned on top of it, either way [rad].
+            from the mean is returned on top of it, either way [rad] (0.15: a touchdown within 8.6 deg of the mean
+            is returned whole; 0, the mean alone, loses the softer legs).
     """
 
     stiff_fraction: float = 0.3
@@ -133,8 +135,8 @@ class StanceConfig:
     flight_budget_spring_rate: bool = True
     liftoff_momentum_shift_limit_rad: float = math.radians(8.0)
     tail_return_measured_fraction: float = 0.0
-    tail_return_mean_gain: float = 0.0
-    tail_return_deviation_limit_rad: float = 0.0
+    tail_return_mean_gain: float = 0.3
+    tail_return_deviation_limit_rad: float = 0.15
 
     def __post_init__(self) -> None:
         check_range("stance.stiff_fraction", self.stiff_fraction, 0.0, 1.0)

@@ -1,5 +1,5 @@
-"""The stance tail return's limit (``stance.tail_return_limit_rad``, 25 deg by default; 0.15 rad measured as an option):
-docs/control.md, "The stance tail return"."""
+"""The stance tail return's limit (``stance.tail_return_limit_rad``, 25 deg by default; 0.15 rad measured as an option),
+with the running mean off (the touchdown-offset return): docs/control.md, "The stance tail return"."""
 
 from __future__ import annotations
 
@@ -16,7 +16,8 @@ from kangaroo_pin.experiment import ExperimentConfig, run_experiment
 def test_a_smaller_limit_caps_the_stance_return() -> None:
     """The option measured (0.15 rad): a far-off tail returns at most that much a stance; a near one all the way."""
     assert StanceConfig().tail_return_limit_rad == pytest.approx(0.4363, abs=1e-4)  # the default: 25 deg
-    policy = Controller(ControllerConfig(stance=StanceConfig(tail_return_limit_rad=0.15))).mode
+    stance = StanceConfig(tail_return_limit_rad=0.15, tail_return_mean_gain=0.0)  # the touchdown-offset return
+    policy = Controller(ControllerConfig(stance=stance)).mode
     start = 0.785  # the flight-start angle [rad]
     assert policy.stance_tail_target(start + 0.5, start) == pytest.approx(start + 0.5 - 0.15)
     assert policy.stance_tail_target(start - 0.5, start) == pytest.approx(start - 0.5 + 0.15)
@@ -32,7 +33,11 @@ def test_a_lighter_body_holds_with_a_small_return_and_falls_with_the_old_one() -
     def run(limit_rad: float):
         cfg = apply_overrides(
             ExperimentConfig(strides=40, seed=0),
-            {"plant.body_mass_scale": 0.85, "controller.stance.tail_return_limit_rad": limit_rad},
+            {
+                "plant.body_mass_scale": 0.85,
+                "controller.stance.tail_return_limit_rad": limit_rad,
+                "controller.stance.tail_return_mean_gain": 0.0,  # the touchdown-offset return
+            },
         )
         return run_experiment(cfg, None, progress=False)
 

@@ -32,8 +32,10 @@ def returns_in_loop(law: StanceTailReturn, excursions_rad: list[float]) -> tuple
 
 
 def test_gain_zero_is_the_touchdown_offset_within_the_limit() -> None:
-    """The default (gain 0) and gain 1 return the touchdown's own offset, clipped at the limit, as before."""
-    assert StanceConfig().tail_return_mean_gain == 0.0
+    """The default is the running mean (gain 0.3, 0.15 rad beyond it); gains 0 and 1 return the touchdown's own
+    offset, clipped at the limit: the law before."""
+    assert StanceConfig().tail_return_mean_gain == 0.3
+    assert StanceConfig().tail_return_deviation_limit_rad == 0.15
     for gain in (0.0, 1.0):
         law = StanceTailReturn(LIMIT_RAD, gain)
         assert law.target_rad(START_RAD + 0.1, START_RAD) == pytest.approx(START_RAD)
