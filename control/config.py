@@ -118,7 +118,8 @@ class StanceConfig:
             ``tail_return_deviation_limit_rad`` of the touchdown's departure from it, within
             ``tail_return_limit_rad`` (:mod:`kangaroo_pin.control.tail_return`): the mean the flights need
             returned, whatever its size, and their stride-to-stride alternation bounded (0: the touchdown's
-            offset returned, the law before; docs/control.md, "The stance tail return as a running mean").
+            offset returned: the default, since with 0.3 the safe stop's 1 s IMU dropout falls on two tuning
+            seeds; docs/control.md, "The stance tail return as a running mean").
         tail_return_deviation_limit_rad: with the running mean on, at most this much of the touchdown's departure
             from the mean is returned on top of it, either way [rad] (0.15: a touchdown within 8.6 deg of the mean
             is returned whole; 0, the mean alone, loses the softer legs).
@@ -135,7 +136,7 @@ class StanceConfig:
     flight_budget_spring_rate: bool = True
     liftoff_momentum_shift_limit_rad: float = math.radians(8.0)
     tail_return_measured_fraction: float = 0.0
-    tail_return_mean_gain: float = 0.3
+    tail_return_mean_gain: float = 0.0
     tail_return_deviation_limit_rad: float = 0.15
 
     def __post_init__(self) -> None:

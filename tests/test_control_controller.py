@@ -293,8 +293,7 @@ def test_closed_loop_policy_decisions(closed_policy):
     assert p.stance_tail_start(0.6, 3.0, 1.0, 0.785) == (0.6, 1.0)  # the reference rate: the measured one rings
     lim = s.tail_return_limit_rad
     assert p.stance_tail_target(0.785 - 1.0, 0.785) == pytest.approx(0.785 - 1.0 + lim)  # at most lim per stance
-    p.reset()  # a new run: the running mean of the touchdown offsets (stance.tail_return_mean_gain) starts afresh
-    assert p.stance_tail_target(0.7, 0.785) == pytest.approx(0.785)  # within the deviation allowance: all the way
+    assert p.stance_tail_target(0.7, 0.785) == pytest.approx(0.785)
     assert p.flight_tail_offset(0.6, 0.785) == pytest.approx(0.6 - 0.785)
     T = 0.12
     assert p.hips_stiff(True, 0.5 * s.stiff_fraction * T, T) and not p.hips_stiff(True, 2 * s.stiff_fraction * T, T)

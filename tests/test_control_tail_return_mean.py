@@ -32,9 +32,9 @@ def returns_in_loop(law: StanceTailReturn, excursions_rad: list[float]) -> tuple
 
 
 def test_gain_zero_is_the_touchdown_offset_within_the_limit() -> None:
-    """The default is the running mean (gain 0.3, 0.15 rad beyond it); gains 0 and 1 return the touchdown's own
-    offset, clipped at the limit: the law before."""
-    assert StanceConfig().tail_return_mean_gain == 0.3
+    """The default (gain 0) and gain 1 return the touchdown's own offset, clipped at the limit, as before; the
+    deviation allowance (0.15 rad) applies only with a gain."""
+    assert StanceConfig().tail_return_mean_gain == 0.0
     assert StanceConfig().tail_return_deviation_limit_rad == 0.15
     for gain in (0.0, 1.0):
         law = StanceTailReturn(LIMIT_RAD, gain)
@@ -101,7 +101,8 @@ def test_out_of_range_settings_are_refused(field: str, value: float) -> None:
 
 def test_the_closed_loop_policy_uses_the_mean_and_resets_it() -> None:
     """The closed loop's stance tail target follows the running mean from its config; a new run starts afresh."""
-    policy = Controller(ControllerConfig(stance=StanceConfig(tail_return_mean_gain=0.5))).mode
+    stance = StanceConfig(tail_return_mean_gain=0.5, tail_return_deviation_limit_rad=0.0)  # the mean alone
+    policy = Controller(ControllerConfig(stance=stance)).mode
     assert policy.stance_tail_target(START_RAD + 0.2, START_RAD) == pytest.approx(START_RAD + 0.1)
     assert policy.stance_tail_target(START_RAD + 0.2, START_RAD) == pytest.approx(START_RAD + 0.05)
     policy.reset()
