@@ -96,8 +96,9 @@ class StanceConfig:
         tail_return_limit_rad: at most this much tail return per stance [rad] (a far-off tail returns over
             several strides, gently). The return's reaction on the body is held by the stance's hips, whose
             correction pushes along the ground: 0.15 rad keeps the lighter body's and the softer legs' forward
-            speed from alternating stride by stride (both then hold), but fails 1.2 m/s, so it is not the default
-            (docs/control.md, "The stance tail return").
+            speed from alternating stride by stride (both then hold) with the running mean off, but fails 1.2 m/s
+            (docs/control.md, "The stance tail return"); the running mean below bounds only what departs from
+            the mean.
         liftoff_momentum_gain: the lift-off momentum target (:mod:`kangaroo_pin.control.flight_budget`): from
             ``liftoff_momentum_from_fraction`` of the expected stance on, where the coming flight would leave the
             tail (predicted from the centroidal angular momentum, the leg swing to the landing angle and the
@@ -115,6 +116,16 @@ class StanceConfig:
             time, so that it ends, the tail at rest, before the lift-off: a return cut short by an early lift-off
             leaves the tail moving, and its momentum (c_t times its rate) goes into the flight (0: the
             database's stance time).
+        tail_return_mean_gain: when > 0, the stance returns a running mean of the touchdown offsets (the tail's
+            angle at the touchdown minus its flight-start angle; this gain a touchdown) plus at most
+            ``tail_return_deviation_limit_rad`` of the touchdown's departure from it, within
+            ``tail_return_limit_rad`` (:mod:`kangaroo_pin.control.tail_return`): the mean the flights need
+            returned, whatever its size, and their stride-to-stride alternation bounded (0: the touchdown's
+            offset returned: the default, since with 0.3 the safe stop's 1 s IMU dropout falls on two tuning
+            seeds; docs/control.md, "The stance tail return as a running mean").
+        tail_return_deviation_limit_rad: with the running mean on, at most this much of the touchdown's departure
+            from the mean is returned on top of it, either way [rad] (0.15: a touchdown within 8.6 deg of the mean
+            is returned whole; 0, the mean alone, loses the softer legs).
     """
 
     stiff_fraction: float = 0.3
@@ -128,6 +139,8 @@ class StanceConfig:
     flight_budget_spring_rate: bool = True
     liftoff_momentum_shift_limit_rad: float = math.radians(8.0)
     tail_return_measured_fraction: float = 0.0
+    tail_return_mean_gain: float = 0.0
+    tail_return_deviation_limit_rad: float = 0.15
 
     def __post_init__(self) -> None:
         check_range("stance.stiff_fraction", self.stiff_fraction, 0.0, 1.0)
@@ -141,6 +154,8 @@ class StanceConfig:
             raise ParameterError(f"stance.flight_tail_band_rad = {self.flight_tail_band_rad}: lower above upper")
         check_range("stance.flight_tail_bias_rad", self.flight_tail_bias_rad, -1.0, 1.0, "rad")
         check_range("stance.tail_return_measured_fraction", self.tail_return_measured_fraction, 0.0, 1.0)
+        check_range("stance.tail_return_mean_gain", self.tail_return_mean_gain, 0.0, 1.0)
+        check_range("stance.tail_return_deviation_limit_rad", self.tail_return_deviation_limit_rad, 0.0, math.pi, "rad")
         check_range("stance.liftoff_momentum_shift_limit_rad", self.liftoff_momentum_shift_limit_rad, 0.0, 0.5, "rad")
 
 
