@@ -759,7 +759,12 @@ class Plant:
         nxt(W, idx, a, 3, dt)
         a = aba(m, d, self._q4, self._v4, tau)
         s = self._k_rk_finish(W, a, dt, self._q_next, self._v_next, self._shadow)
-        if not s < self._speed2:
+        self._end_smooth_step(s, a1)
+
+    def _end_smooth_step(self, speed2: float, a1: np.ndarray) -> None:
+        """A smooth step's end, both RK4 paths: stop on divergence (``speed2`` = |v_next|^2, ``a1`` the step's first
+        acceleration, for the report), take the new state, clear the last contact step's impulses and count."""
+        if not speed2 < self._speed2:
             self._diverged(self._q_next, self._v_next, a1)
         self._swap()
         if self.last_step_contact or self._info[0] != 0.0:
@@ -808,14 +813,7 @@ class Plant:
             self._q_next[:] = self._integrate(q0, vbar, dt)
             self._v_next[:] = v0 + (dt / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
             s = float(self._v_next @ self._v_next) + 0.0 * float(self._q_next @ self._q_next)
-        if not s < self._speed2:
-            self._diverged(self._q_next, self._v_next, a1)
-        self._swap()
-        if self.last_step_contact or self._info[0] != 0.0:
-            self.contact_impulses[:] = 0.0
-            self._info[:] = 0.0
-        self.last_step_contact = False
-        self.smooth_steps += 1
+        self._end_smooth_step(s, a1)
 
     def _step_contact(self, nact: int) -> None:
         m, d, dt = self.model, self.data, self.config.dt_s
