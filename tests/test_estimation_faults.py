@@ -236,13 +236,13 @@ def test_ir_pair_inverts_the_measurement_model_and_its_partials_are_right():
     assert solve_pitch_height((0.1, 0.1), (0.1, 0.1), lz, (0, 0), (-1, -1)) is None  # no baseline
 
 
-@pytest.mark.parametrize(("ground_std_m", "reinit_within_s"), [(0.0, 0.3), (PitchEkfConfig().ir_ground_std_m, 0.4)])
+@pytest.mark.parametrize(("ground_std_m", "reinit_within_s"), [(0.0, 0.3), (0.008, 0.4)])
 @pytest.mark.parametrize("wrong_pitch_deg", [15.0, -25.0])
 def test_a_lost_filter_reinitialises_from_the_ir_pair(wrong_pitch_deg, ground_std_m, reinit_within_s):
     """Started 15-25 deg off with a confident 0.5 deg std, the filter gates every IR reading: it concludes that it,
     not both sensors, is wrong, re-initialises from the pair and is back within 1 deg in well under a second
-    (within 0.3 s on the synthetic hop's flat floor; the default's ground term lets a few more readings through
-    the gate first)."""
+    (within 0.3 s on the synthetic hop's flat floor; with an 8 mm ground term a few more readings pass the gate
+    first)."""
     cfg = PitchEkfConfig(ir_ground_std_m=ground_std_m)
     r = lost_filter_recovery(wrong_pitch_deg * DEG, seed=8, hopping=SHORT, config=cfg)
     assert r.reinit_s < reinit_within_s, "the filter did not re-initialise in time"

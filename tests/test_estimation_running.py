@@ -187,10 +187,11 @@ def test_outlier_spikes_are_gated(hop, geometry, running_mask):
     assert ekf.rejection_counts.get("ir_gated", 0) + ekf.rejection_counts.get("ir_out_of_sensor_range", 0) > 20
 
 
-@pytest.mark.parametrize(("ground_std_m", "within_s"), [(0.0, 1.0), (PitchEkfConfig().ir_ground_std_m, 1.5)])
+@pytest.mark.parametrize(("ground_std_m", "within_s"), [(0.0, 1.0), (0.008, 1.5)])
 def test_gyro_bias_step_is_tracked_within_a_second(hop, geometry, running_mask, ground_std_m, within_s):
     """A 2 deg/s step of the gyro's bias is re-learned within a second by the filter matched to the synthetic hop's
-    flat floor; the default's ground term (which trusts each IR reading less) takes about half as long again."""
+    flat floor (the default); with the IR model's 8 mm ground term (which trusts each IR reading less) it takes about
+    half as long again."""
     t0, step = 2.5, 2.0 * DEG
     faults = (FaultConfig("gyro", "bias_step", t0, magnitude=step, axis=1),)
     cfg = PitchEkfConfig(ir_ground_std_m=ground_std_m)

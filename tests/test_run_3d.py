@@ -35,8 +35,17 @@ from kangaroo_pin.sim.truth import TruthState
 THREE_D_KEYS = ("model", "roll_rms_deg", "roll_max_deg", "heading_change_deg", "lateral_offset_m", "path_xy_m")
 
 
-def _summary(strides: int, seed: int, model: str, lateral: bool = False, turn_rate_deg_per_s: float = 0.0) -> dict:
+def _summary(
+    strides: int,
+    seed: int,
+    model: str,
+    lateral: bool = False,
+    turn_rate_deg_per_s: float = 0.0,
+    ir_ground_std_m: float | None = None,
+) -> dict:
     cfg = ExperimentConfig(strides=strides, seed=seed, model=model)  # type: ignore[arg-type]
+    if ir_ground_std_m is not None:
+        cfg = apply_overrides(cfg, {"controller.ekf.ir_ground_std_m": ir_ground_std_m})
     if lateral:
         cfg = apply_overrides(
             cfg,
@@ -50,9 +59,12 @@ def _summary(strides: int, seed: int, model: str, lateral: bool = False, turn_ra
 
 def test_the_3d_experiment_runs_and_reports_its_figures() -> None:
     """Three strides on the 3-D plant: completed, the figures present; while the noise has not yet broken the
-    symmetry the run is the sagittal one (strides, speed, pitch) with no roll, heading change or lateral drift."""
-    s3 = _summary(3, 0, "3d")
-    s2 = _summary(3, 0, "sagittal")
+    symmetry the run is the sagittal one (strides, speed, pitch) with no roll, heading change or lateral drift.
+    Both filters model the flat floor here (``ir_ground_std_m`` 0, the default): with an 8 mm ground term each
+    leans more on its own gyro and bias model, the two estimates differ by 0.1-0.16 deg RMS
+    (test_estimation_attitude) and three strides' mean speed by 4 %: the estimators' difference, not the plants'."""
+    s3 = _summary(3, 0, "3d", ir_ground_std_m=0.0)
+    s2 = _summary(3, 0, "sagittal", ir_ground_std_m=0.0)
     assert s3["completed"] and s3["strides_completed"] == 3
     assert s3["model"] == "3d"
     assert s3["roll_rms_deg"] < 0.01 and s3["roll_max_deg"] < 0.05

@@ -245,7 +245,8 @@ def test_a_requested_stop_sits_the_robot_down_and_ends_the_run(tmp_path):
 @pytest.mark.parametrize("seed", [2, 3])
 def test_a_lost_imu_stops_the_robot_instead_of_a_fall(seed: int):
     """The catalogue's 1 s IMU dropout, which the gait alone does not survive on these seeds (the premise, checked:
-    which seeds those are moves with the controller): the robot sits down."""
+    which seeds those are moves with the controller): the robot sits down. On tuning seeds 0-11 the stop sits 11 of
+    12 (falls on 11; with the IR model's 8 mm ground term 10 of 12, falling on 2 as well: docs/control.md)."""
     case = {c.name: c for c in fault_catalogue(3.0)}["imu_dropout_1s"]
     gait_only = closed_loop_fault_run(
         case, seed=seed, strides=30, overrides=("controller.safe_stop.imu_missing_for_s=inf",)

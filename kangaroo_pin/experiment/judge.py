@@ -19,6 +19,7 @@ judge keeps the roll and the heading (yaw, unwrapped) of every tick and the touc
 from __future__ import annotations
 
 import math
+from array import array
 from dataclasses import dataclass
 
 import numpy as np
@@ -81,7 +82,7 @@ class Judge:
         bounces: breaks in the legs' contact too short to be a stride's flight (``min_flight_s``; the stance goes
             on through them).
         times_s, pitches_rad, estimate_errors_rad: per tick, the time, the true pitch and the estimate's error
-            (estimate - truth).
+            (estimate - truth), as packed doubles (8 bytes a tick each, for the result's traces and figures).
         in_stance: a leg touched the ground in the last physics step of the last tick.
         rolls_rad, headings_rad: on the 3-D plant, per tick, the true roll and heading (yaw, unwrapped) [rad].
         path_xy_m: on the 3-D plant, the base's (x, y) at the start and at each truth touchdown [m].
@@ -106,17 +107,17 @@ class Judge:
         self.strides = 0
         self.bounces = 0
         self.rows: list[StrideRow] = []
-        self.times_s: list[float] = []
-        self.pitches_rad: list[float] = []
-        self.estimate_errors_rad: list[float] = []
+        self.times_s: array[float] = array("d")
+        self.pitches_rad: array[float] = array("d")
+        self.estimate_errors_rad: array[float] = array("d")
         self.in_stance = False
         self._last_td: float | None = None
         self._last_lo: float | None = None
         self._apex = 0.0
         self._stride_x0 = 0.0
         self.free_flyer = free_flyer
-        self.rolls_rad: list[float] = []
-        self.headings_rad: list[float] = []
+        self.rolls_rad: array[float] = array("d")
+        self.headings_rad: array[float] = array("d")
         self.path_xy_m: list[tuple[float, float]] = []
         self._roll = 0.0
         self._stride_y0 = 0.0

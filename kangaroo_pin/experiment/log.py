@@ -34,20 +34,22 @@ if TYPE_CHECKING:
 
 __all__ = ["RunLogger", "FLUSH_EVERY_RECORDS", "FLUSH_INTERVAL_S"]
 
-FLUSH_EVERY_RECORDS: int = 2500
-"""Records between the log's flushes (or :data:`FLUSH_INTERVAL_S` of wall time): 500 ticks (1 s simulated) of the
-five per-tick channels. A flush costs about as much whatever its size (each field's HDF5 extend and write, and an
-fsync: milliseconds each on this machine's disk), so flushing more often slows the run: a synthetic log of the
-runner's five channels took 154 us a tick flushed every 125 ticks (625 records, the cadence before), 119 us every
-500 and 73 us flushed only at its close (benchmarks/bench_log_flush.py, medians of 3 at load 4.4)."""
+FLUSH_EVERY_RECORDS: int = 625
+"""Records between the log's flushes (or :data:`FLUSH_INTERVAL_S` of wall time): 125 ticks (0.25 s simulated) of
+the five per-tick channels. A flush costs about as much whatever its size (each field's HDF5 extend and write, and
+an fsync: milliseconds each on this machine's disk), so flushing less often would speed the run: a synthetic log of
+the runner's five channels took 154 us a tick flushed every 125 ticks, 119 us every 500 and 73 us flushed only at
+its close (benchmarks/bench_log_flush.py, medians of 3 at load 4.4). Every 500 ticks, though, a logged run's peak
+traced memory grew with its length (3.47 MB at 0.6 s to 4.04 MB at 4.8 s simulated; at 125 ticks it stays at the
+start-up's 3.47 MB: tests/test_speed_memory.py), so the cadence stays at 125 ticks until that growth is traced."""
 
 FLUSH_INTERVAL_S: float = 1.0
 """The longest wall time between flushes while records are appended [s].
 
 Crash safety: events ride with the rows (``RunLogWriter(events_at_once=False)``; an fsync for each of the ~10
 events per simulated second cost a fifth of a logged run, docs/speed.md). So a killed process loses what was
-appended since the last flush, rows and events alike: fewer than :data:`FLUSH_EVERY_RECORDS` records (500 ticks,
-1 s simulated) and, while the run appends every tick, those of the last second of wall time at most (a flush
+appended since the last flush, rows and events alike: fewer than :data:`FLUSH_EVERY_RECORDS` records (125 ticks,
+0.25 s simulated) and, while the run appends every tick, those of the last second of wall time at most (a flush
 happens at the first append this long after the previous one). The failure event and the summary are flushed at
 once (:meth:`RunLogger.finish`)."""
 
