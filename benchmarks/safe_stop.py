@@ -1,11 +1,13 @@
 """The safe stop on request: how often the robot sits down safely, and how long it takes.
 
-    python benchmarks/safe_stop.py [--seeds 20] [--first-seed 10000]
+    python benchmarks/safe_stop.py [--seeds 20] [--first-seed 10000] [--workers 2]
 
-On the nominal plant and on the randomized plant (``randomize=true``: every parameter, the sensors' mounting and
-faults included), seeds first-seed .. first-seed + seeds - 1 (nobody tuned on them: the first seed must be >=
-10,000), the stop is requested at ``stop_at_s`` = 3 s plus a fraction of a stride period (a golden-ratio sequence,
-so the requests fall all over the stride). A run that fell before its request says nothing about the stop and is
+On the nominal plant, on the randomized plant (``randomize=true``: every parameter, the sensors' mounting and
+faults included), from the periodic 1.8 and 2.0 m/s gaits (faster than the braking stance takes in one stride: the
+stop slows the gait first) and just after an operator's speed-up (1.5 -> 1.7 m/s at 2.5 s), seeds first-seed ..
+first-seed + seeds - 1 (nobody tuned on them: the first seed must be >= 10,000), the stop is requested at
+``stop_at_s`` = 3 s plus a fraction of a stride period (a golden-ratio sequence, so the requests fall all over the
+stride). A run that fell before its request says nothing about the stop and is
 counted apart. Writes benchmarks/results/safe_stop.json (every run, and per plant: alive at the request, sat down
 safely, fell during the stop, request-to-rest times) and prints it.
 """
@@ -15,6 +17,7 @@ from __future__ import annotations
 import argparse
 import math
 import time
+from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -23,10 +26,27 @@ from tqdm import tqdm
 
 from kangaroo_pin.config_io import apply_overrides
 from kangaroo_pin.experiment import ExperimentConfig, run_experiment
+from kangaroo_pin.rslip.analysis import periodic_landing_angle
 
 FIRST_HEADLINE_SEED = 10_000
 STOP_AT_S = 3.0  # about the ninth stride
 STRIDE_PERIOD_S = 0.345  # the commanded condition's (spreads the requests over one stride)
+
+
+def periodic_gait(speed_m_per_s: float) -> tuple[str, ...]:
+    """Overrides commanding the template's periodic gait at ``speed_m_per_s`` and the paper's 44 deg velocity angle
+    (the robustness benchmark's speed cases)."""
+    alpha = math.radians(44.0)
+    beta = periodic_landing_angle(speed_m_per_s, alpha)
+    return (
+        f"controller.speed_m_per_s={speed_m_per_s}",
+        f"controller.alpha_rad={alpha!r}",
+        f"controller.beta_rad={beta!r}",
+    )
+
+
+def _one(job: tuple[int, int, tuple[str, ...]]) -> dict[str, Any]:
+    return one_run(*job)
 
 
 def one_run(seed: int, first_seed: int, extra: tuple[str, ...]) -> dict[str, Any]:
@@ -67,20 +87,32 @@ def main() -> None:
     )
     ap.add_argument("--seeds", type=int, default=20, help="seeds per plant (default 20)")
     ap.add_argument("--first-seed", type=int, default=FIRST_HEADLINE_SEED, help="first seed (>= 10000)")
+    ap.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     args = ap.parse_args()
+    if args.workers < 1:
+        ap.error(f"--workers must be >= 1 (got {args.workers})")
     if args.seeds < 1:
         ap.error(f"--seeds must be >= 1 (got {args.seeds})")
     if args.first_seed < FIRST_HEADLINE_SEED:
         ap.error(f"--first-seed {args.first_seed}: headline seeds start at {FIRST_HEADLINE_SEED} (0-999: tuning)")
     seeds = range(args.first_seed, args.first_seed + args.seeds)
-    plants = {"nominal": (), "randomized": ("randomize=true",)}
+    plants = {
+        "nominal": (),
+        "randomized": ("randomize=true",),
+        "gait 1.8 m/s": periodic_gait(1.8),
+        "gait 2.0 m/s": periodic_gait(2.0),
+        "speed-up 1.5 -> 1.7 m/s at 2.5 s": ("speed_changes=[[2.5, 1.7]]",),
+    }
     t0 = time.perf_counter()
     out: dict[str, Any] = {"seeds": [seeds[0], seeds[-1]], "stop_at_s": f"{STOP_AT_S} + {STRIDE_PERIOD_S} x phase"}
-    with tqdm(total=len(plants) * len(seeds), desc="stop runs", unit="run") as bar:
+    with (
+        tqdm(total=len(plants) * len(seeds), desc="stop runs", unit="run") as bar,
+        ProcessPoolExecutor(args.workers) as pool,
+    ):
         for name, extra in plants.items():
             runs = []
-            for s in seeds:
-                runs.append(one_run(s, seeds[0], extra))
+            for r in pool.map(_one, [(s, seeds[0], extra) for s in seeds]):
+                runs.append(r)
                 bar.update(1)
             out[name] = {**summary(runs), "every_run": runs}
     out["wall_time_s"] = time.perf_counter() - t0

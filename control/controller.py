@@ -40,7 +40,7 @@ from kangaroo_pin.control.push_replan import (
     replanned_touchdown,
     speed_sensitivity,
 )
-from kangaroo_pin.control.safe_stop import STOP_IDLE, STOP_REQUESTED, SafeStop
+from kangaroo_pin.control.safe_stop import STOP_IDLE, STOP_REQUESTED, STOP_SLOWING, SafeStop
 from kangaroo_pin.control.servo import RateEstimator, torque_limits, voltage_for_torque
 from kangaroo_pin.control.trajectories import LegFlightProfile, QuinticSwing, TailStanceProfile
 from kangaroo_pin.errors import ControlError, DatabaseError, ParameterError
@@ -577,8 +577,11 @@ class Controller:
         qdh = float(np.mean(self._rates.rate[:2]))
         self._flight_tail = e.tail_flight  # the tail law of the stride that just lifted off
         self._flight_tail_offset = self.mode.flight_tail_offset(self._angles[2], e.tail_flight.position(0.0))
+        braking = self.safe_stop.on_liftoff(self._stop_forward_speed())
+        if self.safe_stop.stage == STOP_SLOWING:
+            self._slow_for_stop()
         nxt = self._choose_next_entry()
-        if self.safe_stop.on_liftoff():
+        if braking:
             nxt = self._braking_entry(nxt)
         remaining = e.flight_time_s - (t_now - t_event)
         remaining = self.mode.flight_time(remaining, self._predicted_flight_time(remaining))
@@ -681,6 +684,8 @@ class Controller:
         the braking landing now (else the stop waits for the next lift-off)."""
         if self._leg_flight is None or self._flight_t0 is None:
             return
+        if self.safe_stop.must_slow(self._stop_forward_speed()):
+            return  # too fast to brake: the stop slows the gait from the next lift-off
         remaining = self.entry.flight_time_s - (t - self._flight_t0)
         if remaining < self.config.safe_stop.min_flight_left_s:
             return
@@ -692,6 +697,25 @@ class Controller:
         )
         self._leg_flight, self._leg_flight_t0 = profile, t
         self.safe_stop.on_liftoff()  # the braking flight starts now
+
+    def _stop_forward_speed(self) -> float | None:
+        """The flight's forward speed a stop decides to slow on [m/s]: the COM's, estimated at the lift-off; None
+        (brake at once) while the estimate's authority is not full (the gait cannot slow on a degraded estimate)."""
+        return self.last_forward_speed_estimate if self._authority >= 1.0 else None
+
+    def _slow_for_stop(self) -> None:
+        """A stop that slows first: the gait's speed set-point down to ``safe_stop.slow_to_speed_m_per_s`` (if
+        above it), played from this lift-off (the commanded landing angle and trim kept)."""
+        target = self.config.safe_stop.slow_to_speed_m_per_s
+        if self.speed_setpoint_m_per_s <= target:
+            return
+        try:
+            self._set_command(target, self.landing_trim_rad)
+        except ControlError as exc:  # the database cannot play it: the stop brakes at the next lift-off instead
+            self.safe_stop.slowing_strides = self.config.safe_stop.max_slowing_strides
+            self.events.append((self._estimate.t_s if self._estimate else 0.0, f"safe stop: cannot slow: {exc}"))
+            return
+        self.events.append((self._estimate.t_s if self._estimate else 0.0, f"safe stop: slowing to {target:g} m/s"))
 
     def _braking_entry(self, entry: GaitEntry) -> GaitEntry:
         """The safe stop's braking touchdown: ``entry``'s speed and velocity angle at the stop's landing angle."""

@@ -13,6 +13,11 @@ in the plant: it comes to rest from a drop and from a push). Measured and docume
 The manoeuvre, on the controller's clock and its phase detector (:class:`SafeStop`):
 
 1. ``requested``: a stance in progress is finished by the gait (its references and corrections run on);
+   ``slowing``: a requested stop (not one the estimator's or the IMU's loss started) whose flight is faster than
+   ``brake_forward_speed_max_m_per_s`` first lets the gait slow down, its speed set-point lowered to
+   ``slow_to_speed_m_per_s``, for up to ``max_slowing_strides`` strides: the braking stance takes about 1 m/s of
+   forward speed out, and from faster flights (a 2 m/s gait, an operator's speed-up) it leaves the body pitching
+   nose-down over its legs (docs/control.md, "The safe stop from a fast gait");
 2. ``flight``: the next flight (this one, if the stop comes with at least ``min_flight_left_s`` of it left: the
    leg's swing is re-planned from where it is) is still the gait's (its tail law and pitch corrections), but it
    lands at the braking landing angle ``brake_beta_rad`` (the leg further forward than the gait's landings, so
@@ -43,14 +48,25 @@ from dataclasses import dataclass
 from kangaroo_pin.control.servo import ServoGains
 from kangaroo_pin.errors import ParameterError, check_range
 
-__all__ = ["SafeStopConfig", "SafeStop", "STOP_IDLE", "STOP_REQUESTED", "STOP_FLIGHT", "STOP_SITTING", "STOP_STOPPED"]
+__all__ = [
+    "SafeStopConfig",
+    "SafeStop",
+    "STOP_IDLE",
+    "STOP_REQUESTED",
+    "STOP_SLOWING",
+    "STOP_FLIGHT",
+    "STOP_SITTING",
+    "STOP_STOPPED",
+]
 
 STOP_IDLE = "idle"
 STOP_REQUESTED = "requested"
+STOP_SLOWING = "slowing"
 STOP_FLIGHT = "flight"
 STOP_SITTING = "sitting"
 STOP_STOPPED = "stopped"
 IMU_LOST = "IMU lost"  # the reason of a stop the IMU's loss started
+ESTIMATOR_LOST = "estimator lost"  # the reason of a stop the estimate's loss started
 
 
 @dataclass(frozen=True)
@@ -75,6 +91,12 @@ class SafeStopConfig:
         sit_hip_gains_imu_lost: the hips' gains while sitting in a stop the IMU's loss started (``imu_missing_for_s``):
             softer damping; the stiffer ``sit_hip_gains`` damp the sitting posture's rocking, which tips a few
             requested stops over, but lose stops without the gyro (docs/control.md, "The safe stop").
+        brake_forward_speed_max_m_per_s: a requested stop brakes in a flight whose forward speed (the controller's
+            estimate at the lift-off, the COM's) is at most this [m/s]; from a faster one it first slows (``slowing``).
+            inf: brake at once from any speed.
+        slow_to_speed_m_per_s: the gait's touchdown speed set-point while a stop slows, if the set-point is above it
+            [m/s] (the braking stance's design speed: the paper's 1.5 m/s).
+        max_slowing_strides: a stop slows for at most this many strides, then brakes whatever the speed.
         min_flight_left_s: a stop requested in flight brakes in this flight's landing if this much of the flight
             is left [s] (the leg's swing to the braking angle needs it), else in the next flight's.
         brake_swing_s: that re-planned swing's duration (at most; it ends half ``min_flight_left_s`` before the
@@ -101,6 +123,9 @@ class SafeStopConfig:
     still_rate_rad_per_s: float = 0.05
     still_time_s: float = 0.3
     sit_ramp_s: float = 0.8
+    brake_forward_speed_max_m_per_s: float = 1.15
+    slow_to_speed_m_per_s: float = 1.5
+    max_slowing_strides: int = 6
     min_flight_left_s: float = 0.04
     brake_swing_s: float = 0.12
     tail_ramp_s: float = 0.25
@@ -126,6 +151,17 @@ class SafeStopConfig:
         check_range("safe_stop.tail_ramp_s", self.tail_ramp_s, 0.0, 10.0, "s")
         check_range("safe_stop.tail_pitch_rate_gain_nms_per_rad", self.tail_pitch_rate_gain_nms_per_rad, 0.0, 100.0)
         check_range("safe_stop.tail_down_below_pitch_rad", self.tail_down_below_pitch_rad, -0.5, 0.5, "rad")
+        if not self.brake_forward_speed_max_m_per_s > 0.0:  # inf (never slow) is valid; NaN and <= 0 are not
+            raise ParameterError(
+                f"safe_stop.brake_forward_speed_max_m_per_s = {self.brake_forward_speed_max_m_per_s!r} m/s: must be "
+                "> 0 m/s (inf: brake at once from any speed)"
+            )
+        check_range("safe_stop.slow_to_speed_m_per_s", self.slow_to_speed_m_per_s, 0.0, 10.0, "m/s", low_open=True)
+        if isinstance(self.max_slowing_strides, bool) or not isinstance(self.max_slowing_strides, int):
+            raise ParameterError(
+                f"safe_stop.max_slowing_strides = {self.max_slowing_strides!r}: must be an integer (0: never slow)"
+            )
+        check_range("safe_stop.max_slowing_strides", self.max_slowing_strides, 0, 100)
         check_range("safe_stop.min_flight_left_s", self.min_flight_left_s, 0.0, 10.0, "s")
         check_range("safe_stop.brake_swing_s", self.brake_swing_s, 0.0, 10.0, "s", low_open=True)
 
@@ -134,8 +170,9 @@ class SafeStop:
     """The stop's stage machine (module docstring); the controller asks it each tick.
 
     Attributes:
-        stage: ``idle``, ``requested``, ``flight``, ``sitting`` or ``stopped``.
-        reason: why the stop was requested ("estimator lost", "requested"), or None.
+        stage: ``idle``, ``requested``, ``slowing``, ``flight``, ``sitting`` or ``stopped``.
+        reason: why the stop was requested ("estimator lost", "IMU lost", "requested", ...), or None.
+        slowing_strides: the strides the stop has let the gait slow for.
         requested_s, stopped_s: when it was requested and when the robot came to rest [s], or None.
     """
 
@@ -149,6 +186,7 @@ class SafeStop:
         self.reason: str | None = None
         self.requested_s: float | None = None
         self.stopped_s: float | None = None
+        self.slowing_strides = 0
         self._lost_since_s: float | None = None
         self._imu_missing_since_s: float | None = None
         self._window_start_s: float | None = None  # the stillness window: its start [s], the last tick [s],
@@ -188,14 +226,38 @@ class SafeStop:
             (self._imu_missing_since_s if self._imu_missing_since_s is not None else t_s) if imu_missing else None
         )
         if c.on_lost and self._lost_since_s is not None and t_s - self._lost_since_s >= c.lost_for_s:
-            self.request(t_s, "estimator lost")
+            self.request(t_s, ESTIMATOR_LOST)
         elif self._imu_missing_since_s is not None and t_s - self._imu_missing_since_s >= c.imu_missing_for_s:
             self.request(t_s, IMU_LOST)
 
-    def on_liftoff(self) -> bool:
-        """A lift-off: a requested stop's braking flight starts (or starts again, after a lift-off found false);
-        returns whether this flight is the braking one (it then lands at ``brake_beta_rad``)."""
-        if self.stage not in (STOP_REQUESTED, STOP_FLIGHT):
+    @property
+    def by_health(self) -> bool:
+        """The stop was started by the estimator's or the IMU's loss (it brakes at once: the gait cannot slow
+        without the estimate)."""
+        return self.reason in (ESTIMATOR_LOST, IMU_LOST)
+
+    def must_slow(self, forward_speed_m_per_s: float | None) -> bool:
+        """Whether a stop in ``requested`` or ``slowing`` should let the gait slow for another stride before it
+        brakes, at a flight's forward speed [m/s] (None: unknown, brake)."""
+        c = self.config
+        return (
+            self.stage in (STOP_REQUESTED, STOP_SLOWING)
+            and not self.by_health
+            and forward_speed_m_per_s is not None
+            and forward_speed_m_per_s > c.brake_forward_speed_max_m_per_s
+            and self.slowing_strides < c.max_slowing_strides
+        )
+
+    def on_liftoff(self, forward_speed_m_per_s: float | None = None) -> bool:
+        """A lift-off into a flight of forward speed ``forward_speed_m_per_s`` [m/s] (None: unknown): a requested
+        stop's braking flight starts (or starts again, after a lift-off found false), unless the stop must slow
+        first (:meth:`must_slow`: the stage is then ``slowing``); returns whether this flight is the braking one
+        (it then lands at ``brake_beta_rad``)."""
+        if self.stage not in (STOP_REQUESTED, STOP_SLOWING, STOP_FLIGHT):
+            return False
+        if self.must_slow(forward_speed_m_per_s):
+            self.stage = STOP_SLOWING
+            self.slowing_strides += 1
             return False
         self.stage = STOP_FLIGHT
         return True

@@ -69,8 +69,9 @@ class PitchEkfConfig:
         ir_ground_std_m: the ground's height under a beam's spot off the flat ground the IR model assumes, as a
             std [m], added to each reading's variance (:meth:`ir_variance_m2`). The pair's pitch is measured
             against the ground between the two spots (0.36 m apart), so on uneven ground a reading carries the
-            ground's shape as well as the body's pitch; 0 (the default) models a flat floor. 8 mm is the measured
-            option for uneven ground (docs/control.md, "The IR pair on uneven ground").
+            ground's shape as well as the body's pitch; 0 models a flat floor. The default, 8 mm, was chosen on
+            tuning seeds (4, 8 and 12 mm tried) for ground of up to 10 mm amplitude (docs/control.md, "The IR pair
+            on uneven ground").
 
     Accelerometer (gravity direction) update: only when quasi-static, i.e. over the last ``static_window_s``
     every |f| is within ``static_accel_tolerance_m_per_s2`` of g, the gyro's spread (std) stays under
@@ -143,7 +144,7 @@ class PitchEkfConfig:
     gate_probability: float = 0.99999
     history_s: float = 0.06
     ir_sigma_floor_m: float = 0.0005
-    ir_ground_std_m: float = 0.0
+    ir_ground_std_m: float = 0.008
 
     static_window_s: float = 0.1
     static_accel_tolerance_m_per_s2: float = 0.3

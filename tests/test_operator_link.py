@@ -213,6 +213,9 @@ def test_an_operator_starts_a_run_changes_its_speed_mid_run_and_stops_it():
     assert speed_sent and stop_sent
     result = out["result"]
     assert result.failure_cause is None and result.stopped == "stopped safely: operator: stop"
-    assert seen[0]["speed_setpoint_m_per_s"] == 1.5 and seen[-1]["speed_setpoint_m_per_s"] == 1.7
+    # the operator's set-point shows mid-run; a stop from a flight faster than the braking takes may lower it back
+    # to the braking's 1.5 m/s while it slows the gait (control/safe_stop.py)
+    setpoints = [m["speed_setpoint_m_per_s"] for m in seen]
+    assert setpoints[0] == 1.5 and 1.7 in setpoints and setpoints[-1] in (1.5, 1.7)
     assert {"pitch_deg", "phase", "forward_speed_m_per_s", "estimator_health", "deadline_misses"} <= set(seen[-1])
     assert seen[-1]["safe_stop"] != "idle"

@@ -60,7 +60,7 @@ def _summary(
 def test_the_3d_experiment_runs_and_reports_its_figures() -> None:
     """Three strides on the 3-D plant: completed, the figures present; while the noise has not yet broken the
     symmetry the run is the sagittal one (strides, speed, pitch) with no roll, heading change or lateral drift.
-    Both filters model the flat floor here (``ir_ground_std_m`` 0, the default): with an 8 mm ground term each
+    Both filters model the flat floor here (``ir_ground_std_m`` 0; the default is 8 mm): with the ground term each
     leans more on its own gyro and bias model, the two estimates differ by 0.1-0.16 deg RMS
     (test_estimation_attitude) and three strides' mean speed by 4 %: the estimators' difference, not the plants'."""
     s3 = _summary(3, 0, "3d", ir_ground_std_m=0.0)

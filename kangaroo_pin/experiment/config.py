@@ -148,6 +148,10 @@ class ExperimentConfig:
         stop_at_s: request the controller's safe stop at this time [s] (a scripted stop: the robot finishes the
             stride, brakes and sits down; :mod:`kangaroo_pin.control.safe_stop`); None: only the controller's own
             reasons (a lost estimate, a lost IMU) stop it.
+        speed_changes: scripted speed set-points, ``((t_s, speed_m_per_s), ...)`` in time order: at each time [s]
+            the controller's touchdown speed set-point becomes that speed [m/s] (as an operator's ``set_speed``:
+            played from the next lift-off, the commanded angles kept); each must be playable from the database
+            (checked before the run).
         randomize: replace ``plant`` and ``disturbances`` by a randomized plant drawn from ``seed``
             (:func:`kangaroo_pin.experiment.randomize.randomized_config`; the run's log stores the draw as its
             ``plant`` and ``disturbances``).
@@ -164,6 +168,7 @@ class ExperimentConfig:
     plant: PlantSetup = field(default_factory=PlantSetup)
     disturbances: Disturbances = field(default_factory=Disturbances)
     stop_at_s: float | None = None
+    speed_changes: tuple[tuple[float, float], ...] = ()
     randomize: bool = False
     model: PlantModel = "sagittal"
 
@@ -177,6 +182,18 @@ class ExperimentConfig:
             check_range("max_time_s", self.max_time_s, 0.0, math.inf, "s", low_open=True, high_open=True)
         if self.stop_at_s is not None:
             check_range("stop_at_s", self.stop_at_s, 0.0, math.inf, "s", high_open=True)
+        last_t = -math.inf
+        for k, change in enumerate(self.speed_changes):
+            if len(change) != 2:
+                raise ConfigError(f"speed_changes[{k}] = {change!r}: must be a (t_s, speed_m_per_s) pair")
+            t_s, speed = change
+            check_range(f"speed_changes[{k}] time", t_s, 0.0, math.inf, "s", high_open=True)
+            check_range(f"speed_changes[{k}] speed", speed, 0.0, 10.0, "m/s", low_open=True)
+            if t_s < last_t:
+                raise ConfigError(
+                    f"speed_changes[{k}] at {t_s:g} s comes before the one before it: give them in time order"
+                )
+            last_t = t_s
 
 
 _V1_GROUPS = {

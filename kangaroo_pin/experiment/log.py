@@ -94,11 +94,17 @@ class RunLogger:
         self._writer.event(t_s, kind, detail, value)
 
     def controller_events(self, t_s: float, events: list[tuple[float, str]]) -> None:
-        """Log the controller's phase events not logged yet, at the tick's time ``t_s``."""
+        """Log the controller's events not logged yet, at the tick's time ``t_s``: its phase detector's (``touchdown``,
+        ``liftoff``, with a `` (safe stop)`` tail while stopping) as ``detected_<kind>``, its other messages
+        ("<topic>: <what>", e.g. "safe stop: slowing to 1.5 m/s", "replan: ...") as ``controller`` events with the
+        message as the detail; the value is the controller's time of the event [s]."""
         while self._events_seen < len(events):
             te, kind = events[self._events_seen]
             self._events_seen += 1
-            self._writer.event(t_s, f"detected_{kind}", "controller", value=te)  # value: its estimated time [s]
+            if ": " in kind:
+                self._writer.event(t_s, "controller", kind, value=te)
+            else:
+                self._writer.event(t_s, f"detected_{kind}", "controller", value=te)  # value: its estimated time [s]
 
     def tick(
         self, state: TruthState, detail: TruthDetail, in_stance: bool, estimate: PitchEstimate, record: TickRecord

@@ -52,6 +52,7 @@ from kangaroo_pin.experiment.runner import (
     push_if_due,
     run_end,
     run_experiment,
+    scripted_speed_if_due,
 )
 from kangaroo_pin.experiment.setup import BackendFactory, Experiment, build_experiment
 from kangaroo_pin.robot import protocol
@@ -460,12 +461,13 @@ def _loop(
     hold_ticks = int(round(settings.hold_for_s / settings.period_s))
     give_up_ticks = int(round(settings.give_up_s / settings.period_s))
     stop_at = exp.config.stop_at_s
-    tick = 0
+    tick = speeds_given = 0
     while _within_time(exp, settings, tick := tick + 1, state.t_s):
         interrupts.check()
         clock.wait()
         if stop_at is not None and state.t_s >= stop_at:
             ctl.request_stop(f"requested at {stop_at:g} s")
+        speeds_given = scripted_speed_if_due(exp, state.t_s, speeds_given, logger)
         if exp.pushes is not None:
             push_if_due(exp, state.t_s, logger)
         if operator is not None:

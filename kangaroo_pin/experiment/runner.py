@@ -177,11 +177,12 @@ def _loop(exp: Experiment, judge: Judge, logger: RunLogger | None, viewer: Any, 
     calibrate_gyro_at_rest(ctl, backend)
     state = backend.truth_state()
     stop_at, stop_stage = exp.config.stop_at_s, ctl.safe_stop.stage
-    tick = 0
+    tick = speeds_given = 0
     for tick in range(exp.n_ticks):
         interrupts.check()  # a Ctrl-C / SIGTERM whose first raise Python swallowed (kangaroo_pin.interrupts)
         if stop_at is not None and state.t_s >= stop_at:
             ctl.request_stop(f"requested at {stop_at:g} s")
+        speeds_given = scripted_speed_if_due(exp, state.t_s, speeds_given, logger)
         if logger:
             logger.sensors(state.t_s, sample)  # every sample the controller receives (log_every_ticks or not)
         cmd = ctl.step(sample)
@@ -288,6 +289,19 @@ def log_safe_stop_stage(logger: RunLogger, ctl: Controller, t_s: float, last_sta
     if stage != last_stage:
         logger.event(t_s, "safe_stop", f"{stage}: {ctl.safe_stop.reason}")
     return stage
+
+
+def scripted_speed_if_due(exp: Experiment, t_s: float, done: int, logger: RunLogger | None) -> int:
+    """Give the controller the scripted speed set-points (``ExperimentConfig.speed_changes``) due at ``t_s`` [s],
+    ``done`` of them given before; returns how many have been given now."""
+    changes = exp.config.speed_changes
+    while done < len(changes) and t_s >= changes[done][0]:
+        speed = changes[done][1]
+        exp.controller.set_speed_setpoint(speed)
+        if logger:
+            logger.event(t_s, "speed_setpoint", f"{speed:g} m/s (scripted)")
+        done += 1
+    return done
 
 
 def push_if_due(exp: Experiment, t_s: float, logger: RunLogger | None) -> None:

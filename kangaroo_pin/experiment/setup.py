@@ -17,7 +17,7 @@ import numpy as np
 
 from kangaroo_pin.control.controller import Controller
 from kangaroo_pin.control.database import GaitDatabase
-from kangaroo_pin.errors import ConfigError
+from kangaroo_pin.errors import ConfigError, ControlError, DatabaseError
 from kangaroo_pin.experiment.config import Disturbances, ExperimentConfig, PlantSetup
 from kangaroo_pin.experiment.plant3d import FreeFlyerTouchdown
 from kangaroo_pin.experiment.randomize import randomized_config
@@ -233,6 +233,17 @@ class Experiment:
     pushes: PushSchedule | None
 
 
+def check_scripted_speeds(ctl: Controller, speed_changes: tuple[tuple[float, float], ...]) -> None:
+    """ControlError before the run if a scripted speed set-point [m/s] cannot be played at the commanded angles
+    (the controller's lookup's reason, with the change's index); the controller's set-point is left as it was."""
+    c = ctl.config
+    for k, (t_s, speed) in enumerate(speed_changes):
+        try:
+            ctl.database.lookup(speed, c.alpha_rad, c.beta_rad + ctl.landing_trim_rad, c.lookup)
+        except DatabaseError as exc:
+            raise ControlError(f"speed_changes[{k}] ({speed:g} m/s at {t_s:g} s) cannot be played: {exc}") from exc
+
+
 def build_experiment(
     config: ExperimentConfig,
     backend_factory: BackendFactory | None = None,
@@ -252,6 +263,7 @@ def build_experiment(
         config = randomized_config(config)
     c = config.controller
     ctl = Controller(c, robot=load_robot(urdf_path=urdf) if urdf is not None else None, database=database)
+    check_scripted_speeds(ctl, config.speed_changes)
     root: RootKind = "free-flyer" if config.model == "3d" else "sagittal"
     touchdown = TouchdownCondition(speed_m_per_s=c.speed_m_per_s, alpha_rad=c.alpha_rad, beta_rad=c.beta_rad)
     initial: InitialCondition = FreeFlyerTouchdown(touchdown) if root == "free-flyer" else touchdown
