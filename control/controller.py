@@ -84,6 +84,11 @@ class _StrideSnapshot:
     next_entry: GaitEntry
 
 
+BRAKING_ALPHA_STEPS = 8
+"""Steps from a braking touchdown's predicted velocity angle to the commanded one, tried in turn where the database
+cannot play the braking landing angle (:meth:`Controller._braking_entry`)."""
+
+
 class Controller:
     """Builds everything from its config in one call; raises before any run if the condition is not playable.
 
@@ -718,13 +723,30 @@ class Controller:
         self.events.append((self._estimate.t_s if self._estimate else 0.0, f"safe stop: slowing to {target:g} m/s"))
 
     def _braking_entry(self, entry: GaitEntry) -> GaitEntry:
-        """The safe stop's braking touchdown: ``entry``'s speed and velocity angle at the stop's landing angle."""
-        try:
-            self._next_entry = self.database.lookup(
-                entry.speed_m_per_s, entry.alpha_rad, self.config.safe_stop.brake_beta_rad, "interpolate", clamp=True
-            )
-        except DatabaseError:
-            self.events.append((self._estimate.t_s if self._estimate else 0.0, "safe stop: no braking entry"))
+        """The safe stop's braking touchdown: ``entry``'s speed and velocity angle at the stop's landing angle.
+
+        Where the database cannot play that (steep velocity angles at the lowest landing angles: a slowing gait's
+        flights reach 60-70 deg), the velocity angle nearest ``entry``'s, stepping towards the commanded one, that
+        it can play: only the entry's touchdown (hip angle and rate) is used, the stop drives the joints from there,
+        and a gait landing in its place bounces the sitting robot into a flight (docs/control.md)."""
+        c = self.config
+        beta = c.safe_stop.brake_beta_rad
+        for k in range(BRAKING_ALPHA_STEPS + 1):
+            alpha = entry.alpha_rad + (k / BRAKING_ALPHA_STEPS) * (c.alpha_rad - entry.alpha_rad)
+            try:
+                self._next_entry = self.database.lookup(entry.speed_m_per_s, alpha, beta, "interpolate", clamp=True)
+            except DatabaseError:
+                continue
+            if k:
+                self.events.append(
+                    (
+                        self._estimate.t_s if self._estimate else 0.0,
+                        f"safe stop: braking entry at alpha {math.degrees(alpha):.1f} deg "
+                        f"({math.degrees(entry.alpha_rad):.1f} deg not playable)",
+                    )
+                )
+            return self._next_entry
+        self.events.append((self._estimate.t_s if self._estimate else 0.0, "safe stop: no braking entry"))
         return self._next_entry
 
     def _com_forward_speed(self) -> float | None:

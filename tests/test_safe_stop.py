@@ -283,6 +283,28 @@ def test_a_requested_stop_sits_the_robot_down_and_ends_the_run(tmp_path):
     assert all(d.endswith("requested at 3 s") for d in stages)
 
 
+def test_a_braking_touchdown_the_database_cannot_play_takes_the_nearest_playable_velocity_angle():
+    """A slowing gait's flights reach 60-70 deg velocity angles, where the database has no 40 deg landing (seed 105
+    from 2.0 m/s: the stop then landed at the gait's 58 deg, bounced into a flight and struck its front). The
+    braking entry steps the velocity angle towards the commanded one until it can be played."""
+    from kangaroo_pin.control.config import ControllerConfig
+    from kangaroo_pin.control.controller import Controller
+    from kangaroo_pin.errors import DatabaseError
+
+    ctl = Controller(ControllerConfig())
+    db, brake = ctl.database, ctl.config.safe_stop.brake_beta_rad
+    with pytest.raises(DatabaseError):  # the premise
+        db.lookup(1.5, 65.0 * DEG, brake, "interpolate", clamp=True)
+    steep = db.lookup(1.5, 65.0 * DEG, 50.0 * DEG, "interpolate", clamp=True)
+    braking = ctl._braking_entry(steep)
+    assert braking.beta_rad == pytest.approx(brake)
+    assert ctl.config.alpha_rad <= braking.alpha_rad < 65.0 * DEG and braking.speed_m_per_s == pytest.approx(1.5)
+    assert ctl.events[-1][1].startswith("safe stop: braking entry at alpha ")
+    playable = db.lookup(1.5, 50.0 * DEG, 50.0 * DEG, "interpolate", clamp=True)  # no step where it can be played
+    n_events = len(ctl.events)
+    assert ctl._braking_entry(playable).alpha_rad == pytest.approx(50.0 * DEG) and len(ctl.events) == n_events
+
+
 def _periodic_gait(speed_m_per_s: float) -> tuple[str, ...]:
     """Overrides commanding the template's periodic gait at ``speed_m_per_s`` and the paper's 44 deg velocity
     angle (as the robustness benchmark's speed cases)."""
