@@ -76,7 +76,9 @@ def yaw_drift(seeds: range, run_s: float = 60.0) -> dict:
 
 
 def consistency(runs: int, seed: int) -> dict:
-    base = PitchEkfConfig(gyro_bias_random_walk_rad_per_s_rts=0.007 * DEG)
+    # a consistency check runs the filter matched to the data: the synthetic floor is flat, so no ground term
+    # (the default 8 mm adds a variance this data does not have, and the NEES falls below its band)
+    base = PitchEkfConfig(gyro_bias_random_walk_rad_per_s_rts=0.007 * DEG, ir_ground_std_m=0.0)
     cfg = AttitudeEkfConfig(base=base, gyro_bias_random_walk_xz_rad_per_s_rts=0.007 * DEG)
     res = nees_monte_carlo_3d(runs, seed, Hopping3dConfig(base=HoppingConfig(run_s=1.0)), cfg)
     return {
