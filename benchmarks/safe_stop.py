@@ -22,11 +22,11 @@ from typing import Any
 
 import numpy as np
 from _results import write_results
+from robustness import speed_condition
 from tqdm import tqdm
 
 from kangaroo_pin.config_io import apply_overrides
 from kangaroo_pin.experiment import ExperimentConfig, run_experiment
-from kangaroo_pin.rslip.analysis import periodic_landing_angle
 
 FIRST_HEADLINE_SEED = 10_000
 STOP_AT_S = 3.0  # about the ninth stride
@@ -34,15 +34,8 @@ STRIDE_PERIOD_S = 0.345  # the commanded condition's (spreads the requests over 
 
 
 def periodic_gait(speed_m_per_s: float) -> tuple[str, ...]:
-    """Overrides commanding the template's periodic gait at ``speed_m_per_s`` and the paper's 44 deg velocity angle
-    (the robustness benchmark's speed cases)."""
-    alpha = math.radians(44.0)
-    beta = periodic_landing_angle(speed_m_per_s, alpha)
-    return (
-        f"controller.speed_m_per_s={speed_m_per_s}",
-        f"controller.alpha_rad={alpha!r}",
-        f"controller.beta_rad={beta!r}",
-    )
+    """Overrides commanding the robustness benchmark's speed case at ``speed_m_per_s`` (:func:`speed_condition`)."""
+    return tuple(f"{k}={v!r}" for k, v in speed_condition(speed_m_per_s).items())
 
 
 def _one(job: tuple[int, int, tuple[str, ...]]) -> dict[str, Any]:

@@ -344,13 +344,20 @@ class Controller:
             )
         self._set_command(self.speed_setpoint_m_per_s, trim_rad)
 
+    def setpoint_entry(self, speed_m_per_s: float, trim_rad: float | None = None) -> GaitEntry:
+        """The database entry a speed set-point [m/s] plays at the commanded angles plus ``trim_rad`` [rad] (None:
+        the present trim); ControlError with the database's reason if it cannot be played. Changes nothing."""
+        c = self.config
+        trim = self.landing_trim_rad if trim_rad is None else trim_rad
+        try:
+            return self.database.lookup(speed_m_per_s, c.alpha_rad, c.beta_rad + trim, c.lookup)
+        except DatabaseError as exc:
+            raise ControlError(f"the set-point cannot be played: {exc}") from exc
+
     def _set_command(self, speed_m_per_s: float, trim_rad: float) -> None:
         c = self.config
         beta_rad = c.beta_rad + trim_rad
-        try:
-            entry = self.database.lookup(speed_m_per_s, c.alpha_rad, beta_rad, c.lookup)
-        except DatabaseError as exc:
-            raise ControlError(f"the set-point cannot be played: {exc}") from exc
+        entry = self.setpoint_entry(speed_m_per_s, trim_rad)
         if self.stabilizer is not None:
             self.stabilizer = GaitStabilizer.from_rslip(
                 speed_m_per_s, c.alpha_rad, beta_rad, self.database.rslip_params, c.gait
@@ -718,9 +725,9 @@ class Controller:
             self._set_command(target, self.landing_trim_rad)
         except ControlError as exc:  # the database cannot play it: the stop brakes at the next lift-off instead
             self.safe_stop.slowing_strides = self.config.safe_stop.max_slowing_strides
-            self.events.append((self._estimate.t_s if self._estimate else 0.0, f"safe stop: cannot slow: {exc}"))
+            self._message(f"safe stop: cannot slow: {exc}")
             return
-        self.events.append((self._estimate.t_s if self._estimate else 0.0, f"safe stop: slowing to {target:g} m/s"))
+        self._message(f"safe stop: slowing to {target:g} m/s")
 
     def _braking_entry(self, entry: GaitEntry) -> GaitEntry:
         """The safe stop's braking touchdown: ``entry``'s speed and velocity angle at the stop's landing angle.
@@ -738,16 +745,17 @@ class Controller:
             except DatabaseError:
                 continue
             if k:
-                self.events.append(
-                    (
-                        self._estimate.t_s if self._estimate else 0.0,
-                        f"safe stop: braking entry at alpha {math.degrees(alpha):.1f} deg "
-                        f"({math.degrees(entry.alpha_rad):.1f} deg not playable)",
-                    )
+                self._message(
+                    f"safe stop: braking entry at alpha {math.degrees(alpha):.1f} deg "
+                    f"({math.degrees(entry.alpha_rad):.1f} deg not playable)"
                 )
             return self._next_entry
-        self.events.append((self._estimate.t_s if self._estimate else 0.0, "safe stop: no braking entry"))
+        self._message("safe stop: no braking entry")
         return self._next_entry
+
+    def _message(self, text: str) -> None:
+        """A controller message ("topic: what") in :attr:`events`, at the estimate's time [s] (0 before any)."""
+        self.events.append((self._estimate.t_s if self._estimate else 0.0, text))
 
     def _com_forward_speed(self) -> float | None:
         """Horizontal COM velocity now [m/s], or None: the IMU's (:mod:`kangaroo_pin.control.forward_speed`)

@@ -213,3 +213,20 @@ def test_judge_failure_rules():
     judge.observe(_state(1.0, contacts=("arc_left",)), 0.0)
     assert judge.failure(_state(2.7)) is None  # 3 x 0.4 s + 0.5 s = 1.7 s after the touchdown at 1.0 s
     assert judge.failure(_state(2.71)) == "stalled: no touchdown for 3 stride periods"
+
+
+def test_scripted_speed_changes_are_checked_before_the_run_and_logged(tmp_path):
+    from kangaroo_pin.errors import ConfigError, ControlError
+
+    with pytest.raises(ConfigError, match=r"speed_changes\[1\] at 0.5 s comes before the one before it"):
+        ExperimentConfig(speed_changes=((1.0, 1.7), (0.5, 1.6)))
+    with pytest.raises(ConfigError, match=r"speed_changes\[0\] = \(1.0,\): must be a \(t_s, speed_m_per_s\) pair"):
+        ExperimentConfig(speed_changes=((1.0,),))  # type: ignore[arg-type]
+    with pytest.raises(ControlError, match=r"speed_changes\[0\] \(9 m/s at 0.5 s\).*outside the database"):
+        run_experiment(ExperimentConfig(strides=2, speed_changes=((0.5, 9.0),)), tmp_path / "bad", progress=False)
+    assert not (tmp_path / "bad" / "log.h5").exists()  # refused before anything ran or was written
+    cfg = apply_overrides(ExperimentConfig(strides=4), ["speed_changes=[[0.3, 1.7]]"])
+    run_experiment(cfg, tmp_path / "ok", progress=False)
+    events = read_run_log(tmp_path / "ok" / "log.h5").events()
+    changes = [(t, d) for t, kind, d in events if kind == "speed_setpoint"]
+    assert len(changes) == 1 and changes[0][0] == pytest.approx(0.3, abs=0.002) and changes[0][1].startswith("1.7 m/s")

@@ -306,13 +306,11 @@ def test_a_braking_touchdown_the_database_cannot_play_takes_the_nearest_playable
 
 
 def _periodic_gait(speed_m_per_s: float) -> tuple[str, ...]:
-    """Overrides commanding the template's periodic gait at ``speed_m_per_s`` and the paper's 44 deg velocity
-    angle (as the robustness benchmark's speed cases)."""
-    from kangaroo_pin.rslip.analysis import periodic_landing_angle
+    """Overrides commanding the robustness benchmark's speed case at ``speed_m_per_s`` (the template's periodic
+    gait at the paper's 44 deg velocity angle)."""
+    from benchmark_module import load_benchmark
 
-    beta = periodic_landing_angle(speed_m_per_s, 44.0 * DEG)
-    return (f"controller.speed_m_per_s={speed_m_per_s}", "controller.alpha_rad=" + repr(44.0 * DEG),
-            f"controller.beta_rad={beta!r}")  # fmt: skip
+    return load_benchmark("safe_stop").periodic_gait(speed_m_per_s)
 
 
 def _stop_run(seed: int, stop_at_s: float, overrides: tuple[str, ...], tmp_path=None, **kw):

@@ -17,7 +17,7 @@ import numpy as np
 
 from kangaroo_pin.control.controller import Controller
 from kangaroo_pin.control.database import GaitDatabase
-from kangaroo_pin.errors import ConfigError, ControlError, DatabaseError
+from kangaroo_pin.errors import ConfigError, ControlError
 from kangaroo_pin.experiment.config import Disturbances, ExperimentConfig, PlantSetup
 from kangaroo_pin.experiment.plant3d import FreeFlyerTouchdown
 from kangaroo_pin.experiment.randomize import randomized_config
@@ -236,12 +236,11 @@ class Experiment:
 def check_scripted_speeds(ctl: Controller, speed_changes: tuple[tuple[float, float], ...]) -> None:
     """ControlError before the run if a scripted speed set-point [m/s] cannot be played at the commanded angles
     (the controller's lookup's reason, with the change's index); the controller's set-point is left as it was."""
-    c = ctl.config
     for k, (t_s, speed) in enumerate(speed_changes):
         try:
-            ctl.database.lookup(speed, c.alpha_rad, c.beta_rad + ctl.landing_trim_rad, c.lookup)
-        except DatabaseError as exc:
-            raise ControlError(f"speed_changes[{k}] ({speed:g} m/s at {t_s:g} s) cannot be played: {exc}") from exc
+            ctl.setpoint_entry(speed)
+        except ControlError as exc:
+            raise ControlError(f"speed_changes[{k}] ({speed:g} m/s at {t_s:g} s): {exc}") from exc
 
 
 def build_experiment(
