@@ -77,6 +77,9 @@ class LateralConfig:
         turn_rate_ref_rad_per_s: w_ref [rad/s].
         turn_exponent: the feed-forward's power (1/1.23, measured).
         turn_offset_limit_rad: the largest flight offset [rad].
+        turn_roll_split_nms_per_rad: c_turn, the stance's hip torque difference (left minus right) per rad/s of the
+            path's yaw rate at the stride's lift-off [N m s/rad]: a feed-forward of the turn's outward lean (0:
+            none; running straight it adds nothing).
     """
 
     enabled: bool = False
@@ -91,6 +94,7 @@ class LateralConfig:
     turn_rate_ref_rad_per_s: float = math.radians(20.0)
     turn_exponent: float = 0.81
     turn_offset_limit_rad: float = math.radians(10.0)
+    turn_roll_split_nms_per_rad: float = 0.0
 
     def __post_init__(self) -> None:
         check_range("roll_rate_gain_nms_per_rad", self.roll_rate_gain_nms_per_rad, 0.0, 20.0, "N m s/rad")
@@ -105,6 +109,7 @@ class LateralConfig:
         check_range("heading_gain_per_s", self.heading_gain_per_s, 0.0, 5.0, "1/s")
         check_range("gyro_calibration_s", self.gyro_calibration_s, 0.0, 60.0, "s")
         check_range("turn_offset_limit_rad", self.turn_offset_limit_rad, 0.0, math.radians(20.0), "rad")
+        check_range("turn_roll_split_nms_per_rad", self.turn_roll_split_nms_per_rad, 0.0, 5.0, "N m s/rad")
 
 
 class LateralLayer:
@@ -117,6 +122,7 @@ class LateralLayer:
         roll: the believed roll (:class:`~kangaroo_pin.control.roll_estimate.RollEstimator`).
         reference: the commanded path's heading and rate (:class:`HeadingReference`).
         yaw_rate_command_rad_per_s: the yaw rate asked of the stride now [rad/s].
+        path_rate_rad_per_s: the path's own yaw rate at the last lift-off [rad/s] (the lean feed-forward's).
     """
 
     def __init__(self, config: LateralConfig, control_period_s: float) -> None:
@@ -134,7 +140,7 @@ class LateralLayer:
         self.heading = HeadingIntegrator()
         self.roll = RollEstimator(self.config.roll_stride_gain)
         self._stride_start: tuple[float, float] | None = None  # (time [s], heading [rad]) at the last lift-off
-        self.yaw_rate_command_rad_per_s = self.reference.rate_rad_per_s(0.0)
+        self.yaw_rate_command_rad_per_s = self.path_rate_rad_per_s = self.reference.rate_rad_per_s(0.0)
         self.turn_offset_rad = self._offset(self.yaw_rate_command_rad_per_s)
 
     def calibrate(self, gyro_readings_rad_per_s: np.ndarray) -> np.ndarray:
@@ -179,7 +185,8 @@ class LateralLayer:
         self._stride_start = (t_s, psi)
         ref = self.reference
         error = ref.heading_rad(t_s) - self.heading.heading_rad
-        self.yaw_rate_command_rad_per_s = ref.rate_rad_per_s(t_s) + self.config.heading_gain_per_s * error
+        self.path_rate_rad_per_s = ref.rate_rad_per_s(t_s)
+        self.yaw_rate_command_rad_per_s = self.path_rate_rad_per_s + self.config.heading_gain_per_s * error
         self.turn_offset_rad = self._offset(self.yaw_rate_command_rad_per_s)
 
     def flight_hip_offsets(self) -> tuple[float, float]:
@@ -191,6 +198,8 @@ class LateralLayer:
     ) -> tuple[float, float]:
         """The hips' stance torques [N m] with the roll damping's difference added, within ``bounds`` (each
         hip's (lowest, highest) torque [N m]); ``roll_rate_rad_per_s``: the gyro's x axis (its mean is removed)."""
-        d = 0.5 * self.config.roll_rate_gain_nms_per_rad * (roll_rate_rad_per_s - self.roll_rate_bias_rad_per_s)
+        c = self.config
+        d = 0.5 * c.roll_rate_gain_nms_per_rad * (roll_rate_rad_per_s - self.roll_rate_bias_rad_per_s)
+        d += 0.5 * c.turn_roll_split_nms_per_rad * self.path_rate_rad_per_s  # the turn's lean, fed forward
         (lo_l, hi_l), (lo_r, hi_r) = bounds
         return min(max(t_left_nm + d, lo_l), hi_l), min(max(t_right_nm - d, lo_r), hi_r)

@@ -113,7 +113,8 @@ class ExperimentResult:
 
 def three_d_figures(judge: Judge, reference: HeadingReference | None = None) -> dict[str, Any]:
     """A 3-D run's figures from its judge and the commanded path ``reference`` (None: straight): ``model``,
-    ``roll_rms_deg`` and ``roll_max_deg`` over every tick; the heading change ``heading_change_deg`` (the true yaw,
+    ``roll_rms_deg``, ``roll_max_deg`` and ``roll_mean_deg`` (signed: a turn's lean, positive with the left side up)
+    over every tick; the heading change ``heading_change_deg`` (the true yaw,
     unwrapped, last tick minus first; positive to the left) and the path's over the same time,
     ``heading_change_commanded_deg``; ``heading_error_rms_deg`` and ``heading_error_final_deg``, the true heading
     against the path's at every tick; ``turn_rate_commanded_deg_per_s`` and ``turn_path``; ``lateral_offset_m`` (the
@@ -133,6 +134,7 @@ def three_d_figures(judge: Judge, reference: HeadingReference | None = None) -> 
         "model": "3d",
         "roll_rms_deg": math.degrees(float(np.sqrt(np.mean(roll * roll)))),
         "roll_max_deg": math.degrees(float(np.max(np.abs(roll)))),
+        "roll_mean_deg": math.degrees(float(np.mean(roll))),
         "heading_change_deg": math.degrees(float(heading[-1] - heading[0])),
         "heading_change_commanded_deg": math.degrees(float(commanded[-1])),
         "heading_error_rms_deg": math.degrees(float(np.sqrt(np.mean(error * error)))),
