@@ -189,6 +189,32 @@ def test_the_lateral_layer_splits_the_stance_torque_and_offsets_the_flight() -> 
     assert biased.stance_torques(1.0, 1.0, 0.05, bounds) == (pytest.approx(1.0), pytest.approx(1.0))
 
 
+def test_the_lean_feed_forward_splits_by_the_paths_rate_and_adds_nothing_straight() -> None:
+    """``turn_roll_split_nms_per_rad`` c adds c w / 2 to the left hip and takes it from the right in stance, w the
+    path's yaw rate at the last lift-off (not the heading loop's command), with the sign of the turn; running
+    straight it adds exactly nothing."""
+    bounds = ((-6.0, 6.0), (-6.0, 6.0))
+    w = math.radians(40.0)
+    for rate, sign in ((w, 1.0), (-w, -1.0)):
+        layer = LateralLayer(
+            LateralConfig(enabled=True, turn_rate_rad_per_s=rate, turn_roll_split_nms_per_rad=0.4), 0.002
+        )
+        layer.on_liftoff(1.0, 1.0)  # the heading (0) lags the path's: the command is larger than the path's rate
+        assert abs(layer.yaw_rate_command_rad_per_s) > w
+        t_l, t_r = layer.stance_torques(1.0, 1.0, 0.0, bounds)
+        assert (t_l, t_r) == (pytest.approx(1.0 + sign * 0.2 * w), pytest.approx(1.0 - sign * 0.2 * w))
+    straight = LateralLayer(LateralConfig(enabled=True, turn_roll_split_nms_per_rad=0.4), 0.002)
+    plain = LateralLayer(LateralConfig(enabled=True), 0.002)
+    for layer in (straight, plain):
+        for t in (0.0, 0.1):
+            layer.observe(t, np.array([0.0, 0.0, 0.3]), np.array([0.0, 0.0, 9.81]), 0.0)
+        layer.on_liftoff(0.5, 1.0)  # a heading error: the command is not zero, the path's rate is
+    assert straight.yaw_rate_command_rad_per_s != 0.0
+    assert straight.stance_torques(1.3, 0.7, 0.1, bounds) == plain.stance_torques(1.3, 0.7, 0.1, bounds)
+    with pytest.raises(ParameterError, match="turn_roll_split_nms_per_rad"):
+        LateralConfig(turn_roll_split_nms_per_rad=-0.1)
+
+
 def test_the_heading_loop_asks_the_path_rate_plus_the_heading_error() -> None:
     """Running straight with the gyro reading a left turn of 0.1 rad/s for 0.5 s (its bias calibrated away), the
     next stride asks k_heading times the heading error to the right; the calibrated bias itself turns nothing."""

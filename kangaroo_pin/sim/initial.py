@@ -23,12 +23,7 @@ import numpy as np
 
 from kangaroo_pin.errors import ParameterError, check_range
 from kangaroo_pin.model import KangarooModel
-from kangaroo_pin.robot.conventions import HIP_JOINTS
-
-
-def hip_angle_for_landing_angle(beta_rad: float, pitch_rad: float = 0.0) -> float:
-    """Hip angle that puts the hip at landing angle beta behind the rim centre [rad]."""
-    return -(0.5 * math.pi - beta_rad) - pitch_rad
+from kangaroo_pin.robot.conventions import HIP_JOINTS, hip_angle_for_landing_angle  # the contract's, re-exported
 
 
 def touchdown_state(
