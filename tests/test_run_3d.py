@@ -93,12 +93,14 @@ def test_straight_running_holds_roll_with_the_lateral_layer(seed: int) -> None:
 def test_turning_left_at_20_deg_per_s_follows_the_command() -> None:
     """20 deg/s commanded, tuning seed 0, 30 strides: completed, the heading change within 10 % of the commanded
     (the feed-forward's reference point; on seeds 10000-10009, 100 strides: +4.3 to +6.3 %), the path curving
-    left (y grows), roll within 6 deg (the turn leans it: 4.3 deg at most on those seeds)."""
+    left (y grows), roll within 6 deg (the turn leans it: 4.3 deg at most on those seeds), the lean outwards (the
+    left side up: 1.7 deg of mean roll against 2.35 RMS; docs/control.md, "Running in 3-D")."""
     s = _summary(30, 0, "3d", lateral=True, turn_rate_deg_per_s=20.0)
     assert s["completed"], s["failure_cause"]
     assert s["turn_rate_commanded_deg_per_s"] == pytest.approx(20.0)
     assert s["heading_change_deg"] == pytest.approx(s["heading_change_commanded_deg"], rel=0.10)
     assert s["lateral_offset_m"] > 2.0 and s["roll_max_deg"] < 6.0
+    assert 0.5 * s["roll_rms_deg"] < s["roll_mean_deg"] <= s["roll_rms_deg"], (s["roll_mean_deg"], s["roll_rms_deg"])
 
 
 @pytest.mark.parametrize("seed", [0, 1])
