@@ -19,6 +19,7 @@ correction on that tick; the event is counted (``qp_failures``) and reported in 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,7 +53,31 @@ from kangaroo_pin.model import KangarooModel, load_robot
 from kangaroo_pin.robot.conventions import hip_angle_for_landing_angle
 from kangaroo_pin.robot.samples import MotorCommand, SensorSample
 
-__all__ = ["MODES", "Controller", "ControllerConfig", "Mode", "ServoConfig", "StanceConfig", "TickRecord"]
+__all__ = [
+    "MODES",
+    "Controller",
+    "ControllerConfig",
+    "ControllerEvent",
+    "Mode",
+    "ServoConfig",
+    "StanceConfig",
+    "TickRecord",
+]
+
+
+class ControllerEvent(NamedTuple):
+    """One entry of :attr:`Controller.events`.
+
+    Attributes:
+        t_s: when it happened, on the controller's clock [s] (a phase event: its estimated time).
+        kind: ``"touchdown"`` or ``"liftoff"`` (the phase detector's; ``" (safe stop)"`` appended while the safe stop
+            sits the robot down), or ``"message"``: something the controller did or refused, in ``text``.
+        text: a message's "topic: what" (e.g. "safe stop: slowing to 1.5 m/s", "replan: ..."); "" for a phase event.
+    """
+
+    t_s: float
+    kind: str
+    text: str = ""
 
 
 @dataclass(frozen=True)
@@ -103,8 +128,8 @@ class Controller:
         config, robot, database; belief (:class:`BeliefModel`), mode (the policy), qp (:class:`PitchQp`),
         stabilizer (the gait law, or None), ekf, phase (the :class:`PhaseDetector`);
         entry (the GaitEntry being played), nominal_entry (the commanded one), last (the last tick's
-        :class:`TickRecord`), estimate (the last PitchEstimate), events ((t_s, kind) of detected touchdowns and
-        lift-offs and of gait-law notes), touchdowns, liftoffs (real ones: a cancelled one is taken back),
+        :class:`TickRecord`), estimate (the last PitchEstimate), events (:class:`ControllerEvent`: the detected
+        touchdowns and lift-offs, and the controller's messages), touchdowns, liftoffs (real ones: a cancelled one is taken back),
         cancelled_liftoffs (lift-offs found false: the legs loaded again inside the minimum flight time),
         qp_failures, qp_solves, landing_angles (the gait law's choices [rad], a re-plan in flight replacing its
         flight's), last_forward_speed_estimate (at the last lift-off [m/s], or None), replans (landings re-planned
@@ -197,7 +222,7 @@ class Controller:
         self._liftoff_snapshot: _StrideSnapshot | None = None
         self.qp_failures = 0
         self.last: TickRecord | None = None
-        self.events: list[tuple[float, str]] = []
+        self.events: list[ControllerEvent] = []
         self._estimate: PitchEstimate | None = None
         self._authority = 1.0  # of the corrections, from the estimate's health (HealthPolicyConfig)
         self.safe_stop.reset()
@@ -522,13 +547,13 @@ class Controller:
     def _on_event(self, ev: PhaseEvent, t_now: float) -> None:
         """A detected touchdown or lift-off (estimated at ``ev.t_s``, confirmed at ``t_now`` [s])."""
         if self.safe_stop.in_control:  # sitting: the gait's phases no longer matter
-            self.events.append((ev.t_s, f"{ev.kind} (safe stop)"))
+            self.events.append(ControllerEvent(ev.t_s, f"{ev.kind} (safe stop)"))
             return
         if ev.cancels_liftoff:
-            self.events.append((ev.t_s, "touchdown: lift-off cancelled"))
+            self._message("touchdown: lift-off cancelled", ev.t_s)
             self._cancel_liftoff()
             return
-        self.events.append((ev.t_s, ev.kind))
+        self.events.append(ControllerEvent(ev.t_s, ev.kind))
         if ev.kind == "touchdown":
             self._on_touchdown(ev.t_s)
             self.safe_stop.on_touchdown(ev.t_s, float(np.mean(self._angles[:2])), float(self._angles[2]))
@@ -630,7 +655,7 @@ class Controller:
         try:
             self._next_entry = self.database.lookup(speed, alpha, beta, "interpolate", clamp=True)
         except DatabaseError:
-            self.events.append((est.t_s, "gait: predicted condition not playable, commanded one kept"))
+            self._message("gait: predicted condition not playable, commanded one kept", est.t_s)
         self.landing_angles.append(self._next_entry.beta_rad)
         if self._flight_dv is not None:
             self._flight_dv.start()
@@ -682,13 +707,11 @@ class Controller:
             self.landing_angles[-1] = entry.beta_rad
         dv.start()
         self.replans += 1
-        self.events.append(
-            (
-                t,
-                f"replan: dv_x {dvx:+.3f} m/s ({change.saturated_samples} saturated), alpha "
-                f"{math.degrees(new.alpha_rad):.1f} deg, beta {math.degrees(old.beta_rad):.1f} -> "
-                f"{math.degrees(entry.beta_rad):.1f} deg over {duration * 1e3:.0f} ms",
-            )
+        self._message(
+            f"replan: dv_x {dvx:+.3f} m/s ({change.saturated_samples} saturated), alpha "
+            f"{math.degrees(new.alpha_rad):.1f} deg, beta {math.degrees(old.beta_rad):.1f} -> "
+            f"{math.degrees(entry.beta_rad):.1f} deg over {duration * 1e3:.0f} ms",
+            t,
         )
 
     def _brake_this_flight(self, t: float) -> None:
@@ -753,9 +776,12 @@ class Controller:
         self._message("safe stop: no braking entry")
         return self._next_entry
 
-    def _message(self, text: str) -> None:
-        """A controller message ("topic: what") in :attr:`events`, at the estimate's time [s] (0 before any)."""
-        self.events.append((self._estimate.t_s if self._estimate else 0.0, text))
+    def _message(self, text: str, t_s: float | None = None) -> None:
+        """A controller message ("topic: what") in :attr:`events`, at ``t_s`` [s] (None: the estimate's time, 0
+        before any)."""
+        if t_s is None:
+            t_s = self._estimate.t_s if self._estimate else 0.0
+        self.events.append(ControllerEvent(t_s, "message", text))
 
     def _com_forward_speed(self) -> float | None:
         """Horizontal COM velocity now [m/s], or None: the IMU's (:mod:`kangaroo_pin.control.forward_speed`)

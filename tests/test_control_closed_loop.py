@@ -109,7 +109,7 @@ def test_stance_pitch_model_agrees_with_the_plant():
     def tick(b, q0, v0):
         if not all(b.plant.contact_active[:2]) or ctl.phase.phase != "stance":
             return
-        touchdowns = [t for t, kind in ctl.events if kind == "touchdown"]
+        touchdowns = [e.t_s for e in ctl.events if e.kind == "touchdown"]
         if not touchdowns or b.plant.t - touchdowns[-1] < 0.016:
             return
         acc = (b.plant.v[2] - v0[2]) / 0.002

@@ -353,7 +353,7 @@ def test_public_names_the_runner_reads():
         s = backend.step(ctl.step(s))
     assert ctl.estimate is not None and ctl.last is not None and ctl.last.t_s == ctl.estimate.t_s
     assert ctl.qp_solves == 250 and ctl.qp_failures == 0
-    assert ctl.touchdowns >= 1 and [k for _, k in ctl.events][0] == "touchdown"
+    assert ctl.touchdowns >= 1 and [e.kind for e in ctl.events][0] == "touchdown"
     assert ctl.entry is not None and ctl.nominal_entry is not None
     assert isinstance(ctl.landing_angles, list)
 
@@ -380,10 +380,10 @@ def test_a_false_liftoff_on_a_yielding_ground_is_cancelled_and_its_stride_update
         sample = backend.step(cmd)
         if 0.255 <= backend.truth_state().t_s and backend.truth_state().contact_active.any():
             in_contact_stance.append(ctl.phase.phase == STANCE)
-    cancels = [t for t, kind in ctl.events if kind == "touchdown: lift-off cancelled"]
+    cancels = [e.t_s for e in ctl.events if e.text == "touchdown: lift-off cancelled"]
     assert ctl.cancelled_liftoffs == len(cancels) >= 1
     assert 0.24 <= cancels[0] <= 0.26
-    n_liftoff_events = sum(kind == "liftoff" for _, kind in ctl.events)
+    n_liftoff_events = sum(e.kind == "liftoff" for e in ctl.events)
     assert ctl.liftoffs == n_liftoff_events - ctl.cancelled_liftoffs
     assert len(ctl.landing_angles) == ctl.liftoffs
     assert in_contact_stance and all(in_contact_stance)  # legs on the ground after the cancel: stance

@@ -252,7 +252,7 @@ def test_the_controller_re_plans_a_pushed_flight_only() -> None:
     assert res_on.pitch_rms_deg == res_off.pitch_rms_deg  # type: ignore[attr-defined]
     exp_p, res_p = _run(True, 0.5)
     ctl = exp_p.controller  # type: ignore[attr-defined]
-    notes = [e for _, e in ctl.events if e.startswith("replan")]
+    notes = [e.text for e in ctl.events if e.text.startswith("replan")]
     assert ctl.replans == 1 and len(notes) == 1
     dvx = float(notes[0].split("dv_x ")[1].split(" ")[0])
     assert dvx == pytest.approx(0.5 / MASS_KG, rel=0.1)

@@ -299,7 +299,7 @@ def test_a_braking_touchdown_the_database_cannot_play_takes_the_nearest_playable
     braking = ctl._braking_entry(steep)
     assert braking.beta_rad == pytest.approx(brake)
     assert ctl.config.alpha_rad <= braking.alpha_rad < 65.0 * DEG and braking.speed_m_per_s == pytest.approx(1.5)
-    assert ctl.events[-1][1].startswith("safe stop: braking entry at alpha ")
+    assert ctl.events[-1].text.startswith("safe stop: braking entry at alpha ")
     playable = db.lookup(1.5, 50.0 * DEG, 50.0 * DEG, "interpolate", clamp=True)  # no step where it can be played
     n_events = len(ctl.events)
     assert ctl._braking_entry(playable).alpha_rad == pytest.approx(50.0 * DEG) and len(ctl.events) == n_events

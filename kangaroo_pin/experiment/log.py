@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from kangaroo_pin.config_io import to_dict
-from kangaroo_pin.control.controller import TickRecord
+from kangaroo_pin.control.controller import ControllerEvent, TickRecord
 from kangaroo_pin.estimation import PitchEstimate
 from kangaroo_pin.experiment.config import ExperimentConfig
 from kangaroo_pin.experiment.judge import StrideRow
@@ -93,18 +93,18 @@ class RunLogger:
         """An event at ``t_s`` [s], with the number it carries as ``value`` (RunLogWriter.event)."""
         self._writer.event(t_s, kind, detail, value)
 
-    def controller_events(self, t_s: float, events: list[tuple[float, str]]) -> None:
+    def controller_events(self, t_s: float, events: list[ControllerEvent]) -> None:
         """Log the controller's events not logged yet, at the tick's time ``t_s``: its phase detector's (``touchdown``,
-        ``liftoff``, with a `` (safe stop)`` tail while stopping) as ``detected_<kind>``, its other messages
+        ``liftoff``, with a `` (safe stop)`` tail while stopping) as ``detected_<kind>``, its messages
         ("<topic>: <what>", e.g. "safe stop: slowing to 1.5 m/s", "replan: ...") as ``controller`` events with the
         message as the detail; the value is the controller's time of the event [s]."""
         while self._events_seen < len(events):
-            te, kind = events[self._events_seen]
+            ev = events[self._events_seen]
             self._events_seen += 1
-            if ": " in kind:
-                self._writer.event(t_s, "controller", kind, value=te)
+            if ev.kind == "message":
+                self._writer.event(t_s, "controller", ev.text, value=ev.t_s)
             else:
-                self._writer.event(t_s, f"detected_{kind}", "controller", value=te)  # value: its estimated time [s]
+                self._writer.event(t_s, f"detected_{ev.kind}", "controller", value=ev.t_s)  # its estimated time [s]
 
     def tick(
         self, state: TruthState, detail: TruthDetail, in_stance: bool, estimate: PitchEstimate, record: TickRecord
