@@ -78,18 +78,21 @@ def render_running_3d() -> str:
         f"{tg['roll_rms_deg_max']:g} deg, the heading change within {100 * tg['heading_change_error_max']:.0f} % of "
         "the commanded." + (" **A reduced run.**" if r.get("reduced") else ""),
         "",
-        "| case | completed | strides asked | roll RMS median / max [deg] | pitch RMS median [deg] | heading change "
-        "against commanded: median (range) | heading error RMS median / max [deg] | speed median [m/s] | misses |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| case | completed | strides asked | roll RMS median / max [deg] | roll mean (the lean) median [deg] | "
+        "pitch RMS median [deg] | heading change against commanded: median (range) | heading error RMS median / max "
+        "[deg] | speed median [m/s] | misses |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for t in r["table"]:
         he, rng = t["heading_change_error_median"], t["heading_change_error_range"]
         heading = "-" if he is None else f"{100 * he:+.1f} % ({100 * rng[0]:+.1f} to {100 * rng[1]:+.1f} %)"
         miss = [k.replace("_", " ") for k, ok in t["meets"].items() if not ok]
         done = f"{t['runs_completed']} / {t['seeds']}"
+        lean = t.get("roll_mean_deg_median")
         lines.append(
             f"| {t['case']} | {'**' + done + '**' if t['meets']['completion'] else done} | {t['strides_requested']} | "
-            f"{t['roll_rms_deg_median']:.2f} / {t['roll_rms_deg_max']:.2f} | {t['pitch_rms_deg_median']:.2f} | "
+            f"{t['roll_rms_deg_median']:.2f} / {t['roll_rms_deg_max']:.2f} | "
+            f"{'-' if lean is None or lean != lean else f'{lean:+.2f}'} | {t['pitch_rms_deg_median']:.2f} | "
             f"{heading} | {t['heading_error_rms_deg_median']:.1f} / {t['heading_error_rms_deg_max']:.1f} | "
             f"{t['forward_speed_m_per_s_median']:.3f} | {', '.join(miss) or 'none'} |"
         )
