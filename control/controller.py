@@ -19,8 +19,8 @@ correction on that tick; the event is counted (``qp_failures``) and reported in 
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -129,9 +129,9 @@ class Controller:
         stabilizer (the gait law, or None), ekf, phase (the :class:`PhaseDetector`);
         entry (the GaitEntry being played), nominal_entry (the commanded one), last (the last tick's
         :class:`TickRecord`), estimate (the last PitchEstimate), events (:class:`ControllerEvent`: the detected
-        touchdowns and lift-offs, and the controller's messages), touchdowns, liftoffs (real ones: a cancelled one is taken back),
-        cancelled_liftoffs (lift-offs found false: the legs loaded again inside the minimum flight time),
-        qp_failures, qp_solves, landing_angles (the gait law's choices [rad], a re-plan in flight replacing its
+        touchdowns and lift-offs, and the controller's messages), touchdowns, liftoffs (real ones: a cancelled one
+        is taken back), cancelled_liftoffs (lift-offs found false: the legs loaded again inside the minimum flight
+        time), qp_failures, qp_solves, landing_angles (the gait law's choices [rad], a re-plan in flight replacing its
         flight's), last_forward_speed_estimate (at the last lift-off [m/s], or None), replans (landings re-planned
         in flight after a push, :mod:`.push_replan`).
     """
