@@ -60,7 +60,7 @@ class PushReplanConfig:
             (the hip drives give about 6 N m).
     """
 
-    enabled: bool = False
+    enabled: bool = True
     departure_m_per_s: float = 0.05
     impulse_level_m_per_s2: float = 15.0
     min_flight_left_s: float = 0.03
