@@ -119,9 +119,9 @@ def test_config_ranges(field: str, value: float) -> None:
         PushReplanConfig(**{field: value})
 
 
-def test_the_re_plan_is_off_by_default_and_in_the_controller_config() -> None:
+def test_the_re_plan_is_on_by_default_and_in_the_controller_config() -> None:
     assert ControllerConfig().replan == PushReplanConfig()
-    assert not PushReplanConfig().enabled
+    assert PushReplanConfig().enabled
     with pytest.raises(ParameterError, match="replan"):
         ControllerConfig(replan=1.0)  # type: ignore[arg-type]
 
