@@ -4,7 +4,7 @@ Cases: open-loop playback, tail feed-forward playback (the paper's robot), close
 with +-10 % body mass and leg stiffness between controller and plant, 1 cm ground height variation, random
 pushes, and the plant's sensor faults. Each run stops at its first failure (the cause is recorded).
 
-    python benchmarks/headline.py [--seeds 20] [--first-seed 0] [--strides 300] [--workers 2] [--cases "NAME|NAME"]
+    python benchmarks/headline.py [--seeds 20] [--first-seed 10000] [--strides 300] [--workers 2] [--cases "NAME|NAME"]
     python benchmarks/headline.py --scheduler local --workers 2          # a Dask LocalCluster (dashboard)
     python benchmarks/headline.py --scheduler slurm --jobs 4             # batch jobs (docs/sweep.md)
     python benchmarks/headline.py --scheduler tcp://HOST:8786            # a running Dask cluster
@@ -224,7 +224,7 @@ def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument(
-        "--first-seed", type=int, default=0, help="seeds FIRST..FIRST+N-1 (a headline figure: 10000, untuned seeds)"
+        "--first-seed", type=int, default=10000, help="seeds FIRST..FIRST+N-1 (headline figures: 10000 up, untuned)"
     )
     ap.add_argument("--strides", type=int, default=300)
     ap.add_argument("--cases", default=None, help="'|'-separated case names to re-measure (default: all)")
@@ -241,6 +241,11 @@ def main(argv: list[str] | None = None) -> dict:
     previous = json.loads(out.read_text()) if args.cases is not None and out.exists() else None
     if args.cases is not None and previous is None:
         ap.error(f"--cases updates {out}, which does not exist yet: run all cases first")
+    if args.first_seed < 10000:
+        print(
+            f"headline: seeds from {args.first_seed} are tuning seeds; headline figures are on 10000 up",
+            file=sys.stderr,
+        )
     jobs = items(cases, list(range(args.first_seed, args.first_seed + args.seeds)), args.strides)
     t0 = time.perf_counter()
     records = sweep_runs(args, [p for _, p in jobs])
@@ -259,12 +264,12 @@ def main(argv: list[str] | None = None) -> dict:
         "sweep": {"store": args.store, "executor": args.scheduler or args.scheduler_file or "processes", **sweep},
         "condition": {"speed_m_per_s": 1.5, "alpha_deg": 44.0, "beta_deg": 58.0},
         "seeds": {"first": args.first_seed, "count": args.seeds},
+        "measured_at": code_identity(),
         "table": table,
         "runs": rows,
         **({"updates": updates} if updates else {}),
     }
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=2))
+    write_result(out, result)
     for t in table:
         print(
             f"{t['case']:36s} completed {t['runs_completed']:2d}/{t['seeds']}  strides min/med/max "

@@ -100,13 +100,27 @@ def render_running_3d() -> str:
     return "\n".join(lines)
 
 
+def _at(result: dict) -> str:
+    """ " at COMMIT" from a result's ``measured_at``, or "" for a result that did not record it."""
+    return f" at {_commit(result)}" if result.get("measured_at") else ""
+
+
+def _seeds(result: dict) -> str:
+    """The headline's seeds: "seeds 10000-10019 per case, which nobody tuned on" (or the tuning seeds it ran on)."""
+    s = result.get("seeds")
+    if not s:
+        return "20 seeds per case"
+    first, last = s["first"], s["first"] + s["count"] - 1
+    return f"seeds {first}-{last} per case, " + ("which nobody tuned on" if first >= 10000 else "tuning seeds")
+
+
 def render() -> str:
     h = json.loads((ROOT / "benchmarks/results/headline.json").read_text())
     c = json.loads((ROOT / "benchmarks/results/controller.json").read_text())
     lines = [
         START,
         "",
-        f"Measured by `python benchmarks/headline.py` (20 seeds per case, 300 strides asked; the condition "
+        f"Measured by `python benchmarks/headline.py`{_at(h)} ({_seeds(h)}, 300 strides asked; the condition "
         f"1.5 m/s, 44 deg, 58 deg; R-SLIP forward speed {h['table'][0]['rslip_forward_speed_m_per_s']:.3f} m/s):",
         "",
         "| case | runs completing 300 strides | strides min / median / max | pitch RMS median [deg] | "

@@ -25,7 +25,7 @@ def test_the_headline_is_a_resumable_sweep(tmp_path: Path) -> None:
     assert first["sweep"]["ran_now"] == len(headline.CASES) and first["sweep"]["ok"] == len(headline.CASES)
     stored = load_results(store)
     assert len(stored) == len(headline.CASES)
-    nominal = {"controller.mode": "closed-loop", "seed": 0, "strides": 1}
+    nominal = {"controller.mode": "closed-loop", "seed": 10000, "strides": 1}  # headline seeds: 10000 up
     assert stored[params_key(nominal, "run")]["result"]["strides_completed"] == 1
     assert [t["case"] for t in first["table"]] == list(headline.CASES)
     assert all(t["seeds"] == 1 and t["strides_requested"] == 1 for t in first["table"])
